@@ -1,0 +1,58 @@
+"""The prompt formats shared by training and the nodes: how a retrieved subgraph, the task and the
+rationale set become model input text. Both sides import these, so what is trained is what runs."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+# The m = 7 RL-specific queries (paper §4.1), in the order they are answered. Each names one MDP feature.
+QUERY_NAMES: tuple[str, ...] = (
+    "goal",
+    "state",
+    "plan_history",
+    "subgoal",
+    "return_to_go",
+    "target",
+    "next_action_type",
+)
+QUERIES: tuple[str, ...] = (
+    "What is the goal of the task?",
+    "Which task-relevant objects and receptacles are known, and where are they?",
+    "Which plans have been executed so far?",
+    "What is the current sub-goal?",
+    "What remains to be done to complete the task?",
+    "Which object and receptacle should the next plan act on?",
+    "What type of action should the next plan be?",
+)
+M_RATIONALES = len(QUERIES)
+
+TRIPLE_SEP = "; "
+RATIONALE_SEP = " | "
+PLAN_MARKER = " => "
+
+
+def format_triple(triple: Sequence[str]) -> str:
+    """``("Apple", "On", "CounterTop")`` -> ``"Apple On CounterTop"``."""
+    subject, relation, obj = triple
+    return f"{subject} {relation} {obj}"
+
+
+def format_subgraph(triples: Iterable[Sequence[str]]) -> str:
+    """The retrieved subgraph g as text, triples in the given (deterministic) order."""
+    return TRIPLE_SEP.join(format_triple(t) for t in triples)
+
+
+def reasoner_input(task: str, subgraph: str) -> str:
+    """Encoder text of Φ_R for one step; the query identity comes from the soft prompt pools."""
+    return f"task: {task.strip()} graph: {subgraph}"
+
+
+def iterative_reasoner_input(task: str, subgraph: str, query: str, previous: Sequence[str]) -> str:
+    """Encoder text for the ``Iterative`` variant: slot i sees the query and the earlier rationales."""
+    before = RATIONALE_SEP.join(previous)
+    return f"{reasoner_input(task, subgraph)} query: {query} previous: {before}"
+
+
+def planner_input(rationales: Sequence[str]) -> str:
+    """Prompt of Φ_P: the rationale set, then the marker after which the plan string is generated."""
+    return RATIONALE_SEP.join(r.strip() for r in rationales) + PLAN_MARKER

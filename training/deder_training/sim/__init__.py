@@ -1,0 +1,1 @@
+"""A symbolic ALFRED household simulator with ALFWorld-style text observations."""
