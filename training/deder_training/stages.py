@@ -1,0 +1,91 @@
+"""Resumable pipeline stages: each stage writes into its own folder and marks completion with a
+``stage.json`` holding the stage's config and the hashes of its inputs and outputs, so a rerun skips
+every finished stage whose inputs are unchanged and redoes the rest."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+MARKER = "stage.json"
+
+
+def sha256_file(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def sha256_tree(path: Path) -> str:
+    """Hash of a file or of every file under a folder (relative names and bytes), marker excluded."""
+    path = Path(path)
+    if path.is_file():
+        return sha256_file(path)
+    digest = hashlib.sha256()
+    for file in sorted(p for p in path.rglob("*") if p.is_file() and p.name != MARKER):
+        digest.update(str(file.relative_to(path)).encode())
+        digest.update(sha256_file(file).encode())
+    return digest.hexdigest()
+
+
+def config_hash(config: dict) -> str:
+    """Stable hash of a JSON-serialisable config."""
+    return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@dataclass
+class Stage:
+    """One step of the pipeline: ``run(out_dir)`` builds everything under ``out_dir``."""
+
+    name: str
+    config: dict
+    inputs: tuple[Path, ...]
+    run: Callable[[Path], None]
+
+    def fingerprint(self) -> dict:
+        return {
+            "config_sha256": config_hash(self.config),
+            "inputs": {str(p): sha256_tree(p) for p in self.inputs},
+        }
+
+
+def is_done(stage: Stage, out_dir: Path) -> bool:
+    """True when ``out_dir`` holds a finished run of ``stage`` with the same config and inputs."""
+    marker = out_dir / MARKER
+    if not marker.exists():
+        return False
+    try:
+        recorded = json.loads(marker.read_text())
+    except json.JSONDecodeError:
+        return False
+    return recorded.get("fingerprint") == stage.fingerprint()
+
+
+def run_stage(stage: Stage, out_dir: Path, log: Callable[[str], None] = print) -> bool:
+    """Run ``stage`` unless already done; returns True when it ran. The marker is written last."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if is_done(stage, out_dir):
+        log(f"[{stage.name}] done already, skipping ({out_dir})")
+        return False
+    (out_dir / MARKER).unlink(missing_ok=True)
+    log(f"[{stage.name}] running -> {out_dir}")
+    start = time.perf_counter()
+    stage.run(out_dir)
+    elapsed = time.perf_counter() - start
+    record = {
+        "stage": stage.name,
+        "config": stage.config,
+        "fingerprint": stage.fingerprint(),
+        "outputs_sha256": sha256_tree(out_dir),
+        "seconds": round(elapsed, 2),
+    }
+    (out_dir / MARKER).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
+    log(f"[{stage.name}] finished in {elapsed:.1f} s")
+    return True
