@@ -1,0 +1,83 @@
+"""Topic names, payload kinds and QoS of the DeDer runtime graph, as plain data (DESIGN.md's table).
+
+The nodes build rclpy QoS profiles from these descriptions (``deder_msgs_py.ros_glue.qos_profile``), so
+the table below is the single place a topic's name or QoS is decided.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+STRING_TYPE = "std_msgs/msg/String"
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A keep-last QoS profile described without rclpy."""
+
+    depth: int
+    """History depth (keep-last)."""
+    reliable: bool = True
+    """Reliable delivery (else best effort)."""
+    transient_local: bool = False
+    """Late joiners receive the last ``depth`` samples (latched state)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.depth, int) or isinstance(self.depth, bool) or self.depth < 1:
+            raise ValueError(f"QosSpec.depth must be an int >= 1, got {self.depth!r}")
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic: its name, ROS type, payload and QoS."""
+
+    name: str
+    msg_type: str
+    payload: str
+    """``text`` for plain strings, else the schema kind carried as JSON (``kg``, ``rationales``, ``plan``)."""
+    qos: QosSpec
+
+
+# Latest-state topics are reliable + transient-local + depth 1 (a late node sees the current task/plan);
+# the observation stream keeps a short queue so a slow KG node does not lose steps.
+LATCHED = QosSpec(depth=1, reliable=True, transient_local=True)
+STREAM_10 = QosSpec(depth=10, reliable=True)
+LATEST = QosSpec(depth=1, reliable=True)
+
+TASK = TopicSpec("/deder/task", STRING_TYPE, "text", LATCHED)
+OBSERVATION = TopicSpec("/deder/observation", STRING_TYPE, "text", STREAM_10)
+KG = TopicSpec("/deder/kg", STRING_TYPE, "kg", LATEST)
+RATIONALES = TopicSpec("/deder/rationales", STRING_TYPE, "rationales", LATEST)
+PLAN = TopicSpec("/deder/plan", STRING_TYPE, "text", LATCHED)
+PLAN_INFO = TopicSpec("/deder/plan_info", STRING_TYPE, "plan", STREAM_10)
+DIAGNOSTICS = TopicSpec("/diagnostics", DIAGNOSTICS_TYPE, "diagnostics", QosSpec(depth=10))
+
+TOPICS: dict[str, TopicSpec] = {t.name: t for t in (TASK, OBSERVATION, KG, RATIONALES, PLAN, PLAN_INFO, DIAGNOSTICS)}
+
+TASK_TOPIC = TASK.name
+OBSERVATION_TOPIC = OBSERVATION.name
+KG_TOPIC = KG.name
+RATIONALES_TOPIC = RATIONALES.name
+PLAN_TOPIC = PLAN.name
+PLAN_INFO_TOPIC = PLAN_INFO.name
+DIAGNOSTICS_TOPIC = DIAGNOSTICS.name
+
+
+def topic_spec(name: str) -> TopicSpec:
+    """The spec of topic ``name``; a namespaced name (``/robot1/deder/kg``) matches by its ``/deder/...`` tail.
+
+    Raises:
+        KeyError: not a DeDer topic.
+    """
+    if name in TOPICS:
+        return TOPICS[name]
+    for known, spec in TOPICS.items():
+        if name.endswith(known) and known != "/diagnostics":
+            return spec
+    raise KeyError(f"unknown topic {name!r}; known: {sorted(TOPICS)}")
+
+
+def qos_for(name: str) -> QosSpec:
+    """The QoS description of topic ``name`` (see :func:`topic_spec`)."""
+    return topic_spec(name).qos

@@ -1,0 +1,42 @@
+"""Topic table matches DESIGN.md; prompt formats are deterministic and shared."""
+
+from __future__ import annotations
+
+import pytest
+
+from deder_msgs_py import prompts, topics
+
+
+@pytest.mark.parametrize(
+    ("name", "depth", "latched", "payload"),
+    [
+        ("/deder/task", 1, True, "text"),
+        ("/deder/observation", 10, False, "text"),
+        ("/deder/kg", 1, False, "kg"),
+        ("/deder/rationales", 1, False, "rationales"),
+        ("/deder/plan", 1, True, "text"),
+        ("/deder/plan_info", 10, False, "plan"),
+    ],
+)
+def test_topic_table_matches_design(name: str, depth: int, latched: bool, payload: str) -> None:
+    spec = topics.topic_spec(name)
+    assert spec.msg_type == "std_msgs/msg/String" and spec.payload == payload
+    assert (spec.qos.depth, spec.qos.reliable, spec.qos.transient_local) == (depth, True, latched)
+
+
+def test_namespaced_lookup_and_unknown_topic() -> None:
+    assert topics.qos_for("/robot1/deder/plan").transient_local
+    with pytest.raises(KeyError, match="unknown topic"):
+        topics.topic_spec("/chatter")
+    with pytest.raises(ValueError, match="depth"):
+        topics.QosSpec(depth=0)
+
+
+def test_prompt_formats() -> None:
+    g = prompts.format_subgraph([("Apple", "On", "CounterTop"), ("Agent", "Holding", "Knife")])
+    assert g == "Apple On CounterTop; Agent Holding Knife"
+    assert prompts.reasoner_input("  put apple in fridge ", g) == f"task: put apple in fridge graph: {g}"
+    assert prompts.planner_input([" a ", "b"]).endswith("a | b => ")
+    assert len(prompts.QUERIES) == len(prompts.QUERY_NAMES) == prompts.M_RATIONALES == 7
+    it = prompts.iterative_reasoner_input("t", g, prompts.QUERIES[1], ["goal is x"])
+    assert prompts.QUERIES[1] in it and "previous: goal is x" in it
