@@ -1,0 +1,157 @@
+"""The embodied KG: a capped networkx MultiDiGraph of (subject, relation, object) triples.
+
+One edge per distinct triple (the relation is the edge key). Each edge remembers when it was added
+(``seq``, a global insertion counter that gives a stable order), the step it was last confirmed by an
+observation (``seen``) and how many times it was asserted (``count``, used for repeated experience).
+
+Eviction rule (bounded memory): when a new triple would exceed ``max_triples``, the triple confirmed
+longest ago (smallest ``seen``, then smallest ``seq``) is removed first; the agent's current state
+(``Task``, ``At``, ``Holding`` — :data:`PROTECTED_RELATIONS`) is never evicted.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import networkx as nx
+
+from deder_kg_node.names import is_instance, type_of
+
+Triple = tuple[str, str, str]
+
+AGENT = "Agent"
+ROOM = "Room"
+PROTECTED_RELATIONS = frozenset({"Task", "At", "Holding"})
+
+
+@dataclass(frozen=True)
+class KGConfig:
+    """Knowledge-graph settings shared by the in-process policy and KgNode (one source, same behaviour)."""
+
+    max_triples: int = 512
+    """Cap on stored triples; see the module docstring for the eviction rule."""
+    delta: float = 0.3
+    """Relevance threshold δ of V: triples with S(x, (h, o)) >= delta are retrieved."""
+    top_k: int = 32
+    """At most this many (type-level) triples are retrieved, so prompts stay short."""
+    encoder: str = "minilm"
+    """Relevance function S: ``minilm`` (all-MiniLM-L6-v2 cosine) or ``lexical`` (word-overlap cosine)."""
+    pinned: tuple[str, ...] = ("Task", "At", "Holding")
+    """Relations always retrieved regardless of δ: the agent's own state (goal, place, hand)."""
+    level: str = "type"
+    """``type``: instance numbers dropped and duplicates merged (``x2``); ``instance``: as stored."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.max_triples, int) or self.max_triples < 8:
+            raise ValueError(f"KGConfig.max_triples must be an int >= 8, got {self.max_triples!r}")
+        if not -1.0 <= self.delta <= 1.0:
+            raise ValueError(f"KGConfig.delta must be a cosine threshold in [-1, 1], got {self.delta!r}")
+        if not isinstance(self.top_k, int) or self.top_k < 1:
+            raise ValueError(f"KGConfig.top_k must be an int >= 1, got {self.top_k!r}")
+        if self.encoder not in ("minilm", "lexical"):
+            raise ValueError(f"KGConfig.encoder must be 'minilm' or 'lexical', got {self.encoder!r}")
+        if self.level not in ("type", "instance"):
+            raise ValueError(f"KGConfig.level must be 'type' or 'instance', got {self.level!r}")
+
+
+class EmbodiedKG:
+    """The full embodied KG g_t of one episode; U mutates it, V reads it."""
+
+    def __init__(self, max_triples: int = 512) -> None:
+        if max_triples < 8:
+            raise ValueError(f"max_triples must be >= 8, got {max_triples}")
+        self.max_triples = max_triples
+        self.graph = nx.MultiDiGraph()
+        self.step = 0
+        self._seq = 0
+        # Counts for diagnostics: parsed / unparsed sentences, evictions, contradictions removed.
+        self.stats: Counter[str] = Counter()
+
+    def reset(self) -> None:
+        """Forget everything (a new episode); statistics are kept."""
+        self.graph.clear()
+        self.step = 0
+
+    def __len__(self) -> int:
+        return self.graph.number_of_edges()
+
+    def __contains__(self, triple: object) -> bool:
+        if not isinstance(triple, tuple) or len(triple) != 3:
+            return False
+        s, r, o = triple
+        return self.graph.has_edge(s, o, key=r)
+
+    def add(self, subject: str, relation: str, obj: str) -> None:
+        """Assert a triple: new ones get the next ``seq``; known ones are re-confirmed at this step."""
+        if self.graph.has_edge(subject, obj, key=relation):
+            data = self.graph.edges[subject, obj, relation]
+            data["seen"] = self.step
+            data["count"] += 1
+            return
+        self._evict_for_one()
+        for node in (subject, obj):
+            if node not in self.graph:
+                self.graph.add_node(node, type=type_of(node), instance=is_instance(node))
+        self._seq += 1
+        self.graph.add_edge(subject, obj, key=relation, seq=self._seq, seen=self.step, added=self.step, count=1)
+
+    def remove(self, subject: str, relation: str, obj: str) -> bool:
+        """Remove one triple if present; returns whether it was there."""
+        if not self.graph.has_edge(subject, obj, key=relation):
+            return False
+        self.graph.remove_edge(subject, obj, key=relation)
+        self._drop_isolated(subject, obj)
+        return True
+
+    def objects(self, subject: str, relation: str) -> list[str]:
+        """Objects o of triples (subject, relation, o), in insertion order."""
+        if subject not in self.graph:
+            return []
+        edges = [(d["seq"], o) for _, o, k, d in self.graph.out_edges(subject, keys=True, data=True) if k == relation]
+        return [o for _, o in sorted(edges)]
+
+    def subjects(self, relation: str, obj: str) -> list[str]:
+        """Subjects s of triples (s, relation, obj), in insertion order."""
+        if obj not in self.graph:
+            return []
+        edges = [(d["seq"], s) for s, _, k, d in self.graph.in_edges(obj, keys=True, data=True) if k == relation]
+        return [s for _, s in sorted(edges)]
+
+    def replace(self, subject: str, relation: str, obj: str) -> None:
+        """Make (subject, relation, obj) the only triple with this subject and relation (a functional fact)."""
+        for old in self.objects(subject, relation):
+            if old != obj:
+                self.remove(subject, relation, old)
+                self.stats["contradicted"] += 1
+        self.add(subject, relation, obj)
+
+    def edges(self) -> Iterator[tuple[Triple, dict]]:
+        """Every triple with its edge data, in insertion (``seq``) order: deterministic."""
+        rows = [((s, k, o), d) for s, o, k, d in self.graph.edges(keys=True, data=True)]
+        rows.sort(key=lambda row: row[1]["seq"])
+        return iter(rows)
+
+    def triples(self) -> list[Triple]:
+        """All triples in insertion order."""
+        return [t for t, _ in self.edges()]
+
+    def _evict_for_one(self) -> None:
+        """Make room for one triple by the documented rule (oldest confirmation first, agent state kept)."""
+        while len(self) >= self.max_triples:
+            candidates = [
+                (d["seen"], d["seq"], (s, k, o))
+                for s, o, k, d in self.graph.edges(keys=True, data=True)
+                if k not in PROTECTED_RELATIONS
+            ]
+            if not candidates:  # only protected triples remain (cannot happen with max_triples >= 8)
+                return
+            _, _, (s, r, o) = min(candidates)
+            self.remove(s, r, o)
+            self.stats["evicted"] += 1
+
+    def _drop_isolated(self, *nodes: str) -> None:
+        for node in nodes:
+            if node in self.graph and self.graph.degree(node) == 0:
+                self.graph.remove_node(node)
