@@ -139,6 +139,9 @@ def minilm_model_dir() -> Path:
 class SentenceEncoder(_CachedEncoder):
     """all-MiniLM-L6-v2 sentence embeddings: mean pooling over tokens, then L2 normalisation.
 
+    ``deterministic=True`` (default) encodes each uncached text on its own: about 4x slower on a cold
+    cache, but bit-identical across processes; ``False`` batches ``batch_size`` texts for bulk work.
+
     This is the sentence-transformers recipe for this model (its ``1_Pooling/config.json`` sets
     ``pooling_mode_mean_tokens``), implemented on plain transformers so it loads offline.
     """
@@ -153,6 +156,7 @@ class SentenceEncoder(_CachedEncoder):
         batch_size: int = 64,
         cache_size: int = 65536,
         device: str = "cpu",
+        deterministic: bool = True,
     ) -> None:
         super().__init__(cache_size)
         if max_length < 1 or batch_size < 1:
@@ -165,6 +169,10 @@ class SentenceEncoder(_CachedEncoder):
         self.max_length = max_length
         self.batch_size = batch_size
         self.device = device
+        # Batched rows differ from single-text rows in the last float bits (padding changes the kernels'
+        # shapes). Deterministic mode encodes each new text alone, so an embedding never depends on what
+        # else was in the batch or cache: the KG node and the in-process policy then agree exactly.
+        self.deterministic = deterministic
         self.tokenizer = AutoTokenizer.from_pretrained(self.model_dir, local_files_only=True)
         self.model = AutoModel.from_pretrained(self.model_dir, local_files_only=True).to(device).eval()
         self.dim = int(self.model.config.hidden_size)
@@ -174,9 +182,10 @@ class SentenceEncoder(_CachedEncoder):
         # Sorting by length keeps padding per batch small; the order is restored below.
         order = sorted(range(len(texts)), key=lambda i: len(texts[i]))
         rows = np.zeros((len(texts), self.dim), dtype=np.float32)
+        step = 1 if self.deterministic else self.batch_size
         with torch.inference_mode():
-            for start in range(0, len(order), self.batch_size):
-                idx = order[start : start + self.batch_size]
+            for start in range(0, len(order), step):
+                idx = order[start : start + step]
                 batch = self.tokenizer(
                     [texts[i] for i in idx],
                     padding=True,

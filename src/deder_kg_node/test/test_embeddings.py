@@ -37,9 +37,12 @@ def test_minilm_batch_equals_single_and_cache_hits(minilm: SentenceEncoder) -> N
     np.testing.assert_array_equal(batch, again)
     fresh = SentenceEncoder(cache_size=0)
     single = np.stack([fresh.encode_one(t) for t in texts])
-    # Padding in a batch must not change a sentence's embedding (the mask excludes pad tokens).
-    np.testing.assert_allclose(batch, single, atol=1e-5)
+    # Deterministic mode: an embedding does not depend on what else was encoded with it, bit for bit.
+    np.testing.assert_array_equal(batch, single)
     assert len(fresh.cache) == 0
+    batched = SentenceEncoder(cache_size=0, deterministic=False).encode(texts)
+    # Padding in a batch must not change a sentence's embedding beyond float noise (pad tokens are masked).
+    np.testing.assert_allclose(batched, single, atol=1e-5)
 
 
 def test_lexical_tokens_split_camelcase_and_drop_fillers() -> None:
