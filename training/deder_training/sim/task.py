@@ -50,6 +50,15 @@ class ObjectSpec:
     toggled: bool = False
     sliced: bool = False
     dirty: bool = False
+    # Added for the simulator (all optional; None = derive from the type via the SceneCatalog):
+    location: str = ""  # receptacles: the ALFWorld location id that reaches it ("" = generated)
+    openable: bool | None = None
+    pickupable: bool | None = None
+    hot: bool = False
+    cool: bool = False  # ALFWorld starts some fridge contents cool
+    clean: bool = False
+    container: str | None = None  # the movable receptacle object (bowl, mug, ...) it starts inside
+    also_in: tuple[str, ...] = ()  # further receptacles it is in/on at once (a pan across two burners)
 
 
 @dataclass(frozen=True)
@@ -69,3 +78,7 @@ class Task:
     @property
     def task_type(self) -> str:
         return self.goal.task_type
+
+
+class TaskRejected(ValueError):
+    """A task source cannot be turned into a ``Task``; ``str(exc)`` states the reason."""

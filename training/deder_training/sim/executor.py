@@ -1,0 +1,203 @@
+"""The rule-based executor: a Table A.6 type-level plan -> one ALFWorld instance command.
+
+The paper's agent emits plans such as ``PickupObject Apple CounterTop``; a "rule-based policy that
+directly interacts with the environment" grounds them. Rules (deterministic; "lowest-numbered" means the
+smallest display number, ``drawer 1`` before ``drawer 2``):
+
+* ``GotoLocation R`` — (1) holding a goal object and ``R`` is the goal receptacle type: an instance that
+  already holds a goal object (pick_two needs both in one), (2) an instance where the agent last saw a
+  goal-relevant object (target, lamp, movable receptacle, knife for sliced goals) not yet in place,
+  (3) the lowest-numbered instance the agent has not looked into yet, (4) else the lowest-numbered one
+  that is not where the agent stands.
+* Receptacle arguments of other plans (``OpenObject R``, ``PickupObject O R``, ``PutObject O R``,
+  ``HeatObject O R`` ...) — the receptacle the agent went to if it has type ``R``, else the
+  lowest-numbered one of type ``R`` at the agent's location.
+* Object arguments — held plans (Put/Heat/Cool/Clean) use the held object, which must have type ``O``;
+  Pickup/Toggle/Slice take the lowest-numbered visible instance, preferring one not already in place
+  for the goal (Pickup) or not yet sliced (Slice).
+"""
+
+from __future__ import annotations
+
+from deder_training.sim.scenes import SceneCatalog
+from deder_training.sim.task import Goal
+from deder_training.sim.world import World
+
+PLAN_ARITY: dict[str, tuple[int, int]] = {  # action -> (min, max) type arguments
+    "GotoLocation": (1, 1), "OpenObject": (1, 1), "CloseObject": (1, 1), "PickupObject": (1, 2),
+    "PutObject": (2, 2), "ToggleObject": (1, 1), "SliceObject": (1, 1), "HeatObject": (1, 2),
+    "CoolObject": (1, 2), "CleanObject": (1, 2), "End": (0, 0), "NoOp": (0, 0),
+}
+_ACTIONS = {a.lower(): a for a in PLAN_ARITY}
+_DEFAULT_TOOL = {"HeatObject": "Microwave", "CoolObject": "Fridge", "CleanObject": "SinkBasin"}
+
+
+class PlanError(ValueError):
+    """A plan string that cannot be grounded; the message says why."""
+
+
+def plan_action(plan: str) -> str | None:
+    """The canonical Table A.6 action of ``plan`` (case-insensitive first word), or None."""
+    words = plan.split()
+    return _ACTIONS.get(words[0].lower()) if words else None
+
+
+def _number(world: World, entity_id: str) -> int:
+    tail = world.entities[entity_id].name.rpartition(" ")[2]
+    return int(tail) if tail.isdigit() else 0
+
+
+def _lowest(world: World, ids) -> str | None:
+    return min(ids, key=lambda e: _number(world, e), default=None)
+
+
+class Executor:
+    """Grounds type-level plans on a world, knowing the goal (it is part of the environment)."""
+
+    def __init__(self, world: World, goal: Goal, catalog: SceneCatalog) -> None:
+        self.world, self.goal, self.catalog = world, goal, catalog
+
+    def _type(self, name: str) -> str:
+        resolved = self.catalog.types.resolve(name)
+        if resolved is None:
+            raise PlanError(f"unknown type {name!r}; use an ALFRED type such as Apple or CounterTop")
+        return resolved
+
+    def ground(self, plan: str) -> str:
+        """The instance command for ``plan``; raises PlanError with a reason."""
+        words = plan.split()
+        action = plan_action(plan)
+        if action is None:
+            raise PlanError(f"unknown plan action {words[0] if words else ''!r}; expected one of {sorted(PLAN_ARITY)}")
+        lo, hi = PLAN_ARITY[action]
+        args = [self._type(w) for w in words[1:]]
+        if not lo <= len(args) <= hi:
+            raise PlanError(f"{action} takes {lo if lo == hi else f'{lo} to {hi}'} argument(s), got {len(args)}: {plan!r}")
+        return getattr(self, f"_ground_{action}")(*args)
+
+    # --- receptacles -------------------------------------------------------------------------------
+    def _receptacle_here(self, rtype: str) -> str:
+        w = self.world
+        if w.at_receptacle is not None and w.entities[w.at_receptacle].type == rtype:
+            if w.entities[w.at_receptacle].location == w.agent_location:
+                return w.at_receptacle
+        found = _lowest(w, [r for r in w.visible_receptacles() if w.entities[r].type == rtype])
+        if found is None:
+            raise PlanError(f"no {rtype} at the agent's location; GotoLocation {rtype} first")
+        return found
+
+    def _wanted_types(self) -> set[str]:
+        g = self.goal
+        wanted = {g.object_target, g.toggle_target, g.mrecep_target} - {""}
+        if g.object_sliced:
+            wanted |= set(self.catalog.domain_rules["SliceObject"])
+        if self.world.holding is not None:
+            wanted.discard(self.world.entities[self.world.holding].type)
+        return wanted
+
+    def _in_place(self, obj_id: str) -> bool:
+        ents = self.world.entities
+        return any(ents[p].type == self.goal.parent_target for p in ents[obj_id].parents)
+
+    def _ground_GotoLocation(self, rtype: str) -> str:  # noqa: N802 - named after the plan action
+        w, ents = self.world, self.world.entities
+        instances = [r for r in w.by_type.get(rtype, ()) if ents[r].is_receptacle]
+        if not instances:
+            raise PlanError(f"no {rtype} in this room")
+        target = None
+        held = ents[w.holding] if w.holding is not None else None
+        if held is not None and held.type == self.goal.object_target and rtype == self.goal.parent_target:
+            target = _lowest(w, [r for r in instances if any(
+                ents[o].type == self.goal.object_target for o in w.contents[r])])
+        if target is None:
+            wanted = self._wanted_types()
+            target = _lowest(w, {r for o, r in w.last_seen.items() if r in instances and ents[o].type in wanted
+                                 and r in ents[o].parents and not self._in_place(o)})
+        if target is None:
+            target = _lowest(w, [r for r in instances if r not in w.visited and r != w.at_receptacle])
+        if target is None:
+            target = _lowest(w, [r for r in instances if r != w.at_receptacle]) or instances[0]
+        return f"go to {ents[target].name}"
+
+    def _ground_OpenObject(self, rtype: str) -> str:  # noqa: N802
+        return f"open {self.world.entities[self._receptacle_here(rtype)].name}"
+
+    def _ground_CloseObject(self, rtype: str) -> str:  # noqa: N802
+        return f"close {self.world.entities[self._receptacle_here(rtype)].name}"
+
+    # --- objects -----------------------------------------------------------------------------------
+    def _held(self, otype: str) -> str:
+        w = self.world
+        if w.holding is None:
+            raise PlanError(f"not holding anything; PickupObject {otype} first")
+        held = w.entities[w.holding]
+        if held.type != otype:
+            raise PlanError(f"holding a {held.type}, not a {otype}")
+        return held.name
+
+    def _visible_pairs(self, otype: str) -> list[tuple[str, str]]:
+        """(object, receptacle) for each visible instance of ``otype`` at the agent's location."""
+        w = self.world
+        return [(o, r) for r in w.visible_receptacles() if w.is_accessible(r) for o in w.contents[r]
+                if w.entities[o].type == otype]
+
+    def _visible_here(self, otype: str) -> list[str]:
+        return list(dict.fromkeys(o for o, _ in self._visible_pairs(otype)))
+
+    def _ground_PickupObject(self, otype: str, rtype: str | None = None) -> str:  # noqa: N802
+        w, ents = self.world, self.world.entities
+        if rtype is None:
+            pairs = self._visible_pairs(otype)
+        else:
+            r = self._receptacle_here(rtype)
+            if not w.is_accessible(r):
+                raise PlanError(f"{ents[r].name} is closed; OpenObject {rtype} first")
+            pairs = [(o, r) for o in w.contents[r] if ents[o].type == otype]
+        if not pairs:
+            raise PlanError(f"no {otype} visible {'here' if rtype is None else f'in/on the {rtype}'}")
+        fresh = [p for p in pairs if not self._in_place(p[0])] or pairs
+        o, r = min(fresh, key=lambda p: _number(w, p[0]))
+        return f"take {ents[o].name} from {ents[r].name}"
+
+    def _ground_PutObject(self, otype: str, rtype: str) -> str:  # noqa: N802
+        held = self._held(otype)
+        w = self.world
+        if rtype in self.catalog.movable_receptacles and rtype not in {
+                w.entities[r].type for r in w.visible_receptacles()}:
+            movable = _lowest(w, self._visible_here(rtype))
+            if movable is None:
+                raise PlanError(f"no {rtype} visible here")
+            return f"put {held} in/on {w.entities[movable].name}"
+        return f"put {held} in/on {w.entities[self._receptacle_here(rtype)].name}"
+
+    def _ground_ToggleObject(self, otype: str) -> str:  # noqa: N802
+        w = self.world
+        lamps = [o for r in w.visible_receptacles() for o in w.contents[r] if w.entities[o].type == otype
+                 and w.entities[o].toggleable]
+        if not lamps:
+            raise PlanError(f"no {otype} at the agent's location")
+        return f"use {w.entities[_lowest(w, lamps)].name}"
+
+    def _ground_SliceObject(self, otype: str) -> str:  # noqa: N802
+        w = self.world
+        if w.holding is None or w.entities[w.holding].type not in self.catalog.domain_rules["SliceObject"]:
+            raise PlanError("SliceObject needs a Knife or ButterKnife in hand")
+        candidates = self._visible_here(otype)
+        if not candidates:
+            raise PlanError(f"no {otype} visible here")
+        o = _lowest(w, [c for c in candidates if not w.entities[c].sliced] or candidates)
+        return f"slice {w.entities[o].name} with {w.entities[w.holding].name}"
+
+    def _state_change(self, verb: str, action: str, otype: str, rtype: str | None) -> str:
+        held = self._held(otype)
+        r = self._receptacle_here(rtype or _DEFAULT_TOOL[action])
+        return f"{verb} {held} with {self.world.entities[r].name}"
+
+    def _ground_HeatObject(self, otype: str, rtype: str | None = None) -> str:  # noqa: N802
+        return self._state_change("heat", "HeatObject", otype, rtype)
+
+    def _ground_CoolObject(self, otype: str, rtype: str | None = None) -> str:  # noqa: N802
+        return self._state_change("cool", "CoolObject", otype, rtype)
+
+    def _ground_CleanObject(self, otype: str, rtype: str | None = None) -> str:  # noqa: N802
+        return self._state_change("clean", "CleanObject", otype, rtype)
