@@ -1,0 +1,289 @@
+"""ROS glue shared by the three DeDer nodes: QoS profiles, the (episode, step) gate, health counters
+published on ``/diagnostics`` and the Jazzy entry-point shape. rclpy is imported lazily so the rest of
+``deder_msgs_py`` stays importable (and unit-testable) without a ROS install."""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+DIAGNOSTICS_TOPIC = "/diagnostics"
+MAX_LOGGED_REASONS = 32  # distinct rejection reasons logged per node before going quiet
+
+
+class StartupError(RuntimeError):
+    """A node cannot start (bad parameter, missing or mismatched checkpoint); main() exits non-zero."""
+
+
+def qos_profile(topic: str) -> Any:
+    """The rclpy ``QoSProfile`` for a DeDer topic, built from the plain-data description in topics.py."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from deder_msgs_py.topics import qos_for
+
+    spec = qos_for(topic)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=int(spec.depth),
+        reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE,
+    )
+
+
+class StepGate:
+    """Admits (episode, step) tags that move forward; anything older is stale or out of order.
+
+    Stale: from an episode before the current one. Out of order: the current episode, but a step at or
+    before the last one admitted (a duplicate or a late arrival).
+    """
+
+    def __init__(self) -> None:
+        self.episode = -1
+        self.step = -1
+
+    def check(self, episode: int, step: int) -> str | None:
+        """Return None and advance when the tag is new, else ``"stale"`` or ``"out_of_order"``."""
+        if episode < self.episode:
+            return "stale"
+        if episode == self.episode and step <= self.step:
+            return "out_of_order"
+        self.episode, self.step = episode, step
+        return None
+
+
+class LatestSlot:
+    """Holds the newest admitted input for an inference callback; an unserved older one is superseded.
+
+    ``offer`` is called from a subscription callback, ``take`` from the inference callback (another
+    thread under the MultiThreadedExecutor), hence the lock.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._gate = StepGate()
+        self._item: Any = None
+
+    def offer(self, episode: int, step: int, item: Any) -> str | None:
+        """Store ``item``; returns the drop kind when the new item (or the one it replaced) is dropped."""
+        with self._lock:
+            kind = self._gate.check(episode, step)
+            if kind:
+                return kind
+            replaced = self._item is not None
+            self._item = item
+            return "stale" if replaced else None
+
+    def take(self) -> Any:
+        """The pending item (or None), leaving the slot empty."""
+        with self._lock:
+            item, self._item = self._item, None
+            return item
+
+
+def text_problem(text: Any, max_chars: int) -> str | None:
+    """Why a plain-text payload (task, observation) is unusable, or None when it is fine."""
+    if not isinstance(text, str):
+        return f"expected text, got {type(text).__name__}"
+    if not text.strip():
+        return "empty text"
+    if len(text) > max_chars:
+        return f"{len(text)} characters exceeds the limit of {max_chars}"
+    if "\x00" in text:
+        return "text contains a NUL character"
+    return None
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter: default, a validator returning an error text (or None), and a description."""
+
+    default: Any
+    check: Callable[[Any], str | None]
+    description: str
+    read_only: bool = False
+
+
+def positive_int(value: Any) -> str | None:
+    """Validator: an int >= 1."""
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 1
+    return None if ok else f"expected an integer >= 1, got {value!r}"
+
+
+def positive_float(value: Any) -> str | None:
+    """Validator: a number > 0."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+    return None if ok else f"expected a number > 0, got {value!r}"
+
+
+def unit_float(value: Any) -> str | None:
+    """Validator: a number in [0, 1] (the retrieval threshold δ)."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 1.0
+    return None if ok else f"expected a number in [0, 1], got {value!r}"
+
+
+def device_name(value: Any) -> str | None:
+    """Validator: ``cpu``, ``cuda`` or ``cuda:<index>``."""
+    ok = isinstance(value, str) and (value in ("cpu", "cuda") or (value.startswith("cuda:") and value[5:].isdigit()))
+    return None if ok else f"expected 'cpu', 'cuda' or 'cuda:<n>', got {value!r}"
+
+
+def declare_parameters(node: Any, specs: dict[str, ParamSpec]) -> dict[str, Any]:
+    """Declare and validate parameters (from --params-file or -p); later sets pass the same checks.
+
+    Raises:
+        StartupError: a value given at start-up fails its check.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+
+    values: dict[str, Any] = {}
+    for name, spec in specs.items():
+        descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+        values[name] = node.declare_parameter(name, spec.default, descriptor).value
+        error = spec.check(values[name])
+        if error:
+            raise StartupError(f"parameter {name!r}: {error}")
+
+    def on_set(params: list[Any]) -> Any:
+        for param in params:
+            spec = specs.get(param.name)
+            error = spec.check(param.value) if spec else None
+            if error:
+                return SetParametersResult(successful=False, reason=f"{param.name}: {error}")
+        return SetParametersResult(successful=True)
+
+    def after_set(params: list[Any]) -> None:
+        # The returned dict is live: nodes read it per step, so accepted changes apply to the next step.
+        values.update({p.name: p.value for p in params if p.name in specs})
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(after_set)
+    return values
+
+
+class NodeHealth:
+    """Counts a node's traffic and publishes it as ``diagnostic_msgs/DiagnosticArray`` on /diagnostics.
+
+    The plain-data form is ``deder_msgs_py.schemas.NodeStatus``; this class only counts and converts.
+    """
+
+    def __init__(self, node: Any, checkpoint: str, period_s: float, callback_group: Any = None) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self._node = node
+        self.checkpoint = checkpoint  # checkpoint identity: path and manifest hash
+        self.served_count = 0
+        self.rejected = Counter()  # per topic
+        self.dropped = Counter()  # "stale" / "out_of_order" / node-specific kinds
+        self.last_latency_ms = 0.0
+        self.extra: dict[str, str] = {}  # node-specific values (episode, step, ...)
+        self._logged: set[str] = set()
+        self._rejected_at_last_publish = 0
+        self._lock = threading.Lock()  # callbacks of several groups count concurrently
+        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._timer = node.create_timer(period_s, self.publish, callback_group=callback_group)
+
+    def reject(self, topic: str, reason: str) -> None:
+        """Count a malformed payload; log each distinct reason once so a bad publisher cannot flood logs."""
+        key = f"{topic}: {reason}"
+        with self._lock:
+            self.rejected[topic] += 1
+            first = key not in self._logged and len(self._logged) < MAX_LOGGED_REASONS
+            self._logged.add(key)
+        if first:
+            self._node.get_logger().warning(f"rejected a message on {topic}: {reason} (logged once)")
+
+    def drop(self, kind: str, detail: str = "") -> None:
+        """Count a message dropped as ``stale``, ``out_of_order`` or another named kind."""
+        with self._lock:
+            self.dropped[kind] += 1
+        self._node.get_logger().debug(f"dropped {kind} message {detail}")
+
+    def served(self, latency_ms: float) -> None:
+        """Count one answered input and remember how long it took."""
+        with self._lock:
+            self.served_count += 1
+            self.last_latency_ms = latency_ms
+
+    def status(self) -> Any:
+        """The current counts as a ``NodeStatus``."""
+        from deder_msgs_py.schemas import NodeStatus
+
+        with self._lock:
+            values = [("dropped_stale", str(self.dropped["stale"])),
+                      ("dropped_out_of_order", str(self.dropped["out_of_order"]))]
+            values += [(f"dropped[{k}]", str(n)) for k, n in sorted(self.dropped.items())]
+            values += [(f"rejected[{k}]", str(n)) for k, n in sorted(self.rejected.items())]
+            values += sorted(self.extra.items())
+            return NodeStatus(
+                node=self._node.get_name(), served=self.served_count, rejected=sum(self.rejected.values()),
+                dropped=sum(self.dropped.values()), last_latency_ms=self.last_latency_ms,
+                checkpoint=self.checkpoint, values=values,
+            )
+
+    def publish(self) -> None:
+        """Publish one DiagnosticStatus for this node; WARN while rejections keep arriving."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        st = self.status()
+        fresh = st.rejected - self._rejected_at_last_publish
+        self._rejected_at_last_publish = st.rejected
+        status = DiagnosticStatus()
+        status.name = f"deder/{st.node}"
+        status.hardware_id = st.checkpoint or "none"
+        status.level = DiagnosticStatus.WARN if fresh else DiagnosticStatus.OK
+        status.message = f"{fresh} rejected since last report" if fresh else "serving"
+        pairs = [("served", str(st.served)), ("rejected", str(st.rejected)), ("dropped", str(st.dropped)),
+                 ("last_latency_ms", f"{st.last_latency_ms:.3f}"), ("checkpoint", st.checkpoint)] + st.values
+        status.values = [KeyValue(key=k, value=v) for k, v in pairs]
+        array = DiagnosticArray()
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        array.status = [status]
+        self._pub.publish(array)
+
+
+def diagnostics_values(array: Any, node_name: str) -> dict[str, str] | None:
+    """The key/values a DiagnosticArray reports for ``deder/<node_name>``, or None if absent."""
+    for status in array.status:
+        if status.name == f"deder/{node_name}":
+            return {kv.key: kv.value for kv in status.values}
+    return None
+
+
+def run_nodes(factories: Sequence[Callable[[], Any]], args: list[str] | None = None, threads: int = 4) -> int:
+    """Build nodes and spin them on one MultiThreadedExecutor (Jazzy entry shape); returns the exit code.
+
+    A ``StartupError`` from any factory is logged and gives exit code 1 before anything is served.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    rclpy.init(args=args)
+    nodes: list[Any] = []
+    code = 0
+    try:
+        for factory in factories:
+            nodes.append(factory())
+        executor = MultiThreadedExecutor(num_threads=threads)
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
+    except StartupError as err:
+        rclpy.logging.get_logger("deder").fatal(f"cannot start: {err}")
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def exit_with(code: int) -> None:
+    """Flush and exit; a separate helper so console_scripts mains stay one line."""
+    sys.stdout.flush()
+    sys.exit(code)

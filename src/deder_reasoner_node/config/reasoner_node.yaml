@@ -1,0 +1,9 @@
+# ReasonerNode parameters (ros2 run deder_reasoner_node reasoner_node --ros-args --params-file <this>).
+reasoner_node:
+  ros__parameters:
+    checkpoint: ""              # ReasoningPolicy save_pretrained dir (required; the node exits 1 without it)
+    device: "cpu"               # cpu | cuda | cuda:<n>
+    num_beams: 1                # beam size of the rationale decoder
+    max_new_tokens: 16          # most tokens per rationale
+    torch_threads: 1            # intra-op CPU threads for torch
+    diagnostics_period_s: 1.0   # period of /diagnostics reports
