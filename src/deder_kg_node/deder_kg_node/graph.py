@@ -32,8 +32,8 @@ class KGConfig:
 
     max_triples: int = 512
     """Cap on stored triples; see the module docstring for the eviction rule."""
-    delta: float = 0.3
-    """Relevance threshold δ of V: triples with S(x, (h, o)) >= delta are retrieved."""
+    delta: float | None = None
+    """Relevance threshold δ of V (S(x, (h, o)) >= δ is retrieved); None: the encoder's default (0.35 / 0.15)."""
     top_k: int = 32
     """At most this many (type-level) triples are retrieved, so prompts stay short."""
     encoder: str = "minilm"
@@ -46,7 +46,7 @@ class KGConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.max_triples, int) or self.max_triples < 8:
             raise ValueError(f"KGConfig.max_triples must be an int >= 8, got {self.max_triples!r}")
-        if not -1.0 <= self.delta <= 1.0:
+        if self.delta is not None and not -1.0 <= self.delta <= 1.0:
             raise ValueError(f"KGConfig.delta must be a cosine threshold in [-1, 1], got {self.delta!r}")
         if not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"KGConfig.top_k must be an int >= 1, got {self.top_k!r}")
