@@ -4,8 +4,8 @@ Forms covered are the real TextWorld-ALFRED engine's (``alfworld/data/alfred.twl
 seen in ``data/alfworld/transcripts/``): the welcome banner, the room overview, ``Your task is to: ...``,
 ``You arrive at ...``, ``On the R, you see ...``, ``The R is closed.``, ``The R is open. In it, you see
 ...``, open/close, pick up, put/move, heat/cool/clean, slice, turn on/off, inventory, look (``You are
-facing ...``), examine (``This is a hot apple.``) and ``Nothing happens.``. Text that fits no form is
-returned as an ``unparsed`` event, never an exception.
+facing ...``), examine (``This is a hot apple.``), ``Nothing happens.`` and the simulator's ``You end
+the episode.``. Text that fits no form is returned as an ``unparsed`` event, never an exception.
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def _empty_handed(m: re.Match[str]) -> list[Event]:
     return [Event("carrying")]
 
 
-@_form(rf"You are facing the (?P<r>{_N})(?: and (?:the )?{_N})*\. Next to it, you see (?P<list>{_LIST})\.")
+@_form(rf"You are facing the (?P<r>{_N})(?:,? (?:and )?(?:the )?{_N})*\. Next to it, you see (?P<list>{_LIST})\.")
 def _facing(m: re.Match[str]) -> list[Event]:
     return [Event("arrive", obj=node_name(m["r"]))]
 
@@ -180,6 +180,11 @@ def _nothing_special(m: re.Match[str]) -> list[Event]:
 @_form(rf"You don't see any switch on the (?P<o>{_N})\.")
 def _no_switch(m: re.Match[str]) -> list[Event]:
     return [Event("failed")]
+
+
+@_form(r"You end the episode\.")
+def _end(m: re.Match[str]) -> list[Event]:
+    return []
 
 
 @_form(r"Nothing happens\.")
