@@ -131,7 +131,7 @@ def device_name(value: Any) -> str | None:
     return None if ok else f"expected 'cpu', 'cuda' or 'cuda:<n>', got {value!r}"
 
 
-def declare_parameters(node: Any, specs: dict[str, ParamSpec]) -> dict[str, Any]:
+def declare_parameters(node: Any, specs: dict[str, ParamSpec], values: dict[str, Any] | None = None) -> dict[str, Any]:
     """Declare and validate parameters (from --params-file or -p); later sets pass the same checks.
 
     Raises:
@@ -139,7 +139,7 @@ def declare_parameters(node: Any, specs: dict[str, ParamSpec]) -> dict[str, Any]
     """
     from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-    values: dict[str, Any] = {}
+    values = {} if values is None else values  # a second call adds to the same live dict
     for name, spec in specs.items():
         descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
         values[name] = node.declare_parameter(name, spec.default, descriptor).value

@@ -1,0 +1,127 @@
+"""PlannerNode: Φ_P on each rationale set: ``/deder/rationales`` in, ``/deder/plan`` (the plan string) and
+``/deder/plan_info`` (the tagged ``Plan`` with per-stage latencies) out.
+
+Same shape as ReasonerNode: the subscription validates and parks the newest input; Φ_P runs in its own
+callback group, so a set superseded before it was served is dropped as stale and counted.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from deder_msgs_py import ros_glue
+from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
+from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
+from deder_msgs_py.topics import PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
+
+PARAMETERS = {
+    "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) and v else "expected a checkpoint directory",
+                            "PlanningPolicy save_pretrained directory", read_only=True),
+    "device": ParamSpec("cpu", ros_glue.device_name, "torch device", read_only=True),
+    "torch_threads": ParamSpec(1, ros_glue.positive_int, "intra-op CPU threads for torch", read_only=True),
+    "diagnostics_period_s": ParamSpec(1.0, ros_glue.positive_float, "period of /diagnostics reports"),
+}
+
+
+def generation_parameters(policy: object) -> dict[str, ParamSpec]:
+    """Decoding settings, declared after loading so their defaults are the checkpoint's own."""
+    return {
+        "num_beams": ParamSpec(policy.config.num_beams, ros_glue.positive_int,
+                               "beam size of the plan decoder (default: the checkpoint's)"),
+        "max_new_tokens": ParamSpec(policy.config.max_new_tokens, ros_glue.positive_int,
+                                    "most tokens of one plan string (default: the checkpoint's)"),
+        "constrained_decoding": ParamSpec(True, lambda v: None if isinstance(v, bool) else f"expected a bool, got {v!r}",
+                                          "restrict decoding to Table A.6 plans over the objects named in the rationales"),
+    }
+
+
+def load_planner(params: dict) -> tuple[object, str]:
+    """Φ_P from its save_pretrained directory (verified against its manifest) and its identity string.
+
+    Raises:
+        CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
+    """
+    import torch
+
+    from deder_planner_node.modeling_planner import PlanningPolicy
+    from deder_reasoner_node.checkpoint import sha256_file
+
+    torch.set_num_threads(params["torch_threads"])
+    policy = PlanningPolicy.from_pretrained(params["checkpoint"]).to(params["device"])
+    digest = sha256_file(Path(params["checkpoint"]) / "manifest.json")[:12]
+    return policy, f"{Path(params['checkpoint']).resolve()}@{digest}"
+
+
+class PlannerNode(Node):
+    """Turns the rationale set of a step into the plan string a_t."""
+
+    def __init__(self) -> None:
+        super().__init__("planner_node")
+        self.params = ros_glue.declare_parameters(self, PARAMETERS)
+        try:
+            self.policy, identity = load_planner(self.params)
+        except (OSError, ValueError, RuntimeError, KeyError, AssertionError) as err:
+            raise StartupError(f"planner checkpoint {self.params['checkpoint']!r}: {err}") from err
+        ros_glue.declare_parameters(self, generation_parameters(self.policy), self.params)
+        self.health = ros_glue.NodeHealth(
+            self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
+        )
+        self.slot = LatestSlot()
+        self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+        self.info_pub = self.create_publisher(String, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+        self.wake = self.create_guard_condition(self.infer, MutuallyExclusiveCallbackGroup())
+        self.create_subscription(String, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(f"ready: {identity}")
+
+    def on_rationales(self, msg: String) -> None:
+        """Validate a RationaleSet and park it for inference."""
+        try:
+            rset = decode("rationales", msg.data)
+        except PayloadError as err:
+            self.health.reject(RATIONALES_TOPIC, err.reason)
+            return
+        if not rset.rationales:
+            self.health.reject(RATIONALES_TOPIC, "field 'rationales': empty; Φ_P needs the rationale set")
+            return
+        dropped = self.slot.offer(rset.episode, rset.step, rset)
+        if dropped:
+            self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
+        self.wake.trigger()
+
+    def infer(self) -> None:
+        """Φ_P on the newest parked set; publish the plan string, then its tagged record."""
+        rset = self.slot.take()
+        if rset is None:
+            return
+        started = time.perf_counter()
+        try:
+            self.policy.config.num_beams = self.params["num_beams"]
+            self.policy.config.max_new_tokens = self.params["max_new_tokens"]
+            plan = self.policy.generate(rset.rationales, allowed_objects=None)
+        except (ValueError, RuntimeError) as err:
+            self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {err}")
+            return
+        latency_ms = (time.perf_counter() - started) * 1000.0
+        latencies = dict(rset.latencies_ms)
+        latencies.update(reasoner=rset.latency_ms, planner=latency_ms)
+        info = Plan(episode=rset.episode, step=rset.step, plan=plan, rationales=list(rset.rationales),
+                    stamp=rset.stamp, latencies_ms=latencies)
+        self.plan_pub.publish(String(data=plan))
+        self.info_pub.publish(String(data=encode(info)))
+        self.health.served(latency_ms)
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run deder_planner_node planner_node`` / ``python -m deder_planner_node.planner_node``."""
+    ros_glue.exit_with(ros_glue.run_nodes([PlannerNode], args if args is not None else sys.argv))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""Graph-test harness: tiny untrained checkpoints built from config (plan equality holds for any
+weights), a private ROS domain per test module, and node processes that are always killed on teardown."""
+
+from __future__ import annotations
+
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from deder_training.ros.graph import ros_env
+
+NODE_MODULES = {
+    "kg_node": "deder_kg_node.kg_node",
+    "reasoner_node": "deder_reasoner_node.reasoner_node",
+    "planner_node": "deder_planner_node.planner_node",
+}
+
+
+def simulator_texts(n_tasks: int = 4, seed: int = 0) -> list[str]:
+    """Task, observation and plan text of a few simulator episodes: the tiny tokenizer's vocabulary."""
+    from deder_training.sim.env import AlfredEnv
+    from deder_training.sim.procgen import generate_tasks
+
+    rng = random.Random(seed)
+    texts: list[str] = []
+    for task in generate_tasks(n_tasks, seed):
+        env = AlfredEnv(task, max_steps=12)
+        texts.append(env.reset())
+        for _ in range(10):
+            plans = env.admissible_plans()
+            texts += plans
+            result = env.step(rng.choice(plans))
+            texts.append(result.observation)
+            if result.done:
+                break
+    return texts
+
+
+def build_tiny_checkpoint(root: Path, seed: int = 0) -> Path:
+    """A DederPolicy checkpoint of tiny random (untrained) models built from config."""
+    import torch
+
+    from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.tokenization import train_domain_tokenizer
+
+    torch.set_num_threads(1)
+    tokenizer = train_domain_tokenizer(simulator_texts())
+    reasoner = build_reasoning_policy("tiny", tokenizer, seed=seed)
+    planner = build_planning_policy("tiny", tokenizer, seed=seed + 1)
+    reasoner.save_pretrained(root / "reasoner")
+    planner.save_pretrained(root / "planner")
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One tiny DederPolicy checkpoint shared by every ROS test of the session."""
+    return build_tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "policy")
+
+
+@pytest.fixture
+def domain_env() -> dict[str, str]:
+    """A localhost-only environment with a domain id of its own."""
+    return ros_env(random.randint(101, 200))
+
+
+def run_node_once(module: str, node: str, params: dict, env: dict[str, str], tmp: Path,
+                  timeout_s: float = 120.0) -> subprocess.CompletedProcess:
+    """Start one node process with ``params`` and wait for it to exit (start-up failures do)."""
+    params_file = tmp / f"{node}.yaml"
+    params_file.write_text(yaml.safe_dump({node: {"ros__parameters": params}}))
+    argv = [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file)]
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return subprocess.CompletedProcess(argv, proc.returncode, out, "")

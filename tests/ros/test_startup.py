@@ -1,0 +1,50 @@
+"""A node given a bad checkpoint or a bad parameter logs why and exits non-zero at start-up."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from conftest import NODE_MODULES, run_node_once
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.mark.parametrize("node", ["reasoner_node", "planner_node"])
+def test_missing_checkpoint_directory_exits_1(node: str, domain_env: dict, tmp_path: Path) -> None:
+    missing = tmp_path / "nope"
+    out = run_node_once(NODE_MODULES[node], node, {"checkpoint": str(missing)}, domain_env, tmp_path)
+    assert out.returncode == 1, out.stdout
+    assert "cannot start" in out.stdout and "does not exist" in out.stdout and str(missing) in out.stdout
+
+
+def test_corrupt_checkpoint_exits_1(tiny_checkpoint: Path, domain_env: dict, tmp_path: Path) -> None:
+    import shutil
+
+    broken = tmp_path / "planner"
+    shutil.copytree(tiny_checkpoint / "planner", broken)
+    (broken / "model.safetensors").write_bytes(b"not a safetensors file")
+    out = run_node_once(NODE_MODULES["planner_node"], "planner_node", {"checkpoint": str(broken)}, domain_env, tmp_path)
+    assert out.returncode == 1, out.stdout
+    assert "corrupt" in out.stdout and "model.safetensors" in out.stdout
+
+
+def test_wrong_kind_of_checkpoint_exits_1(tiny_checkpoint: Path, domain_env: dict, tmp_path: Path) -> None:
+    out = run_node_once(NODE_MODULES["reasoner_node"], "reasoner_node",
+                        {"checkpoint": str(tiny_checkpoint / "planner")}, domain_env, tmp_path)
+    assert out.returncode == 1, out.stdout
+    assert "expected 'reasoning_policy'" in out.stdout
+
+
+def test_bad_parameter_exits_1(tiny_checkpoint: Path, domain_env: dict, tmp_path: Path) -> None:
+    out = run_node_once(NODE_MODULES["planner_node"], "planner_node",
+                        {"checkpoint": str(tiny_checkpoint / "planner"), "num_beams": 0}, domain_env, tmp_path)
+    assert out.returncode == 1, out.stdout
+    assert "num_beams" in out.stdout and "expected an integer >= 1" in out.stdout
+
+
+def test_kg_node_bad_checkpoint_exits_1(domain_env: dict, tmp_path: Path) -> None:
+    out = run_node_once(NODE_MODULES["kg_node"], "kg_node", {"checkpoint": str(tmp_path / "none")}, domain_env, tmp_path)
+    assert out.returncode == 1, out.stdout
+    assert "cannot start" in out.stdout

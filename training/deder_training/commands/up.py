@@ -1,0 +1,85 @@
+"""``deder up``: bring up kg_node, reasoner_node and planner_node on a pip-only install (no ``ros2
+launch``), optionally with the simulator in the loop to evaluate N tasks closed-loop through ROS."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``up`` subcommand."""
+    p = subparsers.add_parser(
+        "up", help="start the three DeDer nodes (Ctrl-C stops them); --sim evaluates tasks closed-loop",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Example: deder up --checkpoint runs/default/policy --sim --tasks 10\n"
+               "ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE are taken from the environment.",
+    )
+    p.add_argument("--checkpoint", type=Path, required=True,
+                   help="DederPolicy checkpoint directory (its reasoner/ and planner/ feed the nodes)")
+    p.add_argument("--single-process", action="store_true",
+                   help="run the three nodes in one process (one torch runtime: less resident memory)")
+    p.add_argument("--log-dir", type=Path, help="write each node's log here (default: a temporary directory)")
+    p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                   help="override a node parameter, e.g. planner_node.num_beams=1 (repeatable)")
+    p.add_argument("--sim", action="store_true", help="also run the simulator node and print SR/GC, then stop")
+    from deder_training.ros.sim_node import add_task_arguments
+
+    add_task_arguments(p)
+    p.add_argument("--out", type=Path, help="with --sim: write the SR/GC result as JSON here")
+    p.set_defaults(func=run)
+
+
+def parse_sets(items: list[str]) -> dict[str, dict[str, object]]:
+    """``["planner_node.num_beams=1"]`` -> ``{"planner_node": {"num_beams": 1}}`` (YAML-typed values)."""
+    import yaml
+
+    out: dict[str, dict[str, object]] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        node, dot, param = key.partition(".")
+        if not sep or not dot or not node or not param:
+            raise SystemExit(f"deder up: --set expects NODE.PARAM=VALUE, got {item!r}")
+        out.setdefault(node, {})[param] = yaml.safe_load(value)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the stack, wait for Ctrl-C (or the simulator), stop every node cleanly."""
+    from deder_training.ros.bringup import Bringup, stack_overrides
+
+    overrides = stack_overrides(args.checkpoint)
+    for node, params in parse_sets(args.set).items():
+        overrides.setdefault(node, {}).update(params)
+    stack = Bringup(overrides=overrides, single_process=args.single_process, log_dir=args.log_dir).start()
+    code = 0
+    try:
+        if args.sim:
+            sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
+                   "--seed", str(args.seed), "--max-steps", str(args.max_steps),
+                   "--step-timeout", str(args.step_timeout)] + (["--out", str(args.out)] if args.out else [])
+            proc = subprocess.Popen(sim)
+            while proc.poll() is None:
+                if stack.failed():
+                    proc.terminate()
+                    break
+                time.sleep(0.2)  # supervising children, not waiting on the graph
+            code = proc.wait()
+        else:
+            print(f"deder up: nodes running (pids {stack.pids()}); Ctrl-C to stop", flush=True)
+            while not stack.failed():
+                time.sleep(0.5)
+        failed = stack.failed()
+        if failed:
+            for name, rc in failed.items():
+                print(f"deder up: {name} exited with code {rc}:\n{stack.log_text(name)[-2000:]}", file=sys.stderr)
+            code = code or 1
+    except KeyboardInterrupt:
+        print("deder up: stopping", flush=True)
+    finally:
+        codes = stack.stop()
+    print(f"deder up: stopped ({', '.join(f'{n}={c}' for n, c in codes.items())})", flush=True)
+    return code

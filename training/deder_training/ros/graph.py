@@ -1,0 +1,169 @@
+"""Driving the DeDer graph from ordinary code: a private ROS environment, waits for matched endpoints
+with timeouts (never fixed sleeps), and ``StackClient``, which publishes tasks and observations and
+collects the stack's tagged plans. Used by the simulator node, ``deder bag play``, the benchmark and tests."""
+
+from __future__ import annotations
+
+import os
+import random
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from deder_msgs_py import ros_glue
+from deder_msgs_py.schemas import PayloadError, decode
+from deder_msgs_py.topics import DIAGNOSTICS_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
+
+
+class GraphTimeout(TimeoutError):
+    """The graph did not reach the awaited state in time (a node is down, or discovery failed)."""
+
+
+def ros_env(domain_id: int | None = None, base: dict[str, str] | None = None) -> dict[str, str]:
+    """An environment whose ROS traffic stays on this machine, in ``domain_id`` (random when None)."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 100))
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float, what: str, poll_s: float = 0.01) -> None:
+    """Poll ``predicate`` until true; the background executor does the spinning.
+
+    Raises:
+        GraphTimeout: naming ``what`` after ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise GraphTimeout(f"timed out after {timeout_s:.1f} s waiting for {what}")
+        time.sleep(poll_s)
+
+
+@dataclass(frozen=True)
+class Reply:
+    """A plan the stack published, with the time it was received (``time.perf_counter``)."""
+
+    episode: int
+    step: int
+    plan: str
+    received: float
+    latencies_ms: dict[str, float]
+
+
+class StackClient:
+    """A node that feeds the stack and records its ``/deder/plan_info`` replies; spins in a thread."""
+
+    def __init__(self, name: str = "deder_client", domain_id: int | None = None) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import String
+
+        self._String = String
+        self.context = rclpy.Context()
+        # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt for the calling program.
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.task_pub = self.node.create_publisher(String, TASK_TOPIC, ros_glue.qos_profile(TASK_TOPIC))
+        self.obs_pub = self.node.create_publisher(String, OBSERVATION_TOPIC, ros_glue.qos_profile(OBSERVATION_TOPIC))
+        self.replies: list[Reply] = []
+        self.diagnostics: dict[str, dict[str, str]] = {}  # node name -> latest key/values
+        self.bad_replies = 0
+        self._cond = threading.Condition()
+        self.plan_sub = self.node.create_subscription(
+            String, PLAN_INFO_TOPIC, self._on_plan, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - shutdown races end the spin thread; nothing to report
+            pass
+
+    def _on_plan(self, msg: Any) -> None:
+        try:
+            plan = decode("plan", msg.data)
+        except PayloadError:
+            self.bad_replies += 1
+            return
+        with self._cond:
+            self.replies.append(Reply(plan.episode, plan.step, plan.plan, time.perf_counter(), plan.latencies_ms))
+            self._cond.notify_all()
+
+    def _on_diag(self, msg: Any) -> None:
+        with self._cond:
+            for status in msg.status:
+                if status.name.startswith("deder/"):
+                    self.diagnostics[status.name[len("deder/"):]] = {kv.key: kv.value for kv in status.values}
+            self._cond.notify_all()
+
+    def wait_for_stack(self, timeout_s: float = 30.0) -> None:
+        """Wait until the KG node listens to tasks and observations and a planner publishes plans."""
+        wait_until(lambda: self.task_pub.get_subscription_count() > 0 and self.obs_pub.get_subscription_count() > 0,
+                   timeout_s, f"a subscriber on {TASK_TOPIC} and {OBSERVATION_TOPIC} (is kg_node running?)")
+        wait_until(lambda: self.plan_sub.get_publisher_count() > 0, timeout_s,
+                   f"a publisher on {PLAN_INFO_TOPIC} (is planner_node running?)")
+
+    def kg_episode(self) -> int:
+        """The episode number kg_node last reported on /diagnostics (-1 before any report)."""
+        with self._cond:
+            return int(self.diagnostics.get("kg_node", {}).get("episode", "-1"))
+
+    def start_episode(self, task: str, timeout_s: float = 10.0) -> int:
+        """Publish a task and wait until kg_node has started its episode; returns the episode number.
+
+        Waiting here (on kg_node's immediate /diagnostics report) keeps the first observation from
+        overtaking the task: they travel on different topics, and DDS orders only within one topic.
+        """
+        before = self.kg_episode()
+        self.task_pub.publish(self._String(data=task))
+        with self._cond:  # an RLock: kg_episode may take it again
+            if not self._cond.wait_for(lambda: self.kg_episode() > before, timeout_s):
+                raise GraphTimeout(f"kg_node did not start a new episode within {timeout_s:.1f} s")
+            return self.kg_episode()
+
+    def publish_task(self, task: str) -> None:
+        """Publish a task without waiting (timed replay)."""
+        self.task_pub.publish(self._String(data=task))
+
+    def publish_observation(self, text: str) -> float:
+        """Publish one observation; returns the publish time (``time.perf_counter``)."""
+        now = time.perf_counter()
+        self.obs_pub.publish(self._String(data=text))
+        return now
+
+    def wait_reply(self, episode: int, step: int, timeout_s: float) -> Reply:
+        """The stack's plan for (episode, step).
+
+        Raises:
+            GraphTimeout: no such plan arrived in time.
+        """
+        def find() -> Reply | None:
+            return next((r for r in reversed(self.replies) if r.episode == episode and r.step == step), None)
+
+        with self._cond:
+            if not self._cond.wait_for(lambda: find() is not None, timeout_s):
+                raise GraphTimeout(f"no plan for episode {episode} step {step} within {timeout_s:.1f} s")
+            return find()  # type: ignore[return-value]
+
+    def wait_diagnostics(self, predicate: Callable[[dict[str, dict[str, str]]], bool], timeout_s: float) -> None:
+        """Wait until the collected /diagnostics satisfy ``predicate``."""
+        with self._cond:
+            if not self._cond.wait_for(lambda: predicate(self.diagnostics), timeout_s):
+                raise GraphTimeout(f"diagnostics never satisfied the check; last: {self.diagnostics}")
+
+    def close(self) -> None:
+        """Stop spinning and release the private context."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+        self._thread.join(timeout=5)

@@ -1,0 +1,122 @@
+"""The simulator in the loop: a node that publishes each episode's task and observations and executes
+every plan the stack answers with, so the whole ROS stack is evaluated closed-loop.
+
+The episode loop is ``deder_training.evaluation.evaluate`` itself, driven through ``RosPolicy`` (a
+Policy whose ``act`` is a round trip through the graph), so closed-loop SR/GC are computed by exactly
+the code that scores the in-process policy.
+
+Usage: ``python -m deder_training.ros.sim_node --tasks 10 --seed 0 --out result.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from deder_training.ros.graph import GraphTimeout, StackClient
+
+
+class RosPolicy:
+    """The Policy interface over the graph: reset publishes the task, act publishes o_t, waits for a_t."""
+
+    def __init__(self, client: StackClient, step_timeout_s: float = 60.0) -> None:
+        self.client = client
+        self.step_timeout_s = step_timeout_s
+        self.episode = -1
+        self.step = 0
+        self.latencies_ms: list[float] = []  # observation publish -> plan receipt
+
+    def reset(self, task_description: str) -> None:
+        """Start a new episode in the stack."""
+        self.episode = self.client.start_episode(task_description)
+        self.step = 0
+
+    def act(self, observation: str) -> str:
+        """Send o_t and return the stack's a_t for this (episode, step).
+
+        Raises:
+            GraphTimeout: the stack did not answer in ``step_timeout_s``.
+        """
+        sent = self.client.publish_observation(observation)
+        reply = self.client.wait_reply(self.episode, self.step, self.step_timeout_s)
+        self.latencies_ms.append((reply.received - sent) * 1000.0)
+        self.step += 1
+        return reply.plan
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready form of an evaluation result (dataclasses, tuples, nested dicts)."""
+    if is_dataclass(value):
+        return _plain(asdict(value))
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def run_closed_loop(tasks: list, seeds: list[int], max_steps: int, step_timeout_s: float = 60.0,
+                    stack_timeout_s: float = 60.0) -> tuple[Any, list[float]]:
+    """Evaluate ``tasks`` through the running stack; returns the EvalResult and per-step latencies."""
+    from deder_training.evaluation import evaluate
+
+    client = StackClient("deder_sim")
+    try:
+        client.wait_for_stack(stack_timeout_s)
+        policy = RosPolicy(client, step_timeout_s)
+        result = evaluate(lambda: policy, tasks, seeds, max_steps)
+        return result, policy.latencies_ms
+    finally:
+        client.close()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Arguments of the simulator node (also used by ``deder up --sim``)."""
+    parser = argparse.ArgumentParser(prog="deder_sim", description=__doc__.split("\n\n")[0])
+    add_task_arguments(parser)
+    parser.add_argument("--out", type=Path, help="write the SR/GC result as JSON here")
+    return parser
+
+
+def add_task_arguments(parser: argparse.ArgumentParser) -> None:
+    """--tasks/--seed/--max-steps/--step-timeout: which episodes to run and how long to wait."""
+    parser.add_argument("--tasks", type=int, default=10, help="number of procedurally generated tasks (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="task-generation and evaluation seed (default 0)")
+    parser.add_argument("--max-steps", type=int, default=30, help="step limit per episode (default 30)")
+    parser.add_argument("--step-timeout", type=float, default=60.0, help="seconds to wait for one plan (default 60)")
+
+
+def make_tasks(n: int, seed: int) -> list:
+    """The evaluation tasks: procedurally generated over the real ALFRED scene layouts."""
+    from deder_training.sim.procgen import generate_tasks
+
+    return generate_tasks(n, seed)
+
+
+def summary_line(result: Any) -> str:
+    """``SR 0.400 GC 0.550 over 10 episodes`` from an EvalResult."""
+    return f"SR {result.success_rate:.3f} GC {result.goal_condition_rate:.3f} over {result.episodes} episodes"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the closed loop and print SR/GC; exit code 1 when the stack never answered."""
+    args = build_parser().parse_args(argv)
+    tasks = make_tasks(args.tasks, args.seed)
+    try:
+        result, latencies = run_closed_loop(tasks, [args.seed], args.max_steps, args.step_timeout)
+    except GraphTimeout as err:
+        print(f"deder_sim: {err}", file=sys.stderr)
+        return 1
+    print(summary_line(result), flush=True)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"result": _plain(result), "latencies_ms": latencies}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,25 @@
+"""Single-process bring-up: the same KgNode, ReasonerNode and PlannerNode on one MultiThreadedExecutor,
+so torch and the Python runtime are loaded once (the paper targets capacity-limited devices).
+
+Usage: ``python -m deder_training.ros.stack --ros-args --params-file kg.yaml --params-file ...``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from deder_kg_node.kg_node import KgNode
+from deder_msgs_py import ros_glue
+from deder_planner_node.planner_node import PlannerNode
+from deder_reasoner_node.reasoner_node import ReasonerNode
+
+
+def main(args: list[str] | None = None) -> None:
+    """Spin the three nodes in this process; exits non-zero when any of them cannot start."""
+    # Each node's inference has its own callback group, so three threads let the stages overlap.
+    code = ros_glue.run_nodes([KgNode, ReasonerNode, PlannerNode], args if args is not None else sys.argv, threads=4)
+    ros_glue.exit_with(code)
+
+
+if __name__ == "__main__":
+    main()
