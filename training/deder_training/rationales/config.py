@@ -1,0 +1,75 @@
+"""Settings of the rationale dataset construction (Algorithm 2), one dataclass with a docstring per field."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from deder_training.rationales.critic import CRITIC_KINDS
+
+MODES = ("deder", "few-shot")
+
+
+@dataclass
+class RationaleConfig:
+    """How D_exp becomes D_Rtn."""
+
+    mode: str = "deder"
+    """``deder``: retrieved examples + self-critic with retries; ``few-shot``: fixed examples, no critic."""
+    k: int = 3
+    """In-context examples per query (top-k of F; the first k seed examples in few-shot mode)."""
+    max_retries: int = 3
+    """Critic rejections retried with newly retrieved examples before the transition is rejected."""
+    critic: str = "auto"
+    """``rule``, ``llm``, ``rule+llm``, ``none`` or ``auto`` (rule for the oracle, llm for LLM teachers)."""
+    critic_votes: int = 3
+    """Phrasings of q_cri asked; the majority decides."""
+    critic_teacher: dict[str, Any] | None = None
+    """TeacherConfig of a separate critic LLM (None: the teacher criticises itself)."""
+    encoder: str = "minilm"
+    """Sentence encoder E of F: ``minilm`` (all-MiniLM-L6-v2) or ``lexical`` (tests, no model)."""
+    retry_temperature: float = 0.7
+    """Sampling temperature of retries (attempt 0 is greedy), so a retry is not a replay."""
+    seed: int = 0
+    """Seed of the retry sampling and of the example subsampling on retries."""
+    limit: int | None = None
+    """Use only the first ``limit`` transitions of D_exp (None: all)."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.critic not in (*CRITIC_KINDS, "auto"):
+            raise ValueError(f"critic must be one of {(*CRITIC_KINDS, 'auto')}, got {self.critic!r}")
+        if self.k < 0 or self.max_retries < 0 or self.critic_votes < 1:
+            raise ValueError(
+                f"need k >= 0, max_retries >= 0, critic_votes >= 1; got {self.k}, {self.max_retries}, {self.critic_votes}"
+            )
+        if self.limit is not None and self.limit < 0:
+            raise ValueError(f"limit must be >= 0 or None, got {self.limit}")
+        if self.retry_temperature < 0:
+            raise ValueError(f"retry_temperature must be >= 0, got {self.retry_temperature}")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> RationaleConfig:
+        """Build from a mapping; unknown keys are an error naming the valid ones."""
+        data = dict(data or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown rationale config keys {unknown}; valid keys are {sorted(known)}")
+        return cls(**data)
+
+    def critic_for(self, teacher_kind: str) -> str:
+        """The critic kind actually used: few-shot has none; ``auto`` depends on the teacher."""
+        if self.mode == "few-shot":
+            return "none"
+        if self.critic != "auto":
+            return self.critic
+        return "rule" if teacher_kind == "oracle" and not self.critic_teacher else "llm"
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready copy (a critic teacher's key is masked)."""
+        out = asdict(self)
+        if out["critic_teacher"] and out["critic_teacher"].get("api_key"):
+            out["critic_teacher"] = {**out["critic_teacher"], "api_key": "<set>"}
+        return out
