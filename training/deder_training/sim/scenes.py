@@ -38,15 +38,35 @@ def alfworld_root() -> Path:
     return Path(next(iter(spec.submodule_search_locations)))
 
 
+def _subscript(node: ast.expr, found: dict[str, object]) -> tuple[dict, object] | None:
+    """``NAME['key']`` on an already-read dict -> (that dict, key)."""
+    if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name) and node.value.id in found:
+        target = found[node.value.id]
+        if isinstance(target, dict):
+            return target, ast.literal_eval(node.slice)
+    return None
+
+
 def read_constants(path: Path) -> dict[str, object]:
-    """Literal top-level assignments of ``gen/constants.py`` named in ``_CONSTANT_NAMES``."""
+    """The literal tables of ``gen/constants.py`` named in ``_CONSTANT_NAMES``.
+
+    Besides plain literal assignments this follows the file's later edits of those dicts
+    (``VAL_RECEPTACLE_OBJECTS['DiningTable'] = VAL_RECEPTACLE_OBJECTS['TableTop']`` and ``del ...``).
+    """
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     found: dict[str, object] = {}
     for node in tree.body:
-        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
-            name = node.targets[0].id
-            if name in _CONSTANT_NAMES:
-                found[name] = ast.literal_eval(node.value)
+        if isinstance(node, ast.Assign) and len(node.targets) == 1:
+            target = node.targets[0]
+            if isinstance(target, ast.Name) and target.id in _CONSTANT_NAMES:
+                found[target.id] = ast.literal_eval(node.value)
+            elif (slot := _subscript(target, found)) is not None:
+                source = _subscript(node.value, found)
+                slot[0][slot[1]] = source[0][source[1]] if source else ast.literal_eval(node.value)
+        elif isinstance(node, ast.Delete):
+            for target in node.targets:
+                if (slot := _subscript(target, found)) is not None:
+                    slot[0].pop(slot[1], None)
     missing = set(_CONSTANT_NAMES) - set(found)
     if missing:
         raise AlfworldDataMissing(f"{path}: constants {sorted(missing)} not found")
