@@ -1,0 +1,36 @@
+"""The KG stage of one planning step, U then V, as one object: the in-process policy, KgNode and the
+training pipeline all call this, so the subgraph a model is trained on is the one it sees at run time."""
+
+from __future__ import annotations
+
+from deder_msgs_py.prompts import format_subgraph
+
+from deder_kg_node.graph import EmbodiedKG, KGConfig, Triple
+from deder_kg_node.retrieval import retrieve_with_config
+from deder_kg_node.update import set_task, update_graph
+
+
+class EpisodeKG:
+    """g_t for one episode: ``reset(h)`` starts it, ``observe(o_t, a_{t-1})`` returns V(o_t, h; U(...))."""
+
+    def __init__(self, config: KGConfig | None = None) -> None:
+        self.config = config or KGConfig()
+        self.kg = EmbodiedKG(self.config.max_triples)
+        self.task = ""
+
+    def reset(self, task: str) -> None:
+        """Start a new episode for task description ``task``."""
+        self.kg.reset()
+        self.task = task
+        set_task(self.kg, task)
+
+    def observe(self, observation: str, last_action: str | None) -> list[Triple]:
+        """Apply U(g_{t-1}, a_{t-1}, o_t) and return the retrieved subgraph g (deterministic order)."""
+        update_graph(self.kg, last_action, observation)
+        if self.task:
+            set_task(self.kg, self.task)  # an observation that restates the task reset the graph
+        return retrieve_with_config(self.kg, observation, self.task, self.config)
+
+    def observe_text(self, observation: str, last_action: str | None) -> str:
+        """:meth:`observe` formatted as model input text (``deder_msgs_py.prompts.format_subgraph``)."""
+        return format_subgraph(self.observe(observation, last_action))
