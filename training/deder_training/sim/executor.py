@@ -7,6 +7,7 @@ smallest display number, ``drawer 1`` before ``drawer 2``):
 * ``GotoLocation R`` — (1) holding a goal object and ``R`` is the goal receptacle type: an instance that
   already holds a goal object (pick_two needs both in one), (2) an instance where the agent last saw a
   goal-relevant object (target, lamp, movable receptacle, knife for sliced goals) not yet in place,
+  other than the one the agent stands at,
   (3) the lowest-numbered instance the agent has not looked into yet, (4) else the lowest-numbered one
   that is not where the agent stands.
 * Receptacle arguments of other plans (``OpenObject R``, ``PickupObject O R``, ``PutObject O R``,
@@ -111,8 +112,9 @@ class Executor:
                 ents[o].type == self.goal.object_target for o in w.contents[r])])
         if target is None:
             wanted = self._wanted_types()
+            # Not where the agent stands: "GotoLocation R" at an R means another R (else searches stall).
             target = _lowest(w, {r for o, r in w.last_seen.items() if r in instances and ents[o].type in wanted
-                                 and r in ents[o].parents and not self._in_place(o)})
+                                 and r in ents[o].parents and not self._in_place(o) and r != w.at_receptacle})
         if target is None:
             target = _lowest(w, [r for r in instances if r not in w.visited and r != w.at_receptacle])
         if target is None:
