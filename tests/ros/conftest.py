@@ -3,6 +3,7 @@ weights), a private ROS domain per test module, and node processes that are alwa
 
 from __future__ import annotations
 
+import json
 import random
 import subprocess
 import sys
@@ -53,6 +54,8 @@ def build_tiny_checkpoint(root: Path, seed: int = 0) -> Path:
     planner = build_planning_policy("tiny", tokenizer, seed=seed + 1)
     reasoner.save_pretrained(root / "reasoner")
     planner.save_pretrained(root / "planner")
+    # The lexical encoder keeps the KG stage cheap on 2 cores; equality of plans holds for either encoder.
+    (root / "kg_config.json").write_text(json.dumps({"encoder": "lexical", "delta": 0.1, "top_k": 24}))
     return root
 
 

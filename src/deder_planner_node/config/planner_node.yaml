@@ -3,8 +3,9 @@ planner_node:
   ros__parameters:
     checkpoint: ""              # PlanningPolicy save_pretrained dir (required; the node exits 1 without it)
     device: "cpu"               # cpu | cuda | cuda:<n>
-    num_beams: 3                # beam size of the plan decoder (paper: 3)
-    max_new_tokens: 40          # most tokens of one plan string (paper: 40)
-    constrained_decoding: true  # restrict decoding to the Table A.6 plan grammar
     torch_threads: 1            # intra-op CPU threads for torch
     diagnostics_period_s: 1.0   # period of /diagnostics reports
+    # Decoding defaults to the checkpoint's own config (what the in-process policy uses); override here.
+    # num_beams: 3              # beam size of the plan decoder (paper: 3)
+    # max_new_tokens: 40        # most tokens of one plan string (paper: 40)
+    # constrained_decoding: true  # restrict decoding to Table A.6 plans

@@ -3,7 +3,8 @@ reasoner_node:
   ros__parameters:
     checkpoint: ""              # ReasoningPolicy save_pretrained dir (required; the node exits 1 without it)
     device: "cpu"               # cpu | cuda | cuda:<n>
-    num_beams: 1                # beam size of the rationale decoder
-    max_new_tokens: 16          # most tokens per rationale
     torch_threads: 1            # intra-op CPU threads for torch
     diagnostics_period_s: 1.0   # period of /diagnostics reports
+    # Decoding defaults to the checkpoint's own config (what the in-process policy uses); override here.
+    # Φ_R decodes the m rationales greedily in one batched call, so there is no beam size.
+    # max_new_tokens: 16        # most tokens per rationale

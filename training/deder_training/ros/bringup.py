@@ -37,7 +37,7 @@ def config_file(node: str) -> Path:
         shared = Path(get_package_share_directory(package)) / "config" / f"{node}.yaml"
         if shared.is_file():
             return shared
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):  # no ament index (pip-only install)
         pass
     spec = importlib.util.find_spec(package)
     if spec is None or spec.origin is None:

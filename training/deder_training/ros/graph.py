@@ -14,7 +14,14 @@ from typing import Any
 
 from deder_msgs_py import ros_glue
 from deder_msgs_py.schemas import PayloadError, decode
-from deder_msgs_py.topics import DIAGNOSTICS_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
+from deder_msgs_py.topics import (
+    DIAGNOSTICS_TOPIC,
+    KG_TOPIC,
+    OBSERVATION_TOPIC,
+    PLAN_INFO_TOPIC,
+    RATIONALES_TOPIC,
+    TASK_TOPIC,
+)
 
 
 class GraphTimeout(TimeoutError):
@@ -107,11 +114,23 @@ class StackClient:
             self._cond.notify_all()
 
     def wait_for_stack(self, timeout_s: float = 30.0) -> None:
-        """Wait until the KG node listens to tasks and observations and a planner publishes plans."""
+        """Wait until every hop of the graph has both ends and all three nodes report on /diagnostics.
+
+        Raises:
+            GraphTimeout: naming the hop or node that never appeared.
+        """
         wait_until(lambda: self.task_pub.get_subscription_count() > 0 and self.obs_pub.get_subscription_count() > 0,
                    timeout_s, f"a subscriber on {TASK_TOPIC} and {OBSERVATION_TOPIC} (is kg_node running?)")
         wait_until(lambda: self.plan_sub.get_publisher_count() > 0, timeout_s,
                    f"a publisher on {PLAN_INFO_TOPIC} (is planner_node running?)")
+        for topic in (KG_TOPIC, RATIONALES_TOPIC):
+            wait_until(lambda t=topic: self.node.count_publishers(t) > 0 and self.node.count_subscribers(t) > 0,
+                       timeout_s, f"a publisher and a subscriber on {topic}")
+        with self._cond:
+            names = ("kg_node", "reasoner_node", "planner_node")
+            if not self._cond.wait_for(lambda: all(n in self.diagnostics for n in names), timeout_s):
+                missing = [n for n in names if n not in self.diagnostics]
+                raise GraphTimeout(f"no /diagnostics report from {missing} within {timeout_s:.1f} s")
 
     def kg_episode(self) -> int:
         """The episode number kg_node last reported on /diagnostics (-1 before any report)."""

@@ -1,0 +1,232 @@
+"""KgNode: keeps the embodied knowledge graph, applies U on each observation and publishes V's subgraph.
+
+Topics: ``/deder/task`` and ``/deder/observation`` in, ``/deder/plan_info`` in (a_{t-1}, tagged with its
+(episode, step) so it is matched to the right step), ``/deder/kg`` out, ``/diagnostics`` out.
+
+Ordering rules (why): U(g_{t-1}, a_{t-1}, o_t) needs the plan of the previous step, and the plan and the
+next observation come from different publishers, so o_t may arrive first. Observation t therefore
+waits for the plan of step t-1 (up to ``plan_timeout_s``). When several observations are queued, the
+older ones are stale: U still folds them into the graph, but only the newest is retrieved and published.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from deder_kg_node import EmbodiedKG, KGConfig, retrieve_with_config, update_graph
+from deder_kg_node.embeddings import make_encoder
+from deder_msgs_py import ros_glue
+from deder_msgs_py.ros_glue import ParamSpec, StartupError
+from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, decode, encode
+from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
+
+KG_CONFIG_FILE = "kg_config.json"  # inside a DederPolicy checkpoint directory
+
+PARAMETERS = {
+    "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",
+                            f"DederPolicy checkpoint dir whose {KG_CONFIG_FILE} to use ('' = KGConfig defaults)",
+                            read_only=True),
+    "plan_timeout_s": ParamSpec(10.0, ros_glue.positive_float, "how long observation t waits for plan t-1"),
+    "max_pending": ParamSpec(64, ros_glue.positive_int, "observations queued before the oldest are dropped"),
+    "diagnostics_period_s": ParamSpec(1.0, ros_glue.positive_float, "period of /diagnostics reports"),
+}
+
+
+def _cosine(value: object) -> str | None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and -1.0 <= value <= 1.0
+    return None if ok else f"expected a cosine threshold in [-1, 1], got {value!r}"
+
+
+def retrieval_parameters(config: KGConfig) -> dict[str, ParamSpec]:
+    """V's knobs, declared after loading so their defaults are the checkpoint's KG config."""
+    return {
+        "delta": ParamSpec(config.delta, _cosine, "retrieval threshold δ of V (default: the checkpoint's)"),
+        "top_k": ParamSpec(config.top_k, ros_glue.positive_int, "most triples retrieved (default: the checkpoint's)"),
+        "encoder": ParamSpec(config.encoder, lambda v: None if v in ("minilm", "lexical") else f"expected minilm|lexical, got {v!r}",
+                             "relevance encoder of V (default: the checkpoint's)", read_only=True),
+    }
+
+
+def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
+    """The KGConfig training used (``<checkpoint>/kg_config.json``) and its identity string.
+
+    Raises:
+        FileNotFoundError / ValueError: missing directory or file, bad JSON, unknown or invalid fields.
+    """
+    if not checkpoint:
+        return KGConfig(), "kg-config-defaults"
+    path = Path(checkpoint) / KG_CONFIG_FILE
+    if not Path(checkpoint).is_dir():
+        raise FileNotFoundError(f"checkpoint directory {checkpoint!r} does not exist")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing; not a DederPolicy checkpoint")
+    text = path.read_text()
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: corrupt JSON ({err})") from err
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object of KGConfig fields")
+    known = {f.name for f in fields(KGConfig)}
+    if set(data) - known:
+        raise ValueError(f"{path}: unknown KGConfig fields {sorted(set(data) - known)}")
+    if "pinned" in data:
+        data["pinned"] = tuple(data["pinned"])
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    return KGConfig(**data), f"{Path(checkpoint).resolve()}@{digest}"
+
+
+@dataclass
+class _Observation:
+    episode: int
+    step: int
+    text: str
+    stamp: float
+
+
+class KgNode(Node):
+    """The embodied KG of one episode at a time: U on every observation, V's subgraph per served step."""
+
+    def __init__(self) -> None:
+        super().__init__("kg_node")
+        self.params = ros_glue.declare_parameters(self, PARAMETERS)
+        try:
+            self.base_config, identity = load_kg_config(self.params["checkpoint"])
+            ros_glue.declare_parameters(self, retrieval_parameters(self.base_config), self.params)
+            make_encoder(self.params["encoder"])  # load E(.) now: a missing MiniLM fails start-up, not step 0
+        except (OSError, ValueError, TypeError, RuntimeError) as err:
+            raise StartupError(f"KG configuration from checkpoint {self.params['checkpoint']!r}: {err}") from err
+        inference = MutuallyExclusiveCallbackGroup()  # all graph state is touched only from this group
+        self.health = ros_glue.NodeHealth(
+            self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
+        )
+        self.episode = -1
+        self.task = ""
+        self.graph = None
+        self.next_step = 0
+        self.queue: deque[_Observation] = deque()
+        self.plans: dict[int, str] = {}  # step -> plan of the current episode
+        self.awaiting: tuple[int, float] | None = None  # (published step, publish time)
+        self.pub = self.create_publisher(String, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
+        # The task subscription is created first so an executor that finds task and observation ready
+        # together serves the task first.
+        self.create_subscription(String, TASK_TOPIC, self.on_task, ros_glue.qos_profile(TASK_TOPIC),
+                                 callback_group=inference)
+        self.create_subscription(String, OBSERVATION_TOPIC, self.on_observation,
+                                 ros_glue.qos_profile(OBSERVATION_TOPIC), callback_group=inference)
+        self.create_subscription(String, PLAN_INFO_TOPIC, self.on_plan_info, ros_glue.qos_profile(PLAN_INFO_TOPIC),
+                                 callback_group=inference)
+        self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
+        self.get_logger().info(f"ready: {identity}, {self.config()}")
+
+    def config(self) -> KGConfig:
+        """The KG config in force: the checkpoint's, with V's runtime parameters applied."""
+        return replace(self.base_config, delta=float(self.params["delta"]), top_k=self.params["top_k"],
+                       encoder=self.params["encoder"])
+
+    def on_task(self, msg: String) -> None:
+        """A new task starts a new episode: empty graph, step 0, no previous plan."""
+        problem = ros_glue.text_problem(msg.data, MAX_TEXT_CHARS)
+        if problem:
+            self.health.reject(TASK_TOPIC, problem)
+            return
+        self.episode += 1
+        self.task = msg.data
+        self.graph = EmbodiedKG(self.base_config.max_triples)
+        self.next_step = 0
+        self.plans.clear()
+        self.awaiting = None
+        # Observations that came before any task belong to this first episode; later leftovers are stale.
+        leftovers = [o for o in self.queue if o.episode < 0]
+        for old in self.queue:
+            if old.episode >= 0:
+                self.health.drop("stale", f"episode {old.episode} step {old.step}")
+        self.queue.clear()
+        for obs in leftovers:
+            self._enqueue(obs.text, obs.stamp)
+        self.health.extra["episode"] = str(self.episode)
+        self.health.publish()  # an immediate report tells drivers the episode has started
+        self.pump()
+
+    def on_observation(self, msg: String) -> None:
+        """Number the observation within the episode and queue it for U and V."""
+        problem = ros_glue.text_problem(msg.data, MAX_TEXT_CHARS)
+        if problem:
+            self.health.reject(OBSERVATION_TOPIC, problem)
+            return
+        self._enqueue(msg.data, time.time())
+        self.pump()
+
+    def _enqueue(self, text: str, stamp: float) -> None:
+        if len(self.queue) >= self.params["max_pending"]:
+            old = self.queue.popleft()
+            self.health.drop("overflow", f"episode {old.episode} step {old.step}")
+        step = self.next_step if self.episode >= 0 else -1
+        if self.episode >= 0:
+            self.next_step += 1
+        self.queue.append(_Observation(self.episode, step, text, stamp))
+
+    def on_plan_info(self, msg: String) -> None:
+        """Remember a_t of the current episode; it is the previous action of step t+1."""
+        try:
+            plan = decode("plan", msg.data)
+        except PayloadError as err:
+            self.health.reject(PLAN_INFO_TOPIC, err.reason)
+            return
+        if plan.episode != self.episode:
+            self.health.drop("stale", f"plan of episode {plan.episode}")
+            return
+        self.plans[plan.step] = plan.plan
+        self.pump()
+
+    def check_timeout(self) -> None:
+        """Give up waiting for a plan that never came (planner down or dropped the step)."""
+        if self.awaiting and time.monotonic() - self.awaiting[1] > self.params["plan_timeout_s"]:
+            self.health.drop("plan_timeout", f"step {self.awaiting[0]}")
+            self.awaiting = None
+            self.pump()
+
+    def pump(self) -> None:
+        """Serve queued observations in order while the previous step's plan is known."""
+        while self.queue and self.queue[0].episode >= 0:
+            if self.awaiting and self.awaiting[0] not in self.plans:
+                return  # o_t must see a_{t-1}
+            obs = self.queue.popleft()
+            last_action = self.plans.get(obs.step - 1) if obs.step > 0 else None
+            self.awaiting = None
+            started = time.perf_counter()
+            if self.queue:  # a newer observation is waiting: fold this one in, publish only the newest
+                self.graph = update_graph(self.graph, last_action, obs.text)
+                self.health.drop("stale", f"episode {obs.episode} step {obs.step}")
+                continue
+            # The same U then V, with the same arguments, as DederPolicy.act.
+            self.graph = update_graph(self.graph, last_action, obs.text)
+            triples = retrieve_with_config(self.graph, obs.text, self.task, self.config())
+            latency_ms = (time.perf_counter() - started) * 1000.0
+            payload = KnowledgeGraph(
+                episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,
+                total_triples=len(self.graph), stamp=obs.stamp, latency_ms=latency_ms,
+            )
+            self.pub.publish(String(data=encode(payload)))
+            self.awaiting = (obs.step, time.monotonic())
+            self.health.served(latency_ms)
+            self.health.extra["step"] = str(obs.step)
+
+
+def main(args: list[str] | None = None) -> None:
+    """``ros2 run deder_kg_node kg_node`` / ``python -m deder_kg_node.kg_node``."""
+    ros_glue.exit_with(ros_glue.run_nodes([KgNode], args if args is not None else sys.argv))
+
+
+if __name__ == "__main__":
+    main()
