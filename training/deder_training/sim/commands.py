@@ -50,7 +50,7 @@ def run_command(world: World, command: str, catalog: SceneCatalog) -> Outcome:
     """Execute one instance command on ``world``; unknown verbs or names fail with a reason."""
     parsed = parse_command(command)
     if parsed is None:
-        return actions.fail(f"not an ALFWorld command: {command!r}")
+        return actions.fail(f"not a Table A.6 plan or an ALFWorld command: {command!r}")
     verb, names = parsed
     ids = []
     for name in names:

@@ -5,11 +5,11 @@ directly interacts with the environment" grounds them. Rules (deterministic; "lo
 smallest display number, ``drawer 1`` before ``drawer 2``):
 
 * ``GotoLocation R`` — (1) holding a goal object and ``R`` is the goal receptacle type: an instance that
-  already holds a goal object (pick_two needs both in one), (2) an instance where the agent last saw a
-  goal-relevant object (target, lamp, movable receptacle, knife for sliced goals) not yet in place,
-  other than the one the agent stands at,
-  (3) the lowest-numbered instance the agent has not looked into yet, (4) else the lowest-numbered one
-  that is not where the agent stands.
+  already holds a goal object (pick_two needs both in one), (2) an instance other than the one the agent
+  stands at where it last saw a goal-relevant object (target, lamp, movable receptacle, knife for sliced
+  goals) not yet in place, (3) the lowest-numbered instance the agent has not looked into yet, (4) else
+  the lowest-numbered one that is not where the agent stands. ``R`` may be an object type, as in ALFRED's
+  own plans (``GotoLocation DeskLamp``): the receptacle where the agent last saw one, else where one is.
 * Receptacle arguments of other plans (``OpenObject R``, ``PickupObject O R``, ``PutObject O R``,
   ``HeatObject O R`` ...) — the receptacle the agent went to if it has type ``R``, else the
   lowest-numbered one of type ``R`` at the agent's location.
@@ -103,6 +103,8 @@ class Executor:
     def _ground_GotoLocation(self, rtype: str) -> str:  # noqa: N802 - named after the plan action
         w, ents = self.world, self.world.entities
         instances = [r for r in w.by_type.get(rtype, ()) if ents[r].is_receptacle]
+        if not instances and rtype in w.by_type:
+            return self._goto_object(rtype)
         if not instances:
             raise PlanError(f"no {rtype} in this room")
         target = None
@@ -119,6 +121,16 @@ class Executor:
             target = _lowest(w, [r for r in instances if r not in w.visited and r != w.at_receptacle])
         if target is None:
             target = _lowest(w, [r for r in instances if r != w.at_receptacle]) or instances[0]
+        return f"go to {ents[target].name}"
+
+    def _goto_object(self, otype: str) -> str:
+        """ALFRED's ``GotoLocation desklamp``: to where an instance was last seen, else where one is."""
+        w, ents = self.world, self.world.entities
+        seen = [r for o, r in w.last_seen.items() if ents[o].type == otype and r in ents[o].parents]
+        placed = [p for o in w.by_type[otype] for p in ents[o].parents]
+        target = _lowest(w, [r for r in seen if r != w.at_receptacle] or seen or placed)
+        if target is None:
+            raise PlanError(f"no {otype} in/on any receptacle of this room")
         return f"go to {ents[target].name}"
 
     def _ground_OpenObject(self, rtype: str) -> str:  # noqa: N802
