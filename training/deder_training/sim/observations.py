@@ -52,7 +52,9 @@ def describe_look(world: World) -> str:
     ents = world.entities
     names = [ents[r].name for r in here]
     facing = names[0] if len(names) == 1 else ", ".join(names[:-1]) + ", and " + names[-1]
-    # Objects rest in receptacles here, so nothing lies "next to" them; the engine prints "nothing" too.
+    # The engine also lists objects whose objectAtLocation is here but that sit outside the faced
+    # receptacle; the simulator does not track objectAtLocation, so it says "nothing" (no transcript has
+    # a `look` at a receptacle to check this against).
     return f"You are facing the {facing}. Next to it, you see nothing."
 
 
