@@ -91,7 +91,7 @@ def pickupable_types(catalog: SceneCatalog, scene: str) -> list[str]:
     return sorted(t for t in catalog.scene(scene).object_types if catalog.compatible_receptacles(t))
 
 
-def _feasible_goals(catalog: SceneCatalog, scene: str, task_type: str, sliced: bool) -> list[Goal]:
+def feasible_goals(catalog: SceneCatalog, scene: str, task_type: str, sliced: bool) -> list[Goal]:
     """Every goal of ``task_type`` the scene can achieve."""
     recep_types = sorted({r.object_type for r in scene_receptacles(catalog, scene)})
     objs = pickupable_types(catalog, scene)
@@ -197,7 +197,7 @@ def generate_tasks(n: int, seed: int, scenes: Sequence[str] | None = None,
         task_type = types[i % len(types)]
         sliced = rng.random() < sliced_fraction
         for scene in rng.sample(pool, len(pool)):
-            goals = _feasible_goals(catalog, scene, task_type, sliced) or _feasible_goals(catalog, scene, task_type, False)
+            goals = feasible_goals(catalog, scene, task_type, sliced) or feasible_goals(catalog, scene, task_type, False)
             if goals:
                 break
         else:

@@ -1,0 +1,47 @@
+"""``deder data build``: the expert dataset D_exp and the four evaluation categories, on disk.
+
+Writes ``<out>/expert/{expert.jsonl, tasks.jsonl, manifest.json}`` (D_exp, docs/CONTRACTS.md) and
+``<out>/categories/{train,seen,unseen_spatial,unseen_environment}.jsonl`` + ``manifest.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``data build``."""
+    p = subparsers.add_parser("data", help="build the expert dataset D_exp and the evaluation categories",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="data_command", metavar="{build}", required=True)
+    b = sub.add_parser("build", help="roll out the PDDL-rule expert and build Train/Seen/Unseen categories",
+                       description="Procedural tasks over the 120 ALFRED layouts (4 held out for Unseen "
+                       "Environment), rolled out by the observation-only expert.")
+    b.add_argument("--out", type=Path, required=True, help="output folder (expert/ and categories/ go inside)")
+    b.add_argument("--n", type=int, default=312, help="expert trajectories in D_exp (default 312, as the paper)")
+    b.add_argument("--seed", type=int, default=0, help="seed of task generation and re-placement (default 0)")
+    b.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
+    for name, default in (("seen", 528), ("unseen-spatial", 1415), ("unseen-environment", 58)):
+        b.add_argument(f"--{name}", type=int, default=default, help=f"tasks in {name} (default {default})")
+    b.add_argument("--no-categories", action="store_true", help="build D_exp only")
+    b.set_defaults(func=run_build)
+
+
+def run_build(args: argparse.Namespace) -> int:
+    """Build D_exp, then the categories; prints the two manifests' counts."""
+    from deder_training.categories import build_and_save
+    from deder_training.expert_dataset import build_expert_dataset
+
+    jsonl = build_expert_dataset(args.out / "expert", n_trajectories=args.n, seed=args.seed, max_steps=args.max_steps)
+    manifest = json.loads((jsonl.parent / "manifest.json").read_text())
+    print(f"D_exp: {manifest['trajectories']} trajectories, {manifest['transitions']} transitions, "
+          f"mean expert steps {manifest['mean_expert_steps']:.2f} -> {jsonl}")
+    if not args.no_categories:
+        sizes = {"train": args.n, "seen": args.seen, "unseen_spatial": args.unseen_spatial,
+                 "unseen_environment": args.unseen_environment}
+        out = build_and_save(args.out / "categories", jsonl, sizes=sizes, seed=args.seed, max_steps=args.max_steps)
+        counts = json.loads((out / "manifest.json").read_text())["sizes"]
+        print(f"categories: {counts} -> {out}")
+    return 0

@@ -1,0 +1,59 @@
+"""``deder eval``: SR and GC of a policy on the evaluation categories, mean ± std over seeds.
+
+``--policy`` is ``expert`` (the PDDL-rule expert), ``random`` (random admissible plans), another
+registered name, or a checkpoint folder holding ``reasoner/`` and ``planner/`` (the distilled DeDer
+policy). Categories come from ``--categories DIR`` (written by ``deder data build``) or are built on the
+fly (``--n`` expert tasks, then the other categories at ``--size`` tasks each). Writes
+``<out>/results.json`` (config, data hashes, SR/GC overall and per task type) and ``<out>/sr_gc.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+_CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``eval``."""
+    p = subparsers.add_parser("eval", help="evaluate a policy: SR/GC per category over seeds",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", required=True, help="expert | random | <checkpoint dir>")
+    p.add_argument("--category", nargs="+", choices=_CATEGORIES, default=list(_CATEGORIES),
+                   help="categories to evaluate (default all four)")
+    p.add_argument("--categories", type=Path, help="folder of saved categories (deder data build --out X: X/categories)")
+    p.add_argument("--n", type=int, default=312, help="expert tasks when building categories on the fly")
+    p.add_argument("--size", type=int, help="tasks per category when building on the fly (default: the paper's)")
+    p.add_argument("--limit", type=int, help="evaluate only the first N tasks of each category")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds (default 0 1 2)")
+    p.add_argument("--data-seed", type=int, default=0, help="seed of on-the-fly category building")
+    p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
+    p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
+    p.set_defaults(func=run_eval)
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    """Load or build the categories, evaluate, write results.json and sr_gc.png."""
+    from deder_training.categories import build_and_save, load_categories
+    from deder_training.evaluation import evaluate_categories, make_policy_factory
+
+    factory = make_policy_factory(args.policy)
+    cat_dir = args.categories
+    if cat_dir is None:
+        from deder_training.expert_dataset import build_expert_dataset
+
+        tmp = Path(tempfile.mkdtemp(prefix="deder_eval_"))
+        jsonl = build_expert_dataset(tmp / "expert", n_trajectories=args.n, seed=args.data_seed,
+                                     max_steps=args.max_steps)
+        sizes = {c: args.size for c in _CATEGORIES[1:]} if args.size else None
+        cat_dir = build_and_save(tmp / "categories", jsonl, sizes=sizes, seed=args.data_seed,
+                                 max_steps=args.max_steps)
+    cats = load_categories(cat_dir, tuple(args.category))
+    if args.limit:
+        cats = {k: v[: args.limit] for k, v in cats.items()}
+    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit}
+    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config)
+    print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
+    return 0

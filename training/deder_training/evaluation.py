@@ -1,0 +1,188 @@
+"""The SR/GC harness: run a policy over tasks for several seeds; mean ± std over seeds, per task type.
+
+SR: the fraction of episodes in which every goal condition held (the simulator's ``won``); GC: the mean
+fraction of goal conditions met when the episode ends (ALFRED's goal-condition success). Policies come from
+a registry: ``expert``, ``random``, or a checkpoint directory (helper D's DederPolicy, registered under
+``checkpoint``); ``register_policy`` adds more.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import statistics
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from deder_training.policies import PolicyFactory, expert_factory, random_factory
+from deder_training.sim.env import AlfredEnv
+from deder_training.sim.task import TASK_TYPES, Task
+
+_REGISTRY: dict[str, Callable[[str], PolicyFactory]] = {}
+
+
+def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
+    """Register ``builder(spec) -> factory`` under ``name`` (``spec`` is the string the user gave)."""
+    _REGISTRY[name] = builder
+
+
+def _checkpoint_builder(spec: str) -> PolicyFactory:
+    """A DederPolicy factory from ``spec``: a folder with ``reasoner/`` and ``planner/`` checkpoints."""
+    root = Path(spec)
+    dirs = {}
+    for part in ("reasoner", "planner"):
+        found = [d for d in (root / part / "final", root / part) if (d / "config.json").exists()]
+        if not found:
+            raise FileNotFoundError(f"{root}: no {part} checkpoint (looked for {part}/final/ and {part}/ "
+                                    "with config.json); train one with `deder pipeline`")
+        dirs[part] = found[0]
+    return checkpoint_factory(dirs["reasoner"], dirs["planner"])
+
+
+def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None) -> PolicyFactory:
+    """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once)."""
+    from deder_planner_node.modeling_planner import PlanningPolicy
+    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+    from deder_training.deder_policy import DederPolicy, deder_kg_factory
+
+    reasoner = ReasoningPolicy.from_pretrained(reasoner_dir)
+    planner = PlanningPolicy.from_pretrained(planner_dir)
+    kg = deder_kg_factory(kg_config)
+    return lambda task, seed: DederPolicy(reasoner, planner, kg)
+
+
+register_policy("expert", lambda spec: expert_factory)
+register_policy("random", lambda spec: random_factory)
+register_policy("checkpoint", _checkpoint_builder)
+
+
+def make_policy_factory(spec: str) -> PolicyFactory:
+    """``expert``, ``random``, any registered name, or a checkpoint directory."""
+    if spec in _REGISTRY:
+        return _REGISTRY[spec](spec)
+    if Path(spec).is_dir():
+        return _REGISTRY["checkpoint"](spec)
+    raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
+
+
+@dataclass
+class EpisodeResult:
+    """One episode's outcome."""
+
+    task_id: str
+    task_type: str
+    seed: int
+    won: bool
+    gc: float
+    steps: int
+
+
+@dataclass
+class EvalResult:
+    """SR and GC (percent) as mean ± std over seeds, overall and per task type."""
+
+    sr_mean: float
+    sr_std: float
+    gc_mean: float
+    gc_std: float
+    per_type: dict[str, dict[str, float]]
+    seeds: list[int]
+    n_tasks: int
+    episodes: list[EpisodeResult] = field(default_factory=list, repr=False)
+
+    def summary(self) -> dict:
+        """A JSON-ready dict without the per-episode list."""
+        data = asdict(self)
+        data.pop("episodes")
+        data["mean_steps_won"] = statistics.fmean([e.steps for e in self.episodes if e.won] or [0])
+        return data
+
+
+def run_episode(policy, task: Task, seed: int, max_steps: int) -> EpisodeResult:
+    """Play one episode; a policy exception ends it as a failure (it is reported, never raised)."""
+    env = AlfredEnv(task, max_steps=max_steps)
+    observation = env.reset()
+    policy.reset(task.description)
+    wants = getattr(policy, "wants_admissible", False)
+    result = None
+    while True:
+        try:
+            plan = policy.act(observation, admissible=env.admissible_plans()) if wants else policy.act(observation)
+        except Exception as exc:  # noqa: BLE001 - a broken policy must not abort a whole evaluation
+            plan = f"<policy error: {type(exc).__name__}: {exc}>"
+        result = env.step(plan)
+        observation = result.observation
+        if result.done:
+            break
+    met, total = result.goal_conditions
+    return EpisodeResult(task.task_id, task.task_type, seed, result.won, met / total if total else 0.0, env.steps)
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    return (statistics.fmean(values), statistics.pstdev(values)) if values else (0.0, 0.0)
+
+
+def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequence[int] = (0, 1, 2),
+             max_steps: int = 50, desc: str = "eval") -> EvalResult:
+    """Run ``policy_factory(task, seed)`` on every task for every seed."""
+    if not seeds:
+        raise ValueError("evaluate: expected at least one seed, got none")
+    episodes = []
+    with tqdm(total=len(tasks) * len(seeds), desc=desc, unit="ep") as bar:
+        for seed in seeds:
+            for task in tasks:
+                episodes.append(run_episode(policy_factory(task, seed), task, seed, max_steps))
+                bar.update()
+
+    def rates(eps: list[EpisodeResult]) -> tuple[list[float], list[float]]:
+        sr = [100 * statistics.fmean([e.won for e in eps if e.seed == s] or [0]) for s in seeds]
+        gc = [100 * statistics.fmean([e.gc for e in eps if e.seed == s] or [0]) for s in seeds]
+        return sr, gc
+
+    sr, gc = rates(episodes)
+    per_type = {}
+    for t in TASK_TYPES:
+        eps = [e for e in episodes if e.task_type == t]
+        if eps:
+            t_sr, t_gc = rates(eps)
+            per_type[t] = {"sr_mean": _mean_std(t_sr)[0], "sr_std": _mean_std(t_sr)[1], "gc_mean": _mean_std(t_gc)[0],
+                           "gc_std": _mean_std(t_gc)[1], "n_tasks": len(eps) // len(seeds)}
+    return EvalResult(*_mean_std(sr), *_mean_std(gc), per_type, list(seeds), len(tasks), episodes)
+
+
+def evaluate_categories(policy_factory: PolicyFactory, categories: dict[str, list[Task]], out_dir: str | Path,
+                        seeds: Sequence[int] = (0, 1, 2), max_steps: int = 50, config: dict | None = None) -> dict:
+    """Evaluate every category; print a table, write ``results.json`` and ``sr_gc.png`` into ``out_dir``."""
+    from deder_training.plots import plot_categories
+    from deder_training.task_io import task_to_dict
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results, hashes = {}, {}
+    for name, tasks in categories.items():
+        res = evaluate(policy_factory, tasks, seeds, max_steps, desc=name)
+        results[name] = res.summary()
+        payload = json.dumps([task_to_dict(t) for t in tasks], sort_keys=True).encode()
+        hashes[name] = hashlib.sha256(payload).hexdigest()
+        print(f"{name:>20}: SR {res.sr_mean:5.1f} ± {res.sr_std:4.1f}   GC {res.gc_mean:5.1f} ± {res.gc_std:4.1f}"
+              f"   ({res.n_tasks} tasks x {len(seeds)} seeds)")
+    report = {"config": {**(config or {}), "seeds": list(seeds), "max_steps": max_steps},
+              "data_sha256": hashes, "results": results}
+    (out / "results.json").write_text(json.dumps(report, indent=2) + "\n")
+    plot_categories(results, out / "sr_gc.png", title=str((config or {}).get("policy", "")))
+    return report
+
+
+def evaluate_checkpoints(reasoner_dir: str | Path, planner_dir: str | Path, categories_dir: str | Path,
+                         out_dir: str | Path, seeds: Sequence[int] = (0, 1, 2), max_steps: int = 50,
+                         kg_config=None) -> dict:
+    """The pipeline's evaluation stage: DederPolicy from Φ_R / Φ_P checkpoints over the saved categories."""
+    from deder_training.categories import load_categories
+
+    factory = checkpoint_factory(Path(reasoner_dir), Path(planner_dir), kg_config)
+    config = {"policy": "deder", "reasoner": str(reasoner_dir), "planner": str(planner_dir),
+              "categories": str(categories_dir)}
+    return evaluate_categories(factory, load_categories(categories_dir), out_dir, seeds, max_steps, config)

@@ -1,0 +1,154 @@
+"""D_exp: the PDDL-rule expert rolled out into transitions (o_t, a_t, h), JSONL as docs/CONTRACTS.md says.
+
+Tasks are procedural (all 7 types, cycling) over the scenes outside the Unseen Environment hold-out. Like
+ALFRED, which kept only the trajectories its planner completed, a drawn task enters D_exp only if the
+expert wins it within ``max_steps`` using Table A.6 plans alone; the manifest counts the draws left out.
+Every episode ends with the expert's ``End`` transition. Beside ``expert.jsonl``: ``tasks.jsonl`` (the
+exact tasks, for the Train/Seen categories) and ``manifest.json`` (config, seed, sha256s, code version).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from deder_training import __version__
+from deder_training.expert import RuleExpert
+from deder_training.expert_belief import name_type
+from deder_training.sim.env import AlfredEnv
+from deder_training.sim.procgen import generate_tasks
+from deder_training.sim.scenes import default_catalog
+from deder_training.sim.task import Task
+from deder_training.task_io import sha256_file, write_tasks
+
+# ALFRED's valid_unseen scenes (one per room type): never in D_exp, they form Unseen Environment.
+HOLDOUT_SCENES: tuple[str, ...] = ("FloorPlan10", "FloorPlan219", "FloorPlan308", "FloorPlan424")
+_CONTAINERS = {"SinkBasin", "BathtubBasin", "GarbageCan", "LaundryHamper"}
+
+
+@dataclass
+class Episode:
+    """One expert rollout: its D_exp rows and outcome."""
+
+    rows: list[dict]
+    won: bool
+    steps: int  # plans sent before the goal was met (``End`` not counted)
+    instance_gotos: int
+
+
+def code_version() -> str:
+    """Package version plus the git commit of this checkout when there is one."""
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev = ""
+    return f"{__version__}+{rev}" if rev else __version__
+
+
+def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
+    """The ground-truth dict of one transition (read only by the oracle teacher)."""
+    w, cat, intent = env.state, default_catalog(), expert.last
+    here = w.entities[w.at_receptacle].type if w.at_receptacle is not None else ""
+    holding = w.entities[w.holding].type if w.holding is not None else ""
+    g = task.goal
+    kinds = {g.object_target, g.mrecep_target, g.toggle_target} - {""}
+    if g.object_sliced:
+        kinds |= {"Knife", "ButterKnife"}
+    relevant = set()
+    for recep, objs in expert.belief.contents.items():
+        rtype = expert.camel(name_type(recep))
+        for o in objs:
+            otype = expert.camel(name_type(o))
+            if otype in kinds:
+                rel = "in" if cat.is_openable(rtype) or rtype in _CONTAINERS else "on"
+                relevant.add((otype, rel, rtype))
+    return {
+        "goal_text": task.description.rstrip("."), "location": here, "holding": holding,
+        "relevant": [list(r) for r in sorted(relevant)], "subgoal": intent.subgoal, "remaining": intent.remaining,
+        "target_object": intent.target_object, "target_receptacle": intent.target_receptacle,
+        "action_type": intent.plan.split()[0] if intent.plan else "",
+    }
+
+
+def run_expert_episode(task: Task, episode: int = 0, max_steps: int = 50) -> Episode:
+    """Roll the expert out on ``task``; the rows follow the D_exp schema."""
+    env = AlfredEnv(task, max_steps=max_steps)
+    observation = env.reset()
+    expert = RuleExpert(task.goal)
+    rows, history, won, steps = [], [], False, 0
+    while True:
+        plan = "End" if won else expert.act(observation)
+        if won and expert.last is not None:
+            expert.last.plan = "End"  # the goal is met: the episode's last plan ends it
+        rows.append({
+            "task_id": task.task_id, "episode": episode, "step": len(rows), "task": task.description,
+            "task_type": task.task_type, "observation": observation, "plan": plan,
+            "prev_plan": history[-1] if history else "", "history": list(history), "oracle": _oracle(env, expert, task),
+        })
+        history.append(plan)
+        if plan == "End" or env.done:
+            break
+        result = env.step(plan)
+        steps += 1
+        observation, won = result.observation, result.won
+        if result.done and not won:
+            break
+    return Episode(rows, won, steps, expert.instance_gotos)
+
+
+def expert_solves(task: Task, max_steps: int = 50) -> bool:
+    """Whether the expert wins ``task`` within ``max_steps`` with Table A.6 plans only."""
+    ep = run_expert_episode(task, max_steps=max_steps)
+    return ep.won and ep.instance_gotos == 0
+
+
+def solvable_tasks(n: int, seed: int, scenes: list[str] | None = None, prefix: str = "procgen",
+                   max_steps: int = 50) -> tuple[list[Task], int]:
+    """The first ``n`` procedural tasks the expert solves; returns (tasks, draws left out)."""
+    drawn = max(n + n // 20 + 8, 1)
+    while True:
+        pool = generate_tasks(drawn, seed, scenes=scenes, prefix=prefix)
+        kept = [t for t in pool if expert_solves(t, max_steps)]
+        if len(kept) >= n or drawn > 4 * n + 64:
+            kept = kept[:n]
+            last = pool.index(kept[-1]) + 1 if kept else len(pool)
+            return kept, last - len(kept)
+        drawn *= 2
+
+
+def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: int = 0, max_steps: int = 50,
+                         tasks: list[Task] | None = None) -> Path:
+    """Write D_exp to ``out_dir``; returns the path of ``expert.jsonl``."""
+    if n_trajectories < 1:
+        raise ValueError(f"n_trajectories: expected >= 1, got {n_trajectories}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scenes = [s for s in default_catalog().scenes if s not in HOLDOUT_SCENES]
+    left_out = 0
+    if tasks is None:
+        tasks, left_out = solvable_tasks(n_trajectories, seed, scenes=scenes, max_steps=max_steps)
+    jsonl = out / "expert.jsonl"
+    steps, types = [], Counter()
+    with jsonl.open("w", encoding="utf-8") as fh:
+        for i, task in enumerate(tqdm(tasks, desc="D_exp", unit="traj")):
+            ep = run_expert_episode(task, episode=i, max_steps=max_steps)
+            steps.append(ep.steps)
+            types[task.task_type] += 1
+            for row in ep.rows:
+                fh.write(json.dumps(row) + "\n")
+    tasks_sha = write_tasks(out / "tasks.jsonl", tasks)
+    manifest = {
+        "config": {"n_trajectories": n_trajectories, "max_steps": max_steps, "source": "procgen",
+                   "holdout_scenes": list(HOLDOUT_SCENES)},
+        "seed": seed, "code_version": code_version(), "sha256": sha256_file(jsonl), "tasks_sha256": tasks_sha,
+        "trajectories": len(tasks), "transitions": sum(1 for _ in jsonl.open()), "draws_left_out": left_out,
+        "mean_expert_steps": sum(steps) / max(len(steps), 1), "task_types": dict(sorted(types.items())),
+    }
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    return jsonl

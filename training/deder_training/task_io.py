@@ -1,0 +1,70 @@
+"""``Task`` <-> JSON, so D_exp and the evaluation categories can be saved, hashed and reloaded exactly."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, fields
+from pathlib import Path
+
+from deder_training.sim.task import Goal, ObjectSpec, Task
+
+_OBJECT_FIELDS = {f.name for f in fields(ObjectSpec)}
+
+
+def task_to_dict(task: Task) -> dict:
+    """A JSON-ready dict of ``task`` (every field, ``extra`` included when it is JSON-serialisable)."""
+    data = asdict(task)
+    try:
+        json.dumps(data["extra"])
+    except TypeError:
+        data["extra"] = {k: v for k, v in data["extra"].items() if isinstance(v, (str, int, float, bool))}
+    return data
+
+
+def task_from_dict(data: dict) -> Task:
+    """Rebuild a ``Task`` written by :func:`task_to_dict`.
+
+    Raises:
+        ValueError: a missing key or a field the current ``Task`` does not know.
+    """
+    try:
+        objects = tuple(ObjectSpec(**{k: v for k, v in o.items() if k in _OBJECT_FIELDS}) for o in data["objects"])
+        return Task(
+            task_id=data["task_id"], source=data["source"], scene=data["scene"], goal=Goal(**data["goal"]),
+            description=data["description"], objects=objects, annotations=tuple(data.get("annotations", ())),
+            expert_plan=tuple(data.get("expert_plan", ())), extra=dict(data.get("extra", {})),
+        )
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"not a serialised Task ({exc}); expected the keys task_to_dict writes") from exc
+
+
+def write_tasks(path: Path, tasks: list[Task]) -> str:
+    """Write one task per line; returns the sha256 of the file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", encoding="utf-8") as fh:
+        for task in tasks:
+            fh.write(json.dumps(task_to_dict(task), sort_keys=True) + "\n")
+    return sha256_file(path)
+
+
+def read_tasks(path: Path) -> list[Task]:
+    """Read a file written by :func:`write_tasks`; raises ValueError naming the bad line."""
+    tasks = []
+    for i, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            tasks.append(task_from_dict(json.loads(line)))
+        except (json.JSONDecodeError, ValueError) as exc:
+            raise ValueError(f"{path}:{i}: {exc}") from exc
+    return tasks
+
+
+def sha256_file(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
