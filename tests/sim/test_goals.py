@@ -90,3 +90,15 @@ def test_goal_already_true_at_start_counts_as_met():
     env = AlfredEnv(make_task("pick_and_place_simple", "Egg", "Fridge", objects=objects))
     env.reset()
     assert env.goal_conditions() == (1, 1)
+
+
+def test_pick_two_sliced_needs_both_instances_sliced():
+    objects = (*KITCHEN, O("Apple_3", "Apple", "CounterTop_1"))
+    task = make_task("pick_two_obj_and_place", "Apple", "DiningTable", sliced=True, objects=objects)
+    trace = play(task, ["go to {CounterTop_2}", "take {Knife_1} from {CounterTop_2}", "go to {CounterTop_1}",
+                        "slice {Apple_1} with {Knife_1}", "put {Knife_1} in/on {CounterTop_1}",
+                        "take {Apple_1} from {CounterTop_1}", "go to {DiningTable_1}", "put {Apple_1} in/on {DiningTable_1}",
+                        "go to {CounterTop_1}", "take {Apple_3} from {CounterTop_1}", "go to {DiningTable_1}",
+                        "put {Apple_3} in/on {DiningTable_1}"])
+    assert trace[3][0] == (1, 4)  # one of two sliced
+    assert trace[-1] == ((2, 4), False)  # two apples placed, only one sliced: one sliced counts as placed

@@ -4,7 +4,7 @@ The conditions and their counts follow ALFRED's ``env/tasks.py`` (``goal_conditi
 class, askforalfred/alfred): e.g. heat/cool/clean count (object placed, object changed, the same object
 both), pick_two counts up to two instances in one receptacle, look_at counts (lamp on at the agent's
 location, object held), movable_recep counts (object in the movable, movable in the parent, both); a
-sliced goal adds one condition (some target instance sliced). The success test is the PDDL goal of
+sliced goal adds one condition (some target instance sliced), two for pick_two (two sliced instances). The success test is the PDDL goal of
 ``alfworld/gen/goal_library.py``, which these conditions imply.
 """
 
@@ -31,8 +31,11 @@ def goal_conditions(world: World, goal: Goal) -> tuple[int, int]:
         targets = [t for t in targets if ents[t].sliceable]
     met, total = 0, 0
     if goal.object_sliced:
-        total += 1
-        met += any(ents[t].sliced for t in targets)
+        # pick_two counts up to two sliced instances (ALFRED's PickTwoObjAndPlaceTask, and ALFWorld's
+        # pick_two_obj_and_place_slice goal wants both sliced); every other type counts one.
+        need = 2 if goal.task_type == "pick_two_obj_and_place" else 1
+        total += need
+        met += min(sum(ents[t].sliced for t in targets), need)
         # Later conditions are about the sliced instance, as ALFRED checks the "<Type>Sliced" objects.
         targets = [t for t in targets if ents[t].sliced]
     task = goal.task_type
