@@ -1,11 +1,12 @@
 """Goal and sub-goal checks per ALFRED task type: SR = every goal condition met, GC = the fraction met.
 
 The conditions and their counts follow ALFRED's ``env/tasks.py`` (``goal_conditions_met`` of each task
-class, askforalfred/alfred): e.g. heat/cool/clean count (object placed, object changed, the same object
-both), pick_two counts up to two instances in one receptacle, look_at counts (lamp on at the agent's
-location, object held), movable_recep counts (object in the movable, movable in the parent, both); a
-sliced goal adds one condition (some target instance sliced), two for pick_two (two sliced instances). The success test is the PDDL goal of
-``alfworld/gen/goal_library.py``, which these conditions imply.
+class; askforalfred/alfred @0736779): heat/cool/clean count (object placed, object changed, the same
+object both), pick_two counts up to two instances in one receptacle, look_at counts (lamp on where the
+agent is, object held), movable_recep counts (object in the movable, movable in the parent, both); a
+sliced goal adds one condition (some target instance sliced), two for pick_two, and the other conditions
+then count sliced instances only (ALFRED checks ``AppleSliced`` objects). Success is every condition
+met, which is also the PDDL goal of ``alfworld/gen/goal_library.py``.
 """
 
 from __future__ import annotations
