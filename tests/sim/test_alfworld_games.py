@@ -31,7 +31,9 @@ def test_split_counts_on_shared_data():
     seen, seen_rejected = load_split(ALFWORLD / "json_2.1.1/valid_seen")
     assert (len(train), sum(train_rejected.values())) == (200, 0)
     assert (len(seen), sum(seen_rejected.values())) == (140, 47)
-    assert set(seen_rejected) == {"the ALFWorld engine marks this game unsolvable (solvable=false)"}
+    assert all(r.startswith("the ALFWorld engine marks this game unsolvable") for r in seen_rejected)
+    lamp = [n for r, n in seen_rejected.items() if "toggle target FloorLamp is in no receptacle" in r]
+    assert lamp == [13]
     everything, none = load_split(ALFWORLD / "json_2.1.1/valid_seen", allow_unsolvable=True)
     assert len(everything) == 187 and not none
 

@@ -51,6 +51,15 @@ def expert_plan(traj: dict) -> tuple[str, ...]:
     return tuple(plans)
 
 
+def _unsolvable_detail(goal: Goal, specs: list[ObjectSpec]) -> str:
+    """A visible cause for an unsolvable game, where there is one: a goal object in no receptacle."""
+    for role, otype in (("toggle target", goal.toggle_target), ("target", goal.object_target)):
+        instances = [s for s in specs if s.object_type == otype and not s.is_receptacle]
+        if otype and instances and all(s.parent is None for s in instances):
+            return f": every {role} {otype} is in no receptacle, so no action can reach it"
+    return ""
+
+
 def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
     """Parse one ALFWorld game into a Task; raises TaskRejected(reason) for unsupported games."""
     path = Path(game_path)
@@ -61,8 +70,6 @@ def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
         raise TaskRejected(f"cannot read {path} or its traj_data.json: {err}") from err
     if not isinstance(game, dict) or "pddl_problem" not in game:
         raise TaskRejected(f"{path}: not a game.tw-pddl file (no pddl_problem)")
-    if not game.get("solvable", True) and not allow_unsolvable:
-        raise TaskRejected("the ALFWorld engine marks this game unsolvable (solvable=false)")
     task_type = traj.get("task_type", "")
     if task_type not in TASK_TYPES:
         raise TaskRejected(f"task_type {task_type!r} is not one of the 7 ALFRED task types")
@@ -118,6 +125,9 @@ def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
                          ("toggle_target", goal.toggle_target), ("mrecep_target", goal.mrecep_target)):
         if needed and not present[needed]:
             raise TaskRejected(f"goal {role} {needed!r} has no instance in the scene")
+    if not game.get("solvable", True) and not allow_unsolvable:
+        raise TaskRejected("the ALFWorld engine marks this game unsolvable (solvable=false)"
+                           + _unsolvable_detail(goal, specs))
     match = _TASK_TEXT.search(game.get("grammar", ""))
     description = match.group(1) if match else f"{task_type} {goal.object_target}"
     scene = traj.get("scene", {})
