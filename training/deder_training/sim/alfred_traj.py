@@ -244,3 +244,27 @@ def load_trajectory(path: str | Path) -> Task:
         expert_plan=plan,
         extra={"alfred_task_id": task_id, "dropped_objects": dropped, "path": str(path)},
     )
+
+
+def replay_plan(env, plan: tuple[str, ...]) -> tuple[bool, int]:
+    """Replay an ALFRED expert plan in ``env`` (an ``AlfredEnv``); returns (won, plans sent).
+
+    ALFRED's high-level plans leave opening to the low-level controller, so a plan rejected because its
+    receptacle is closed is preceded by ``OpenObject R`` (counted) and retried once.
+    """
+    env.reset()
+    sent = 0
+    for step in plan:
+        if step == "End":
+            break
+        result = env.step(step)
+        sent += 1
+        if not result.accepted and "closed" in result.reason and len(step.split()) >= 2:
+            env.step(f"OpenObject {step.split()[-1]}")
+            result = env.step(step)
+            sent += 2
+        if result.won:
+            return True, sent
+        if result.done:
+            break
+    return env.won, sent

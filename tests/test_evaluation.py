@@ -1,0 +1,86 @@
+"""The SR/GC harness: expert 100 everywhere, random near 0, results on disk, bad policies contained."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from deder_training.categories import build_and_save, load_categories
+from deder_training.evaluation import (evaluate, evaluate_categories, make_policy_factory, register_policy,
+                                       run_episode)
+from deder_training.expert_dataset import build_expert_dataset
+from deder_training.policies import ExpertPolicy, Policy, RandomPolicy
+
+SIZES = {"train": 14, "seen": 14, "unseen_spatial": 14, "unseen_environment": 7}
+
+
+@pytest.fixture(scope="module")
+def cats(tmp_path_factory):
+    root = tmp_path_factory.mktemp("eval")
+    jsonl = build_expert_dataset(root / "expert", n_trajectories=14, seed=1)
+    return load_categories(build_and_save(root / "categories", jsonl, sizes=SIZES, seed=1)), root
+
+
+def test_expert_sr_100_and_random_near_0_in_every_category(cats, tmp_path):
+    categories, _ = cats
+    expert = evaluate_categories(make_policy_factory("expert"), categories, tmp_path / "expert", seeds=[0, 1])
+    for name, res in expert["results"].items():
+        assert res["sr_mean"] == 100.0 and res["gc_mean"] == 100.0 and res["sr_std"] == 0.0, name
+    rand = evaluate_categories(make_policy_factory("random"), categories, tmp_path / "random", seeds=[0, 1, 2])
+    for name, res in rand["results"].items():
+        assert res["sr_mean"] <= 15.0, (name, res["sr_mean"])
+    report = json.loads((tmp_path / "random" / "results.json").read_text())
+    assert report["config"]["seeds"] == [0, 1, 2] and set(report["data_sha256"]) == set(SIZES)
+    assert set(report["results"]["train"]["per_type"]) <= {t.task_type for t in categories["train"]}
+    png = (tmp_path / "random" / "sr_gc.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+
+
+def test_mean_std_over_seeds_and_per_type(cats):
+    categories, _ = cats
+    tasks = categories["train"][:4]
+    res = evaluate(make_policy_factory("random"), tasks, seeds=[0, 1], max_steps=5)
+    assert len(res.episodes) == 8 and res.seeds == [0, 1] and res.n_tasks == 4
+    per_seed = [100 * sum(e.won for e in res.episodes if e.seed == s) / 4 for s in (0, 1)]
+    assert res.sr_mean == pytest.approx(sum(per_seed) / 2)
+    assert all(e.steps <= 5 for e in res.episodes)
+    assert sum(v["n_tasks"] for v in res.per_type.values()) == 4
+
+
+def test_policies_follow_the_protocol_and_bad_policies_are_contained(cats):
+    categories, _ = cats
+    task = categories["train"][0]
+    assert isinstance(ExpertPolicy(task.goal), Policy) and isinstance(RandomPolicy(0), Policy)
+
+    class Broken:
+        def reset(self, task_description):
+            pass
+
+        def act(self, observation):
+            raise RuntimeError("boom")
+
+    ep = run_episode(Broken(), task, seed=0, max_steps=3)
+    assert not ep.won and ep.steps == 3
+    register_policy("broken", lambda spec: (lambda t, s: Broken()))
+    assert evaluate(make_policy_factory("broken"), [task], seeds=[0], max_steps=2).sr_mean == 0.0
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_policy_factory("no-such-policy")
+    with pytest.raises(FileNotFoundError, match="no reasoner checkpoint"):
+        make_policy_factory(str(cats[1]))  # a directory without checkpoints
+    with pytest.raises(ValueError, match="at least one seed"):
+        evaluate(make_policy_factory("expert"), [task], seeds=[])
+
+
+def test_cli_eval_and_data_build(tmp_path):
+    cmd = [sys.executable, "-m", "deder_training.cli"]
+    out = subprocess.run(cmd + ["data", "build", "--out", str(tmp_path / "d"), "--n", "7", "--seen", "7",
+                                "--unseen-spatial", "7", "--unseen-environment", "7"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    out = subprocess.run(cmd + ["eval", "--policy", "expert", "--categories", str(tmp_path / "d" / "categories"),
+                                "--category", "train", "unseen_environment", "--seeds", "0",
+                                "--out", str(tmp_path / "e")], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "SR 100.0" in out.stdout
+    assert set(json.loads((tmp_path / "e" / "results.json").read_text())["results"]) == {"train", "unseen_environment"}
