@@ -143,3 +143,13 @@ def test_admissible_commands_follow_preconditions(env):
     assert f"heat {name(env, 'Apple_1')} with microwave 1" in cmds and "open microwave 1" in cmds
     assert not any(c.startswith("put") for c in cmds)  # closed microwave
     assert cmds == sorted(cmds)
+
+
+def test_malformed_tasks_fail_with_a_clear_error():
+    from conftest import O, R
+    with pytest.raises(ValueError, match="not in task.objects"):
+        AlfredEnv(make_task("pick_and_place_simple", "Apple", "Fridge",
+                            objects=(R("Fridge_1", "Fridge"), O("Apple_1", "Apple", "Table_9"))))
+    with pytest.raises(ValueError, match="appears twice"):
+        AlfredEnv(make_task("pick_and_place_simple", "Apple", "Fridge",
+                            objects=(R("Fridge_1", "Fridge"), R("Fridge_1", "Fridge"))))

@@ -136,6 +136,8 @@ def build_world(task: Task, catalog: SceneCatalog | None = None) -> World:
     locations.add(start)
     entities: dict[str, Entity] = {}
     for i, spec in enumerate(task.objects):
+        if spec.object_id in entities:
+            raise ValueError(f"task {task.task_id}: object id {spec.object_id!r} appears twice")
         t = spec.object_type
         loc = spec.location
         if spec.is_receptacle and not loc:
@@ -179,7 +181,11 @@ def build_world(task: Task, catalog: SceneCatalog | None = None) -> World:
                 world.contents[p].append(e.id)
             elif p in entities and e.container is None:  # a parent given as a movable receptacle object
                 e.container = p
+            elif p not in entities:
+                raise ValueError(f"task {task.task_id}: {e.id} starts in {p!r}, which is not in task.objects")
         e.parents = parents
+        if e.container is not None and e.container not in entities:
+            raise ValueError(f"task {task.task_id}: {e.id} starts inside {e.container!r}, not in task.objects")
         if e.container is not None:
             world.inner.setdefault(e.container, []).append(e.id)
     for e in entities.values() if world.carry_contents else ():  # a bowl's contents are where it is
