@@ -1,0 +1,88 @@
+"""Constrained decoding for Φ_P: the Table A.6 plan grammar over the objects present in the KG.
+
+The admissible plan strings for a set of KG entities are enumerated and tokenized into a prefix trie;
+during beam search a beam may only continue with a token the trie allows after its prefix, and may end
+(EOS) only on a complete plan. Enumeration works with any tokenizer (word level or GPT-2 BPE).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from functools import lru_cache
+
+from transformers import PreTrainedTokenizerBase
+
+# Table A.6: verb -> argument pattern; O = object, R = receptacle, a literal name is a fixed argument.
+PLAN_GRAMMAR: dict[str, tuple[str, ...]] = {
+    "GotoLocation": ("R",),
+    "OpenObject": ("R",),
+    "CloseObject": ("R",),
+    "PickupObject": ("O", "R"),
+    "PutObject": ("O", "R"),
+    "ToggleObject": ("O",),
+    "SliceObject": ("O",),
+    "HeatObject": ("O", "Microwave"),
+    "CoolObject": ("O", "Fridge"),
+    "CleanObject": ("O", "SinkBasin"),
+    "End": (),
+}
+_MARKER = "=>"  # plans are tokenized after the planner prompt's marker, exactly as in training
+
+
+def admissible_plans(entities: Iterable[str]) -> list[str]:
+    """Every grammatical plan whose arguments are entities of the KG (object ≠ receptacle)."""
+    names = sorted({e.strip() for e in entities if e and e.strip() and " " not in e.strip()})
+    plans: list[str] = []
+    for verb, pattern in PLAN_GRAMMAR.items():
+        if not pattern:
+            plans.append(verb)
+        elif len(pattern) == 1:
+            plans.extend(f"{verb} {x}" for x in names)
+        elif pattern[1] in ("O", "R"):
+            plans.extend(f"{verb} {o} {r}" for o in names for r in names if o != r)
+        else:
+            plans.extend(f"{verb} {o} {pattern[1]}" for o in names if o != pattern[1])
+    return plans
+
+
+def plan_token_ids(tokenizer: PreTrainedTokenizerBase, plan: str) -> list[int]:
+    """Token ids of ``plan`` as it follows the planner prompt's marker (no EOS)."""
+    head = tokenizer(_MARKER, add_special_tokens=False)["input_ids"]
+    full = tokenizer(f"{_MARKER} {plan.strip()}", add_special_tokens=False)["input_ids"]
+    if full[: len(head)] != head:
+        raise ValueError(f"tokenizer does not split plans at the marker: {plan!r}")
+    return full[len(head) :]
+
+
+class PlanTrie:
+    """Prefix trie over the token ids of admissible plans (+ EOS); ``allowed(prefix)`` -> next ids."""
+
+    def __init__(self, sequences: Iterable[list[int]], eos_id: int) -> None:
+        self._next: dict[tuple[int, ...], set[int]] = {}
+        for seq in sequences:
+            full = [*seq, eos_id]
+            for i in range(len(full)):
+                self._next.setdefault(tuple(full[:i]), set()).add(full[i])
+
+    def allowed(self, prefix: tuple[int, ...]) -> list[int]:
+        """Token ids that may follow ``prefix``; empty when the prefix left the grammar."""
+        return sorted(self._next.get(prefix, ()))
+
+    def __len__(self) -> int:
+        return len(self._next)
+
+
+@lru_cache(maxsize=64)
+def _cached_trie(tokenizer: PreTrainedTokenizerBase, entities: frozenset[str]) -> PlanTrie:
+    plans = admissible_plans(entities)
+    batch = tokenizer([f"{_MARKER} {p}" for p in plans], add_special_tokens=False)["input_ids"]
+    head = len(tokenizer(_MARKER, add_special_tokens=False)["input_ids"])
+    unk = tokenizer.unk_token_id
+    # A plan naming a word outside the vocabulary could only be written as <unk>: not admissible.
+    seqs = (ids[head:] for ids in batch if unk is None or unk not in ids[head:])
+    return PlanTrie(seqs, tokenizer.eos_token_id)
+
+
+def build_trie(tokenizer: PreTrainedTokenizerBase, entities: Iterable[str]) -> PlanTrie:
+    """The (cached) trie of admissible plans over ``entities``; consecutive steps reuse it."""
+    return _cached_trie(tokenizer, frozenset(entities))

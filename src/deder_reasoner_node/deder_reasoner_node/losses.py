@@ -1,0 +1,43 @@
+"""Losses of Φ_R (paper §4.2): rationale likelihood L_Rtn and the behaviour-based triplet loss L_Con."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+IGNORE_INDEX = -100
+
+
+def sequence_log_likelihood(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Sum of token log-probabilities per row: logits (N, L, V), labels (N, L) with -100 ignored -> (N,)."""
+    logp = F.log_softmax(logits.float(), dim=-1)
+    valid = labels != IGNORE_INDEX
+    picked = logp.gather(-1, labels.clamp(min=0).unsqueeze(-1)).squeeze(-1)  # (N, L)
+    return (picked * valid).sum(-1)
+
+
+def rationale_loss(log_likelihood: torch.Tensor) -> torch.Tensor:
+    """L_Rtn = -E[Σ_i log Φ_R(r_i | g)] from per-rationale log-likelihoods (B, m)."""
+    if log_likelihood.dim() != 2:
+        raise ValueError(f"rationale_loss expects (batch, m) log-likelihoods, got shape {tuple(log_likelihood.shape)}")
+    return -log_likelihood.sum(dim=1).mean()
+
+
+def slot_embeddings(z_hat: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean-pool ẑ over valid tokens per rationale slot: (B, m, T, d), (B, m, T) -> (B, m, d)."""
+    weights = mask.to(z_hat.dtype).unsqueeze(-1)
+    return (z_hat * weights).sum(2) / weights.sum(2).clamp(min=1.0)
+
+
+def slot_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """d(ẑ, ẑ') = Σ_i ||e_i - e'_i||: the sum over rationale slots of the L2 distance, (B, m, d) -> (B,)."""
+    return (a - b).pow(2).sum(-1).add(1e-8).sqrt().sum(-1)
+
+
+def contrastive_loss(
+    anchor: torch.Tensor, positive: torch.Tensor, negative: torch.Tensor, margin: float
+) -> torch.Tensor:
+    """L_Con = E[max(0, d(ẑ, ẑ+) - d(ẑ, ẑ-) + ε)] over (B, m, d) slot embeddings; 0 for an empty batch."""
+    if anchor.shape[0] == 0:
+        return anchor.sum() * 0.0
+    return F.relu(slot_distance(anchor, positive) - slot_distance(anchor, negative) + margin).mean()

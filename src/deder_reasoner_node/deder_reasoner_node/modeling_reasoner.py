@@ -1,0 +1,215 @@
+"""Reasoning-policy Φ_R = Φ_Dec ∘ Ψ ∘ Φ_Enc on T5 with per-rationale soft prompt pools (paper §4.2).
+
+Slot i's encoder input is [θ_Pre(i); text; θ_Pos(i)], the decoder input is [θ_Dec(i); <start>; r_i].
+Single-step: the m slots of a step run as one encoder batch, Ψ mixes them, one batched greedy decode
+writes all m rationales. Iterative: slot i is a separate call whose text also holds query q_i and the
+rationales written so far, and Ψ is skipped; both modes share every other line of code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from deder_msgs_py.prompts import QUERIES, iterative_reasoner_input, reasoner_input
+from torch import nn
+from transformers import PreTrainedTokenizerFast, T5Config, T5ForConditionalGeneration
+
+from deder_reasoner_node import checkpoint as ckpt
+from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from deder_reasoner_node.decoding import _lm_logits, greedy_decode
+from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
+from deder_reasoner_node.prompt_attention import PromptedAttention
+
+KIND = "reasoning_policy"
+REQUIRED_FILES = (
+    "policy_config.json", "config.json", "model.safetensors", "prompt_pools.safetensors",
+    "tokenizer.json", "tokenizer_config.json", "training_config.json", "data_hashes.json",
+)  # fmt: skip
+POOL_NAMES = ("prefix", "postfix", "decoder_prompt")
+
+
+class ReasoningPolicy(nn.Module):
+    """Φ_R: (task, subgraph text) -> m rationales, one per RL-specific query."""
+
+    def __init__(
+        self,
+        config: ReasonerConfig,
+        backbone: T5ForConditionalGeneration,
+        tokenizer: PreTrainedTokenizerFast,
+        queries: Sequence[str] = QUERIES,
+    ) -> None:
+        super().__init__()
+        if len(queries) != config.m:
+            raise ValueError(f"ReasoningPolicy: config.m={config.m} but {len(queries)} queries were given")
+        if tokenizer.pad_token_id is None or tokenizer.eos_token_id is None:
+            raise ValueError("ReasoningPolicy: the tokenizer needs a pad and an eos token")
+        if len(tokenizer) > backbone.config.vocab_size:
+            raise ValueError(
+                f"ReasoningPolicy: tokenizer has {len(tokenizer)} tokens, backbone vocab_size is "
+                f"{backbone.config.vocab_size}"
+            )
+        self.config, self.backbone, self.tokenizer, self.queries = config, backbone, tokenizer, tuple(queries)
+        m, p, d = config.m, config.prompt_length, backbone.config.d_model
+        embed = backbone.get_input_embeddings().weight
+        std = float(embed.detach().std())
+        self.prefix = nn.Parameter(self._query_prompts(p))  # (m, P, d) from the queries' embeddings
+        self.postfix = nn.Parameter(torch.randn(m, p, d) * std)  # (m, P, d) random, as in the paper
+        self.decoder_prompt = nn.Parameter(torch.randn(m, p, d) * std)  # (m, P, d)
+        self.psi = PromptedAttention(d, config.psi_heads, config.psi, config.alpha)
+
+    @torch.no_grad()
+    def _query_prompts(self, length: int) -> torch.Tensor:
+        """θ_Pre(i) initialised from the token embeddings of query q_i, cycled to ``length`` tokens."""
+        embed = self.backbone.get_input_embeddings()
+        rows = []
+        for query in self.queries:
+            ids = self.tokenizer(query, add_special_tokens=False)["input_ids"] or [self.tokenizer.unk_token_id]
+            idx = torch.tensor([ids[j % len(ids)] for j in range(length)])
+            rows.append(embed(idx).clone())
+        return torch.stack(rows)
+
+    # ---- encoder side -------------------------------------------------------------------------------
+    def _ids(self, texts: Sequence[str]) -> list[list[int]]:
+        """Token ids of encoder texts, truncated to max_input_tokens (no EOS: θ_Pos closes the input)."""
+        out = self.tokenizer(list(texts), add_special_tokens=False)["input_ids"]
+        return [ids[: self.config.max_input_tokens] or [self.tokenizer.unk_token_id] for ids in out]
+
+    def encode(self, token_lists: list[list[int]], slots: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Φ_Enc on rows [θ_Pre(slot); text; θ_Pos(slot); pad...] -> z (N, T, d), mask (N, T) bool."""
+        p, device = self.config.prompt_length, self.prefix.device
+        n, longest = len(token_lists), max(len(t) for t in token_lists)
+        lengths = torch.tensor([len(t) for t in token_lists], device=device)
+        ids = torch.full((n, longest), self.tokenizer.pad_token_id, dtype=torch.long, device=device)
+        for row, toks in enumerate(token_lists):
+            ids[row, : len(toks)] = torch.tensor(toks, device=device)
+        slot_idx = torch.tensor(slots, device=device)
+        text = self.backbone.get_input_embeddings()(ids)  # (N, L, d)
+        rows = torch.cat([self.prefix[slot_idx], text, torch.zeros_like(self.postfix[slot_idx])], dim=1)
+        # θ_Pos goes right after each row's own text, so padding never separates it from the text.
+        post_pos = p + lengths[:, None] + torch.arange(p, device=device)  # (N, P)
+        rows = rows.index_put((torch.arange(n, device=device)[:, None], post_pos), self.postfix[slot_idx])
+        mask = torch.arange(rows.shape[1], device=device)[None] < (2 * p + lengths)[:, None]  # (N, T)
+        z = self.backbone.encoder(inputs_embeds=rows, attention_mask=mask.long()).last_hidden_state
+        return z, mask
+
+    def prompted_encodings(
+        self, tasks: Sequence[str], subgraphs: Sequence[str], previous: Sequence[Sequence[str]] | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """ẑ = Ψ(Φ_Enc(g; θ_Pre, θ_Pos)) for a batch of steps -> (B, m, T, d), mask (B, m, T).
+
+        ``previous`` (iterative mode only) holds each step's earlier rationales, written into the text.
+        """
+        m = self.config.m
+        if self.config.mode == "single_step":
+            ids = self._ids([reasoner_input(t, g) for t, g in zip(tasks, subgraphs, strict=True)])
+            token_lists = [row for row in ids for _ in range(m)]  # the m slots share the graph text
+        else:
+            if previous is None:
+                raise ValueError("iterative mode needs the earlier rationales of every step")
+            texts = [
+                iterative_reasoner_input(t, g, self.queries[i], list(prev[:i]))
+                for t, g, prev in zip(tasks, subgraphs, previous, strict=True)
+                for i in range(m)
+            ]
+            token_lists = self._ids(texts)
+        z, mask = self.encode(token_lists, list(range(m)) * len(tasks))
+        z, mask = z.view(len(tasks), m, *z.shape[1:]), mask.view(len(tasks), m, -1)
+        return (self.psi(z, mask) if self.config.uses_psi else z), mask
+
+    # ---- decoder side -------------------------------------------------------------------------------
+    def rationale_log_likelihood(
+        self, z_hat: torch.Tensor, mask: torch.Tensor, rationales: Sequence[Sequence[str]]
+    ) -> torch.Tensor:
+        """log Φ_Dec(r_i | ẑ_i; θ_Dec(i)) for every step and slot, teacher-forced -> (B, m)."""
+        b, m, t, d = z_hat.shape
+        flat = [r for rs in rationales for r in rs]
+        if len(flat) != b * m:
+            raise ValueError(f"expected {m} rationales per step, got {[len(rs) for rs in rationales]}")
+        eos, pad = self.tokenizer.eos_token_id, self.tokenizer.pad_token_id
+        cap = self.config.max_target_tokens
+        targets = [ids[: cap - 1] + [eos] for ids in self.tokenizer(flat, add_special_tokens=False)["input_ids"]]
+        longest = max(len(x) for x in targets)
+        labels = torch.full((b * m, longest), IGNORE_INDEX, dtype=torch.long, device=z_hat.device)
+        dec_in = torch.full((b * m, longest), pad, dtype=torch.long, device=z_hat.device)
+        start = self.backbone.config.decoder_start_token_id
+        for row, ids in enumerate(targets):
+            labels[row, : len(ids)] = torch.tensor(ids)
+            dec_in[row, : len(ids)] = torch.tensor([start] + ids[:-1])
+        slots = torch.arange(m, device=z_hat.device).repeat(b)
+        embeds = torch.cat([self.decoder_prompt[slots], self.backbone.get_input_embeddings()(dec_in)], dim=1)
+        hidden = self.backbone.decoder(
+            inputs_embeds=embeds,
+            encoder_hidden_states=z_hat.reshape(b * m, t, d),
+            encoder_attention_mask=mask.reshape(b * m, t).long(),
+        ).last_hidden_state[:, self.config.prompt_length :]  # (B*m, L, d): drop the prompt positions
+        return sequence_log_likelihood(_lm_logits(self.backbone, hidden), labels).view(b, m)
+
+    def _decode(self, z_hat: torch.Tensor, mask: torch.Tensor, slots: list[int]) -> list[str]:
+        """Greedy-decode rows of ẑ (N, T, d) with their slots' decoder prompts into strings."""
+        prompt = self.decoder_prompt[torch.tensor(slots, device=z_hat.device)]
+        ids = greedy_decode(self.backbone, z_hat, mask.long(), prompt, self.config.max_new_tokens)
+        return [self.tokenizer.decode(x, skip_special_tokens=True).strip() for x in ids]
+
+    @torch.no_grad()
+    def generate_batch(self, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
+        """m rationales for each of a batch of steps (single-step: one decode; iterative: m decodes)."""
+        was_training, m = self.training, self.config.m
+        self.eval()
+        try:
+            if self.config.mode == "single_step":
+                z_hat, mask = self.prompted_encodings(tasks, subgraphs)
+                flat = self._decode(z_hat.flatten(0, 1), mask.flatten(0, 1), list(range(m)) * len(tasks))
+                return [flat[i * m : (i + 1) * m] for i in range(len(tasks))]
+            written: list[list[str]] = [[] for _ in tasks]
+            for i in range(m):  # m sequential calls, each conditioned on the rationales written so far
+                texts = [iterative_reasoner_input(t, g, self.queries[i], w) for t, g, w in zip(tasks, subgraphs, written)]
+                z, mask = self.encode(self._ids(texts), [i] * len(tasks))
+                for rs, r in zip(written, self._decode(z, mask, [i] * len(tasks)), strict=True):
+                    rs.append(r)
+            return written
+        finally:
+            self.train(was_training)
+
+    def generate(self, task: str, subgraph: str) -> list[str]:
+        """Φ_R(g): the m rationales for one step, in deder_msgs_py.prompts.QUERIES order."""
+        return self.generate_batch([task], [subgraph])[0]
+
+    # ---- checkpoints --------------------------------------------------------------------------------
+    def save_pretrained(
+        self, directory: str | Path, training_config: dict[str, Any] | None = None,
+        data_hashes: dict[str, str] | None = None,
+    ) -> Path:  # fmt: skip
+        """Write a self-validating checkpoint directory (safetensors + JSON, hashed in manifest.json)."""
+        path = Path(directory)
+        path.mkdir(parents=True, exist_ok=True)
+        ckpt.write_json(path / "policy_config.json", {"kind": KIND, "reasoner": self.config.to_dict(), "queries": list(self.queries)})
+        self.backbone.config.to_json_file(str(path / "config.json"))
+        weights = {k: v for k, v in ckpt.unique_state_dict(self).items() if k not in POOL_NAMES}
+        ckpt.save_tensors(path / "model.safetensors", weights)
+        ckpt.save_tensors(path / "prompt_pools.safetensors", {k: getattr(self, k) for k in POOL_NAMES})
+        self.tokenizer.save_pretrained(str(path))
+        ckpt.write_json(path / "training_config.json", training_config or {})
+        ckpt.write_json(path / "data_hashes.json", data_hashes or {})
+        ckpt.write_manifest(path, KIND)
+        return path
+
+    @classmethod
+    def from_pretrained(cls, directory: str | Path) -> ReasoningPolicy:
+        """Load a checkpoint written by save_pretrained; raises CheckpointError on anything wrong."""
+        path = ckpt.verify_directory(directory, KIND, REQUIRED_FILES)
+        meta = ckpt.read_json(path / "policy_config.json")
+        try:
+            config = ReasonerConfig.from_dict(meta["reasoner"])
+            backbone = T5ForConditionalGeneration(T5Config.from_json_file(str(path / "config.json")))
+            tokenizer = PreTrainedTokenizerFast.from_pretrained(str(path))
+            policy = cls(config, backbone, tokenizer, meta["queries"])
+        except (KeyError, ValueError, TypeError, OSError) as exc:
+            raise ckpt.CheckpointError(f"{path}: config mismatch or invalid config ({exc})") from exc
+        tensors = ckpt.load_tensors(path / "model.safetensors")
+        tensors.update(ckpt.load_tensors(path / "prompt_pools.safetensors"))
+        ckpt.load_into(policy, tensors, path)
+        backbone.tie_weights()
+        return policy.eval()

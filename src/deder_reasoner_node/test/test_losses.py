@@ -1,0 +1,61 @@
+"""L_Rtn and L_Con: shapes, Algorithm 1's triplets, and L_Con pulling same-plan KGs together."""
+
+import random
+
+import pytest
+import torch
+from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_distance, slot_embeddings
+from deder_training.distill import contrastive_triplets
+
+
+def test_rationale_loss_is_the_negative_summed_log_likelihood() -> None:
+    ll = torch.tensor([[-1.0, -2.0], [-3.0, -4.0]])
+    assert rationale_loss(ll).item() == pytest.approx(5.0)
+    with pytest.raises(ValueError, match="batch, m"):
+        rationale_loss(torch.zeros(3))
+
+
+def test_triplets_follow_algorithm_1(records) -> None:
+    triplets = contrastive_triplets(records, range(len(records)), random.Random(0))
+    assert len(triplets) > len(records) // 2
+    for a, p, n in triplets:
+        assert p != a and records[p]["plan"] == records[a]["plan"]
+        assert records[n]["episode"] == records[a]["episode"]
+        assert abs(records[n]["step"] - records[a]["step"]) == 1
+        assert records[n]["plan"] != records[a]["plan"]
+
+
+def test_contrastive_loss_is_zero_once_the_margin_is_met() -> None:
+    a = torch.zeros(1, 7, 4)
+    assert contrastive_loss(a, a + 0.01, a + 10.0, margin=1.0).item() == 0.0
+    assert contrastive_loss(a, a + 10.0, a + 0.01, margin=1.0).item() > 0.0
+    assert contrastive_loss(a[:0], a[:0], a[:0], margin=1.0).item() == 0.0
+
+
+def test_contrastive_loss_moves_positives_together(make_reasoner, records) -> None:
+    policy = make_reasoner(contrastive_weight=1.0)
+    triplets = contrastive_triplets(records, range(len(records)), random.Random(0))[:6]
+    rows = sorted({i for t in triplets for i in t})
+    where = {r: i for i, r in enumerate(rows)}
+    opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
+
+    def distances():
+        z_hat, mask = policy.prompted_encodings([records[r]["task"] for r in rows], [records[r]["subgraph"] for r in rows])
+        emb = slot_embeddings(z_hat, mask)
+        pick = lambda k: emb[[where[t[k]] for t in triplets]]  # noqa: E731
+        return pick(0), pick(1), pick(2)
+
+    with torch.no_grad():
+        a, p, n = distances()
+        before_pos, before_gap = slot_distance(a, p).mean().item(), (slot_distance(a, p) - slot_distance(a, n)).mean().item()
+    for _ in range(15):
+        a, p, n = distances()
+        loss = contrastive_loss(a, p, n, margin=5.0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        a, p, n = distances()
+        after_pos, after_gap = slot_distance(a, p).mean().item(), (slot_distance(a, p) - slot_distance(a, n)).mean().item()
+    assert after_gap < before_gap - 1.0  # positives end up closer than negatives by a wider gap
+    assert after_pos < before_pos  # and the same-plan KGs themselves moved together

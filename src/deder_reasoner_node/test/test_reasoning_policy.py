@@ -1,0 +1,76 @@
+"""Φ_R: prompt pools, Ψ wiring, single-step vs Iterative, batching, gradients."""
+
+import pytest
+import torch
+from deder_msgs_py.prompts import QUERIES
+from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_embeddings
+
+
+def test_config_rejects_bad_values() -> None:
+    with pytest.raises(ValueError, match="psi"):
+        ReasonerConfig(psi="bogus")
+    with pytest.raises(ValueError, match="prompt_length"):
+        ReasonerConfig(prompt_length=0)
+    with pytest.raises(ValueError, match="mode"):
+        ReasonerConfig(mode="parallel")
+    with pytest.raises(ValueError, match="unknown fields"):
+        ReasonerConfig.from_dict({"m": 7, "temperature": 1.0})
+
+
+def test_prefix_prompts_start_from_the_query_embeddings(make_reasoner, tokenizer) -> None:
+    policy = make_reasoner()
+    embed = policy.backbone.get_input_embeddings()
+    for i, query in enumerate(QUERIES):
+        ids = tokenizer(query, add_special_tokens=False)["input_ids"]
+        expected = embed(torch.tensor(ids[: policy.config.prompt_length]))
+        torch.testing.assert_close(policy.prefix[i, : len(expected)], expected)
+
+
+def test_gradients_reach_every_prompt_pool(make_reasoner, records) -> None:
+    policy = make_reasoner(contrastive_weight=1.0)
+    rows = records[:3]
+    z_hat, mask = policy.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    l_rtn = rationale_loss(policy.rationale_log_likelihood(z_hat, mask, [r["rationales"] for r in rows]))
+    emb = slot_embeddings(z_hat, mask)
+    (l_rtn + contrastive_loss(emb[:1], emb[1:2], emb[2:3], margin=100.0)).backward()
+    for name in ("prefix", "postfix", "decoder_prompt"):
+        grad = getattr(policy, name).grad
+        assert grad is not None, name
+        per_slot = grad.abs().flatten(1).sum(1)  # (m,)
+        assert (per_slot > 0).all(), f"{name}: slots without gradient {per_slot.tolist()}"
+    for name, p in policy.psi.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, f"Ψ parameter {name} got no gradient"
+
+
+def test_single_step_and_iterative_give_rationales_of_the_same_form(make_reasoner, records) -> None:
+    single = make_reasoner()
+    iterative = make_reasoner(mode="iterative")
+    iterative.load_state_dict(single.state_dict())  # same weights: only the mode differs
+    row = records[2]
+    out_s, out_i = single.generate(row["task"], row["subgraph"]), iterative.generate(row["task"], row["subgraph"])
+    for out in (out_s, out_i):
+        assert isinstance(out, list) and len(out) == len(QUERIES)
+        assert all(isinstance(r, str) for r in out)
+        assert all(len(single.tokenizer(r, add_special_tokens=False)["input_ids"]) <= 6 for r in out)
+
+
+def test_batched_generation_matches_one_step_at_a_time(make_reasoner, records) -> None:
+    """Padding (θ_Pos placed after each row's own text) must not change any step's rationales."""
+    policy = make_reasoner()
+    rows = [records[0], records[5], records[9]]  # different subgraph lengths -> padded batch
+    assert len({len(r["subgraph"]) for r in rows}) > 1
+    batched = policy.generate_batch([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    z_b, m_b = policy.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    for i, row in enumerate(rows):
+        assert batched[i] == policy.generate(row["task"], row["subgraph"])
+        z_1, m_1 = policy.prompted_encodings([row["task"]], [row["subgraph"]])
+        n = int(m_1.sum(-1).max())
+        torch.testing.assert_close(z_b[i, :, :n], z_1[0, :, :n], atol=1e-5, rtol=1e-4)
+
+
+def test_psi_ablations_are_switches_of_the_same_parameters(make_reasoner) -> None:
+    names = {v: {n for n, _ in make_reasoner(psi=v).psi.named_parameters()} for v in ("causal_gated", "causal", "gated", "none", "plain")}
+    assert names["none"] == set()
+    assert names["causal"] | names["gated"] == names["causal_gated"]
+    assert names["plain"] and not names["plain"] & names["causal_gated"]

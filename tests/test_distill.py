@@ -1,0 +1,118 @@
+"""Algorithm 1 end to end on tiny models: losses fall, runs resume exactly, DederPolicy wires U→V→Φ_R→Φ_P."""
+
+import json
+
+import pytest
+import torch
+from deder_planner_node.plan_grammar import PLAN_GRAMMAR
+from deder_reasoner_node.checkpoint import CheckpointError
+from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from deder_reasoner_node.synthetic_steps import synthetic_records
+from deder_training.deder_policy import DederPolicy, deder_kg_factory, subgraph_entities
+from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
+
+
+@pytest.fixture(scope="module")
+def rows():
+    torch.set_num_threads(1)
+    return synthetic_records(n_episodes=6, seed=2)
+
+
+def _config(**overrides) -> DistillConfig:
+    reasoner = ReasonerConfig(prompt_length=4, max_new_tokens=12, contrastive_weight=1.0)
+    base = dict(reasoner_steps=24, planner_steps=24, batch_size=4, lr=3e-3, log_every=4, progress=False, reasoner=reasoner)
+    return DistillConfig(**{**base, **overrides})
+
+
+@pytest.fixture(scope="module")
+def trained(rows, tmp_path_factory):
+    out = tmp_path_factory.mktemp("distill")
+    cfg = _config(output_dir=str(out), save_every=12)
+    reasoner = train_reasoning_policy(rows, cfg)
+    planner = train_planning_policy(rows, reasoner, cfg)
+    return reasoner, planner, out
+
+
+def _mean(metrics, key, part):
+    values = [m[key] for m in metrics]
+    k = max(1, len(values) // 3)
+    return sum(values[:k]) / k if part == "first" else sum(values[-k:]) / k
+
+
+def test_a_few_steps_lower_every_loss(trained) -> None:
+    reasoner, planner, out = trained
+    assert _mean(reasoner.metrics, "l_rtn", "last") < 0.5 * _mean(reasoner.metrics, "l_rtn", "first")
+    assert _mean(reasoner.metrics, "l_con", "last") < _mean(reasoner.metrics, "l_con", "first")
+    assert _mean(planner.metrics, "loss", "last") < 0.7 * _mean(planner.metrics, "loss", "first")
+    saved = json.loads((out / "reasoner" / "metrics.json").read_text())
+    assert saved == reasoner.metrics and saved[-1]["step"] == 24
+
+
+def test_checkpoints_are_lerobot_style(trained) -> None:
+    _, _, out = trained
+    for name in ("reasoner", "planner"):
+        ckpts = out / name / "checkpoints"
+        assert sorted(p.name for p in ckpts.iterdir()) == ["000012", "000024", "last"]
+        assert (ckpts / "last").resolve() == (ckpts / "000024").resolve()
+        assert (ckpts / "last" / "pretrained_model" / "model.safetensors").is_file()
+        assert (ckpts / "last" / "training_state" / "optimizer_state.safetensors").is_file()
+    hashes = json.loads((out / "planner" / "checkpoints" / "last" / "pretrained_model" / "data_hashes.json").read_text())
+    assert set(hashes) == {"records_sha256", "n_records", "rationales_sha256"}
+
+
+def test_an_interrupted_run_resumes_to_the_same_weights(rows, tmp_path) -> None:
+    steps = dict(reasoner_steps=6, save_every=3)
+    straight = train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "a"), **steps))
+    train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), reasoner_steps=3, save_every=3))
+    resumed = train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), **steps))
+    for (name, a), (_, b) in zip(straight.state_dict().items(), resumed.state_dict().items(), strict=True):
+        torch.testing.assert_close(a, b, msg=name)
+    assert [m["step"] for m in resumed.metrics] == [m["step"] for m in straight.metrics]
+    with pytest.raises(CheckpointError, match="other data"):
+        train_reasoning_policy(rows[:-1], _config(output_dir=str(tmp_path / "b"), **steps))
+
+
+def test_bad_records_are_rejected(rows) -> None:
+    broken = [dict(rows[0], rationales=["only one"])]
+    with pytest.raises(ValueError, match="m=7"):
+        train_reasoning_policy(broken, _config())
+    with pytest.raises(ValueError, match="subgraph"):
+        train_reasoning_policy([{k: v for k, v in rows[0].items() if k != "subgraph"}], _config())
+
+
+def test_deder_policy_with_a_simple_kg(trained, rows) -> None:
+    reasoner, planner, _ = trained
+    row = rows[1]
+    calls = []
+
+    def factory():
+        def subgraph(task, last_plan, observation):
+            calls.append(last_plan)
+            return row["subgraph"]
+        return subgraph
+
+    policy = DederPolicy(reasoner, planner, factory, constrained=True)
+    policy.reset(row["task"])
+    plans = [policy.act("You arrive at loc 1."), policy.act("Nothing happens.")]
+    assert calls == [None, plans[0]]  # U sees the previous plan a_{t-1}
+    entities = subgraph_entities(row["subgraph"])
+    for plan in plans:
+        words = plan.split()
+        assert words[0] in PLAN_GRAMMAR and all(w in entities | {"Microwave", "Fridge", "SinkBasin"} for w in words[1:])
+    assert policy.last_step.rationales == reasoner.generate(row["task"], row["subgraph"])
+    assert set(policy.last_step.latency) == {"kg", "reasoner", "planner"}
+
+
+def test_deder_policy_over_the_embodied_kg(trained) -> None:
+    from deder_kg_node.graph import KGConfig
+
+    reasoner, planner, _ = trained
+    policy = DederPolicy(reasoner, planner, deder_kg_factory(KGConfig(encoder="lexical")), constrained=True)
+    task = "put a clean apple in fridge."
+    policy.reset(task)
+    first = "You are in the middle of a room. Looking quickly around you, you see a countertop 1, a fridge 1, and a sinkbasin 1.\n\nYour task is to: " + task
+    plan = policy.act(first)
+    assert plan.split()[0] in PLAN_GRAMMAR
+    assert "CounterTop" in policy.last_step.subgraph or "Countertop" in policy.last_step.subgraph.title()
+    policy.act("You arrive at loc 3. On the countertop 1, you see a apple 1.")
+    assert "Apple" in policy.last_step.subgraph

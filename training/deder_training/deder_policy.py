@@ -1,0 +1,117 @@
+"""DederPolicy: the Policy interface (reset / act) over U -> V -> Φ_R -> Φ_P, one plan per observation.
+
+The three stages are module-level functions (``subgraph_stage``, ``reasoning_stage``,
+``planning_stage``) so the ROS nodes call exactly the code the in-process policy runs, in this order.
+The KG is supplied as a factory of per-episode subgraph functions ``(task, last_plan, observation) ->
+subgraph``; :func:`deder_kg_factory` wires the embodied KG of ``deder_kg_node`` (U = update_graph,
+V = retrieve_subgraph), any other callable (a fixed text in a test, say) works the same way.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+from deder_msgs_py.prompts import TRIPLE_SEP, format_subgraph
+from deder_planner_node.modeling_planner import PlanningPolicy
+from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+Triple = Sequence[str]
+SubgraphFn = Callable[[str, str | None, str], "str | list[Triple]"]
+KgFactory = Callable[[], SubgraphFn]
+
+
+def subgraph_entities(subgraph: str | Iterable[Triple]) -> set[str]:
+    """The names a plan may mention: subjects and objects of the retrieved triples."""
+    if isinstance(subgraph, str):
+        triples = [t.split() for t in subgraph.split(TRIPLE_SEP.strip()) if t.split()]
+        # Subject and object are the first and last word; an ``xN`` count suffix is not a name.
+        triples = [[w for w in t if not (w.startswith("x") and w[1:].isdigit())] for t in triples]
+        return {w for t in triples if t for w in (t[0], t[-1])}
+    return {name for t in subgraph for name in (t[0], t[-1])}
+
+
+def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observation: str) -> tuple[str, set[str]]:
+    """U then V: the subgraph text Φ_R is prompted with and the entity names it contains."""
+    retrieved = kg_fn(task, last_plan, observation)
+    text = retrieved if isinstance(retrieved, str) else format_subgraph(retrieved)
+    return text, subgraph_entities(retrieved)
+
+
+def reasoning_stage(reasoner: ReasoningPolicy, task: str, subgraph: str) -> list[str]:
+    """Φ_R: the m rationales of this step."""
+    return reasoner.generate(task, subgraph)
+
+
+def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None) -> str:
+    """Φ_P: the plan string (grammar-constrained to ``entities`` when given)."""
+    return planner.generate(list(rationales), entities)
+
+
+def deder_kg_factory(config=None) -> KgFactory:
+    """Per-episode subgraph functions over deder_kg_node's EmbodiedKG (U = update_graph, V = retrieve)."""
+    from deder_kg_node.graph import EmbodiedKG, KGConfig
+    from deder_kg_node.retrieval import retrieve_with_config
+    from deder_kg_node.update import set_task, update_graph
+
+    cfg = config or KGConfig()
+
+    def factory() -> SubgraphFn:
+        kg = EmbodiedKG(cfg.max_triples)
+        state = {"task": None}
+
+        def subgraph(task: str, last_plan: str | None, observation: str) -> list[Triple]:
+            update_graph(kg, last_plan, observation)
+            if state["task"] != task:  # the first observation of an episode resets the graph
+                set_task(kg, task)
+                state["task"] = task
+            return retrieve_with_config(kg, observation, task, cfg)
+
+        return subgraph
+
+    return factory
+
+
+@dataclass
+class StepRecord:
+    """What one act() produced, with per-stage latencies in seconds (for /deder/plan_info and benches)."""
+
+    subgraph: str = ""
+    rationales: list[str] = field(default_factory=list)
+    plan: str = ""
+    latency: dict[str, float] = field(default_factory=dict)
+
+
+class DederPolicy:
+    """The distilled sLM policy: a plan string per observation from (task, observation) text only."""
+
+    def __init__(
+        self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False
+    ) -> None:
+        self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
+        self.task = ""
+        self.last_plan: str | None = None
+        self.last_step = StepRecord()
+        self._kg_fn: SubgraphFn | None = None
+
+    def reset(self, task_description: str) -> None:
+        """Start an episode: a fresh KG, no previous plan."""
+        self.task = task_description
+        self.last_plan = None
+        self._kg_fn = self.kg_factory()
+
+    def act(self, observation: str) -> str:
+        """U -> V -> Φ_R -> Φ_P for one observation; returns the plan string a_t."""
+        if self._kg_fn is None:
+            raise RuntimeError("DederPolicy.act() called before reset(task)")
+        t0 = time.perf_counter()
+        subgraph, entities = subgraph_stage(self._kg_fn, self.task, self.last_plan, observation)
+        t1 = time.perf_counter()
+        rationales = reasoning_stage(self.reasoner, self.task, subgraph)
+        t2 = time.perf_counter()
+        plan = planning_stage(self.planner, rationales, entities if self.constrained else None)
+        t3 = time.perf_counter()
+        self.last_step = StepRecord(subgraph, rationales, plan, {"kg": t1 - t0, "reasoner": t2 - t1, "planner": t3 - t2})
+        self.last_plan = plan
+        return plan

@@ -1,0 +1,256 @@
+"""Policy distillation (paper Algorithm 1): Φ_R with L_Rtn + L_Con, then Φ_P with L_Plan on Φ_R's output.
+
+Checkpoints follow lerobot: ``<out>/<reasoner|planner>/checkpoints/<step>/{pretrained_model,
+training_state}`` plus a ``last`` link; calling the same function again with the same output directory
+resumes from ``last`` (and refuses if the data changed). Batches are drawn from ``Random(seed, step)``,
+so a resumed run sees exactly the batches an uninterrupted one would. Metrics go to ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import random
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from deder_planner_node.configuration_planner import PlannerConfig
+from deder_planner_node.modeling_planner import PlanningPolicy
+from deder_reasoner_node import checkpoint as ckpt
+from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_embeddings
+from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+from tqdm.auto import tqdm
+
+from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+from deder_training.tokenization import tokenizer_from_records
+
+log = logging.getLogger(__name__)
+Record = dict[str, Any]
+
+
+@dataclass
+class DistillConfig:
+    """Settings of both distillation loops (one CLI layer parses this)."""
+
+    size: str = "tiny"
+    """Model size preset (deder_training.model_sizes.SIZES)."""
+    seed: int = 0
+    """Seed of initialisation and of batch sampling."""
+    reasoner_steps: int = 300
+    """Optimizer steps of the reasoning-policy loop."""
+    planner_steps: int = 300
+    """Optimizer steps of the planning-policy loop."""
+    batch_size: int = 8
+    """Anchors per step (each also brings a positive and a negative KG for L_Con)."""
+    lr: float = 1e-3
+    """AdamW learning rate of both loops."""
+    grad_clip: float = 1.0
+    """Gradient-norm clip."""
+    save_every: int = 100
+    """Checkpoint every this many steps (and at the end)."""
+    log_every: int = 10
+    """Record losses in metrics.json every this many steps."""
+    output_dir: str | None = None
+    """Root of checkpoints/metrics; None trains in memory without checkpoints (tests)."""
+    planner_rationales: str = "generated"
+    """generated: Φ_P learns from Φ_R's own rationales (Algorithm 1); teacher: from D_Rtn's (ablation)."""
+    pretrained_t5: str | None = None
+    """Local directory of pretrained T5 weights (else the HF cache for `paper`, else random)."""
+    pretrained_gpt2: str | None = None
+    """Local directory of pretrained GPT-2 weights (else the HF cache for `paper`, else random)."""
+    progress: bool = True
+    """Show tqdm bars."""
+    reasoner: ReasonerConfig = field(default_factory=ReasonerConfig)
+    """Φ_R hyperparameters (prompt length, Ψ variant, mode, margin, ...)."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """Φ_P hyperparameters (beams, decoding budget, ...)."""
+
+    def __post_init__(self) -> None:
+        """Validate; errors name the field, the expectation and the value given."""
+        for name in ("batch_size", "save_every", "log_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"DistillConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        for name in ("reasoner_steps", "planner_steps"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"DistillConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.planner_rationales not in ("generated", "teacher"):
+            raise ValueError(f"DistillConfig.planner_rationales must be generated|teacher, got {self.planner_rationales!r}")
+        if not self.lr > 0:
+            raise ValueError(f"DistillConfig.lr must be > 0, got {self.lr!r}")
+
+
+def records_hash(records: Sequence[Record]) -> str:
+    """sha256 of the rows as canonical JSON: the data identity stored in every checkpoint."""
+    digest = hashlib.sha256()
+    for row in records:
+        digest.update(json.dumps(row, sort_keys=True, default=str).encode() + b"\n")
+    return digest.hexdigest()
+
+
+def _validate(records: Sequence[Record], m: int) -> None:
+    if not records:
+        raise ValueError("distillation needs at least one D_Rtn record")
+    for i, row in enumerate(records):
+        for key in ("task", "subgraph", "plan", "rationales"):
+            if key not in row:
+                raise ValueError(f"record {i} has no {key!r} (D_Rtn rows need task, subgraph, plan, rationales)")
+        if len(row["rationales"]) != m:
+            raise ValueError(f"record {i} has {len(row['rationales'])} rationales, the policy has m={m}")
+
+
+def contrastive_triplets(records: Sequence[Record], anchors: Sequence[int], rng: random.Random) -> list[tuple[int, int, int]]:
+    """Algorithm 1's B_Con: (anchor, positive = another KG with the same plan, negative = consecutive step).
+
+    Anchors without a same-plan partner or without a neighbouring step are left out.
+    """
+    by_plan: dict[str, list[int]] = {}
+    by_step: dict[tuple[Any, Any, int], int] = {}
+    for i, row in enumerate(records):
+        by_plan.setdefault(row["plan"], []).append(i)
+        by_step[(row.get("task_id"), row.get("episode"), int(row.get("step", 0)))] = i
+    out = []
+    for a in anchors:
+        row = records[a]
+        key = (row.get("task_id"), row.get("episode"))
+        positives = [j for j in by_plan[row["plan"]] if j != a]
+        negatives = [
+            j for s in (1, -1)
+            if (j := by_step.get((*key, int(row.get("step", 0)) + s))) is not None and records[j]["plan"] != row["plan"]
+        ]  # fmt: skip
+        if positives and negatives:
+            out.append((a, rng.choice(positives), rng.choice(negatives)))
+    return out
+
+
+def _run_dir(config: DistillConfig, name: str) -> Path | None:
+    return None if config.output_dir is None else Path(config.output_dir) / name
+
+
+def _save(run_dir: Path | None, policy, optimizer, step: int, config: DistillConfig, data: dict, metrics: list) -> None:
+    """checkpoints/<step>/{pretrained_model, training_state} + last link + metrics.json."""
+    if run_dir is None:
+        return
+    step_dir = run_dir / "checkpoints" / f"{step:06d}"
+    policy.save_pretrained(step_dir / "pretrained_model", _config_json(config), data)
+    ckpt.save_training_state(step_dir / "training_state", optimizer, step, {"metrics": metrics})
+    last = run_dir / "checkpoints" / "last"
+    tmp = last.with_name("last.tmp")
+    tmp.unlink(missing_ok=True)
+    tmp.symlink_to(step_dir.name)
+    tmp.replace(last)  # atomic: a crash never leaves a dangling `last`
+    ckpt.write_json(run_dir / "metrics.json", metrics)
+
+
+def _config_json(config: DistillConfig) -> dict[str, Any]:
+    return asdict(config)
+
+
+def _resume(run_dir: Path | None, loader, data: dict) -> tuple[Any, int, list, Path | None]:
+    """(policy, step, metrics, training_state dir) from checkpoints/last, or (None, 0, [], None)."""
+    last = None if run_dir is None else run_dir / "checkpoints" / "last"
+    if last is None or not last.exists():
+        return None, 0, [], None
+    policy = loader(last / "pretrained_model")
+    stored = ckpt.read_json(last / "pretrained_model" / "data_hashes.json")
+    if stored != data:
+        raise ckpt.CheckpointError(f"{last}: trained on other data {stored}, now given {data}; use a new output_dir")
+    meta = ckpt.read_json(last / "training_state" / "training_state.json")
+    return policy, int(meta["step"]), list(meta.get("metrics", [])), last / "training_state"
+
+
+def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data: dict, loss_fn, desc: str):
+    """The shared optimisation loop: resume, AdamW, clip, log, checkpoint."""
+    resumed, start, metrics, state_dir = _resume(run_dir, type(policy).from_pretrained, data)
+    if resumed is not None:
+        policy = resumed.train()
+        log.info("%s: resuming from step %d", desc, start)
+    optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=config.lr)
+    if state_dir is not None:
+        ckpt.load_training_state(state_dir, optimizer)
+    policy.train()
+    bar = tqdm(range(start, steps), initial=start, total=steps, desc=desc, disable=not config.progress)
+    for step in bar:
+        rng = random.Random(config.seed * 1_000_003 + step)
+        terms = loss_fn(policy, rng)
+        optimizer.zero_grad(set_to_none=True)
+        terms["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip)
+        optimizer.step()
+        values = {k: float(v.detach()) for k, v in terms.items()}
+        bar.set_postfix({k: f"{v:.3f}" for k, v in values.items()})
+        if step == 0 or (step + 1) % config.log_every == 0:
+            metrics.append({"step": step + 1, **values})
+        if (step + 1) % config.save_every == 0 or step + 1 == steps:
+            _save(run_dir, policy, optimizer, step + 1, config, data, metrics)
+    return policy.eval(), metrics
+
+
+def reasoner_terms(policy: ReasoningPolicy, records: Sequence[Record], batch: Sequence[int], rng: random.Random) -> dict[str, torch.Tensor]:
+    """L_Rtn on the batch and L_Con on its Algorithm-1 triplets, from one encoder pass over all KGs."""
+    triplets = contrastive_triplets(records, batch, rng)
+    rows = list(dict.fromkeys([*batch, *(j for t in triplets for j in t[1:])]))
+    where = {r: i for i, r in enumerate(rows)}
+    sel = [records[r] for r in rows]
+    z_hat, mask = policy.prompted_encodings(
+        [r["task"] for r in sel], [r["subgraph"] for r in sel], [r["rationales"] for r in sel]
+    )  # (R, m, T, d)
+    idx = torch.tensor([where[b] for b in batch])
+    l_rtn = rationale_loss(policy.rationale_log_likelihood(z_hat[idx], mask[idx], [records[b]["rationales"] for b in batch]))
+    emb = slot_embeddings(z_hat, mask)  # (R, m, d)
+    pick = lambda k: emb[torch.tensor([where[t[k]] for t in triplets], dtype=torch.long)]  # noqa: E731
+    l_con = contrastive_loss(pick(0), pick(1), pick(2), policy.config.contrastive_margin)
+    return {"loss": l_rtn + policy.config.contrastive_weight * l_con, "l_rtn": l_rtn, "l_con": l_con}
+
+
+def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tokenizer=None) -> ReasoningPolicy:
+    """Algorithm 1, first loop: fit Φ_R (backbone and θ_Pre, θ_Pos, θ_Dec, Ψ) with L_Rtn + L_Con."""
+    _validate(records, config.reasoner.m)
+    tokenizer = tokenizer or tokenizer_from_records(records)
+    policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
+    data = {"records_sha256": records_hash(records), "n_records": str(len(records))}
+    n = len(records)
+
+    def loss_fn(p: ReasoningPolicy, rng: random.Random) -> dict[str, torch.Tensor]:
+        return reasoner_terms(p, records, rng.sample(range(n), min(config.batch_size, n)), rng)
+
+    policy, metrics = _loop(policy, config.reasoner_steps, config, _run_dir(config, "reasoner"), data, loss_fn, "Φ_R")
+    policy.metrics = metrics
+    return policy
+
+
+def generate_rationales(reasoner: ReasoningPolicy, records: Sequence[Record], batch_size: int = 16, progress: bool = True) -> list[list[str]]:
+    """Φ_R's own rationale set for every record (the planner's training input in Algorithm 1)."""
+    out: list[list[str]] = []
+    for i in tqdm(range(0, len(records), batch_size), desc="Φ_R rationales", disable=not progress):
+        chunk = records[i : i + batch_size]
+        out.extend(reasoner.generate_batch([r["task"] for r in chunk], [r["subgraph"] for r in chunk]))
+    return out
+
+
+def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, config: DistillConfig) -> PlanningPolicy:
+    """Algorithm 1, second loop: fit Φ_P with L_Plan on rationales the trained Φ_R generates.
+
+    Φ_R is frozen in this loop, so its rationales are generated once up front instead of per batch.
+    """
+    _validate(records, reasoner.config.m)
+    if config.planner_rationales == "generated":
+        rationales = generate_rationales(reasoner, records, progress=config.progress)
+    else:
+        rationales = [list(r["rationales"]) for r in records]
+    policy = build_planning_policy(config.size, reasoner.tokenizer, config.planner, config.seed, config.pretrained_gpt2)
+    data = {"records_sha256": records_hash(records), "n_records": str(len(records)), "rationales_sha256": records_hash([{"r": r} for r in rationales])}
+    plans = [r["plan"] for r in records]
+    n = len(records)
+
+    def loss_fn(p: PlanningPolicy, rng: random.Random) -> dict[str, torch.Tensor]:
+        batch = rng.sample(range(n), min(config.batch_size, n))
+        return {"loss": p.plan_loss([rationales[b] for b in batch], [plans[b] for b in batch])}
+
+    policy, metrics = _loop(policy, config.planner_steps, config, _run_dir(config, "planner"), data, loss_fn, "Φ_P")
+    policy.metrics = metrics
+    return policy
