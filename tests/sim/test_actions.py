@@ -153,3 +153,17 @@ def test_malformed_tasks_fail_with_a_clear_error():
     with pytest.raises(ValueError, match="appears twice"):
         AlfredEnv(make_task("pick_and_place_simple", "Apple", "Fridge",
                             objects=(R("Fridge_1", "Fridge"), R("Fridge_1", "Fridge"))))
+
+
+def test_look_lists_objects_here_outside_the_faced_receptacle():
+    from conftest import O, R
+    objects = (R("Desk_1", "Desk", location="loc_bar_1"), R("Bed_1", "Bed", location="loc_bar_2"),
+               O("Book_1", "Book", "Desk_1"), O("Ball_1", "BasketBall", None, location="loc_bar_1"))
+    env = AlfredEnv(make_task("pick_and_place_simple", "Book", "Bed", objects=objects))
+    assert env.reset().startswith("You are in the middle of a room.")
+    assert env.step("look").observation.startswith("You are in the middle of a room. Looking quickly around")
+    env.step("go to desk 1")
+    assert env.step("look").observation == "You are facing the desk 1. Next to it, you see a basketball 1."
+    env.step("take book 1 from desk 1")
+    env.step("go to bed 1")
+    assert env.step("look").observation == "You are facing the bed 1. Next to it, you see nothing."

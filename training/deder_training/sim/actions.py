@@ -102,6 +102,7 @@ def take(world: World, o_id: str, r_id: str) -> Outcome:
         return fail(f"{o.name} cannot be picked up")
     world.remove_from(o_id, r_id)  # PDDL: only this inReceptacle fact goes; others stay
     world.holding = o_id
+    o.object_location = ""
     world.last_seen.pop(o_id, None)
     return Outcome(True, f"You pick up the {o.name} from the {r.name}.")
 
@@ -120,6 +121,7 @@ def put(world: World, o_id: str, target_id: str, catalog: SceneCatalog) -> Outco
     if not world.can_contain(t.type, o.type):
         return fail(f"a {o.type} does not fit in/on a {t.type}")
     world.holding = None
+    o.object_location = world.agent_location
     world.place(o_id, target_id)
     world.last_seen[o_id] = target_id
     return Outcome(True, f"You put the {o.name} in/on the {t.name}.")
@@ -134,6 +136,7 @@ def _put_inside(world: World, o_id: str, m_id: str, catalog: SceneCatalog) -> Ou
     if not world.can_contain(m.type, o.type):
         return fail(f"a {o.type} does not fit in a {m.type}")
     world.holding = None
+    o.object_location = world.agent_location
     world.place_inside(o_id, m_id)
     world.last_seen[o_id] = m.parents[0]
     return Outcome(True, f"You put the {o.name} in/on the {m.name}.")

@@ -96,6 +96,7 @@ def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
         in_recep.setdefault(obj, []).append(recep)
     in_object = dict(facts.get("inReceptacleObject", []))
     at_location = dict(facts.get("receptacleAtLocation", []))
+    object_at = dict(facts.get("objectAtLocation", []))
     starts = [loc for agent, loc in facts.get("atLocation", []) if agent.startswith("agent")]
     if len(starts) != 1:
         raise TaskRejected(f"expected one agent start location, found {len(starts)}")
@@ -115,7 +116,7 @@ def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
             parent=(in_recep.get(entity_id) or [None])[0], also_in=tuple(in_recep.get(entity_id, [])[1:]),
             opened=entity_id in unary["opened"],
             toggled=entity_id in unary["isToggled"], sliced=entity_id in unary["isSliced"],
-            location=at_location.get(entity_id, ""), openable=entity_id in unary["openable"],
+            location=at_location.get(entity_id, "") if is_recep else object_at.get(entity_id, ""), openable=entity_id in unary["openable"],
             pickupable=entity_id in unary["pickupable"], hot=entity_id in unary["isHot"],
             cool=entity_id in unary["isCool"], clean=entity_id in unary["isClean"],
             container=in_object.get(entity_id),

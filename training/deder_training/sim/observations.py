@@ -52,10 +52,11 @@ def describe_look(world: World) -> str:
     ents = world.entities
     names = [ents[r].name for r in here]
     facing = names[0] if len(names) == 1 else ", ".join(names[:-1]) + ", and " + names[-1]
-    # The engine also lists objects whose objectAtLocation is here but that sit outside the faced
-    # receptacle; the simulator does not track objectAtLocation, so it says "nothing" (no transcript has
-    # a `look` at a receptacle to check this against).
-    return f"You are facing the {facing}. Next to it, you see nothing."
+    # The grammar's list_objects_on_the_floor: objects at this location not in/on a receptacle here.
+    # (No transcript contains a `look` at a receptacle, so this form is unchecked against the engine.)
+    loose = sorted((e for e in ents.values() if e.object_location == world.agent_location and not e.is_receptacle
+                    and any(r not in e.parents for r in here)), key=lambda e: e.key)
+    return f"You are facing the {facing}. Next to it, you see {list_things([e.name for e in loose])}."
 
 
 def describe_arrival(world: World, receptacle_id: str) -> str:

@@ -51,7 +51,7 @@ class ObjectSpec:
     sliced: bool = False
     dirty: bool = False
     # Added for the simulator (all optional; None = derive from the type via the SceneCatalog):
-    location: str = ""  # receptacles: the ALFWorld location id that reaches it ("" = generated)
+    location: str = ""  # receptacles: the ALFWorld location that reaches it; objects: objectAtLocation
     openable: bool | None = None
     pickupable: bool | None = None
     hot: bool = False

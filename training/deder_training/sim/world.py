@@ -27,7 +27,8 @@ class Entity:
     name: str  # display name, e.g. "alarmclock 2"
     key: str  # sort key (lower-cased id): the engine lists things in this order
     is_receptacle: bool
-    location: str = ""  # receptacles only
+    location: str = ""  # receptacles: where the agent stands to reach it
+    object_location: str = ""  # objects: PDDL objectAtLocation ("" while held)
     parents: list[str] = field(default_factory=list)  # receptacles it is in/on (PDDL inReceptacle)
     container: str | None = None  # movable receptacle object it is inside
     openable: bool = False
@@ -109,6 +110,7 @@ class World:
             if receptacle_id in entity.parents:
                 entity.parents.remove(receptacle_id)
                 self.contents[receptacle_id].remove(moved)
+                entity.object_location = ""
 
     def place(self, obj_id: str, receptacle_id: str) -> None:
         """Put an object (and its contents) in/on a receptacle."""
@@ -117,6 +119,7 @@ class World:
             if receptacle_id not in entity.parents:
                 entity.parents.append(receptacle_id)
                 self._insert(self.contents[receptacle_id], moved)
+                entity.object_location = self.entities[receptacle_id].location
 
     def place_inside(self, obj_id: str, mrecep_id: str) -> None:
         """Put an object into a movable receptacle object; it joins the movable's receptacles too."""
@@ -146,7 +149,8 @@ def build_world(task: Task, catalog: SceneCatalog | None = None) -> World:
             locations.add(loc)
         entities[spec.object_id] = Entity(
             id=spec.object_id, type=t, name="", key=spec.object_id.lower(), is_receptacle=spec.is_receptacle,
-            location=loc if spec.is_receptacle else "", container=spec.container,
+            location=loc if spec.is_receptacle else "", object_location="" if spec.is_receptacle else loc,
+            container=spec.container,
             parents=[p for p in (spec.parent, *spec.also_in) if p is not None],
             openable=spec.openable if spec.openable is not None else (spec.is_receptacle and cat.is_openable(t)),
             opened=spec.opened,
@@ -184,6 +188,8 @@ def build_world(task: Task, catalog: SceneCatalog | None = None) -> World:
             elif p not in entities:
                 raise ValueError(f"task {task.task_id}: {e.id} starts in {p!r}, which is not in task.objects")
         e.parents = parents
+        if not e.object_location and parents:  # generated objects lie where their receptacle is
+            e.object_location = entities[parents[0]].location
         if e.container is not None and e.container not in entities:
             raise ValueError(f"task {task.task_id}: {e.id} starts inside {e.container!r}, not in task.objects")
         if e.container is not None:
