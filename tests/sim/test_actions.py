@@ -158,7 +158,7 @@ def test_malformed_tasks_fail_with_a_clear_error():
 def test_look_lists_objects_here_outside_the_faced_receptacle():
     from conftest import O, R
     objects = (R("Desk_1", "Desk", location="loc_bar_1"), R("Bed_1", "Bed", location="loc_bar_2"),
-               O("Book_1", "Book", "Desk_1"), O("Ball_1", "BasketBall", None, location="loc_bar_1"))
+               O("Book_1", "Book", "Desk_1"), O("BasketBall_1", "BasketBall", None, location="loc_bar_1"))
     env = AlfredEnv(make_task("pick_and_place_simple", "Book", "Bed", objects=objects))
     assert env.reset().startswith("You are in the middle of a room.")
     assert env.step("look").observation.startswith("You are in the middle of a room. Looking quickly around")
