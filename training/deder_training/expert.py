@@ -174,8 +174,8 @@ class RuleExpert:
     def _take(self, otype: str, idx: int, exclude: tuple[str, ...] = (), prefer_sliced: bool = False) -> Intent:
         b = self.belief
         found = [(o, r) for o, r in b.seen_of_type(otype) if o not in exclude and o not in self.placed]
-        if prefer_sliced:
-            found.sort(key=lambda x: x[0] not in b.sliced)
+        if prefer_sliced:  # a sliced goal needs the instances the expert sliced
+            found = [x for x in found if x[0] in b.sliced] or found
         if not found:
             return self._search(otype, idx)
         here = [x for x in found if x[1] == b.location]
@@ -263,11 +263,12 @@ class RuleExpert:
     def _slice_phase(self, held: str) -> Intent:
         """Pick up a knife, slice the target where it lies, put the knife down."""
         b = self.belief
-        if not any(name_type(o) == self.obj for o in b.sliced):
+        need = 2 if self.goal.task_type == "pick_two_obj_and_place" else 1
+        if sum(name_type(o) == self.obj for o in b.sliced) < need:
             if held not in KNIVES:
                 knife = next((k for k in KNIVES if b.seen_of_type(k)), KNIVES[0])
                 return self._take(knife, 0)
-            found = b.seen_of_type(self.obj)
+            found = [x for x in b.seen_of_type(self.obj) if x[0] not in b.sliced]
             if not found:
                 return self._search(self.obj, 1)
             return self._goto_or(found[0][1], self._plan("SliceObject", self.obj), 1, self.obj)

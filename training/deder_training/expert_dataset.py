@@ -1,6 +1,7 @@
 """D_exp: the PDDL-rule expert rolled out into transitions (o_t, a_t, h), JSONL as docs/CONTRACTS.md says.
 
-Tasks are procedural (all 7 types, cycling) over the scenes outside the Unseen Environment hold-out. Like
+Tasks are procedural (all 7 types, cycling; 10% with a sliced target, as ALFRED's ``*_slice`` variants) over
+the scenes outside the Unseen Environment hold-out. Like
 ALFRED, which kept only the trajectories its planner completed, a drawn task enters D_exp only if the
 expert wins it within ``max_steps`` using Table A.6 plans alone; the manifest counts the draws left out.
 Every episode ends with the expert's ``End`` transition. Beside ``expert.jsonl``: ``tasks.jsonl`` (the
@@ -109,11 +110,11 @@ def expert_solves(task: Task, max_steps: int = 50) -> bool:
 
 
 def solvable_tasks(n: int, seed: int, scenes: list[str] | None = None, prefix: str = "procgen",
-                   max_steps: int = 50) -> tuple[list[Task], int]:
+                   max_steps: int = 50, sliced_fraction: float = 0.1) -> tuple[list[Task], int]:
     """The first ``n`` procedural tasks the expert solves; returns (tasks, draws left out)."""
     drawn = max(n + n // 20 + 8, 1)
     while True:
-        pool = generate_tasks(drawn, seed, scenes=scenes, prefix=prefix)
+        pool = generate_tasks(drawn, seed, scenes=scenes, prefix=prefix, sliced_fraction=sliced_fraction)
         kept = [t for t in pool if expert_solves(t, max_steps)]
         if len(kept) >= n or drawn > 4 * n + 64:
             kept = kept[:n]
@@ -123,7 +124,7 @@ def solvable_tasks(n: int, seed: int, scenes: list[str] | None = None, prefix: s
 
 
 def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: int = 0, max_steps: int = 50,
-                         tasks: list[Task] | None = None) -> Path:
+                         tasks: list[Task] | None = None, sliced_fraction: float = 0.1) -> Path:
     """Write D_exp to ``out_dir``; returns the path of ``expert.jsonl``."""
     if n_trajectories < 1:
         raise ValueError(f"n_trajectories: expected >= 1, got {n_trajectories}")
@@ -132,7 +133,8 @@ def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: i
     scenes = [s for s in default_catalog().scenes if s not in HOLDOUT_SCENES]
     left_out = 0
     if tasks is None:
-        tasks, left_out = solvable_tasks(n_trajectories, seed, scenes=scenes, max_steps=max_steps)
+        tasks, left_out = solvable_tasks(n_trajectories, seed, scenes=scenes, max_steps=max_steps,
+                                         sliced_fraction=sliced_fraction)
     jsonl = out / "expert.jsonl"
     steps, types = [], Counter()
     with jsonl.open("w", encoding="utf-8") as fh:
@@ -145,6 +147,7 @@ def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: i
     tasks_sha = write_tasks(out / "tasks.jsonl", tasks)
     manifest = {
         "config": {"n_trajectories": n_trajectories, "max_steps": max_steps, "source": "procgen",
+                   "sliced_fraction": sliced_fraction,
                    "holdout_scenes": list(HOLDOUT_SCENES)},
         "seed": seed, "code_version": code_version(), "sha256": sha256_file(jsonl), "tasks_sha256": tasks_sha,
         "trajectories": len(tasks), "transitions": sum(1 for _ in jsonl.open()), "draws_left_out": left_out,
