@@ -102,7 +102,8 @@ class World:
     def remove_from(self, obj_id: str, receptacle_id: str) -> None:
         """PDDL ``(not (inReceptacle o r))`` for this one ``r``; what is inside ``o`` leaves ``r`` too."""
         obj = self.entities[obj_id]
-        if obj.container is not None:  # taken out of a bowl: no longer inside it
+        # Taken out of a bowl: no longer inside it (ALFWorld's PickupObject leaves inReceptacleObject be).
+        if obj.container is not None and self.carry_contents:
             self.inner[obj.container].remove(obj_id)
             obj.container = None
         for moved in [obj_id, *self.inner.get(obj_id, [])] if self.carry_contents else [obj_id]:
