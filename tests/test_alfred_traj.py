@@ -84,3 +84,26 @@ def test_every_trajectory_loads_or_is_rejected_with_a_reason():
     # Measured: train 6524/6574, valid_seen 249/251 load; the rest name what the plan lacks.
     assert counts["train"][1] == 6574 and counts["train"][0] >= 6500
     assert counts["valid_seen"][1] == 251 and counts["valid_seen"][0] >= 245
+
+
+@needs_data
+def test_reconstructed_placement_against_alfworld_ground_truth():
+    import re
+
+    games = DATA.parents[1] / "alfworld" / "json_2.1.1" / "valid_seen"
+    if not games.exists():
+        pytest.skip("ALFWorld games not present")
+    agree = total = 0
+    for game in sorted(games.glob("*/*/game.tw-pddl"))[:60]:
+        try:
+            task = load_trajectory(game.parent / "traj_data.json")
+        except TaskRejected:
+            continue
+        problem = json.loads(game.read_text())["pddl_problem"]
+        truth = {a.lower(): b.lower() for a, b in re.findall(r"\(inReceptacle (\S+) (\S+)\)", problem)}
+        for o in task.objects:
+            if not o.is_receptacle and o.object_id.lower() in truth:
+                total += 1
+                agree += truth[o.object_id.lower()] == o.parent.lower()
+    # Measured 53.6% over all valid_seen trials: the layouts lack many receptacles (tables, burners).
+    assert total > 500 and agree / total > 0.45, (agree, total)
