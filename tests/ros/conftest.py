@@ -3,7 +3,6 @@ weights), a private ROS domain per test module, and node processes that are alwa
 
 from __future__ import annotations
 
-import json
 import random
 import subprocess
 import sys
@@ -41,21 +40,43 @@ def simulator_texts(n_tasks: int = 4, seed: int = 0) -> list[str]:
     return texts
 
 
-def build_tiny_checkpoint(root: Path, seed: int = 0) -> Path:
-    """A DederPolicy checkpoint of tiny random (untrained) models built from config."""
+def scramble(module, std: float, seed: int) -> None:
+    """Redraw every weight matrix with a larger spread: an untrained T5 emits EOS at once, which would
+    make every rationale empty and every plan the same; scrambled weights make outputs input-sensitive."""
     import torch
 
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for param in module.parameters():
+            if param.dim() >= 2:
+                param.copy_(torch.randn(param.shape, generator=gen) * std)
+
+
+def build_tiny_checkpoint(root: Path, seed: int = 0, max_new_tokens: int = 8) -> Path:
+    """A DederPolicy checkpoint of tiny random (untrained) models built from config.
+
+    Short decoding budgets keep the graph tests fast on 2 cores; equality of plans holds for any setting.
+    """
+    import torch
+
+    from deder_kg_node.graph import KGConfig
+
     from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.ros.layout import write_policy_dir
     from deder_training.tokenization import train_domain_tokenizer
 
     torch.set_num_threads(1)
     tokenizer = train_domain_tokenizer(simulator_texts())
-    reasoner = build_reasoning_policy("tiny", tokenizer, seed=seed)
-    planner = build_planning_policy("tiny", tokenizer, seed=seed + 1)
-    reasoner.save_pretrained(root / "reasoner")
-    planner.save_pretrained(root / "planner")
+    from deder_planner_node.configuration_planner import PlannerConfig
+    from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+
+    reasoner = build_reasoning_policy("tiny", tokenizer, ReasonerConfig(max_new_tokens=max_new_tokens), seed=seed)
+    planner = build_planning_policy("tiny", tokenizer, PlannerConfig(max_new_tokens=max_new_tokens, max_input_tokens=256),
+                                    seed=seed + 1)
+    scramble(reasoner, 0.3, seed)
+    scramble(planner, 0.3, seed + 1)
     # The lexical encoder keeps the KG stage cheap on 2 cores; equality of plans holds for either encoder.
-    (root / "kg_config.json").write_text(json.dumps({"encoder": "lexical", "delta": 0.1, "top_k": 24}))
+    write_policy_dir(root, reasoner, planner, KGConfig(encoder="lexical", delta=0.1, top_k=24))
     return root
 
 

@@ -23,8 +23,9 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from deder_kg_node import EmbodiedKG, KGConfig, retrieve_with_config, update_graph
 from deder_kg_node.embeddings import make_encoder
+from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.graph import KGConfig
 from deder_msgs_py import ros_glue
 from deder_msgs_py.ros_glue import ParamSpec, StartupError
 from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, decode, encode
@@ -112,7 +113,7 @@ class KgNode(Node):
         )
         self.episode = -1
         self.task = ""
-        self.graph = None
+        self.graph: EpisodeKG | None = None
         self.next_step = 0
         self.queue: deque[_Observation] = deque()
         self.plans: dict[int, str] = {}  # step -> plan of the current episode
@@ -142,7 +143,8 @@ class KgNode(Node):
             return
         self.episode += 1
         self.task = msg.data
-        self.graph = EmbodiedKG(self.base_config.max_triples)
+        self.graph = EpisodeKG(self.config())
+        self.graph.reset(self.task)
         self.next_step = 0
         self.plans.clear()
         self.awaiting = None
@@ -206,16 +208,16 @@ class KgNode(Node):
             self.awaiting = None
             started = time.perf_counter()
             if self.queue:  # a newer observation is waiting: fold this one in, publish only the newest
-                self.graph = update_graph(self.graph, last_action, obs.text)
+                self.graph.observe(obs.text, last_action)
                 self.health.drop("stale", f"episode {obs.episode} step {obs.step}")
                 continue
-            # The same U then V, with the same arguments, as DederPolicy.act.
-            self.graph = update_graph(self.graph, last_action, obs.text)
-            triples = retrieve_with_config(self.graph, obs.text, self.task, self.config())
+            # EpisodeKG is the one U-then-V implementation shared with the in-process policy and training.
+            self.graph.config = self.config()  # δ / top_k set at run time apply from this step on
+            triples = self.graph.observe(obs.text, last_action)
             latency_ms = (time.perf_counter() - started) * 1000.0
             payload = KnowledgeGraph(
                 episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,
-                total_triples=len(self.graph), stamp=obs.stamp, latency_ms=latency_ms,
+                total_triples=len(self.graph.kg), stamp=obs.stamp, latency_ms=latency_ms,
             )
             self.pub.publish(String(data=encode(payload)))
             self.awaiting = (obs.step, time.monotonic())

@@ -8,7 +8,9 @@ callback group, so a set superseded before it was served is dropped as stale and
 from __future__ import annotations
 
 import sys
+import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -18,7 +20,9 @@ from std_msgs.msg import String
 from deder_msgs_py import ros_glue
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
-from deder_msgs_py.topics import PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
+from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
+
+ENTITY_CACHE = 64  # steps of entity sets kept for constrained decoding
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) and v else "expected a checkpoint directory",
@@ -36,8 +40,9 @@ def generation_parameters(policy: object) -> dict[str, ParamSpec]:
                                "beam size of the plan decoder (default: the checkpoint's)"),
         "max_new_tokens": ParamSpec(policy.config.max_new_tokens, ros_glue.positive_int,
                                     "most tokens of one plan string (default: the checkpoint's)"),
-        "constrained_decoding": ParamSpec(True, lambda v: None if isinstance(v, bool) else f"expected a bool, got {v!r}",
-                                          "restrict decoding to Table A.6 plans over the objects named in the rationales"),
+        # Off by default, as in DederPolicy; on, plans may only name the entities of the step's subgraph.
+        "constrained_decoding": ParamSpec(False, lambda v: None if isinstance(v, bool) else f"expected a bool, got {v!r}",
+                                          "restrict decoding to Table A.6 plans over the step's KG entities"),
     }
 
 
@@ -78,7 +83,24 @@ class PlannerNode(Node):
         self.wake = self.create_guard_condition(self.infer, MutuallyExclusiveCallbackGroup())
         self.create_subscription(String, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
+        # Constrained decoding needs the entities of the step's subgraph, which the KG node published
+        # before the reasoner even started on it; they are cached by (episode, step).
+        self.entities: OrderedDict[tuple[int, int], set[str]] = OrderedDict()
+        self._entities_lock = threading.Lock()
+        self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"ready: {identity}")
+
+    def on_kg(self, msg: String) -> None:
+        """Remember the entity names of a step's subgraph (subjects and objects of its triples)."""
+        try:
+            kg = decode("kg", msg.data)
+        except PayloadError:
+            return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
+        with self._entities_lock:
+            self.entities[(kg.episode, kg.step)] = subgraph_entities(kg.triples)
+            while len(self.entities) > ENTITY_CACHE:
+                self.entities.popitem(last=False)
 
     def on_rationales(self, msg: String) -> None:
         """Validate a RationaleSet and park it for inference."""
@@ -95,6 +117,16 @@ class PlannerNode(Node):
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
         self.wake.trigger()
 
+    def _allowed(self, episode: int, step: int) -> set[str] | None:
+        """The entity set for constrained decoding, or None when decoding is unconstrained."""
+        if not self.params["constrained_decoding"]:
+            return None
+        with self._entities_lock:
+            allowed = self.entities.get((episode, step))
+        if allowed is None:
+            self.health.drop("unconstrained_no_kg", f"episode {episode} step {step}")
+        return allowed
+
     def infer(self) -> None:
         """Φ_P on the newest parked set; publish the plan string, then its tagged record."""
         rset = self.slot.take()
@@ -104,7 +136,7 @@ class PlannerNode(Node):
         try:
             self.policy.config.num_beams = self.params["num_beams"]
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
-            plan = self.policy.generate(rset.rationales, allowed_objects=None)
+            plan = self.policy.generate(list(rset.rationales), self._allowed(rset.episode, rset.step))
         except (ValueError, RuntimeError) as err:
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {err}")
             return
@@ -116,6 +148,11 @@ class PlannerNode(Node):
         self.plan_pub.publish(String(data=plan))
         self.info_pub.publish(String(data=encode(info)))
         self.health.served(latency_ms)
+
+
+def subgraph_entities(triples: list) -> set[str]:
+    """The names a constrained plan may mention: subject and object of every retrieved triple."""
+    return {name for t in triples for name in (t[0], t[-1])}
 
 
 def main(args: list[str] | None = None) -> None:

@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          description="Roll out tasks in the simulator (no ROS graph needed) and write a bag.")
     rec.add_argument("--out", type=Path, required=True, help="bag directory to create (must not exist)")
     rec.add_argument("--policy", default="expert",
-                     help="'expert' (rule-based, default) or a DederPolicy checkpoint directory")
+                     help="'expert' (rule-based, default) or a trained policy (DederPolicy dir or pipeline run)")
     rec.add_argument("--tasks", type=int, default=5, help="number of procedurally generated tasks (default 5)")
     rec.add_argument("--seed", type=int, default=0, help="task-generation seed (default 0)")
     rec.add_argument("--max-steps", type=int, default=30, help="step limit per episode (default 30)")
@@ -44,12 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def policy_factory(spec: str):  # noqa: ANN201 - returns a callable task -> Policy
     """``expert`` -> the rule-based expert per task; a directory -> one DederPolicy for all tasks."""
     if spec == "expert":
-        from deder_training.policies import ExpertPolicy
+        from deder_training.ros.bag_record import expert_policy
 
-        return lambda task: ExpertPolicy(task)
-    from deder_training.deder_policy import DederPolicy
+        return expert_policy
+    from deder_training.ros.layout import load_policy
 
-    policy = DederPolicy.from_pretrained(spec)
+    policy = load_policy(spec)
     return lambda task: policy
 
 

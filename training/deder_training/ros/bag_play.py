@@ -28,6 +28,7 @@ class StepReport:
     recorded_plan: str
     stack_plan: str | None
     latency_ms: float | None
+    rationales: tuple[str, ...] = ()
 
     @property
     def matches(self) -> bool:
@@ -44,7 +45,8 @@ def play_lockstep(client: StackClient, path: Path, step_timeout_s: float) -> lis
             sent = client.publish_observation(obs)
             reply = client.wait_reply(kg_episode, step, step_timeout_s)
             recorded = episode.reference_plans[step] if step < len(episode.reference_plans) else ""
-            reports.append(StepReport(index, step, obs, recorded, reply.plan, (reply.received - sent) * 1000.0))
+            reports.append(StepReport(index, step, obs, recorded, reply.plan, (reply.received - sent) * 1000.0,
+                                      reply.rationales))
     return reports
 
 
@@ -81,7 +83,8 @@ def play_timed(client: StackClient, path: Path, rate: float, tail_timeout_s: flo
             reply = answers.get((index, s))
             recorded = ep.reference_plans[s] if s < len(ep.reference_plans) else ""
             latency = (reply.received - sent[(index, s)]) * 1000.0 if reply else None
-            reports.append(StepReport(index, s, obs, recorded, reply.plan if reply else None, latency))
+            reports.append(StepReport(index, s, obs, recorded, reply.plan if reply else None, latency,
+                                      reply.rationales if reply else ()))
     return reports
 
 

@@ -44,4 +44,4 @@ def expert_policy(task: Any) -> Any:
     """The rule-based expert for ``task`` (the default recording policy)."""
     from deder_training.policies import ExpertPolicy
 
-    return ExpertPolicy(task)
+    return ExpertPolicy(task.goal)

@@ -139,11 +139,11 @@ class Bringup:
         self.stop()
 
 
-def stack_overrides(checkpoint: Path | str) -> dict[str, dict[str, Any]]:
-    """Node parameters that point the three nodes at one DederPolicy checkpoint directory."""
-    root = Path(checkpoint).resolve()
-    return {
-        "kg_node": {"checkpoint": str(root)},
-        "reasoner_node": {"checkpoint": str(root / "reasoner")},
-        "planner_node": {"checkpoint": str(root / "planner")},
-    }
+
+def stack_overrides(checkpoint: Path | str, scratch: Path | None = None) -> dict[str, dict[str, Any]]:
+    """Node parameters that point the three nodes at one trained policy (see ``layout.resolve``)."""
+    from deder_training.ros.layout import node_overrides
+
+    if scratch is None:
+        scratch = Path(tempfile.mkdtemp(prefix="deder-kg-"))
+    return node_overrides(checkpoint, scratch)

@@ -59,6 +59,7 @@ class Reply:
     plan: str
     received: float
     latencies_ms: dict[str, float]
+    rationales: tuple[str, ...] = ()
 
 
 class StackClient:
@@ -103,7 +104,8 @@ class StackClient:
             self.bad_replies += 1
             return
         with self._cond:
-            self.replies.append(Reply(plan.episode, plan.step, plan.plan, time.perf_counter(), plan.latencies_ms))
+            self.replies.append(Reply(plan.episode, plan.step, plan.plan, time.perf_counter(), plan.latencies_ms,
+                                      tuple(plan.rationales)))
             self._cond.notify_all()
 
     def _on_diag(self, msg: Any) -> None:

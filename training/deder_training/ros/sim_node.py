@@ -68,7 +68,7 @@ def run_closed_loop(tasks: list, seeds: list[int], max_steps: int, step_timeout_
     try:
         client.wait_for_stack(stack_timeout_s)
         policy = RosPolicy(client, step_timeout_s)
-        result = evaluate(lambda: policy, tasks, seeds, max_steps)
+        result = evaluate(lambda task, seed: policy, tasks, seeds, max_steps, desc="closed loop")
         return result, policy.latencies_ms
     finally:
         client.close()
@@ -98,8 +98,9 @@ def make_tasks(n: int, seed: int) -> list:
 
 
 def summary_line(result: Any) -> str:
-    """``SR 0.400 GC 0.550 over 10 episodes`` from an EvalResult."""
-    return f"SR {result.success_rate:.3f} GC {result.goal_condition_rate:.3f} over {result.episodes} episodes"
+    """``SR 40.0 ± 0.0 %  GC 55.0 ± 0.0 %  (10 tasks x 1 seed)`` from an EvalResult."""
+    return (f"SR {result.sr_mean:.1f} ± {result.sr_std:.1f} %  GC {result.gc_mean:.1f} ± {result.gc_std:.1f} %  "
+            f"({result.n_tasks} tasks x {len(result.seeds)} seed)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     print(summary_line(result), flush=True)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"result": _plain(result), "latencies_ms": latencies}, indent=2))
+        args.out.write_text(json.dumps({"result": result.summary(), "episodes": _plain(result.episodes),
+                                        "latencies_ms": latencies}, indent=2))
     return 0
 
 

@@ -1,0 +1,165 @@
+"""Graph tests with real processes: the three nodes on a private localhost domain reproduce the in-process
+DederPolicy exactly (bag replay and closed loop), and reject malformed input while they keep serving."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import pytest
+
+from deder_training.ros.bag_play import play_lockstep
+from deder_training.ros.bag_record import expert_policy, record
+from deder_training.ros.bringup import Bringup, stack_overrides
+from deder_training.ros.graph import StackClient, ros_env
+from deder_training.ros.layout import load_policy
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+MAX_STEPS = 6
+
+
+@pytest.fixture(scope="module")
+def domain() -> int:
+    return random.randint(101, 232)
+
+
+@pytest.fixture(scope="module")
+def stack(tiny_checkpoint: Path, domain: int, tmp_path_factory: pytest.TempPathFactory):
+    """kg_node, reasoner_node and planner_node as three processes; always stopped at teardown."""
+    scratch = tmp_path_factory.mktemp("stack")
+    up = Bringup(overrides=stack_overrides(tiny_checkpoint, scratch), env=ros_env(domain), log_dir=scratch)
+    up.start()
+    client = StackClient("test_client", domain_id=domain)
+    try:
+        client.wait_for_stack(90.0)
+        yield up, client
+    finally:
+        client.close()
+        codes = up.stop()
+    assert all(code == 0 for code in codes.values()), codes  # SIGINT gives a clean exit
+
+
+@pytest.fixture(scope="module")
+def tasks():
+    from deder_training.sim.procgen import generate_tasks
+
+    return generate_tasks(3, seed=5)
+
+
+@pytest.fixture(scope="module")
+def reference(tiny_checkpoint: Path):
+    """The in-process policy over the same checkpoint (what the nodes must reproduce)."""
+    import torch
+
+    torch.set_num_threads(1)
+    return load_policy(tiny_checkpoint)
+
+
+def test_bag_replay_publishes_the_in_process_plan_for_every_step(stack, tasks, reference, tmp_path: Path) -> None:
+    _, client = stack
+    bag, episodes = record(tmp_path / "bag", tasks, expert_policy, max_steps=MAX_STEPS)
+    reports = play_lockstep(client, bag, step_timeout_s=60.0)
+    assert len(reports) == sum(len(e.observations) for e in episodes) > 0
+    expected, rationales, subgraphs = [], [], set()
+    for episode in episodes:
+        reference.reset(episode.task)
+        for obs in episode.observations:
+            expected.append(reference.act(obs))
+            rationales.append(tuple(reference.last_step.rationales))
+            subgraphs.add(reference.last_step.subgraph)
+    assert len(subgraphs) > 1 and len(set(rationales)) > 1, "the inputs should differ from step to step"
+    assert [r.stack_plan for r in reports] == expected
+    assert [r.rationales for r in reports] == rationales
+
+
+def test_closed_loop_sr_matches_in_process_evaluation(stack, tasks, reference) -> None:
+    from deder_training.evaluation import evaluate
+    from deder_training.ros.sim_node import RosPolicy
+
+    _, client = stack
+    ros_policy = RosPolicy(client, step_timeout_s=60.0)
+    plans: dict[str, list[str]] = {"ros": [], "in_process": []}
+
+    class Recording:
+        """Wraps a policy to keep its plans (the episode loop is evaluate's own)."""
+
+        def __init__(self, inner, key: str) -> None:
+            self.inner, self.key = inner, key
+
+        def reset(self, task: str) -> None:
+            self.inner.reset(task)
+
+        def act(self, observation: str) -> str:
+            plan = self.inner.act(observation)
+            plans[self.key].append(plan)
+            return plan
+
+    ros = evaluate(lambda task, seed: Recording(ros_policy, "ros"), tasks, [0], MAX_STEPS)
+    local = evaluate(lambda task, seed: Recording(reference, "in_process"), tasks, [0], MAX_STEPS)
+    assert plans["ros"] == plans["in_process"] and plans["ros"]
+    assert (ros.sr_mean, ros.gc_mean) == (local.sr_mean, local.gc_mean)
+    assert [(e.won, e.gc, e.steps) for e in ros.episodes] == [(e.won, e.gc, e.steps) for e in local.episodes]
+
+
+def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> None:
+    from std_msgs.msg import String
+
+    from deder_msgs_py import ros_glue
+    from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, RATIONALES_TOPIC
+
+    _, client = stack
+    pubs = {t: client.node.create_publisher(String, t, ros_glue.qos_profile(t))
+            for t in (KG_TOPIC, RATIONALES_TOPIC, PLAN_INFO_TOPIC)}
+    from deder_training.ros.graph import wait_until
+
+    wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0, "node subscriptions")
+    client.task_pub.publish(String(data="   "))  # empty task
+    client.obs_pub.publish(String(data=""))  # empty observation
+    pubs[PLAN_INFO_TOPIC].publish(String(data="{not json"))
+    pubs[KG_TOPIC].publish(String(data='{"kind":"kg","version":99,"episode":0,"step":0}'))
+    pubs[RATIONALES_TOPIC].publish(String(data='{"kind":"rationales","version":1,"episode":-1,"step":0}'))
+
+    def counted(diag: dict) -> bool:
+        kg, rs, pl = (diag.get(n, {}) for n in ("kg_node", "reasoner_node", "planner_node"))
+        return (kg.get("rejected[/deder/task]") == "1" and kg.get("rejected[/deder/observation]") == "1"
+                and kg.get("rejected[/deder/plan_info]") == "1" and rs.get("rejected[/deder/kg]") == "1"
+                and pl.get("rejected[/deder/rationales]") == "1")
+
+    client.wait_diagnostics(counted, 15.0)
+    # Still serving: a fresh episode gets its plan.
+    from deder_training.sim.env import AlfredEnv
+
+    episode = client.start_episode(tasks[0].description)
+    client.publish_observation(AlfredEnv(tasks[0]).reset())
+    assert client.wait_reply(episode, 0, 60.0).plan is not None
+    assert not stack[0].failed()
+
+
+def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
+    """Runs last in this module: it moves the reasoner's (episode, step) gate far ahead."""
+    from std_msgs.msg import String
+
+    from deder_msgs_py import ros_glue
+    from deder_msgs_py.schemas import KnowledgeGraph, encode
+    from deder_msgs_py.topics import KG_TOPIC
+
+    _, client = stack
+    pub = client.node.create_publisher(String, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
+    from deder_training.ros.graph import wait_until
+
+    wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "reasoner subscription")
+    kg = dict(triples=[("Agent", "At", "Fridge")], task="put a apple in fridge.")
+
+    def count(key: str) -> int:
+        return int(client.diagnostics["reasoner_node"][key])
+
+    # One at a time: /deder/kg keeps depth 1, so a burst could be coalesced by DDS before the node sees it.
+    pub.publish(String(data=encode(KnowledgeGraph(episode=1000, step=5, **kg))))
+    client.wait_reply(1000, 5, 30.0)  # served end to end: the planner answered it
+    late = count("dropped_out_of_order")
+    pub.publish(String(data=encode(KnowledgeGraph(episode=1000, step=3, **kg))))  # out of order
+    client.wait_diagnostics(lambda d: int(d["reasoner_node"]["dropped_out_of_order"]) == late + 1, 15.0)
+    stale = count("dropped_stale")
+    pub.publish(String(data=encode(KnowledgeGraph(episode=999, step=9, **kg))))  # an older episode
+    client.wait_diagnostics(lambda d: int(d["reasoner_node"]["dropped_stale"]) == stale + 1, 15.0)
+    assert not [r for r in client.replies if (r.episode, r.step) in ((1000, 3), (999, 9))]  # never served
