@@ -84,3 +84,18 @@ def test_cli_eval_and_data_build(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "SR 100.0" in out.stdout
     assert set(json.loads((tmp_path / "e" / "results.json").read_text())["results"]) == {"train", "unseen_environment"}
+
+
+def test_checkpoint_directory_plugs_in_deder_policy(cats, tmp_path):
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.tokenization import train_domain_tokenizer
+
+    categories, _ = cats
+    tasks = categories["train"][:2]
+    tok = train_domain_tokenizer([t.description for t in tasks] + ["GotoLocation CounterTop End"])
+    build_reasoning_policy("tiny", tok, seed=0).save_pretrained(tmp_path / "run" / "reasoner" / "final")
+    build_planning_policy("tiny", tok, seed=0).save_pretrained(tmp_path / "run" / "planner" / "final")
+    res = evaluate(make_policy_factory(str(tmp_path / "run")), tasks, seeds=[0], max_steps=2)
+    assert len(res.episodes) == 2 and all(1 <= e.steps <= 2 for e in res.episodes)
