@@ -1,0 +1,87 @@
+"""``deder up`` end to end: the closed loop through ROS prints SR/GC, the single-process bring-up serves
+the same plans as the in-process policy (constrained decoding on), and Ctrl-C stops every node cleanly."""
+
+from __future__ import annotations
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from deder_training.ros.bag_play import play_lockstep
+from deder_training.ros.bag_record import expert_policy, record
+from deder_training.ros.bringup import Bringup, stack_overrides
+from deder_training.ros.graph import StackClient, ros_env
+from deder_training.ros.layout import load_policy
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_up_sim_prints_sr_gc_equal_to_in_process(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    from deder_training.evaluation import evaluate
+    from deder_training.ros.sim_node import make_tasks
+
+    out = tmp_path / "result.json"
+    argv = [sys.executable, "-m", "deder_training.cli", "up", "--checkpoint", str(tiny_checkpoint), "--sim",
+            "--tasks", "2", "--seed", "3", "--max-steps", "4", "--out", str(out)]
+    proc = subprocess.run(argv, env=ros_env(random.randint(101, 232)), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "SR " in proc.stdout and "GC " in proc.stdout
+    assert "kg_node=0" in proc.stdout and "planner_node=0" in proc.stdout  # clean stop
+    ros = json.loads(out.read_text())
+    reference = load_policy(tiny_checkpoint)
+    local = evaluate(lambda task, seed: reference, make_tasks(2, 3), [3], 4)
+    assert ros["result"]["sr_mean"] == local.sr_mean and ros["result"]["gc_mean"] == local.gc_mean
+    assert [e["steps"] for e in ros["episodes"]] == [e.steps for e in local.episodes]
+    assert len(ros["latencies_ms"]) == sum(e.steps for e in local.episodes)
+
+
+def test_single_process_stack_with_constrained_decoding(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    from deder_training.sim.procgen import generate_tasks
+
+    domain = random.randint(101, 232)
+    overrides = stack_overrides(tiny_checkpoint, tmp_path)
+    overrides["planner_node"]["constrained_decoding"] = True
+    bag, episodes = record(tmp_path / "bag", generate_tasks(2, seed=11), expert_policy, max_steps=4)
+    with Bringup(overrides=overrides, single_process=True, env=ros_env(domain), log_dir=tmp_path) as up:
+        client = StackClient("test_single", domain_id=domain)
+        try:
+            client.wait_for_stack(90.0)
+            reports = play_lockstep(client, bag, 60.0)
+        finally:
+            client.close()
+        assert list(up.procs) == ["stack"]
+    reference = load_policy(tiny_checkpoint, constrained=True)
+    expected = []
+    for episode in episodes:
+        reference.reset(episode.task)
+        expected += [reference.act(obs) for obs in episode.observations]
+    assert [r.stack_plan for r in reports] == expected
+
+
+def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    argv = [sys.executable, "-m", "deder_training.cli", "up", "--checkpoint", str(tiny_checkpoint),
+            "--log-dir", str(tmp_path)]
+    proc = subprocess.Popen(argv, env=ros_env(random.randint(101, 232)), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        first = proc.stdout.readline()
+        assert "nodes running" in first, first
+        logs = [tmp_path / f"{n}.log" for n in ("kg_node", "reasoner_node", "planner_node")]
+        deadline = time.monotonic() + 120
+        while not all(p.exists() and "ready" in p.read_text() for p in logs):  # nodes finished starting
+            assert time.monotonic() < deadline and proc.poll() is None, "nodes never became ready"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, rest
+    assert "stopped (kg_node=0, reasoner_node=0, planner_node=0)" in rest
