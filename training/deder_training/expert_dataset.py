@@ -123,6 +123,35 @@ def solvable_tasks(n: int, seed: int, scenes: list[str] | None = None, prefix: s
         drawn *= 2
 
 
+def real_tasks(source: str, data_root: str | Path, split: str | None = None) -> list[Task]:
+    """Tasks from the real datasets: ``alfworld`` games or ``alfred`` trajectories (rejections skipped).
+
+    ``data_root`` holds ``alfworld/json_2.1.1`` and ``alfred/json_2.1.0`` (the shared data folder); held-out
+    scenes are dropped so Unseen Environment stays unseen.
+    """
+    from deder_training.sim.alfred_traj import load_trajectory
+    from deder_training.sim.alfworld_games import TaskRejected, load_game
+
+    root = Path(data_root)
+    if source == "alfworld":
+        loader, files = load_game, sorted((root / "alfworld/json_2.1.1" / (split or "valid_train")).glob("*/*/game.tw-pddl"))
+    elif source == "alfred":
+        loader, files = load_trajectory, sorted((root / "alfred/json_2.1.0" / (split or "train")).glob("*/*/traj_data.json"))
+    else:
+        raise ValueError(f"real_tasks: source must be 'alfworld' or 'alfred', got {source!r}")
+    if not files:
+        raise FileNotFoundError(f"no {source} files under {root} (split {split or 'default'})")
+    tasks = []
+    for f in files:
+        try:
+            task = loader(f)
+        except TaskRejected:
+            continue
+        if task.scene not in HOLDOUT_SCENES:
+            tasks.append(task)
+    return tasks
+
+
 def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: int = 0, max_steps: int = 50,
                          tasks: list[Task] | None = None, sliced_fraction: float = 0.1) -> Path:
     """Write D_exp to ``out_dir``; returns the path of ``expert.jsonl``."""
@@ -146,7 +175,8 @@ def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: i
                 fh.write(json.dumps(row) + "\n")
     tasks_sha = write_tasks(out / "tasks.jsonl", tasks)
     manifest = {
-        "config": {"n_trajectories": n_trajectories, "max_steps": max_steps, "source": "procgen",
+        "config": {"n_trajectories": n_trajectories, "max_steps": max_steps,
+                   "source": ",".join(sorted({t.source for t in tasks})),
                    "sliced_fraction": sliced_fraction,
                    "holdout_scenes": list(HOLDOUT_SCENES)},
         "seed": seed, "code_version": code_version(), "sha256": sha256_file(jsonl), "tasks_sha256": tasks_sha,

@@ -25,6 +25,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
     for name, default in (("seen", 528), ("unseen-spatial", 1415), ("unseen-environment", 58)):
         b.add_argument(f"--{name}", type=int, default=default, help=f"tasks in {name} (default {default})")
+    b.add_argument("--source", choices=("procgen", "alfworld", "alfred"), default="procgen",
+                   help="task source of D_exp: procedural (default), ALFWorld games or ALFRED trajectories")
+    b.add_argument("--data", type=Path, help="shared data folder with alfworld/ and alfred/ (for --source)")
+    b.add_argument("--split", help="split of --source (default valid_train for alfworld, train for alfred)")
     b.add_argument("--no-categories", action="store_true", help="build D_exp only")
     b.set_defaults(func=run_build)
 
@@ -32,9 +36,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_build(args: argparse.Namespace) -> int:
     """Build D_exp, then the categories; prints the two manifests' counts."""
     from deder_training.categories import build_and_save
-    from deder_training.expert_dataset import build_expert_dataset
+    from deder_training.expert_dataset import build_expert_dataset, expert_solves, real_tasks
 
-    jsonl = build_expert_dataset(args.out / "expert", n_trajectories=args.n, seed=args.seed, max_steps=args.max_steps)
+    tasks = None
+    if args.source != "procgen":
+        if args.data is None:
+            print(f"--source {args.source} needs --data (the folder holding alfworld/ and alfred/)")
+            return 2
+        pool = real_tasks(args.source, args.data, args.split)
+        tasks = [t for t in pool if expert_solves(t, args.max_steps)][: args.n]
+        print(f"{args.source}: {len(pool)} tasks loaded, {len(tasks)} expert-solvable kept")
+    jsonl = build_expert_dataset(args.out / "expert", n_trajectories=args.n, seed=args.seed,
+                                 max_steps=args.max_steps, tasks=tasks)
     manifest = json.loads((jsonl.parent / "manifest.json").read_text())
     print(f"D_exp: {manifest['trajectories']} trajectories, {manifest['transitions']} transitions, "
           f"mean expert steps {manifest['mean_expert_steps']:.2f} -> {jsonl}")
