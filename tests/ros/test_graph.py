@@ -4,6 +4,7 @@ DederPolicy exactly (bag replay and closed loop), and reject malformed input whi
 from __future__ import annotations
 
 import random
+import time
 from pathlib import Path
 
 import pytest
@@ -133,6 +134,24 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     client.publish_observation(AlfredEnv(tasks[0]).reset())
     assert client.wait_reply(episode, 0, 60.0).plan is not None
     assert not stack[0].failed()
+
+
+def test_timed_replay_keeps_the_recorded_pace(stack, tasks, reference, tmp_path: Path) -> None:
+    """At the recorded timing (slower than the stack plans here) every step is answered, identically."""
+    from deder_training.ros.bag_play import play_timed
+
+    _, client = stack
+    bag, episodes = record(tmp_path / "bag", tasks[:2], expert_policy, max_steps=3, period_s=1.0)
+    start = time.perf_counter()
+    reports = play_timed(client, bag, rate=2.0, tail_timeout_s=30.0)
+    elapsed = time.perf_counter() - start
+    steps = sum(len(e.observations) for e in episodes)
+    assert elapsed >= 0.5 * (steps - 1) * 0.9  # paced by the bag (period 1 s at rate 2), not as fast as possible
+    expected = []
+    for episode in episodes:
+        reference.reset(episode.task)
+        expected += [reference.act(obs) for obs in episode.observations]
+    assert [r.stack_plan for r in reports] == expected
 
 
 def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:

@@ -85,3 +85,23 @@ def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path) 
             proc.wait()
     assert proc.returncode == 0, rest
     assert "stopped (kg_node=0, reasoner_node=0, planner_node=0)" in rest
+
+
+def test_bag_record_and_play_cli(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    env = ros_env(random.randint(101, 232))
+    bag = tmp_path / "bag"
+    rec = subprocess.run([sys.executable, "-m", "deder_training.cli", "bag", "record", "--out", str(bag),
+                          "--tasks", "2", "--max-steps", "3"], env=env, capture_output=True, text=True, timeout=120)
+    assert rec.returncode == 0, rec.stderr
+    assert "2 episodes" in rec.stdout and (bag / "metadata.yaml").is_file()
+    again = subprocess.run([sys.executable, "-m", "deder_training.cli", "bag", "record", "--out", str(bag)],
+                           env=env, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "never overwritten" in again.stderr
+    report = tmp_path / "report.json"
+    play = subprocess.run([sys.executable, "-m", "deder_training.cli", "bag", "play", str(bag), "--checkpoint",
+                           str(tiny_checkpoint), "--out", str(report)], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert play.returncode == 0, play.stdout + play.stderr
+    rows = json.loads(report.read_text())
+    assert rows and all(r["stack_plan"] is not None for r in rows)
+    assert f"{len(rows)} steps, {len(rows)} answered" in play.stdout

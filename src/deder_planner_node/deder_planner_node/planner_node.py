@@ -133,6 +133,8 @@ class PlannerNode(Node):
         if rset is None:
             return
         started = time.perf_counter()
+        upstream_ms = sum(rset.latencies_ms.values()) + rset.latency_ms
+        waited_ms = max(0.0, (time.time() - rset.stamp) * 1000.0 - upstream_ms) if rset.stamp > 0 else 0.0
         try:
             self.policy.config.num_beams = self.params["num_beams"]
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
@@ -142,7 +144,7 @@ class PlannerNode(Node):
             return
         latency_ms = (time.perf_counter() - started) * 1000.0
         latencies = dict(rset.latencies_ms)
-        latencies.update(reasoner=rset.latency_ms, planner=latency_ms)
+        latencies.update(reasoner=rset.latency_ms, wait_planner=waited_ms, planner=latency_ms)
         info = Plan(episode=rset.episode, step=rset.step, plan=plan, rationales=list(rset.rationales),
                     stamp=rset.stamp, latencies_ms=latencies)
         self.plan_pub.publish(String(data=plan))

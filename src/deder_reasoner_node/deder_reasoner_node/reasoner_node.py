@@ -96,6 +96,8 @@ class ReasonerNode(Node):
         if kg is None:
             return
         started = time.perf_counter()
+        # Transport and queueing since kg_node published (stamp = the observation's arrival there).
+        waited_ms = max(0.0, (time.time() - kg.stamp) * 1000.0 - kg.latency_ms) if kg.stamp > 0 else 0.0
         try:
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
             rationales = self.policy.generate(kg.task, format_subgraph(kg.triples))
@@ -105,7 +107,7 @@ class ReasonerNode(Node):
         latency_ms = (time.perf_counter() - started) * 1000.0
         out = RationaleSet(
             episode=kg.episode, step=kg.step, rationales=list(rationales), task=kg.task, stamp=kg.stamp,
-            latency_ms=latency_ms, latencies_ms={"kg": kg.latency_ms},
+            latency_ms=latency_ms, latencies_ms={"kg": kg.latency_ms, "wait_reasoner": waited_ms},
         )
         self.pub.publish(String(data=encode(out)))
         self.health.served(latency_ms)
