@@ -20,6 +20,7 @@ from transformers import PreTrainedTokenizerFast, T5Config, T5ForConditionalGene
 from deder_reasoner_node import checkpoint as ckpt
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.decoding import _lm_logits, greedy_decode
+from deder_reasoner_node.fast_decoder import fast_greedy_decode
 from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
 from deder_reasoner_node.prompt_attention import PromptedAttention
 
@@ -59,6 +60,8 @@ class ReasoningPolicy(nn.Module):
         self.postfix = nn.Parameter(torch.randn(m, p, d) * std)  # (m, P, d) random, as in the paper
         self.decoder_prompt = nn.Parameter(torch.randn(m, p, d) * std)  # (m, P, d)
         self.psi = PromptedAttention(d, config.psi_heads, config.psi, config.alpha)
+        # "fast": fast_decoder's loop; "hf": the HF-module loop it is tested against (same tokens).
+        self.decode_impl = "fast"
 
     @torch.no_grad()
     def _query_prompts(self, length: int) -> torch.Tensor:
@@ -150,7 +153,8 @@ class ReasoningPolicy(nn.Module):
     def _decode(self, z_hat: torch.Tensor, mask: torch.Tensor, slots: list[int]) -> list[str]:
         """Greedy-decode rows of ẑ (N, T, d) with their slots' decoder prompts into strings."""
         prompt = self.decoder_prompt[torch.tensor(slots, device=z_hat.device)]
-        ids = greedy_decode(self.backbone, z_hat, mask.long(), prompt, self.config.max_new_tokens)
+        decode = fast_greedy_decode if self.decode_impl == "fast" else greedy_decode
+        ids = decode(self.backbone, z_hat, mask.long(), prompt, self.config.max_new_tokens)
         return [self.tokenizer.decode(x, skip_special_tokens=True).strip() for x in ids]
 
     @torch.no_grad()

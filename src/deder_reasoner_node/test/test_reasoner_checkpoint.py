@@ -10,10 +10,7 @@ from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
 @pytest.fixture
 def saved(make_reasoner, tmp_path):
-    policy = make_reasoner()
-    with torch.no_grad():  # move every pool away from its init so a load that skipped them would show
-        for p in (policy.prefix, policy.postfix, policy.decoder_prompt):
-            p.add_(torch.randn_like(p))
+    policy = make_reasoner(trained=True)  # trained pools: a load that skipped them would show
     return policy, policy.save_pretrained(tmp_path / "phi_r", {"steps": 3}, {"records_sha256": "abc"})
 
 
@@ -21,7 +18,8 @@ def test_round_trip_gives_identical_outputs(saved, records) -> None:
     policy, path = saved
     loaded = ReasoningPolicy.from_pretrained(path)
     for row in records[:3]:
-        assert loaded.generate(row["task"], row["subgraph"]) == policy.generate(row["task"], row["subgraph"])
+        out = policy.generate(row["task"], row["subgraph"])
+        assert all(out) and loaded.generate(row["task"], row["subgraph"]) == out
     rows = records[:2]
     args = ([r["task"] for r in rows], [r["subgraph"] for r in rows])
     with torch.no_grad():

@@ -44,7 +44,7 @@ def test_gradients_reach_every_prompt_pool(make_reasoner, records) -> None:
 
 
 def test_single_step_and_iterative_give_rationales_of_the_same_form(make_reasoner, records) -> None:
-    single = make_reasoner()
+    single = make_reasoner(trained=True)
     iterative = make_reasoner(mode="iterative")
     iterative.load_state_dict(single.state_dict())  # same weights: only the mode differs
     row = records[2]
@@ -53,15 +53,17 @@ def test_single_step_and_iterative_give_rationales_of_the_same_form(make_reasone
         assert isinstance(out, list) and len(out) == len(QUERIES)
         assert all(isinstance(r, str) for r in out)
         assert all(len(single.tokenizer(r, add_special_tokens=False)["input_ids"]) <= 6 for r in out)
+    assert all(out_s) and any(out_i)  # real words, not the empty output of an untrained model
 
 
 def test_batched_generation_matches_one_step_at_a_time(make_reasoner, records) -> None:
     """Padding (θ_Pos placed after each row's own text) must not change any step's rationales."""
-    policy = make_reasoner()
+    policy = make_reasoner(trained=True)
     rows = [records[0], records[5], records[9]]  # different subgraph lengths -> padded batch
     assert len({len(r["subgraph"]) for r in rows}) > 1
     batched = policy.generate_batch([r["task"] for r in rows], [r["subgraph"] for r in rows])
     z_b, m_b = policy.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    assert all(all(rs) for rs in batched)
     for i, row in enumerate(rows):
         assert batched[i] == policy.generate(row["task"], row["subgraph"])
         z_1, m_1 = policy.prompted_encodings([row["task"]], [row["subgraph"]])

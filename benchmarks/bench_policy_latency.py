@@ -1,0 +1,112 @@
+"""Per-step inference latency of Φ_R + Φ_P: single-step CoT against Iterative, tiny and paper sizes.
+
+Paper (RTX 3090): DeDer 0.65 s per step, Iterative 2.92 s (4.5x). Targets on a 2-core CPU: tiny under
+50 ms, paper size under 650 ms, Iterative / single-step at least 4.5x. Both variants share the same
+weights, the same inputs and the same decoding code; only the mode switch differs.
+
+Worst case by construction: the models are untrained (random weights), so no rationale stops early
+and every one runs to ``max_new_tokens``; the plan is decoded under the plan-grammar constraint, which
+bounds it to a Table A.6 plan (a random planner would otherwise babble for 40 tokens).
+
+    python benchmarks/bench_policy_latency.py --sizes tiny paper --steps 20 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import statistics
+import time
+
+import torch
+from deder_msgs_py.prompts import format_subgraph
+from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from deder_reasoner_node.synthetic_steps import OBJECTS, SOURCES, synthetic_records
+from deder_training.deder_policy import subgraph_entities
+from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+from deder_training.tokenization import tokenizer_from_records
+from tqdm import tqdm
+
+
+def _inputs(n: int, triples: int, seed: int) -> list[tuple[str, str]]:
+    """(task, subgraph text) pairs with about ``triples`` triples each, like a top-k retrieval."""
+    rng = random.Random(seed)
+    rows = synthetic_records(n_episodes=max(2, n // 4), seed=seed)
+    out = []
+    for row in rng.sample(rows, min(n, len(rows))):
+        extra = [(rng.choice(OBJECTS), "On", rng.choice(SOURCES)) for _ in range(triples)]
+        base = [tuple(t.split()) for t in row["subgraph"].split("; ")]
+        out.append((row["task"], format_subgraph((base + extra)[:triples])))
+    return out
+
+
+def _percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
+
+
+def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_new_tokens: int) -> dict:
+    """Median / p99 per-step latency (s) of both variants for one size, measured interleaved."""
+    records = synthetic_records(n_episodes=12, seed=seed)
+    tokenizer = tokenizer_from_records(records)
+    cfg = ReasonerConfig(max_new_tokens=max_new_tokens)
+    single = build_reasoning_policy(size, tokenizer, cfg, seed=seed).eval()
+    iterative = build_reasoning_policy(size, tokenizer, ReasonerConfig(**{**cfg.to_dict(), "mode": "iterative"}), seed=seed).eval()
+    iterative.load_state_dict(single.state_dict())
+    planner = build_planning_policy(size, tokenizer, seed=seed + 1).eval()
+    inputs = _inputs(steps + warmup, triples, seed)
+    times: dict[str, list[float]] = {"single_step": [], "iterative": []}
+    parts: dict[str, list[float]] = {"single_step_reasoner": [], "iterative_reasoner": []}
+    for i in tqdm(range(len(inputs)), desc=f"{size}", leave=False):
+        task, subgraph = inputs[i % len(inputs)]
+        entities = subgraph_entities(subgraph)
+        # Alternate which variant goes first so drifting machine load hits both alike.
+        order = [("single_step", single), ("iterative", iterative)][:: 1 if i % 2 == 0 else -1]
+        for name, reasoner in order:
+            t0 = time.perf_counter()
+            rationales = reasoner.generate(task, subgraph)
+            t1 = time.perf_counter()
+            planner.generate(rationales, entities)
+            t2 = time.perf_counter()
+            if i >= warmup:
+                times[name].append(t2 - t0)
+                parts[f"{name}_reasoner"].append(t1 - t0)
+    result = {"size": size, "steps": len(times["single_step"]), "max_new_tokens": max_new_tokens, "triples": triples}
+    for name, values in {**times, **parts}.items():
+        result[name] = {"median_s": statistics.median(values), "p99_s": _percentile(values, 0.99)}
+    result["ratio_iterative_over_single"] = result["iterative"]["median_s"] / result["single_step"]["median_s"]
+    result["parameters_M"] = {
+        "reasoner": sum(p.numel() for p in single.parameters()) / 1e6,
+        "planner": sum(p.numel() for p in planner.parameters()) / 1e6,
+    }
+    return result
+
+
+def main() -> None:
+    """Parse arguments, run each size, print a table and optionally write JSON."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sizes", nargs="+", default=["tiny", "paper"], help="model sizes to measure")
+    parser.add_argument("--steps", type=int, default=20, help="measured planning steps per size")
+    parser.add_argument("--warmup", type=int, default=3, help="unmeasured steps first")
+    parser.add_argument("--triples", type=int, default=20, help="triples in each step's subgraph")
+    parser.add_argument("--max-new-tokens", type=int, default=16, help="rationale budget (tokens)")
+    parser.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", help="write the results here")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    results = [bench_size(s, args.steps, args.warmup, args.triples, args.seed, args.max_new_tokens) for s in args.sizes]
+    print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13}")
+    for r in results:
+        for name in ("single_step", "iterative"):
+            print(f"{r['size']:6} {name:12} {r[name]['median_s'] * 1e3:10.1f} {r[name]['p99_s'] * 1e3:9.1f} "
+                  f"{r[name + '_reasoner']['median_s'] * 1e3:13.1f}")
+        print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x")
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({"threads": args.threads, "results": results}, handle, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""A compact T5 decoder for greedy inference: HF's weights, fewer tensor ops per step.
+
+Measured on the tiny model, one HF ``T5Stack`` decoder step costs ~3 ms of CPU time for ~0.2 ms of
+arithmetic: per-call mask construction, cache bookkeeping and module dispatch. This loop runs the same
+computation (RMS norm, self-attention with T5's relative position bias, cross-attention, feed-forward,
+tied LM head with its d^-0.5 rescale) on preallocated key/value buffers: the relative-position bias and
+causal mask are built once per call, the cross-attention keys/values once per call, and rows that emit
+EOS leave the batch. ``decoding.greedy_decode`` (HF modules) is the reference it is tested against.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from transformers import T5ForConditionalGeneration
+
+
+def _heads(x: torch.Tensor, heads: int) -> torch.Tensor:
+    """(N, S, H*dk) -> (N, H, S, dk)."""
+    n, s, _ = x.shape
+    return x.view(n, s, heads, -1).transpose(1, 2)
+
+
+@torch.no_grad()
+def fast_greedy_decode(
+    backbone: T5ForConditionalGeneration,
+    encoder_hidden: torch.Tensor,
+    encoder_mask: torch.Tensor,
+    decoder_prompt: torch.Tensor,
+    max_new_tokens: int,
+) -> list[list[int]]:
+    """Same contract and result as decoding.greedy_decode: token ids per row, without start/EOS."""
+    cfg = backbone.config
+    blocks = backbone.decoder.block
+    heads = cfg.num_heads
+    n, p = encoder_hidden.shape[0], decoder_prompt.shape[1]
+    total = p + 1 + max_new_tokens
+    device, dtype = encoder_hidden.device, encoder_hidden.dtype
+    neg = torch.finfo(dtype).min
+    self_attn0 = blocks[0].layer[0].SelfAttention
+    # (1, H, S, S): relative position bias of the whole budget plus the causal mask, built once.
+    bias = self_attn0.compute_bias(total, total, device=device)
+    bias = bias + torch.full((total, total), neg, device=device, dtype=dtype).triu(1)
+    cross_bias = torch.where(encoder_mask.bool(), 0.0, neg).to(dtype)[:, None, None, :]  # (N, 1, 1, T)
+    cross_k = [_heads(b.layer[1].EncDecAttention.k(encoder_hidden), heads) for b in blocks]  # (N, H, T, dk)
+    cross_v = [_heads(b.layer[1].EncDecAttention.v(encoder_hidden), heads) for b in blocks]
+    dk = cross_k[0].shape[-1]
+    self_k = [torch.empty(n, heads, total, dk, device=device, dtype=dtype) for _ in blocks]
+    self_v = [torch.empty(n, heads, total, dk, device=device, dtype=dtype) for _ in blocks]
+    scaling = float(getattr(self_attn0, "scaling", 1.0) or 1.0)
+    embed = backbone.get_input_embeddings()
+
+    def run(x: torch.Tensor, start: int) -> torch.Tensor:
+        """Positions [start, start + q) of every live row through the decoder -> (N, q, d)."""
+        q_len = x.shape[1]
+        end = start + q_len
+        for i, block in enumerate(blocks):
+            sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
+            h = sa.layer_norm(x)
+            att = sa.SelfAttention
+            self_k[i][:, :, start:end] = _heads(att.k(h), heads)
+            self_v[i][:, :, start:end] = _heads(att.v(h), heads)
+            o = F.scaled_dot_product_attention(
+                _heads(att.q(h), heads), self_k[i][:, :, :end], self_v[i][:, :, :end],
+                attn_mask=bias[:, :, start:end, :end], scale=scaling,
+            )  # fmt: skip
+            x = x + att.o(o.transpose(1, 2).reshape(x.shape[0], q_len, -1))
+            h = ca.layer_norm(x)
+            att = ca.EncDecAttention
+            o = F.scaled_dot_product_attention(
+                _heads(att.q(h), heads), cross_k[i], cross_v[i], attn_mask=cross_bias, scale=scaling
+            )
+            x = x + att.o(o.transpose(1, 2).reshape(x.shape[0], q_len, -1))
+            x = x + ff.DenseReluDense(ff.layer_norm(x))
+        return backbone.decoder.final_layer_norm(x[:, -1])
+
+    def logits(hidden: torch.Tensor) -> torch.Tensor:
+        if cfg.tie_word_embeddings:
+            hidden = hidden * (cfg.d_model**-0.5)
+        return backbone.lm_head(hidden)
+
+    start_ids = torch.full((n, 1), cfg.decoder_start_token_id, dtype=torch.long, device=device)
+    hidden = run(torch.cat([decoder_prompt, embed(start_ids)], dim=1), 0)  # prefill θ_Dec + <start>
+    position = p + 1
+    active = list(range(n))
+    outputs: list[list[int]] = [[] for _ in range(n)]
+    for step in range(max_new_tokens):
+        tokens = logits(hidden).argmax(-1)  # (n_active,)
+        done = tokens == cfg.eos_token_id
+        for row, token, finished in zip(active, tokens.tolist(), done.tolist(), strict=True):
+            if not finished:
+                outputs[row].append(token)
+        if bool(done.all()) or step + 1 == max_new_tokens:
+            break
+        if bool(done.any()):  # finished rows leave the batch: their buffers are dropped
+            keep = (~done).nonzero().squeeze(1)
+            active = [active[j] for j in keep.tolist()]
+            tokens, cross_bias = tokens[keep], cross_bias[keep]
+            for buffers in (self_k, self_v, cross_k, cross_v):
+                buffers[:] = [b[keep] for b in buffers]
+        hidden = run(embed(tokens[:, None]), position)
+        position += 1
+    return outputs
