@@ -104,6 +104,10 @@ class _CachedEncoder:
                 out[missing[text]] = row
         return out
 
+    def clear_cache(self) -> None:
+        """Forget every cached embedding (benchmarks measure cold costs with it)."""
+        self.cache = _TextCache(self.cache.capacity)
+
     def encode_one(self, text: str) -> np.ndarray:
         """Embed one text, shape (dim,)."""
         return self.encode([text])[0]
@@ -136,14 +140,21 @@ def minilm_model_dir() -> Path:
     return model_dir
 
 
+# Padded lengths (tokens) a text is bucketed into; the last one is the truncation limit.
+LENGTH_BUCKETS = (16, 32, 64, 128)
+
+
 class SentenceEncoder(_CachedEncoder):
     """all-MiniLM-L6-v2 sentence embeddings: mean pooling over tokens, then L2 normalisation.
 
-    ``deterministic=True`` (default) encodes each uncached text on its own: about 4x slower on a cold
-    cache, but bit-identical across processes; ``False`` batches ``batch_size`` texts for bulk work.
-
     This is the sentence-transformers recipe for this model (its ``1_Pooling/config.json`` sets
     ``pooling_mode_mean_tokens``), implemented on plain transformers so it loads offline.
+
+    ``deterministic=True`` (default): every text is padded to a fixed bucket length (16/32/64/128 tokens)
+    and batched only with texts of its bucket. With identical shapes per row, an embedding is bit-for-bit
+    the same whatever else shares its batch (checked by test), so the KG node and the in-process policy,
+    with different cache histories, retrieve exactly the same subgraph. ``False`` pads to the longest
+    text of each batch instead: slightly faster, equal only to ~1e-7.
     """
 
     name = "minilm"
@@ -152,7 +163,7 @@ class SentenceEncoder(_CachedEncoder):
     def __init__(
         self,
         model_dir: str | Path | None = None,
-        max_length: int = 128,
+        max_length: int = LENGTH_BUCKETS[-1],
         batch_size: int = 64,
         cache_size: int = 65536,
         device: str = "cpu",
@@ -169,28 +180,42 @@ class SentenceEncoder(_CachedEncoder):
         self.max_length = max_length
         self.batch_size = batch_size
         self.device = device
-        # Batched rows differ from single-text rows in the last float bits (padding changes the kernels'
-        # shapes). Deterministic mode encodes each new text alone, so an embedding never depends on what
-        # else was in the batch or cache: the KG node and the in-process policy then agree exactly.
         self.deterministic = deterministic
         self.tokenizer = AutoTokenizer.from_pretrained(self.model_dir, local_files_only=True)
         self.model = AutoModel.from_pretrained(self.model_dir, local_files_only=True).to(device).eval()
         self.dim = int(self.model.config.hidden_size)
 
+    def _bucket(self, n_tokens: int) -> int:
+        for size in LENGTH_BUCKETS:
+            if n_tokens <= size <= self.max_length:
+                return size
+        return self.max_length
+
+    def _batches(self, texts: list[str]) -> list[tuple[list[int], int | None]]:
+        """(indices, padded length) per forward pass; None means pad to the longest in the batch."""
+        lengths = [len(ids) for ids in self.tokenizer(texts, truncation=True, max_length=self.max_length)["input_ids"]]
+        order = sorted(range(len(texts)), key=lambda i: lengths[i])  # short with short: less padding
+        if not self.deterministic:
+            return [(order[i : i + self.batch_size], None) for i in range(0, len(order), self.batch_size)]
+        buckets: dict[int, list[int]] = {}
+        for i in order:
+            buckets.setdefault(self._bucket(lengths[i]), []).append(i)
+        return [
+            (idx[i : i + self.batch_size], size)
+            for size, idx in sorted(buckets.items())
+            for i in range(0, len(idx), self.batch_size)
+        ]
+
     def _encode_uncached(self, texts: list[str]) -> np.ndarray:
         torch = self._torch
-        # Sorting by length keeps padding per batch small; the order is restored below.
-        order = sorted(range(len(texts)), key=lambda i: len(texts[i]))
         rows = np.zeros((len(texts), self.dim), dtype=np.float32)
-        step = 1 if self.deterministic else self.batch_size
         with torch.inference_mode():
-            for start in range(0, len(order), step):
-                idx = order[start : start + step]
+            for idx, padded in self._batches(texts):
                 batch = self.tokenizer(
                     [texts[i] for i in idx],
-                    padding=True,
+                    padding="max_length" if padded else True,
                     truncation=True,
-                    max_length=self.max_length,
+                    max_length=padded or self.max_length,
                     return_tensors="pt",
                 ).to(self.device)
                 hidden = self.model(**batch).last_hidden_state  # (B, T, d)

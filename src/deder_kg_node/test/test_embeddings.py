@@ -37,6 +37,9 @@ def test_minilm_batch_equals_single_and_cache_hits(minilm: SentenceEncoder) -> N
     np.testing.assert_array_equal(batch, again)
     fresh = SentenceEncoder(cache_size=0)
     single = np.stack([fresh.encode_one(t) for t in texts])
+    # Mixed with other texts of every bucket, in a different order: still the same bits.
+    mixed = fresh.encode(["filler"] * 2 + texts[::-1] + ["x " * 40, "Desk"])[2:5][::-1]
+    np.testing.assert_array_equal(mixed, single)
     # Deterministic mode: an embedding does not depend on what else was encoded with it, bit for bit.
     np.testing.assert_array_equal(batch, single)
     assert len(fresh.cache) == 0
