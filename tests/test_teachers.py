@@ -36,6 +36,7 @@ class FaultyServer:
 
     def __init__(self, script: Callable[[int, dict, int], tuple[str, str]]) -> None:
         self.script, self.requests, self.lock, self.seen = script, [], threading.Lock(), {}
+        self.in_flight = self.max_in_flight = 0
         double = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -50,10 +51,21 @@ class FaultyServer:
                     tries = double.seen.get(key, 0)
                     double.seen[key] = tries + 1
                     double.requests.append((body, self.headers.get("Authorization")))
-                kind, text = double.script(n, body, tries)
+                    double.in_flight += 1
+                    double.max_in_flight = max(double.max_in_flight, double.in_flight)
+                try:
+                    self._reply(*double.script(n, body, tries))
+                finally:
+                    with double.lock:
+                        double.in_flight -= 1
+
+            def _reply(self, kind: str, text: str) -> None:
                 if kind == "timeout":
                     time.sleep(0.6)  # past the client's timeout
                     return
+                if kind == "slow":
+                    time.sleep(0.05)  # long enough for concurrent requests to overlap
+                    kind = "ok"
                 if kind == "500":
                     payload, status = b'{"error": "overloaded"}', 500
                 elif kind == "malformed":
@@ -217,3 +229,18 @@ def test_faults_during_a_build_end_in_retry_or_recorded_rejection(tmp_path, faul
     current = [body["messages"][-1]["content"].split("Current step:")[-1] for body, _ in healthy.requests]
     assert any(broken_step in c for c in current)
     assert not any(rows[0]["observation"][:40] in c or rows[1]["observation"][:40] in c for c in current)
+
+
+def test_waves_run_transitions_concurrently_and_keep_every_row_once(tmp_path, faulty):
+    rows = fixture_rows()
+    expert = write_rows(tmp_path / "dexp.jsonl", rows)
+    server = faulty(lambda n, body, tries: ("slow", "Yes" if "yes or no" in body["messages"][-1]["content"] else "r"))
+    cfg = {"kind": "openai", "base_url": server.url, "model": "double", "timeout_s": 5, "concurrency": 4}
+    config = {"critic": "llm", "k": 1, "max_retries": 0, "wave": 3}
+    out = build_rationale_dataset(expert, tmp_path / "a", cfg, config, encoder="lexical", progress=False)
+    assert [json.loads(x)["step"] for x in out.read_text().splitlines()] == list(range(len(rows)))
+    assert 1 < server.max_in_flight <= 4  # concurrent, and bounded by teacher.concurrency
+    again = build_rationale_dataset(expert, tmp_path / "b", cfg, config, cache_dir=tmp_path / "a",
+                                    encoder="lexical", progress=False)
+    assert again.read_bytes() == out.read_bytes()  # same wave width, same prompts: all from the cache
+    assert json.loads((tmp_path / "b" / "manifest.json").read_text())["summary"]["calls"] == 0

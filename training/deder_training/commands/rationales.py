@@ -52,7 +52,7 @@ def _run_build(args: argparse.Namespace) -> int:
         teacher["api_key"] = os.environ[args.api_key_env]
     for key, value in (("mode", args.mode), ("k", args.k), ("max_retries", args.max_retries),
                        ("critic", args.critic), ("critic_votes", args.critic_votes), ("limit", args.limit),
-                       ("encoder", args.encoder), ("seed", args.seed)):
+                       ("encoder", args.encoder), ("seed", args.seed), ("wave", args.wave)):
         if value is not None:
             rationales[key] = value
     try:
@@ -95,6 +95,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--critic", choices=(*CRITIC_KINDS, "auto"), help="critic kind (auto: rule for oracle)")
     build.add_argument("--critic-votes", type=int, help="critic phrasings asked (majority vote)")
     build.add_argument("--encoder", choices=("minilm", "lexical"), help="sentence encoder of the retriever")
+    build.add_argument("--wave", type=int, help="transitions annotated at once (with --concurrency)")
     build.add_argument("--limit", type=int, help="only the first N transitions")
     build.add_argument("--seed", type=int, help="seed of retry sampling")
     build.add_argument("--no-progress", action="store_true", help="no progress bar")

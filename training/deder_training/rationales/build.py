@@ -87,18 +87,29 @@ def build_rationale_dataset(
     accepted_out = JsonlWriter(out_dir / RATIONALES_FILE)
     rejected_out = JsonlWriter(out_dir / REJECTED_FILE)
     bar = tqdm(desc=f"rationales ({teacher_label(inner)})", unit="tr", disable=not progress)
-    try:
-        for count, (number, row, reason) in enumerate(read_expert_rows(expert_jsonl, inner.kind == "oracle")):
-            if config.limit is not None and count >= config.limit:
-                break
+    pending: list[tuple[int, dict[str, Any] | None, str]] = []
+
+    def flush() -> None:
+        done = iter(builder.process_wave([row for _, row, _ in pending if row is not None]))
+        for number, row, reason in pending:  # input order, bad lines included
             if row is None:
                 rejected_out.write({**builder.reject_invalid(reason), "line": number})
             else:
-                out, ok = builder.process(row)
+                out, ok = next(done)
                 (accepted_out if ok else rejected_out).write(out)
-            bar.update(1)
-            bar.set_postfix(acc=builder.counts.accepted, rej=builder.counts.rejected,
-                            calls=cached.stats.calls, hits=cached.stats.cache_hits)
+        bar.update(len(pending))
+        bar.set_postfix(acc=builder.counts.accepted, rej=builder.counts.rejected,
+                        calls=cached.stats.calls, hits=cached.stats.cache_hits)
+        pending.clear()
+
+    try:
+        for count, item in enumerate(read_expert_rows(expert_jsonl, inner.kind == "oracle")):
+            if config.limit is not None and count >= config.limit:
+                break
+            pending.append(item)
+            if len(pending) >= config.wave:
+                flush()
+        flush()
     except BaseException:
         # Whatever stopped us (crash, Ctrl-C), every finished call is already in the cache.
         accepted_out.abort()

@@ -32,6 +32,9 @@ class RationaleConfig:
     """Sampling temperature of retries (attempt 0 is greedy), so a retry is not a replay."""
     seed: int = 0
     """Seed of the retry sampling and of the example subsampling on retries."""
+    wave: int = 1
+    """Transitions annotated at once, all against D_Rtn as it was when their wave began (1: Algorithm 2
+    exactly; more pays off with an openai teacher's concurrency)."""
     limit: int | None = None
     """Use only the first ``limit`` transitions of D_exp (None: all)."""
 
@@ -40,9 +43,10 @@ class RationaleConfig:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.critic not in (*CRITIC_KINDS, "auto"):
             raise ValueError(f"critic must be one of {(*CRITIC_KINDS, 'auto')}, got {self.critic!r}")
-        if self.k < 0 or self.max_retries < 0 or self.critic_votes < 1:
+        if self.k < 0 or self.max_retries < 0 or self.critic_votes < 1 or self.wave < 1:
             raise ValueError(
-                f"need k >= 0, max_retries >= 0, critic_votes >= 1; got {self.k}, {self.max_retries}, {self.critic_votes}"
+                "need k >= 0, max_retries >= 0, critic_votes >= 1, wave >= 1; got "
+                f"{self.k}, {self.max_retries}, {self.critic_votes}, {self.wave}"
             )
         if self.limit is not None and self.limit < 0:
             raise ValueError(f"limit must be >= 0 or None, got {self.limit}")

@@ -4,6 +4,7 @@ m queries in order (eq. 1), let the critic judge (eq. 2), retry with new example
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -95,7 +96,8 @@ class RationaleBuilder:
 
     def annotate(self, row: Mapping[str, Any]) -> Outcome:
         """Algorithm 2's inner loop for one transition; teacher failures end in a recorded rejection."""
-        attempts = 1 if self.config.mode == "few-shot" else 1 + self.config.max_retries
+        single = self.config.mode == "few-shot" or self.teacher.deterministic
+        attempts = 1 if single else 1 + self.config.max_retries
         tried: set[int] = set()
         verdict = Verdict(False, "not attempted")
         rationales: list[str] = []
@@ -116,7 +118,22 @@ class RationaleBuilder:
 
     def process(self, row: dict[str, Any]) -> tuple[dict[str, Any], bool]:
         """Annotate one row; returns the output row (for D_Rtn or rejected.jsonl) and whether it was accepted."""
-        outcome = self.annotate(row)
+        return self.process_wave([row])[0]
+
+    def process_wave(self, rows: list[dict[str, Any]]) -> list[tuple[dict[str, Any], bool]]:
+        """Annotate rows concurrently against D_Rtn as it is now, then record them in input order.
+
+        A wave of one is Algorithm 2 exactly; a wider wave trades example freshness for throughput
+        and stays deterministic for a fixed width (every row of a wave sees the same pool).
+        """
+        if len(rows) <= 1:
+            outcomes = [self.annotate(row) for row in rows]
+        else:
+            with ThreadPoolExecutor(max_workers=len(rows)) as pool:
+                outcomes = list(pool.map(self.annotate, rows))
+        return [self._record(row, outcome) for row, outcome in zip(rows, outcomes, strict=True)]
+
+    def _record(self, row: dict[str, Any], outcome: Outcome) -> tuple[dict[str, Any], bool]:
         self.counts.transitions += 1
         self.counts.retries += outcome.retries
         out = {**row, "rationales": outcome.rationales, "teacher": teacher_label(self.teacher),

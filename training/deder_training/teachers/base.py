@@ -59,6 +59,8 @@ class Teacher(ABC):
     kind: str = "base"
     #: The most calls this teacher should have in flight at once (``complete_many``).
     concurrency: int = 1
+    #: True when replies ignore the in-context examples and sampling, so a retry cannot change them.
+    deterministic: bool = False
 
     @property
     @abstractmethod

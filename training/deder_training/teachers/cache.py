@@ -85,6 +85,7 @@ class CachedTeacher(Teacher):
         self.cache = cache
         self.kind = inner.kind
         self.concurrency = inner.concurrency
+        self.deterministic = inner.deterministic
         self.stats = CallStats()
         self._lock = threading.Lock()
 

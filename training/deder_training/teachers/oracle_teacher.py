@@ -89,6 +89,7 @@ class OracleTeacher(Teacher):
     """Answers ``query:<name>`` requests from the row's ``oracle`` dict; refuses critic requests."""
 
     kind = "oracle"
+    deterministic = True  # retrying with other examples cannot change a ground-truth answer
 
     @property
     def identity(self) -> dict[str, Any]:
