@@ -76,13 +76,26 @@ def _group(relation: str) -> int:
     return 3 if relation in EXPERIENCE_RELATIONS else 2
 
 
+_LOC = re.compile(r"You arrive at loc \d+\.\s*")
+_NUMBER = re.compile(r"(?<=[a-z]) \d+\b")
+
+
+def query_text(text: str) -> str:
+    """An observation or task as a relevance query: engine ``loc N`` and instance numbers dropped.
+
+    The triples are scored at the type level, so numbers carry no relevance; dropping them also makes
+    repeated observations (``The cabinet 2 is closed.`` / ``... cabinet 3 ...``) hit the embedding cache.
+    """
+    return _NUMBER.sub("", _LOC.sub("", text or "")).strip()
+
+
 def score_candidates(cands: Sequence[Candidate], observation: str, task: str, scorer: Encoder) -> np.ndarray:
     """S(x, (h, o)) for each candidate, shape (N,)."""
     if not cands:
         return np.zeros(0, dtype=np.float32)
     lexical = getattr(scorer, "name", "") == "lexical"
     triples = scorer.encode([c.raw if lexical else c.text for c in cands])  # (N, d)
-    queries = scorer.encode([task or "", observation or ""])  # (2, d)
+    queries = scorer.encode([query_text(task), query_text(observation)])  # (2, d)
     return (triples @ queries.T).max(axis=1)
 
 
