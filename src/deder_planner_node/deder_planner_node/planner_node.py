@@ -23,6 +23,7 @@ from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
 from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 
 ENTITY_CACHE = 64  # steps of entity sets kept for constrained decoding
+KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) and v else "expected a checkpoint directory",
@@ -86,7 +87,7 @@ class PlannerNode(Node):
         # Constrained decoding needs the entities of the step's subgraph, which the KG node published
         # before the reasoner even started on it; they are cached by (episode, step).
         self.entities: OrderedDict[tuple[int, int], set[str]] = OrderedDict()
-        self._entities_lock = threading.Lock()
+        self._entities_cond = threading.Condition()
         self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"ready: {identity}")
@@ -97,10 +98,11 @@ class PlannerNode(Node):
             kg = decode("kg", msg.data)
         except PayloadError:
             return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
-        with self._entities_lock:
+        with self._entities_cond:
             self.entities[(kg.episode, kg.step)] = subgraph_entities(kg.triples)
             while len(self.entities) > ENTITY_CACHE:
                 self.entities.popitem(last=False)
+            self._entities_cond.notify_all()
 
     def on_rationales(self, msg: String) -> None:
         """Validate a RationaleSet and park it for inference."""
@@ -121,7 +123,8 @@ class PlannerNode(Node):
         """The entity set for constrained decoding, or None when decoding is unconstrained."""
         if not self.params["constrained_decoding"]:
             return None
-        with self._entities_lock:
+        with self._entities_cond:  # the KG callback runs in another group, so waiting here cannot deadlock
+            self._entities_cond.wait_for(lambda: (episode, step) in self.entities, KG_WAIT_S)
             allowed = self.entities.get((episode, step))
         if allowed is None:
             self.health.drop("unconstrained_no_kg", f"episode {episode} step {step}")

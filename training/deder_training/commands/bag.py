@@ -21,8 +21,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rec.add_argument("--out", type=Path, required=True, help="bag directory to create (must not exist)")
     rec.add_argument("--policy", default="expert",
                      help="'expert' (rule-based, default) or a trained policy (DederPolicy dir or pipeline run)")
-    rec.add_argument("--tasks", type=int, default=5, help="number of procedurally generated tasks (default 5)")
+    rec.add_argument("--tasks", type=int, default=5, help="number of tasks (default 5)")
     rec.add_argument("--seed", type=int, default=0, help="task-generation seed (default 0)")
+    rec.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.task_io)")
+    rec.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
+    rec.add_argument("--category", default="seen", help="with --categories: which one (default seen)")
     rec.add_argument("--max-steps", type=int, default=30, help="step limit per episode (default 30)")
     rec.add_argument("--period", type=float, default=0.5, help="seconds between recorded steps (default 0.5)")
     rec.set_defaults(func=run_record)
@@ -56,12 +59,16 @@ def policy_factory(spec: str):  # noqa: ANN201 - returns a callable task -> Poli
 def run_record(args: argparse.Namespace) -> int:
     """Record the bag and print where it went."""
     from deder_training.ros.bag_record import record
-    from deder_training.ros.sim_node import make_tasks
+    from deder_training.ros.sim_node import tasks_from_args
 
     if args.out.exists():
         print(f"deder bag record: {args.out} exists; bags are never overwritten", file=sys.stderr)
         return 2
-    tasks = make_tasks(args.tasks, args.seed)
+    try:
+        tasks = tasks_from_args(args)
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        print(f"deder bag record: cannot load tasks: {err}", file=sys.stderr)
+        return 2
     path, episodes = record(args.out, tasks, policy_factory(args.policy), args.max_steps, args.period,
                             "expert" if args.policy == "expert" else str(args.policy))
     won = sum(e.won for e in episodes)

@@ -60,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
         if args.sim:
             sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
                    "--seed", str(args.seed), "--max-steps", str(args.max_steps),
-                   "--step-timeout", str(args.step_timeout)] + (["--out", str(args.out)] if args.out else [])
+                   "--step-timeout", str(args.step_timeout), "--category", args.category]
+            for flag, value in (("--out", args.out), ("--tasks-file", args.tasks_file), ("--categories", args.categories)):
+                if value:
+                    sim += [flag, str(value)]
             proc = subprocess.Popen(sim)
             while proc.poll() is None:
                 if stack.failed():

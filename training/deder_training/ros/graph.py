@@ -125,9 +125,10 @@ class StackClient:
                    timeout_s, f"a subscriber on {TASK_TOPIC} and {OBSERVATION_TOPIC} (is kg_node running?)")
         wait_until(lambda: self.plan_sub.get_publisher_count() > 0, timeout_s,
                    f"a publisher on {PLAN_INFO_TOPIC} (is planner_node running?)")
-        for topic in (KG_TOPIC, RATIONALES_TOPIC):
-            wait_until(lambda t=topic: self.node.count_publishers(t) > 0 and self.node.count_subscribers(t) > 0,
-                       timeout_s, f"a publisher and a subscriber on {topic}")
+        # /deder/kg has two readers: the reasoner, and the planner (entities for constrained decoding).
+        for topic, readers in ((KG_TOPIC, 2), (RATIONALES_TOPIC, 1)):
+            wait_until(lambda t=topic, n=readers: self.node.count_publishers(t) > 0 and self.node.count_subscribers(t) >= n,
+                       timeout_s, f"a publisher and {readers} subscriber(s) on {topic}")
         with self._cond:
             names = ("kg_node", "reasoner_node", "planner_node")
             if not self._cond.wait_for(lambda: all(n in self.diagnostics for n in names), timeout_s):

@@ -83,18 +83,36 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def add_task_arguments(parser: argparse.ArgumentParser) -> None:
-    """--tasks/--seed/--max-steps/--step-timeout: which episodes to run and how long to wait."""
-    parser.add_argument("--tasks", type=int, default=10, help="number of procedurally generated tasks (default 10)")
+    """Which episodes to run (procedural, a tasks file or a saved category) and how long to wait."""
+    parser.add_argument("--tasks", type=int, default=10, help="number of tasks (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="task-generation and evaluation seed (default 0)")
+    parser.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.task_io)")
+    parser.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
+    parser.add_argument("--category", default="seen",
+                        help="with --categories: train | seen | unseen_spatial | unseen_environment (default seen)")
     parser.add_argument("--max-steps", type=int, default=30, help="step limit per episode (default 30)")
     parser.add_argument("--step-timeout", type=float, default=60.0, help="seconds to wait for one plan (default 60)")
 
 
-def make_tasks(n: int, seed: int) -> list:
-    """The evaluation tasks: procedurally generated over the real ALFRED scene layouts."""
+def make_tasks(n: int, seed: int, tasks_file: Path | None = None, categories: Path | None = None,
+               category: str = "seen") -> list:
+    """The first ``n`` tasks of a tasks file or saved category, else ``n`` procedural tasks."""
+    if tasks_file is not None:
+        from deder_training.task_io import read_tasks
+
+        return read_tasks(tasks_file)[:n]
+    if categories is not None:
+        from deder_training.categories import load_categories
+
+        return load_categories(categories, (category,))[category][:n]
     from deder_training.sim.procgen import generate_tasks
 
     return generate_tasks(n, seed)
+
+
+def tasks_from_args(args: argparse.Namespace) -> list:
+    """make_tasks from parsed add_task_arguments options."""
+    return make_tasks(args.tasks, args.seed, args.tasks_file, args.categories, args.category)
 
 
 def summary_line(result: Any) -> str:
@@ -106,7 +124,11 @@ def summary_line(result: Any) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the closed loop and print SR/GC; exit code 1 when the stack never answered."""
     args = build_parser().parse_args(argv)
-    tasks = make_tasks(args.tasks, args.seed)
+    try:
+        tasks = tasks_from_args(args)
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        print(f"deder_sim: cannot load tasks: {err}", file=sys.stderr)
+        return 2
     try:
         result, latencies = run_closed_loop(tasks, [args.seed], args.max_steps, args.step_timeout)
     except GraphTimeout as err:
