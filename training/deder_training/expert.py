@@ -88,8 +88,16 @@ class RuleExpert:
     def _intent(self, plan: str, idx: int, obj: str = "", recep: str = "") -> Intent:
         goals = self.subgoals()
         idx = min(idx, len(goals) - 1)
-        self.last = Intent(plan, goals[idx], goals[idx + 1:], self.camel(obj) if obj else "",
-                           self.camel(recep) if recep else "")
+        obj, recep = self.camel(obj) if obj else "", self.camel(recep) if recep else ""
+        words = plan.split()
+        # A plan that names its object / receptacle is its own target (PutObject Apple Bowl: Apple, Bowl).
+        if len(words) == 3 and words[0] != "go":
+            obj, recep = words[1], words[2]
+        elif len(words) == 2 and words[0] in ("ToggleObject", "SliceObject"):
+            obj = words[1]
+        elif len(words) == 2 and words[0] in ("GotoLocation", "OpenObject", "CloseObject"):
+            recep = words[1]
+        self.last = Intent(plan, goals[idx], goals[idx + 1:], obj, recep)
         return self.last
 
     # --- executor prediction and search -------------------------------------------------------------
