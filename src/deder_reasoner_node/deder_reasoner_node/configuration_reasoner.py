@@ -28,6 +28,9 @@ class ReasonerConfig:
     """Ψ variant: causal_gated (DeDer), causal (−Ψ_g), gated (−Ψ_c), none (−both), plain (Ψ_a)."""
     psi_heads: int = 4
     """Attention heads of Ψ_c, Ψ_g and Ψ_a (one layer each)."""
+    shared_graph: bool = True
+    """Single-step: encode the graph text once per step, the slots' prompts attending to it one way
+    (packed_encoder); False gives each slot its own bidirectional copy [θ_Pre(i); x; θ_Pos(i)]."""
     mode: str = "single_step"
     """single_step (all m rationales from one batched decode) or iterative (m sequential calls)."""
     max_input_tokens: int = 192
@@ -51,6 +54,8 @@ class ReasonerConfig:
             raise ValueError(f"ReasonerConfig.psi must be one of {PSI_VARIANTS}, got {self.psi!r}")
         if self.mode not in MODES:
             raise ValueError(f"ReasonerConfig.mode must be one of {MODES}, got {self.mode!r}")
+        if not isinstance(self.shared_graph, bool):
+            raise ValueError(f"ReasonerConfig.shared_graph must be a bool, got {self.shared_graph!r}")
         if not 0.0 <= float(self.alpha) <= 10.0:
             raise ValueError(f"ReasonerConfig.alpha must be in [0, 10], got {self.alpha!r}")
         if float(self.contrastive_margin) < 0.0:

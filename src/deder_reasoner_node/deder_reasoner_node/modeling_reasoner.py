@@ -22,6 +22,7 @@ from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.decoding import _lm_logits, greedy_decode
 from deder_reasoner_node.fast_decoder import fast_greedy_decode
 from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
+from deder_reasoner_node.packed_encoder import packed_encode
 from deder_reasoner_node.prompt_attention import PromptedAttention
 
 KIND = "reasoning_policy"
@@ -80,6 +81,14 @@ class ReasoningPolicy(nn.Module):
         out = self.tokenizer(list(texts), add_special_tokens=False)["input_ids"]
         return [ids[: self.config.max_input_tokens] or [self.tokenizer.unk_token_id] for ids in out]
 
+    def _embed_padded(self, token_lists: list[list[int]]) -> torch.Tensor:
+        """Token embeddings of right-padded rows -> (N, Lmax, d)."""
+        longest = max(len(t) for t in token_lists)
+        ids = torch.full((len(token_lists), longest), self.tokenizer.pad_token_id, dtype=torch.long)
+        for row, toks in enumerate(token_lists):
+            ids[row, : len(toks)] = torch.tensor(toks)
+        return self.backbone.get_input_embeddings()(ids.to(self.prefix.device))
+
     def encode(self, token_lists: list[list[int]], slots: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
         """Φ_Enc on rows [θ_Pre(slot); text; θ_Pos(slot); pad...] -> z (N, T, d), mask (N, T) bool."""
         p, device = self.config.prompt_length, self.prefix.device
@@ -108,7 +117,10 @@ class ReasoningPolicy(nn.Module):
         m = self.config.m
         if self.config.mode == "single_step":
             ids = self._ids([reasoner_input(t, g) for t, g in zip(tasks, subgraphs, strict=True)])
-            token_lists = [row for row in ids for _ in range(m)]  # the m slots share the graph text
+            if self.config.shared_graph:
+                z, mask = packed_encode(self.backbone, self._embed_padded(ids), [len(x) for x in ids], self.prefix, self.postfix)
+                return (self.psi(z, mask) if self.config.uses_psi else z), mask
+            token_lists = [row for row in ids for _ in range(m)]  # each slot gets its own copy of the text
         else:
             if previous is None:
                 raise ValueError("iterative mode needs the earlier rationales of every step")

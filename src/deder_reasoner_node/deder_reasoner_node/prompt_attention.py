@@ -76,15 +76,21 @@ class PromptedAttention(nn.Module):
             across = z.transpose(1, 2).reshape(b * t, m, d)  # (B*T, m, d): one slot sequence per position
             valid = mask.transpose(1, 2).reshape(b * t, m)
             allow = valid[:, None, :].expand(b * t, m, m)
-            if self.causal is not None:
+            if bool(valid.all()) and self.causal is None:
+                allow = None
+            elif self.causal is not None:
                 allow = allow & torch.ones(m, m, dtype=torch.bool, device=z.device).tril()
-            # A query whose keys are all padding would give NaN; letting it see itself keeps it finite.
-            allow = allow | torch.eye(m, dtype=torch.bool, device=z.device)
+            if allow is not None:
+                # A query whose keys are all padding would give NaN; letting it see itself keeps it finite.
+                allow = allow | torch.eye(m, dtype=torch.bool, device=z.device)
             out = layer(across, allow)
             update = update + out.view(b, t, m, d).transpose(1, 2)
         if self.gated is not None:
             within = z.reshape(b * m, t, d)  # (B*m, T, d): one token sequence per slot
             valid = mask.reshape(b * m, t)
-            allow = valid[:, None, :].expand(b * m, t, t) | torch.eye(t, dtype=torch.bool, device=z.device)
+            if bool(valid.all()):
+                allow = None  # no padding (the usual single-step case): SDPA's unmasked fast path
+            else:
+                allow = valid[:, None, :].expand(b * m, t, t) | torch.eye(t, dtype=torch.bool, device=z.device)
             update = update + self.gated(within, allow).view(b, m, t, d)
         return z + self.alpha * update

@@ -1,0 +1,117 @@
+"""Φ_Enc for the m slots of a step in one packed sequence: the graph text is encoded once.
+
+Plain prompt tuning gives each slot its own copy of the text, ``[θ_Pre(i); x; θ_Pos(i)]``, so the
+encoder processes m (2P + L) tokens. Here a step is one sequence ``[x; θ_Pre(0); θ_Pos(0); ...;
+θ_Pre(m-1); θ_Pos(m-1)]`` of L + 2mP tokens with a block mask: text tokens attend to the text only, the
+prompt tokens of slot i attend to the text and to slot i's own prompts. Each token keeps the position
+it has in its slot's ``[θ_Pre; x; θ_Pos]`` layout for T5's relative position bias, and slot i's
+encoding is read back in that layout, so Ψ and the decoder see the usual (B, m, 2P + L, d) tensor.
+The text representation is thereby shared by all slots (the query-specific part lives in the prompt
+outputs, θ_Dec and Ψ), which is the KV reuse the m slots allow: for m = 7, P = 20, L = 80 it encodes
+360 tokens instead of 840.
+"""
+
+from __future__ import annotations
+
+import torch
+from transformers import T5ForConditionalGeneration
+
+
+def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """T5's encoder blocks + final norm on ``hidden`` (N, S, d) with a full additive ``bias`` (N, H, S, S)."""
+    heads = backbone.config.num_heads
+    n, s, _ = hidden.shape
+    for block in backbone.encoder.block:
+        sa, ff = block.layer[0], block.layer[1]
+        h = sa.layer_norm(hidden)
+        att = sa.SelfAttention
+        q, k, v = (proj(h).view(n, s, heads, -1).transpose(1, 2) for proj in (att.q, att.k, att.v))
+        scores = q @ k.transpose(-1, -2) * float(getattr(att, "scaling", 1.0) or 1.0) + bias  # (N, H, S, S)
+        o = (scores.softmax(-1) @ v).transpose(1, 2).reshape(n, s, -1)
+        hidden = hidden + att.o(o)
+        hidden = hidden + ff.DenseReluDense(ff.layer_norm(hidden))
+    return backbone.encoder.final_layer_norm(hidden)
+
+
+def packed_layout(lengths: list[int], m: int, p: int, device: torch.device) -> dict[str, torch.Tensor]:
+    """Index tensors of the packed sequences of a batch of steps with text lengths ``lengths``.
+
+    Returns ``src`` (B, S) which text token (or -1 for prompts), ``vpos`` (B, S) the position in the
+    slot layout, ``group`` (B, S) -1 for text / slot index for prompts / -2 for padding, ``gather``
+    (B, m, 2P + Lmax) where each slot-layout position lives in the packed sequence, ``mask`` (B, m, T).
+    """
+    b, longest = len(lengths), max(lengths)
+    s = longest + 2 * m * p
+    t = 2 * p + longest
+    src = torch.full((b, s), -1, dtype=torch.long)
+    vpos = torch.zeros((b, s), dtype=torch.long)
+    group = torch.full((b, s), -2, dtype=torch.long)
+    gather = torch.zeros((b, m, t), dtype=torch.long)
+    mask = torch.zeros((b, m, t), dtype=torch.bool)
+    ar = torch.arange(p)
+    for row, length in enumerate(lengths):
+        src[row, :length] = torch.arange(length)
+        vpos[row, :length] = p + torch.arange(length)
+        group[row, :length] = -1
+        for i in range(m):
+            pre = length + 2 * p * i  # packed start of slot i's prefix; its postfix follows
+            vpos[row, pre : pre + p] = ar
+            vpos[row, pre + p : pre + 2 * p] = p + length + ar
+            group[row, pre : pre + 2 * p] = i
+            gather[row, i, :p] = pre + ar
+            gather[row, i, p : p + length] = torch.arange(length)
+            gather[row, i, p + length : 2 * p + length] = pre + p + ar
+            mask[row, i, : 2 * p + length] = True
+    return {k: v.to(device) for k, v in dict(src=src, vpos=vpos, group=group, gather=gather, mask=mask).items()}
+
+
+def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Relative position bias in slot-layout positions + the block mask -> (B, H, S, S)."""
+    att = backbone.encoder.block[0].layer[0].SelfAttention
+    vpos, group = layout["vpos"], layout["group"]
+    rel = vpos[:, None, :] - vpos[:, :, None]  # (B, S_q, S_k): key position - query position
+    buckets = att._relative_position_bucket(
+        rel, bidirectional=True, num_buckets=att.relative_attention_num_buckets,
+        max_distance=att.relative_attention_max_distance,
+    )  # fmt: skip
+    bias = att.relative_attention_bias(buckets).permute(0, 3, 1, 2)  # (B, H, S, S)
+    gq, gk = group[:, :, None], group[:, None, :]
+    allowed = (gk != -2) & ((gk == -1) | (gk == gq))  # text sees text; slot i sees text + slot i
+    allowed = allowed | torch.eye(group.shape[1], dtype=torch.bool, device=group.device)  # padding: itself
+    return bias + torch.where(allowed, 0.0, torch.finfo(bias.dtype).min)[:, None]
+
+
+def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device) -> dict[str, torch.Tensor]:
+    """Layout + bias, memoised at inference: consecutive steps mostly repeat a text length."""
+    weight = backbone.encoder.block[0].layer[0].SelfAttention.relative_attention_bias.weight
+    if torch.is_grad_enabled() and weight.requires_grad:  # training: the bias must stay in the graph
+        layout = packed_layout(list(lengths), m, p, device)
+        return {**layout, "bias": packed_bias(backbone, layout)}
+    # Kept on the model itself (dies with it); the weight's version changes on any in-place update.
+    cache = backbone.__dict__.setdefault("_deder_packed_cache", {})
+    key = (weight._version, lengths, m, p, str(device))
+    if key not in cache:
+        if len(cache) >= 64:
+            cache.pop(next(iter(cache)))
+        layout = packed_layout(list(lengths), m, p, device)
+        cache[key] = {**layout, "bias": packed_bias(backbone, layout)}
+    return cache[key]
+
+
+def packed_encode(
+    backbone: T5ForConditionalGeneration, text: torch.Tensor, lengths: list[int],
+    prefix: torch.Tensor, postfix: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Encode B steps' text (B, Lmax, d) with all m slots' prompts -> z (B, m, 2P+Lmax, d), mask (B, m, T)."""
+    b, m, p = text.shape[0], prefix.shape[0], prefix.shape[1]
+    layout = _layout_and_bias(backbone, tuple(lengths), m, p, text.device)
+    prompts = torch.cat([prefix, postfix], dim=1).reshape(1, 2 * m * p, -1).expand(b, -1, -1)  # slot-major
+    rows = []
+    for row, length in enumerate(lengths):
+        pad = text.new_zeros(max(lengths) - length, text.shape[-1])
+        rows.append(torch.cat([text[row, :length], prompts[row], pad], dim=0))
+    packed = torch.stack(rows)  # (B, S, d)
+    hidden = t5_encoder_layers(backbone, packed, layout["bias"])
+    idx = layout["gather"].flatten(1)  # (B, m*T)
+    z = hidden.gather(1, idx[..., None].expand(-1, -1, hidden.shape[-1])).view(b, m, -1, hidden.shape[-1])
+    return z, layout["mask"]

@@ -1,0 +1,38 @@
+"""The packed single-step encoder: the same T5 arithmetic, text encoded once, slots kept apart."""
+
+import torch
+from deder_reasoner_node.packed_encoder import t5_encoder_layers
+
+
+def test_encoder_layers_match_hf_t5(make_reasoner, tokenizer, records) -> None:
+    backbone = make_reasoner().backbone.eval()
+    ids = torch.tensor([tokenizer(records[0]["subgraph"], add_special_tokens=False)["input_ids"]])
+    with torch.no_grad():
+        ref = backbone.encoder(input_ids=ids).last_hidden_state
+        att = backbone.encoder.block[0].layer[0].SelfAttention
+        bias = att.compute_bias(ids.shape[1], ids.shape[1])
+        ours = t5_encoder_layers(backbone, backbone.get_input_embeddings()(ids), bias)
+    torch.testing.assert_close(ours, ref, atol=1e-5, rtol=1e-4)
+
+
+def test_slots_share_the_text_and_never_see_each_others_prompts(make_reasoner, records) -> None:
+    policy = make_reasoner(psi="none").eval()
+    row = records[3]
+    with torch.no_grad():
+        z, mask = policy.prompted_encodings([row["task"]], [row["subgraph"]])
+        p, n_text = policy.config.prompt_length, int(mask[0, 0].sum()) - 2 * policy.config.prompt_length
+        text = z[0, :, p : p + n_text]  # (m, L, d)
+        assert torch.equal(text, text[:1].expand_as(text))  # one encoding of the graph for all slots
+        policy.postfix[5] += 1.0  # perturb slot 5's prompts only
+        z2, _ = policy.prompted_encodings([row["task"]], [row["subgraph"]])
+    changed = [(z2[0, i] - z[0, i]).abs().max().item() > 1e-6 for i in range(policy.config.m)]
+    assert changed == [i == 5 for i in range(policy.config.m)]
+
+
+def test_packed_and_per_slot_layouts_agree_on_shapes_and_padding(make_reasoner, records) -> None:
+    packed, copied = make_reasoner(), make_reasoner(shared_graph=False)
+    rows = [records[0], records[7]]
+    with torch.no_grad():
+        z_a, m_a = packed.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+        z_b, m_b = copied.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    assert z_a.shape == z_b.shape and torch.equal(m_a, m_b)
