@@ -105,5 +105,5 @@ def test_reconstructed_placement_against_alfworld_ground_truth():
             if not o.is_receptacle and o.object_id.lower() in truth:
                 total += 1
                 agree += truth[o.object_id.lower()] == o.parent.lower()
-    # Measured 53.6% over all valid_seen trials: the layouts lack many receptacles (tables, burners).
-    assert total > 500 and agree / total > 0.45, (agree, total)
+    # Measured 70.2% over all valid_seen trials (3640/5188): the layouts lack some receptacles.
+    assert total > 500 and agree / total > 0.6, (agree, total)
