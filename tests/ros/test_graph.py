@@ -133,6 +133,21 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     episode = client.start_episode(tasks[0].description)
     client.publish_observation(AlfredEnv(tasks[0]).reset())
     assert client.wait_reply(episode, 0, 60.0).plan is not None
+    # A burst of garbage on every JSON input (DDS may coalesce some of it: depth 1), then still serving.
+    rng = random.Random(0)
+    junk = ["[]", "null", "1e999", '{"kind":"kg","version":1,"episode":"0","step":0}',
+            '{"kind":"kg","version":1,"episode":0,"step":0,"triples":[["a","b"]]}',
+            '{"kind":"rationales","version":1,"episode":0,"step":0,"rationales":[7]}',
+            '{"kind":"plan","version":1,"episode":0,"step":0,"plan":"x","extra":1}', "\u0000" * 3, "{" * 5000]
+    junk += ["".join(chr(rng.randint(1, 0x2FF)) for _ in range(rng.randint(1, 200))) for _ in range(20)]
+    for text in junk:
+        for pub in pubs.values():
+            pub.publish(String(data=text))
+    before = {n: int(client.diagnostics[n]["rejected"]) for n in ("reasoner_node", "planner_node")}
+    client.wait_diagnostics(lambda d: all(int(d[n]["rejected"]) > before[n] for n in before), 15.0)
+    episode = client.start_episode(tasks[1].description)
+    client.publish_observation(AlfredEnv(tasks[1]).reset())
+    assert client.wait_reply(episode, 0, 60.0).plan is not None
     assert not stack[0].failed()
 
 

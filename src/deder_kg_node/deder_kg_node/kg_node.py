@@ -207,19 +207,27 @@ class KgNode(Node):
             last_action = self.plans.get(obs.step - 1) if obs.step > 0 else None
             self.awaiting = None
             started = time.perf_counter()
-            if self.queue:  # a newer observation is waiting: fold this one in, publish only the newest
-                self.graph.observe(obs.text, last_action)
-                self.health.drop("stale", f"episode {obs.episode} step {obs.step}")
-                continue
             # EpisodeKG is the one U-then-V implementation shared with the in-process policy and training.
             self.graph.config = self.config()  # δ / top_k set at run time apply from this step on
-            triples = self.graph.observe(obs.text, last_action)
+            try:
+                triples = self.graph.observe(obs.text, last_action)
+            except Exception as err:  # noqa: BLE001 - no single observation may take the node down
+                self.health.reject(OBSERVATION_TOPIC, f"U/V failed: {type(err).__name__}: {err}")
+                continue
+            if self.queue:  # a newer observation is waiting: this one is folded in, only the newest is published
+                self.health.drop("stale", f"episode {obs.episode} step {obs.step}")
+                continue
             latency_ms = (time.perf_counter() - started) * 1000.0
             payload = KnowledgeGraph(
                 episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,
                 total_triples=len(self.graph.kg), stamp=obs.stamp, latency_ms=latency_ms,
             )
-            self.pub.publish(String(data=encode(payload)))
+            try:
+                text = encode(payload)
+            except PayloadError as err:  # e.g. an observation naming an object longer than a triple allows
+                self.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
+                continue
+            self.pub.publish(String(data=text))
             self.awaiting = (obs.step, time.monotonic())
             self.health.served(latency_ms)
             self.health.extra["step"] = str(obs.step)

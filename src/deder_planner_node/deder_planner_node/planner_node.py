@@ -142,16 +142,21 @@ class PlannerNode(Node):
             self.policy.config.num_beams = self.params["num_beams"]
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
             plan = self.policy.generate(list(rset.rationales), self._allowed(rset.episode, rset.step))
-        except (ValueError, RuntimeError) as err:
-            self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {err}")
+        except Exception as err:  # noqa: BLE001 - no single input may take the node down
+            self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return
         latency_ms = (time.perf_counter() - started) * 1000.0
         latencies = dict(rset.latencies_ms)
         latencies.update(reasoner=rset.latency_ms, wait_planner=waited_ms, planner=latency_ms)
         info = Plan(episode=rset.episode, step=rset.step, plan=plan, rationales=list(rset.rationales),
                     stamp=rset.stamp, latencies_ms=latencies)
+        try:
+            text = encode(info)
+        except PayloadError as err:
+            self.health.reject(RATIONALES_TOPIC, f"plan not encodable: {err.reason}")
+            return
         self.plan_pub.publish(String(data=plan))
-        self.info_pub.publish(String(data=encode(info)))
+        self.info_pub.publish(String(data=text))
         self.health.served(latency_ms)
 
 

@@ -101,15 +101,20 @@ class ReasonerNode(Node):
         try:
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
             rationales = self.policy.generate(kg.task, format_subgraph(kg.triples))
-        except (ValueError, RuntimeError) as err:  # e.g. an input the tokenizer cannot take
-            self.health.reject(KG_TOPIC, f"Φ_R failed: {err}")
+        except Exception as err:  # noqa: BLE001 - no single input may take the node down
+            self.health.reject(KG_TOPIC, f"Φ_R failed: {type(err).__name__}: {err}")
             return
         latency_ms = (time.perf_counter() - started) * 1000.0
         out = RationaleSet(
             episode=kg.episode, step=kg.step, rationales=list(rationales), task=kg.task, stamp=kg.stamp,
             latency_ms=latency_ms, latencies_ms={"kg": kg.latency_ms, "wait_reasoner": waited_ms},
         )
-        self.pub.publish(String(data=encode(out)))
+        try:
+            text = encode(out)
+        except PayloadError as err:
+            self.health.reject(KG_TOPIC, f"rationales not encodable: {err.reason}")
+            return
+        self.pub.publish(String(data=text))
         self.health.served(latency_ms)
 
 
