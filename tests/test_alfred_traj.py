@@ -17,7 +17,8 @@ def test_high_pddl_maps_to_table_a6_grammar():
     high = [
         {"discrete_action": {"action": "GotoLocation", "args": ["countertop"]}, "planner_action": {}},
         {"discrete_action": {"action": "PickupObject", "args": ["apple"]},
-         "planner_action": {"objectId": "Apple|+00.00|+00.98|+00.51", "coordinateReceptacleObjectId": ["CounterTop", []]}},
+         "planner_action": {"objectId": "Apple|+00.00|+00.98|+00.51",
+                            "coordinateReceptacleObjectId": ["CounterTop", []]}},
         {"discrete_action": {"action": "GotoLocation", "args": ["microwave"]}, "planner_action": {}},
         {"discrete_action": {"action": "HeatObject", "args": ["apple"]}, "planner_action": {}},
         {"discrete_action": {"action": "GotoLocation", "args": ["sinkbasin"]}, "planner_action": {}},

@@ -50,7 +50,8 @@ def test_expert_acts_on_what_it_observed():
     assert expert.act("You arrive at loc 9. On the sinkbasin 1, you see a mug 1.") == "CleanObject Apple SinkBasin"
     assert expert.act("You clean the apple 1 using the sinkbasin 1.") == "GotoLocation Fridge"
     assert expert.act("You arrive at loc 5. The fridge 1 is closed.") == "OpenObject Fridge"
-    assert expert.act("You open the fridge 1. The fridge 1 is open. In it, you see nothing.") == "PutObject Apple Fridge"
+    opened = "You open the fridge 1. The fridge 1 is open. In it, you see nothing."
+    assert expert.act(opened) == "PutObject Apple Fridge"
     assert expert.act("You put the apple 1 in/on the fridge 1.") == "End"
     assert expert.last.subgoal == "put apple in fridge"
 

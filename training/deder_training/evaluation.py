@@ -169,6 +169,9 @@ def evaluate_categories(policy_factory: PolicyFactory, categories: dict[str, lis
         hashes[name] = hashlib.sha256(payload).hexdigest()
         print(f"{name:>20}: SR {res.sr_mean:5.1f} ± {res.sr_std:4.1f}   GC {res.gc_mean:5.1f} ± {res.gc_std:4.1f}"
               f"   ({res.n_tasks} tasks x {len(seeds)} seeds)")
+        for ttype, v in res.per_type.items():
+            print(f"{'':>22}{ttype:<34} SR {v['sr_mean']:5.1f} ± {v['sr_std']:4.1f}   GC {v['gc_mean']:5.1f}"
+                  f" ± {v['gc_std']:4.1f}   ({v['n_tasks']})")
     report = {"config": {**(config or {}), "seeds": list(seeds), "max_steps": max_steps},
               "data_sha256": hashes, "results": results}
     (out / "results.json").write_text(json.dumps(report, indent=2) + "\n")

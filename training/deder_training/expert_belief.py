@@ -60,8 +60,8 @@ class Belief:
 
     def seen_of_type(self, obj_type: str) -> list[tuple[str, str]]:
         """Every (object, receptacle) seen whose display type is ``obj_type``, in a stable order."""
-        found = [(o, r) for r in self.receptacles_in_memory() for o in sorted(self.contents[r]) if name_type(o) == obj_type]
-        return found
+        return [(o, r) for r in self.receptacles_in_memory() for o in sorted(self.contents[r])
+                if name_type(o) == obj_type]
 
     def receptacles_in_memory(self) -> list[str]:
         """Receptacles with remembered contents, room-description order first."""

@@ -133,12 +133,12 @@ def real_tasks(source: str, data_root: str | Path, split: str | None = None) -> 
     from deder_training.sim.alfworld_games import TaskRejected, load_game
 
     root = Path(data_root)
-    if source == "alfworld":
-        loader, files = load_game, sorted((root / "alfworld/json_2.1.1" / (split or "valid_train")).glob("*/*/game.tw-pddl"))
-    elif source == "alfred":
-        loader, files = load_trajectory, sorted((root / "alfred/json_2.1.0" / (split or "train")).glob("*/*/traj_data.json"))
-    else:
+    layouts = {"alfworld": (load_game, "alfworld/json_2.1.1", "valid_train", "game.tw-pddl"),
+               "alfred": (load_trajectory, "alfred/json_2.1.0", "train", "traj_data.json")}
+    if source not in layouts:
         raise ValueError(f"real_tasks: source must be 'alfworld' or 'alfred', got {source!r}")
+    loader, sub, default_split, name = layouts[source]
+    files = sorted((root / sub / (split or default_split)).glob(f"*/*/{name}"))
     if not files:
         raise FileNotFoundError(f"no {source} files under {root} (split {split or 'default'})")
     tasks = []

@@ -23,7 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", required=True, help="expert | random | <checkpoint dir>")
     p.add_argument("--category", nargs="+", choices=_CATEGORIES, default=list(_CATEGORIES),
                    help="categories to evaluate (default all four)")
-    p.add_argument("--categories", type=Path, help="folder of saved categories (deder data build --out X: X/categories)")
+    p.add_argument("--categories", type=Path,
+                   help="folder of saved categories (after `deder data build --out X`: X/categories)")
     p.add_argument("--n", type=int, default=312, help="expert tasks when building categories on the fly")
     p.add_argument("--size", type=int, help="tasks per category when building on the fly (default: the paper's)")
     p.add_argument("--limit", type=int, help="evaluate only the first N tasks of each category")

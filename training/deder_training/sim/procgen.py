@@ -150,7 +150,8 @@ def place_objects(catalog: SceneCatalog, scene: str, goal: Goal, rng: random.Ran
         need[goal.toggle_target] = 1
     if goal.object_sliced:
         need.setdefault(next(k for k in KNIVES if k in catalog.scene(scene).object_types), 1)
-    types = sorted(set(pickupable_types(catalog, scene)) | set(need) | (set(LAMPS) & set(catalog.scene(scene).object_types)))
+    lamps = set(LAMPS) & set(catalog.scene(scene).object_types)
+    types = sorted(set(pickupable_types(catalog, scene)) | set(need) | lamps)
     keep = keep or {}
     objects: list[ObjectSpec] = []
     for t in types:
@@ -197,7 +198,8 @@ def generate_tasks(n: int, seed: int, scenes: Sequence[str] | None = None,
         task_type = types[i % len(types)]
         sliced = rng.random() < sliced_fraction
         for scene in rng.sample(pool, len(pool)):
-            goals = feasible_goals(catalog, scene, task_type, sliced) or feasible_goals(catalog, scene, task_type, False)
+            goals = (feasible_goals(catalog, scene, task_type, sliced)
+                     or feasible_goals(catalog, scene, task_type, False))
             if goals:
                 break
         else:
