@@ -23,7 +23,10 @@ def alfworld_games() -> None:
     """The expert on every solvable valid_seen game: SR and mean plan steps (50-step cap)."""
     from deder_training.sim.alfworld_games import TaskRejected, load_game
 
-    steps, won, n = [], 0, 0
+    from deder_training.sim.alfred_traj import load_trajectory, replay_plan
+    from deder_training.sim.env import AlfredEnv
+
+    steps, alfred, won, n, equal, near, alfred_won = [], [], 0, 0, 0, 0, 0
     t0 = time.perf_counter()
     for game in sorted(GAMES.glob("*/*/game.tw-pddl")):
         try:
@@ -34,9 +37,20 @@ def alfworld_games() -> None:
         ep = run_expert_episode(task, max_steps=50)
         won += ep.won
         steps.append(ep.steps)
+        try:  # ALFRED's own expert plan for the same trial (same pddl_params goal)
+            plan = load_trajectory(game.parent / "traj_data.json").expert_plan
+        except TaskRejected:
+            continue
+        alfred.append(len([p for p in plan if p != "End"]))
+        equal += alfred[-1] == ep.steps
+        near += abs(alfred[-1] - ep.steps) <= 2
+        alfred_won += replay_plan(AlfredEnv(task, max_steps=50), plan)[0]
     print(f"ALFWorld valid_seen: expert won {won}/{n} ({100 * won / max(n, 1):.1f}%), mean "
           f"{statistics.fmean(steps):.2f} steps, {time.perf_counter() - t0:.1f} s "
           "(ALFWorld's hand-coded expert: 118/140, 16.8 steps)")
+    print(f"ALFRED expert plans for the same trials: mean {statistics.fmean(alfred):.2f} steps; equal length "
+          f"{equal}/{len(alfred)}, within ±2 {near}/{len(alfred)}; grounded by our executor they reach the "
+          f"goal in {alfred_won}/{len(alfred)}")
 
 
 def main() -> None:
