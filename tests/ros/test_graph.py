@@ -169,6 +169,48 @@ def test_timed_replay_keeps_the_recorded_pace(stack, tasks, reference, tmp_path:
     assert [r.stack_plan for r in reports] == expected
 
 
+def test_observations_faster_than_planning_fold_into_the_graph(stack, tasks) -> None:
+    """A burst of observations: the newest is planned, the backlog is folded in and counted as stale."""
+    from deder_training.sim.env import AlfredEnv
+
+    _, client = stack
+    env = AlfredEnv(tasks[2])
+    texts = [env.reset()] + [env.step(p).observation for p in env.admissible_plans()[:6]]
+    episode = client.start_episode(tasks[2].description)
+    client.publish_observation(texts[0])
+    client.wait_reply(episode, 0, 60.0)
+    stale = int(client.diagnostics["kg_node"].get("dropped[stale]", "0"))
+    for text in texts[1:]:
+        client.publish_observation(text)  # back to back: far faster than one plan
+    last = len(texts) - 1
+    client.wait_reply(episode, last, 60.0)
+    answered = {r.step for r in client.replies if r.episode == episode}
+    assert last in answered and len(answered) < len(texts)
+    folded = len(texts) - len(answered)
+    client.wait_diagnostics(lambda d: int(d["kg_node"].get("dropped[stale]", "0")) >= stale + folded, 15.0)
+
+
+def test_parameters_are_validated_at_run_time(stack) -> None:
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    from deder_training.ros.graph import wait_until
+
+    _, client = stack
+    srv = client.node.create_client(SetParameters, "/planner_node/set_parameters")
+    wait_until(srv.service_is_ready, 20.0, "planner_node's parameter service")
+
+    def set_param(name: str, value) -> object:
+        future = srv.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        wait_until(future.done, 20.0, f"the answer to setting {name}")
+        return future.result().results[0]
+
+    bad = set_param("num_beams", 0)
+    assert not bad.successful and "expected an integer >= 1" in bad.reason
+    assert not set_param("checkpoint", "/elsewhere").successful  # read-only
+    assert set_param("num_beams", 3).successful  # the checkpoint's own value: later tests are unaffected
+
+
 def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     """Runs last in this module: it moves the reasoner's (episode, step) gate far ahead."""
     from std_msgs.msg import String
