@@ -61,7 +61,7 @@ def test_policies_follow_the_protocol_and_bad_policies_are_contained(cats):
             raise RuntimeError("boom")
 
     ep = run_episode(Broken(), task, seed=0, max_steps=3)
-    assert not ep.won and ep.steps == 3
+    assert not ep.won and ep.steps == 3 and ep.policy_errors == 3
     register_policy("broken", lambda spec: (lambda t, s: Broken()))
     assert evaluate(make_policy_factory("broken"), [task], seeds=[0], max_steps=2).sr_mean == 0.0
     with pytest.raises(ValueError, match="unknown policy"):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import statistics
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -21,6 +22,7 @@ from deder_training.policies import PolicyFactory, expert_factory, random_factor
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.task import TASK_TYPES, Task
 
+log = logging.getLogger(__name__)
 _REGISTRY: dict[str, Callable[[str], PolicyFactory]] = {}
 
 
@@ -78,6 +80,7 @@ class EpisodeResult:
     won: bool
     gc: float
     steps: int
+    policy_errors: int = 0  # act() calls that raised (each sent as a rejected plan)
 
 
 @dataclass
@@ -98,6 +101,7 @@ class EvalResult:
         data = asdict(self)
         data.pop("episodes")
         data["mean_steps_won"] = statistics.fmean([e.steps for e in self.episodes if e.won] or [0])
+        data["policy_errors"] = sum(e.policy_errors for e in self.episodes)
         return data
 
 
@@ -107,18 +111,23 @@ def run_episode(policy, task: Task, seed: int, max_steps: int) -> EpisodeResult:
     observation = env.reset()
     policy.reset(task.description)
     wants = getattr(policy, "wants_admissible", False)
-    result = None
+    result, errors = None, 0
     while True:
         try:
             plan = policy.act(observation, admissible=env.admissible_plans()) if wants else policy.act(observation)
         except Exception as exc:  # noqa: BLE001 - a broken policy must not abort a whole evaluation
-            plan = f"<policy error: {type(exc).__name__}: {exc}>"
+            if errors == 0:
+                log.warning("policy raised on %s: %s: %s (counted; the step is a rejected plan)",
+                            task.task_id, type(exc).__name__, exc)
+            errors += 1
+            plan = f"<policy error: {type(exc).__name__}>"
         result = env.step(plan)
         observation = result.observation
         if result.done:
             break
     met, total = result.goal_conditions
-    return EpisodeResult(task.task_id, task.task_type, seed, result.won, met / total if total else 0.0, env.steps)
+    return EpisodeResult(task.task_id, task.task_type, seed, result.won, met / total if total else 0.0, env.steps,
+                         errors)
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
