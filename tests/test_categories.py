@@ -76,3 +76,28 @@ def test_config_validation(built):
         CategoryConfig(train_tasks, holdout_scenes=(train_tasks[0].scene,))
     assert build_categories(CategoryConfig(train_tasks, sizes={"seen": 0, "unseen_spatial": 0,
                                                                 "unseen_environment": 0}))["seen"] == []
+
+
+def test_tasks_round_trip_through_json(tmp_path):
+    from pathlib import Path
+
+    from deder_training.expert_dataset import run_expert_episode
+    from deder_training.sim.procgen import generate_tasks
+    from deder_training.task_io import write_tasks
+
+    tasks = generate_tasks(7, seed=9)
+    games = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfworld" / "json_2.1.1" / "valid_seen"
+    if games.exists():
+        from deder_training.sim.alfworld_games import load_game
+
+        tasks.append(load_game(sorted(games.glob("pick_cool*/*/game.tw-pddl"))[0]))
+    write_tasks(tmp_path / "t.jsonl", tasks)
+    back = read_tasks(tmp_path / "t.jsonl")
+    assert [t.task_id for t in back] == [t.task_id for t in tasks]
+    for a, b in zip(tasks, back):
+        assert a.objects == b.objects and a.goal == b.goal
+        assert [r["observation"] for r in run_expert_episode(a).rows] == \
+            [r["observation"] for r in run_expert_episode(b).rows]
+    (tmp_path / "bad.jsonl").write_text('{"task_id": "x"}\n')
+    with pytest.raises(ValueError, match="bad.jsonl:1"):
+        read_tasks(tmp_path / "bad.jsonl")

@@ -12,13 +12,26 @@ from deder_training.sim.task import Goal, ObjectSpec, Task
 _OBJECT_FIELDS = {f.name for f in fields(ObjectSpec)}
 
 
+def _jsonable(value):
+    """Tuples become lists and sets sorted lists (recursively); anything else JSON cannot hold is dropped."""
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, dict):
+        return {str(k): v for k, v in ((k, _jsonable(v)) for k, v in value.items()) if v is not _DROP}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (set, frozenset)):
+        return sorted((_jsonable(v) for v in value), key=json.dumps)
+    return _DROP
+
+
+_DROP = object()
+
+
 def task_to_dict(task: Task) -> dict:
-    """A JSON-ready dict of ``task`` (every field, ``extra`` included when it is JSON-serialisable)."""
+    """A JSON-ready dict of ``task``: every field; ``extra``'s sets and tuples become lists."""
     data = asdict(task)
-    try:
-        json.dumps(data["extra"])
-    except TypeError:
-        data["extra"] = {k: v for k, v in data["extra"].items() if isinstance(v, (str, int, float, bool))}
+    data["extra"] = _jsonable(task.extra)
     return data
 
 
