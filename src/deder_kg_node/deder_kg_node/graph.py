@@ -66,6 +66,7 @@ class EmbodiedKG:
         self.graph = nx.MultiDiGraph()
         self.step = 0
         self._seq = 0
+        self._size = 0  # networkx's number_of_edges() walks every node; U asks for the size on each add
         # Counts for diagnostics: parsed / unparsed sentences, evictions, contradictions removed.
         self.stats: Counter[str] = Counter()
 
@@ -73,9 +74,10 @@ class EmbodiedKG:
         """Forget everything (a new episode); statistics are kept."""
         self.graph.clear()
         self.step = 0
+        self._size = 0
 
     def __len__(self) -> int:
-        return self.graph.number_of_edges()
+        return self._size
 
     def __contains__(self, triple: object) -> bool:
         if not isinstance(triple, tuple) or len(triple) != 3:
@@ -96,12 +98,14 @@ class EmbodiedKG:
                 self.graph.add_node(node, type=type_of(node), instance=is_instance(node))
         self._seq += 1
         self.graph.add_edge(subject, obj, key=relation, seq=self._seq, seen=self.step, added=self.step, count=1)
+        self._size += 1
 
     def remove(self, subject: str, relation: str, obj: str) -> bool:
         """Remove one triple if present; returns whether it was there."""
         if not self.graph.has_edge(subject, obj, key=relation):
             return False
         self.graph.remove_edge(subject, obj, key=relation)
+        self._size -= 1
         self._drop_isolated(subject, obj)
         return True
 
