@@ -42,7 +42,9 @@ def task_from_dict(data: dict) -> Task:
         ValueError: a missing key or a field the current ``Task`` does not know.
     """
     try:
-        objects = tuple(ObjectSpec(**{k: v for k, v in o.items() if k in _OBJECT_FIELDS}) for o in data["objects"])
+        # JSON has no tuples: list-valued ObjectSpec fields (``also_in``) come back as tuples (hashable).
+        objects = tuple(ObjectSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in o.items()
+                                      if k in _OBJECT_FIELDS}) for o in data["objects"])
         return Task(
             task_id=data["task_id"], source=data["source"], scene=data["scene"], goal=Goal(**data["goal"]),
             description=data["description"], objects=objects, annotations=tuple(data.get("annotations", ())),
