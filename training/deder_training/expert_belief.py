@@ -105,7 +105,8 @@ class Belief:
         m = re.match(r"You pick up the ([a-z]+ \d+) from the ([a-z]+ \d+)\.", text)
         if m:
             self.holding = m.group(1)
-            self.contents.get(m.group(2), set()).discard(m.group(1))
+            for objs in self.contents.values():  # an object may be listed at two receptacles (pan on burners)
+                objs.discard(m.group(1))
         m = re.match(r"You put the ([a-z]+ \d+) (?:in/on|in|on) the ([a-z]+ \d+)\.", text)
         if m:
             self.holding = ""
