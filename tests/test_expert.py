@@ -114,3 +114,27 @@ def test_expert_dataset_rows_follow_the_contract(tmp_path):
         for prev, row in zip(ep, ep[1:]):
             assert row["prev_plan"] == prev["plan"] and row["history"] == prev["history"] + [prev["plan"]]
         assert all(not r["plan"].startswith("go to") for r in ep)  # Table A.6 plans only
+
+
+def test_belief_tracks_real_engine_transcripts():
+    transcripts = GAMES.parents[1] / "transcripts"
+    if not transcripts.exists():
+        pytest.skip("engine transcripts not present")
+    checked = 0
+    for name in ("valid_seen.jsonl", "valid_train.jsonl"):
+        for line in (transcripts / name).read_text().splitlines():
+            game = json.loads(line)
+            b = Belief()
+            b.update(game["initial_observation"].split("-= Welcome to TextWorld, ALFRED! =-")[-1].strip())
+            assert b.receptacles, game["game"]
+            for step in game["steps"]:
+                b.update(step["observation"])
+                words = step["command"].split()
+                if words[:2] == ["go", "to"]:
+                    assert b.location == " ".join(words[2:]), (step, b.location)
+                elif words[0] == "take":
+                    assert b.holding == " ".join(words[1:3])
+                elif words[0] == "put":
+                    assert b.holding == "" and b.where_is(" ".join(words[1:3])) == " ".join(words[-2:])
+                checked += 1
+    assert checked > 1000
