@@ -61,13 +61,13 @@ def in_process(checkpoint: Path, episodes: list) -> list[float]:
     return times
 
 
-def stack_rss_mb(pids: list[int]) -> float:
-    """Resident memory of the given processes and their children, in MiB."""
-    total = 0
-    for pid in pids:
-        proc = psutil.Process(pid)
-        total += sum(p.memory_info().rss for p in [proc, *proc.children(recursive=True)])
-    return total / 2**20
+def stack_rss_mb(procs: dict) -> dict[str, float]:
+    """Resident memory (MiB) of each running child of a Bringup and its own children."""
+    out = {}
+    for name, popen in procs.items():
+        proc = psutil.Process(popen.pid)
+        out[name] = sum(p.memory_info().rss for p in [proc, *proc.children(recursive=True)]) / 2**20
+    return out
 
 
 def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: float, flood_s: float) -> dict:
@@ -91,7 +91,7 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
                     inside = sum(v for k, v in reply.latencies_ms.items() if not k.startswith("wait_"))
                     overhead.append(e2e[-1] - inside)  # everything but the time spent inside U/V, Φ_R, Φ_P
                     waits.append({k: v for k, v in reply.latencies_ms.items() if k.startswith("wait_")})
-            rss = stack_rss_mb(up.pids())
+            rss = stack_rss_mb(up.procs)
             # Flood: one episode's observations (cycled) at ``flood_hz``, far faster than the stack plans;
             # kg_node folds the backlog into the graph and plans only the newest observation.
             task, obs_list = episodes[0]
@@ -119,6 +119,8 @@ def main() -> int:
     parser.add_argument("--flood-hz", type=float, default=50.0, help="observation rate of the flood (default 50)")
     parser.add_argument("--flood-seconds", type=float, default=5.0, help="flood duration (default 5)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--encoder", choices=("lexical", "minilm"), default="lexical",
+                        help="KG relevance encoder of the built tiny policy (minilm loads torch in kg_node too)")
     parser.add_argument("--json", type=Path, help="also write the numbers here")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -133,6 +135,8 @@ def main() -> int:
         planner = PlanningPolicy.from_pretrained(checkpoint / "planner")
         planner.config.max_new_tokens = 8
         planner.save_pretrained(checkpoint / "planner")
+        kg_file = checkpoint / "kg_config.json"
+        kg_file.write_text(json.dumps(json.loads(kg_file.read_text()) | {"encoder": args.encoder}))
     episodes = observations(args.steps, args.seed)
     local = in_process(checkpoint, episodes)
     report = {"in_process_ms": local}
@@ -153,7 +157,8 @@ def main() -> int:
               f"reasoner->planner {hops['wait_planner']:.2f} ms")
         print(f"{'':16s} flood: {r['flood_sent']} observations in {r['flood_s']:.1f} s, {r['flood_served']} planned "
               f"({r['flood_served'] / r['flood_s']:.2f} plans/s sustained, the rest folded in as stale); "
-              f"resident memory {r['rss_mb']:.0f} MiB")
+              f"resident memory {sum(r['rss_mb'].values()):.0f} MiB "
+              f"({', '.join(f'{k} {v:.0f}' for k, v in r['rss_mb'].items())})")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
     return 0
