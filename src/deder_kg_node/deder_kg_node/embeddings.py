@@ -140,23 +140,18 @@ def minilm_model_dir() -> Path:
     return model_dir
 
 
-# Padded token lengths; a text goes to the first bucket that fits it (the last one truncates).
-LENGTH_BUCKETS = (8, 16, 32, 64, 128)
-
-
 class SentenceEncoder(_CachedEncoder):
     """all-MiniLM-L6-v2 sentence embeddings: mean pooling over tokens, then L2 normalisation.
 
     This is the sentence-transformers recipe for this model (its ``1_Pooling/config.json`` sets
     ``pooling_mode_mean_tokens``), implemented on plain transformers so it loads offline.
 
-    ``deterministic=True`` (default): every text is padded to a fixed bucket length that depends on its
-    own token count only (:data:`LENGTH_BUCKETS`) and is batched with texts of the same bucket. With
-    identical shapes per row, an embedding is bit-for-bit the same whatever else shares its batch (checked
-    by test; a different padding alone changes the last bits), so the KG node and the in-process policy,
-    with different cache histories, retrieve exactly the same subgraph. Short triple texts share one or
-    two buckets, so a step costs about two forward passes. ``False`` pads to the longest text of each
-    batch instead: equal to the deterministic rows only to ~1e-7.
+    ``deterministic=True`` (default): each uncached text gets its own forward pass, unpadded. Batched
+    rows differ from single ones in the last float bits (padding and the batch size change the kernels'
+    shapes; measured up to 1.5e-7), so only this makes an embedding independent of what else was encoded
+    with it: KgNode and the in-process policy, with different cache histories, then retrieve exactly the
+    same subgraph. The cache keeps the cost to about two short forward passes per step after warm-up.
+    ``False`` batches ``batch_size`` texts padded to the longest: faster for bulk work on a cold cache.
     """
 
     name = "minilm"
@@ -187,34 +182,20 @@ class SentenceEncoder(_CachedEncoder):
         self.model = AutoModel.from_pretrained(self.model_dir, local_files_only=True).to(device).eval()
         self.dim = int(self.model.config.hidden_size)
 
-    def _bucket(self, n_tokens: int) -> int:
-        return next((b for b in LENGTH_BUCKETS if n_tokens <= b < self.max_length), self.max_length)
-
-    def _batches(self, texts: list[str]) -> list[tuple[list[int], int | None]]:
-        """(text indices, padded length) per forward pass; None: pad to the batch's longest text."""
-        lengths = [len(ids) for ids in self.tokenizer(texts, truncation=True, max_length=self.max_length)["input_ids"]]
-        order = sorted(range(len(texts)), key=lambda i: lengths[i])  # short with short: less padding
-        if not self.deterministic:
-            return [(order[i : i + self.batch_size], None) for i in range(0, len(order), self.batch_size)]
-        groups: dict[int, list[int]] = {}
-        for i in order:
-            groups.setdefault(self._bucket(lengths[i]), []).append(i)
-        return [
-            (idx[i : i + self.batch_size], size)
-            for size, idx in sorted(groups.items())
-            for i in range(0, len(idx), self.batch_size)
-        ]
+    def _batches(self, texts: list[str]) -> list[list[int]]:
+        """Text indices per forward pass: one each (deterministic), else length-sorted runs of ``batch_size``."""
+        if self.deterministic:
+            return [[i] for i in range(len(texts))]
+        order = sorted(range(len(texts)), key=lambda i: len(texts[i]))  # short with short: less padding
+        return [order[i : i + self.batch_size] for i in range(0, len(order), self.batch_size)]
 
     def _encode_uncached(self, texts: list[str]) -> np.ndarray:
         torch = self._torch
         rows = np.zeros((len(texts), self.dim), dtype=np.float32)
         with torch.inference_mode():
-            for idx, padded in self._batches(texts):
+            for idx in self._batches(texts):
                 batch = self.tokenizer(
-                    [texts[i] for i in idx],
-                    padding="max_length" if padded else True,
-                    truncation=True,
-                    max_length=padded or self.max_length,
+                    [texts[i] for i in idx], padding=True, truncation=True, max_length=self.max_length,
                     return_tensors="pt",
                 ).to(self.device)
                 hidden = self.model(**batch).last_hidden_state  # (B, T, d)
