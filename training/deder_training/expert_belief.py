@@ -49,6 +49,7 @@ class Belief:
     cleaned: set[str] = field(default_factory=set)
     sliced: set[str] = field(default_factory=set)
     lamps_on: set[str] = field(default_factory=set)
+    inside: dict[str, set[str]] = field(default_factory=dict)  # movable container -> what the agent put in it
     last_failed: bool = False
 
     def where_is(self, obj: str) -> str:
@@ -105,14 +106,18 @@ class Belief:
         m = re.match(r"You pick up the ([a-z]+ \d+) from the ([a-z]+ \d+)\.", text)
         if m:
             self.holding = m.group(1)
+            carried = {m.group(1)} | self.inside.get(m.group(1), set())  # a bowl's contents travel with it
             for objs in self.contents.values():  # an object may be listed at two receptacles (pan on burners)
-                objs.discard(m.group(1))
+                objs -= carried
         m = re.match(r"You put the ([a-z]+ \d+) (?:in/on|in|on) the ([a-z]+ \d+)\.", text)
         if m:
             self.holding = ""
             # Into a movable container (bowl 1): the object is listed where the container stands.
-            dest = m.group(2) if m.group(2) in self.receptacles else (self.where_is(m.group(2)) or self.location)
-            self.contents.setdefault(dest, set()).add(m.group(1))
+            obj, target = m.group(1), m.group(2)
+            if target not in self.receptacles:
+                self.inside.setdefault(target, set()).add(obj)
+            dest = target if target in self.receptacles else (self.where_is(target) or self.location)
+            self.contents.setdefault(dest, set()).update({obj} | self.inside.get(obj, set()))
         m = re.match(r"You (heat|cool|clean) the ([a-z]+ \d+) using the ([a-z]+ \d+)\.", text)
         if m:
             {"heat": self.heated, "cool": self.cooled, "clean": self.cleaned}[m.group(1)].add(m.group(2))

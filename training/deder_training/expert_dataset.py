@@ -84,9 +84,9 @@ def run_expert_episode(task: Task, episode: int = 0, max_steps: int = 50) -> Epi
     expert = RuleExpert(task.goal)
     rows, history, won, steps = [], [], False, 0
     while True:
-        plan = "End" if won else expert.act(observation)
-        if won and expert.last is not None:
-            expert.last.plan = "End"  # the goal is met: the episode's last plan ends it
+        plan = expert.act(observation)  # also when won: the belief (and oracle) sees the last observation
+        if won:
+            plan = expert.last.plan = "End"  # the goal is met: the episode's last plan ends it
         rows.append({
             "task_id": task.task_id, "episode": episode, "step": len(rows), "task": task.description,
             "task_type": task.task_type, "observation": observation, "plan": plan,
