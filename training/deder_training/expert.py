@@ -109,7 +109,7 @@ class RuleExpert:
             wanted.discard(name_type(self.belief.holding))
         return wanted
 
-    def _in_place(self, obj: str, recep: str) -> bool:
+    def _in_place(self, recep: str) -> bool:
         return bool(self.parent) and name_type(recep) == self.parent
 
     def predict_goto(self, rtype: str) -> str:
@@ -123,7 +123,7 @@ class RuleExpert:
                 return min(with_goal, key=_num)
         wanted = self._wanted()  # rule 2: where a goal-relevant object was seen, not yet in place
         seen = [r for r in instances for o in b.contents.get(r, ()) if name_type(o) in wanted
-                and not self._in_place(o, r) and r != b.location]
+                and not self._in_place(r) and r != b.location]
         if seen:
             return min(seen, key=_num)
         fresh = [r for r in instances if r not in b.visited and r != b.location]  # rule 3
