@@ -48,3 +48,30 @@ def test_kg_node_bad_checkpoint_exits_1(domain_env: dict, tmp_path: Path) -> Non
     out = run_node_once(NODE_MODULES["kg_node"], "kg_node", {"checkpoint": str(tmp_path / "none")}, domain_env, tmp_path)
     assert out.returncode == 1, out.stdout
     assert "cannot start" in out.stdout
+
+
+def test_kg_node_starts_on_a_config_without_delta_and_stops_on_sigint(domain_env: dict, tmp_path: Path) -> None:
+    """δ = None in kg_config.json (the encoder's default) becomes that number; SIGINT exits 0."""
+    import signal
+    import subprocess
+    import sys
+
+    import yaml
+
+    ckpt = tmp_path / "policy"
+    ckpt.mkdir()
+    (ckpt / "kg_config.json").write_text('{"encoder": "lexical"}')
+    params = tmp_path / "kg.yaml"
+    params.write_text(yaml.safe_dump({"kg_node": {"ros__parameters": {"checkpoint": str(ckpt)}}}))
+    proc = subprocess.Popen([sys.executable, "-m", NODE_MODULES["kg_node"], "--ros-args", "--params-file", str(params)],
+                            env=domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert "ready" in line and "delta=0.15" in line, line
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0

@@ -26,6 +26,7 @@ from std_msgs.msg import String
 from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
+from deder_kg_node.retrieval import DEFAULT_DELTA
 from deder_msgs_py import ros_glue
 from deder_msgs_py.ros_glue import ParamSpec, StartupError
 from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, decode, encode
@@ -50,8 +51,11 @@ def _cosine(value: object) -> str | None:
 
 def retrieval_parameters(config: KGConfig) -> dict[str, ParamSpec]:
     """V's knobs, declared after loading so their defaults are the checkpoint's KG config."""
+    # δ = None in a KGConfig means "the encoder's default"; a ROS parameter needs the number itself,
+    # and V gives the same result for None and that number.
+    delta = config.delta if config.delta is not None else DEFAULT_DELTA.get(config.encoder, 0.3)
     return {
-        "delta": ParamSpec(config.delta, _cosine, "retrieval threshold δ of V (default: the checkpoint's)"),
+        "delta": ParamSpec(float(delta), _cosine, "retrieval threshold δ of V (default: the checkpoint's)"),
         "top_k": ParamSpec(config.top_k, ros_glue.positive_int, "most triples retrieved (default: the checkpoint's)"),
         "encoder": ParamSpec(config.encoder, lambda v: None if v in ("minilm", "lexical") else f"expected minilm|lexical, got {v!r}",
                              "relevance encoder of V (default: the checkpoint's)", read_only=True),
