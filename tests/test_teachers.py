@@ -72,7 +72,8 @@ class FaultyServer:
                     payload, status = b'{"choices": [', 200
                 else:
                     usage = {"prompt_tokens": 10, "completion_tokens": 2}
-                    payload, status = json.dumps({"choices": [{"message": {"content": text}}], "usage": usage}).encode(), 200
+                    reply = {"choices": [{"message": {"content": text}}], "usage": usage}
+                    payload, status = json.dumps(reply).encode(), 200
                 self.send_response(status)
                 self.send_header("Content-Type", "application/json")
                 self.send_header("Content-Length", str(len(payload)))

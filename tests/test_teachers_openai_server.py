@@ -81,7 +81,8 @@ def test_build_through_transformers_serve_end_to_end(tmp_path, served_smollm2):
     expert = write_rows(tmp_path / "dexp.jsonl", rows)
     teacher = {"kind": "openai", "base_url": base_url, "model": model, "timeout_s": 120, "concurrency": 2,
                "max_new_tokens": 8, "critic_max_new_tokens": 3}
-    config = {"k": 1, "max_retries": 1, "critic": "llm", "critic_votes": 3}
+    # No critic retries here (the in-process SmolLM2 test covers them): 2 x (7 + 3) requests.
+    config = {"k": 1, "max_retries": 0, "critic": "llm", "critic_votes": 3, "wave": 2}
     out = build_rationale_dataset(expert, tmp_path / "rtn", teacher, config, progress=False)
     accepted = [json.loads(x) for x in out.read_text().splitlines()]
     rejected = [json.loads(x) for x in (tmp_path / "rtn" / "rejected.jsonl").read_text().splitlines()]

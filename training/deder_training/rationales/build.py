@@ -81,7 +81,10 @@ def build_rationale_dataset(
         raise ValueError("an LLM critic needs an LLM: set critic_teacher, or use critic 'rule' with the oracle")
     critic = make_critic(critic_kind, critic_cached, votes=config.critic_votes,
                          max_new_tokens=teacher_config.critic_max_new_tokens)
-    retriever = ExampleRetriever(encoder if encoder is not None else config.encoder, SEED_EXAMPLES)
+    # F is needed only where examples reach a model: not for the oracle, not with few-shot's fixed set.
+    retriever = None
+    if config.mode == "deder" and not inner.deterministic:
+        retriever = ExampleRetriever(encoder if encoder is not None else config.encoder, SEED_EXAMPLES)
     builder = RationaleBuilder(cached, critic, config, retriever, max_new_tokens=teacher_config.max_new_tokens)
 
     accepted_out = JsonlWriter(out_dir / RATIONALES_FILE)

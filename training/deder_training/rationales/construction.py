@@ -59,8 +59,8 @@ def teacher_label(teacher: Teacher) -> str:
 class RationaleBuilder:
     """Turns transitions into rationale sets one at a time; D_Rtn (the example pool) grows as it goes."""
 
-    def __init__(self, teacher: Teacher, critic: Critic, config: RationaleConfig, retriever: ExampleRetriever,
-                 max_new_tokens: int = 24) -> None:
+    def __init__(self, teacher: Teacher, critic: Critic, config: RationaleConfig,
+                 retriever: ExampleRetriever | None, max_new_tokens: int = 24) -> None:
         self.teacher = teacher
         self.critic = critic
         self.config = config
@@ -73,6 +73,8 @@ class RationaleBuilder:
     def _examples(self, row: Mapping[str, Any], attempt: int, tried: set[int]) -> tuple[list[Mapping], list[int]]:
         if self.config.mode == "few-shot":
             return self._fixed, []
+        if self.retriever is None:
+            return [], []  # the oracle answers from ground truth; examples would be embedded for nothing
         idx = self.retriever.retrieve(
             row, self.config.k, attempt=attempt, seed=f"{self.config.seed}:{transition_id(row)}", exclude=tried
         )
@@ -140,8 +142,9 @@ class RationaleBuilder:
                "retries": outcome.retries}
         if outcome.accepted:
             self.counts.accepted += 1
-            # The accepted tuple c = (o, a, h, R) joins D_Rtn and can be retrieved from now on.
-            self.retriever.add(out)
+            if self.retriever is not None:
+                # The accepted tuple c = (o, a, h, R) joins D_Rtn and can be retrieved from now on.
+                self.retriever.add(out)
         else:
             self.counts.rejected += 1
             self.counts.rejected_by[outcome.reason.split(":", 1)[0]] += 1

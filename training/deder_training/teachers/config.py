@@ -18,7 +18,8 @@ class TeacherConfig:
     model: str = ""
     """openai: the served model name. local: a model directory or ``.gguf`` file ("" = SmolLM2-135M GGUF)."""
     base_url: str = ""
-    """openai: the endpoint root, e.g. ``http://127.0.0.1:8000/v1`` ("" = $DEDER_TEACHER_BASE_URL or $OPENAI_BASE_URL)."""
+    """openai: the endpoint root, e.g. ``http://127.0.0.1:8000/v1``
+    ("" = $DEDER_TEACHER_BASE_URL or $OPENAI_BASE_URL)."""
     api_key: str = ""
     """openai: the key ("" = $DEDER_TEACHER_API_KEY or $OPENAI_API_KEY); never logged or written out."""
     timeout_s: float = 60.0
@@ -48,7 +49,9 @@ class TeacherConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"teacher.{name} must be >= 1, got {getattr(self, name)}")
         if self.timeout_s <= 0 or self.backoff_s < 0:
-            raise ValueError(f"teacher.timeout_s must be > 0 and backoff_s >= 0, got {self.timeout_s}, {self.backoff_s}")
+            raise ValueError(
+                f"teacher.timeout_s must be > 0 and backoff_s >= 0, got {self.timeout_s}, {self.backoff_s}"
+            )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> TeacherConfig:
