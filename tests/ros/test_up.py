@@ -64,7 +64,8 @@ def test_single_process_stack_with_constrained_decoding(tiny_checkpoint: Path, t
     assert [r.stack_plan for r in reports] == expected
 
 
-def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path, sig: int) -> None:
     argv = [sys.executable, "-m", "deder_training.cli", "up", "--checkpoint", str(tiny_checkpoint),
             "--log-dir", str(tmp_path)]
     proc = subprocess.Popen(argv, env=ros_env(random.randint(101, 232)), stdout=subprocess.PIPE,
@@ -77,7 +78,7 @@ def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path) 
         while not all(p.exists() and "ready" in p.read_text() for p in logs):  # nodes finished starting
             assert time.monotonic() < deadline and proc.poll() is None, "nodes never became ready"
             time.sleep(0.2)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         rest, _ = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:

@@ -4,6 +4,7 @@ launch``), optionally with the simulator in the loop to evaluate N tasks closed-
 from __future__ import annotations
 
 import argparse
+import signal
 import subprocess
 import sys
 import time
@@ -47,6 +48,10 @@ def parse_sets(items: list[str]) -> dict[str, dict[str, object]]:
     return out
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the stack, wait for Ctrl-C (or the simulator), stop every node cleanly."""
     from deder_training.ros.bringup import Bringup, stack_overrides
@@ -54,8 +59,12 @@ def run(args: argparse.Namespace) -> int:
     overrides = stack_overrides(args.checkpoint)
     for node, params in parse_sets(args.set).items():
         overrides.setdefault(node, {}).update(params)
+    # SIGTERM (systemd, docker stop) takes the same clean path as Ctrl-C: the nodes live in their own
+    # sessions and would otherwise outlive this process.
+    signal.signal(signal.SIGTERM, _interrupt)
     stack = Bringup(overrides=overrides, single_process=args.single_process, log_dir=args.log_dir).start()
     code = 0
+    proc = None
     try:
         if args.sim:
             sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
@@ -83,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("deder up: stopping", flush=True)
     finally:
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            proc.wait()
         codes = stack.stop()
     print(f"deder up: stopped ({', '.join(f'{n}={c}' for n, c in codes.items())})", flush=True)
     return code
