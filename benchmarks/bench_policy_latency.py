@@ -4,17 +4,21 @@ Paper (RTX 3090): DeDer 0.65 s per step, Iterative 2.92 s (4.5x). Targets on a 2
 50 ms, paper size under 650 ms, Iterative / single-step at least 4.5x. Both variants share the same
 weights, the same inputs and the same decoding code; only the mode switch differs.
 
-Worst case by construction: the models are untrained (random weights), so no rationale stops early
-and every one runs to ``max_new_tokens``; the plan is decoded under the plan-grammar constraint, which
-bounds it to a Table A.6 plan (a random planner would otherwise babble for 40 tokens).
+By default the models are untrained (random weights): the worst case, as no rationale stops early and
+every one runs to ``max_new_tokens``; the plan is then decoded under the plan-grammar constraint, which
+bounds it to a Table A.6 plan (a random planner would otherwise babble for 40 tokens). With
+``--train-steps N`` both variants and the planner are first fitted on synthetic D_Rtn rows, so
+rationales end where the teacher's do and the planner decodes unconstrained, as DederPolicy does.
 
     python benchmarks/bench_policy_latency.py --sizes tiny paper --steps 20 --json out.json
+    python benchmarks/bench_policy_latency.py --sizes tiny --train-steps 150
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import statistics
 import time
@@ -24,6 +28,7 @@ from deder_msgs_py.prompts import format_subgraph
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.synthetic_steps import OBJECTS, SOURCES, synthetic_records
 from deder_training.deder_policy import subgraph_entities
+from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
 from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
 from deder_training.tokenization import tokenizer_from_records
 from tqdm import tqdm
@@ -46,21 +51,37 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
-def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_new_tokens: int) -> dict:
-    """Median / p99 per-step latency (s) of both variants for one size, measured interleaved."""
+def _models(size: str, seed: int, max_new_tokens: int, train_steps: int, shared_graph: bool):
+    """(single-step Φ_R, Iterative Φ_R, Φ_P): same initial weights, optionally fitted on synthetic rows."""
     records = synthetic_records(n_episodes=12, seed=seed)
     tokenizer = tokenizer_from_records(records)
-    cfg = ReasonerConfig(max_new_tokens=max_new_tokens)
+    cfg = ReasonerConfig(max_new_tokens=max_new_tokens, shared_graph=shared_graph)
+    iter_cfg = ReasonerConfig(**{**cfg.to_dict(), "mode": "iterative"})
+    if train_steps > 0:
+        distill = DistillConfig(size=size, seed=seed, reasoner_steps=train_steps, planner_steps=train_steps,
+                                batch_size=4, lr=3e-3, reasoner=cfg)
+        single = train_reasoning_policy(records, distill, tokenizer)
+        iterative = train_reasoning_policy(records, DistillConfig(**{**distill.__dict__, "reasoner": iter_cfg}), tokenizer)
+        return single, iterative, train_planning_policy(records, single, distill)
     single = build_reasoning_policy(size, tokenizer, cfg, seed=seed).eval()
-    iterative = build_reasoning_policy(size, tokenizer, ReasonerConfig(**{**cfg.to_dict(), "mode": "iterative"}), seed=seed).eval()
+    iterative = build_reasoning_policy(size, tokenizer, iter_cfg, seed=seed).eval()
     iterative.load_state_dict(single.state_dict())
-    planner = build_planning_policy(size, tokenizer, seed=seed + 1).eval()
+    return single, iterative, build_planning_policy(size, tokenizer, seed=seed + 1).eval()
+
+
+def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_new_tokens: int,
+               train_steps: int = 0, shared_graph: bool = True, dtype: str = "float32") -> dict:
+    """Median / p99 per-step latency (s) of both variants for one size, measured interleaved."""
+    single, iterative, planner = _models(size, seed, max_new_tokens, train_steps, shared_graph)
+    # bfloat16 inference: on CPUs with AMX / AVX512-BF16 oneDNN runs the large matmuls far faster.
+    for model in (single, iterative, planner):
+        model.to(getattr(torch, dtype)).eval()
     inputs = _inputs(steps + warmup, triples, seed)
     times: dict[str, list[float]] = {"single_step": [], "iterative": []}
     parts: dict[str, list[float]] = {"single_step_reasoner": [], "iterative_reasoner": []}
     for i in tqdm(range(len(inputs)), desc=f"{size}", leave=False):
         task, subgraph = inputs[i % len(inputs)]
-        entities = subgraph_entities(subgraph)
+        entities = subgraph_entities(subgraph) if train_steps == 0 else None
         # Alternate which variant goes first so drifting machine load hits both alike.
         order = [("single_step", single), ("iterative", iterative)][:: 1 if i % 2 == 0 else -1]
         for name, reasoner in order:
@@ -72,7 +93,8 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
             if i >= warmup:
                 times[name].append(t2 - t0)
                 parts[f"{name}_reasoner"].append(t1 - t0)
-    result = {"size": size, "steps": len(times["single_step"]), "max_new_tokens": max_new_tokens, "triples": triples}
+    result = {"size": size, "steps": len(times["single_step"]), "max_new_tokens": max_new_tokens, "triples": triples,
+              "train_steps": train_steps, "shared_graph": shared_graph, "dtype": dtype}
     for name, values in {**times, **parts}.items():
         result[name] = {"median_s": statistics.median(values), "p99_s": _percentile(values, 0.99)}
     result["ratio_iterative_over_single"] = result["iterative"]["median_s"] / result["single_step"]["median_s"]
@@ -91,12 +113,20 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=3, help="unmeasured steps first")
     parser.add_argument("--triples", type=int, default=20, help="triples in each step's subgraph")
     parser.add_argument("--max-new-tokens", type=int, default=16, help="rationale budget (tokens)")
-    parser.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch intra-op threads (1: on a shared 2-core machine a second thread mostly waits)")
+    parser.add_argument("--train-steps", type=int, default=0, help="fit on synthetic rows first (0: random weights)")
+    parser.add_argument("--dtype", choices=["float32", "bfloat16"], default="float32", help="inference dtype")
+    parser.add_argument("--no-shared-graph", action="store_true", help="per-slot text copies instead of the packed encoder")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    results = [bench_size(s, args.steps, args.warmup, args.triples, args.seed, args.max_new_tokens) for s in args.sizes]
+    results = [
+        bench_size(s, args.steps, args.warmup, args.triples, args.seed, args.max_new_tokens, args.train_steps,
+                   not args.no_shared_graph, args.dtype)
+        for s in args.sizes
+    ]
     print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13}")
     for r in results:
         for name in ("single_step", "iterative"):
@@ -105,7 +135,8 @@ def main() -> None:
         print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x")
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"threads": args.threads, "results": results}, handle, indent=2)
+            json.dump({"threads": args.threads, "load_avg_1min": os.getloadavg()[0], "results": results}, handle, indent=2)
+    print(f"(torch threads {args.threads}; 1-min load average at the end {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":

@@ -116,3 +116,21 @@ def test_deder_policy_over_the_embodied_kg(trained) -> None:
     assert "CounterTop" in policy.last_step.subgraph or "Countertop" in policy.last_step.subgraph.title()
     policy.act("You arrive at loc 3. On the countertop 1, you see a apple 1.")
     assert "Apple" in policy.last_step.subgraph
+
+
+def test_pretrained_weights_load_from_a_local_directory(rows, tmp_path) -> None:
+    """A local save_pretrained dir (as a user's t5-small would be) is used with its own tokenizer."""
+    from deder_training.model_sizes import build_reasoning_policy, build_t5
+    from deder_training.tokenization import tokenizer_from_records
+
+    tokenizer = tokenizer_from_records(rows)
+    source, _ = build_t5("tiny", tokenizer)
+    source.save_pretrained(tmp_path / "t5")
+    tokenizer.save_pretrained(tmp_path / "t5")
+    policy = build_reasoning_policy("tiny", tokenizer, ReasonerConfig(prompt_length=4), pretrained=tmp_path / "t5")
+    for (name, a), (_, b) in zip(source.state_dict().items(), policy.backbone.state_dict().items(), strict=True):
+        assert torch.equal(a, b), name
+    assert len(policy.tokenizer) == len(tokenizer)
+    # Nothing there: built from config instead, never a download (HF_HUB_OFFLINE is set for tests).
+    fallback = build_reasoning_policy("tiny", tokenizer, ReasonerConfig(prompt_length=4), pretrained=tmp_path / "none")
+    assert fallback.backbone.config.d_model == 192

@@ -78,7 +78,7 @@ def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Te
     gq, gk = group[:, :, None], group[:, None, :]
     allowed = (gk != -2) & ((gk == -1) | (gk == gq))  # text sees text; slot i sees text + slot i
     allowed = allowed | torch.eye(group.shape[1], dtype=torch.bool, device=group.device)  # padding: itself
-    return bias + torch.where(allowed, 0.0, torch.finfo(bias.dtype).min)[:, None]
+    return bias + torch.where(allowed, 0.0, torch.finfo(bias.dtype).min).to(bias.dtype)[:, None]
 
 
 def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device) -> dict[str, torch.Tensor]:
@@ -89,7 +89,7 @@ def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device)
         return {**layout, "bias": packed_bias(backbone, layout)}
     # Kept on the model itself (dies with it); the weight's version changes on any in-place update.
     cache = backbone.__dict__.setdefault("_deder_packed_cache", {})
-    key = (weight._version, lengths, m, p, str(device))
+    key = (weight._version, weight.dtype, lengths, m, p, str(device))
     if key not in cache:
         if len(cache) >= 64:
             cache.pop(next(iter(cache)))

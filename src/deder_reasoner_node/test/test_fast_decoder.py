@@ -26,3 +26,11 @@ def test_policy_output_is_the_same_with_either_loop(make_reasoner, records) -> N
     fast = policy.generate(row["task"], row["subgraph"])
     policy.decode_impl = "hf"
     assert policy.generate(row["task"], row["subgraph"]) == fast
+
+
+def test_bfloat16_inference_runs_end_to_end(make_reasoner, records) -> None:
+    """Every mask and bias follows the model dtype, so a bf16 policy generates without dtype errors."""
+    policy = make_reasoner(trained=True).to(torch.bfloat16)
+    row = records[1]
+    out = policy.generate(row["task"], row["subgraph"])
+    assert len(out) == policy.config.m and all(isinstance(r, str) for r in out)
