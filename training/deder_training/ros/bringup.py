@@ -28,6 +28,15 @@ NODES: dict[str, tuple[str, str]] = {  # node name -> (package, module)
 STACK_MODULE = "deder_training.ros.stack"  # the single-process bring-up of the same three nodes
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: ask Linux to SIGTERM it if the manager dies without stopping it."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
 def config_file(node: str) -> Path:
     """The shipped params file of ``node``: the ament share dir if installed, else the source package."""
     package, _ = NODES[node]
@@ -89,6 +98,7 @@ class Bringup:
             self.procs[label] = subprocess.Popen(
                 node_command(module, files), env=self.env, stdout=log, stderr=subprocess.STDOUT,
                 start_new_session=True,  # our own Ctrl-C handling decides the shutdown order
+                preexec_fn=_die_with_parent,
             )
             self.procs[label].log_file = log  # type: ignore[attr-defined]
             self.procs[label].log_path = logs / f"{label}.log"  # type: ignore[attr-defined]
