@@ -126,7 +126,7 @@ def main() -> int:
     torch.set_num_threads(1)
     checkpoint = args.checkpoint
     if checkpoint is None:
-        from conftest import build_tiny_checkpoint
+        from ros_harness import build_tiny_checkpoint
 
         checkpoint = build_tiny_checkpoint(Path(tempfile.mkdtemp(prefix="bench-ckpt-")) / "policy",
                                            max_new_tokens=16)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import NODE_MODULES, run_node_once
+from ros_harness import NODE_MODULES, run_node_once
 
 pytestmark = pytest.mark.ros
 
