@@ -18,6 +18,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from deder_training.lockstep import run_lockstep
 from deder_training.policies import PolicyFactory, expert_factory, random_factory
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.task import TASK_TYPES, Task
@@ -48,12 +49,12 @@ def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None) ->
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once)."""
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
-    from deder_training.deder_policy import DederPolicy, deder_kg_factory
+    from deder_training.deder_batch import DederFactory
+    from deder_training.deder_policy import deder_kg_factory
 
     reasoner = ReasoningPolicy.from_pretrained(reasoner_dir)
     planner = PlanningPolicy.from_pretrained(planner_dir)
-    kg = deder_kg_factory(kg_config)
-    return lambda task, seed: DederPolicy(reasoner, planner, kg)
+    return DederFactory(reasoner, planner, deder_kg_factory(kg_config))
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -135,16 +136,31 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 
 def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequence[int] = (0, 1, 2),
-             max_steps: int = 50, desc: str = "eval") -> EvalResult:
-    """Run ``policy_factory(task, seed)`` on every task for every seed."""
+             max_steps: int = 50, desc: str = "eval", batch_size: int = 64) -> EvalResult:
+    """Run ``policy_factory(task, seed)`` on every task for every seed.
+
+    A factory with an ``act_batch(policies, observations)`` attribute is played in lockstep, up to
+    ``batch_size`` episodes at a time, so the learned policy answers them with one batched model call.
+    """
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
+    jobs = [(task, seed) for seed in seeds for task in tasks]
+    act_batch = getattr(policy_factory, "act_batch", None)
     episodes = []
-    with tqdm(total=len(tasks) * len(seeds), desc=desc, unit="ep") as bar:
-        for seed in seeds:
-            for task in tasks:
+    with tqdm(total=len(jobs), desc=desc, unit="ep") as bar:
+        if act_batch is None:
+            for task, seed in jobs:
                 episodes.append(run_episode(policy_factory(task, seed), task, seed, max_steps))
                 bar.update()
+        else:
+            for start in range(0, len(jobs), batch_size):
+                chunk = jobs[start:start + batch_size]
+                played = run_lockstep([(policy_factory(t, s), t) for t, s in chunk], max_steps, act_batch)
+                for (task, seed), (env, errors) in zip(chunk, played, strict=True):
+                    met, total = env.goal_conditions()
+                    episodes.append(EpisodeResult(task.task_id, task.task_type, seed, env.won,
+                                                  met / total if total else 0.0, env.steps, errors))
+                bar.update(len(chunk))
 
     def rates(eps: list[EpisodeResult]) -> tuple[list[float], list[float]]:
         sr = [100 * statistics.fmean([e.won for e in eps if e.seed == s] or [0]) for s in seeds]
