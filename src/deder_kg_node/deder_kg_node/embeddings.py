@@ -140,18 +140,26 @@ def minilm_model_dir() -> Path:
     return model_dir
 
 
+# Padded token lengths for deterministic batching; a text goes to the first bucket that holds it.
+LENGTH_BUCKETS = (16, 32, 64, 128)
+_PROBE = ("apple on counter top", "agent did pickup object alarm clock desk", "fridge is open", "desk",
+          "room has drawer", "the cabinet is closed and a very long list of things follows here")
+
+
 class SentenceEncoder(_CachedEncoder):
     """all-MiniLM-L6-v2 sentence embeddings: mean pooling over tokens, then L2 normalisation.
 
     This is the sentence-transformers recipe for this model (its ``1_Pooling/config.json`` sets
     ``pooling_mode_mean_tokens``), implemented on plain transformers so it loads offline.
 
-    ``deterministic=True`` (default): each uncached text gets its own forward pass, unpadded. Batched
-    rows differ from single ones in the last float bits (padding and the batch size change the kernels'
-    shapes; measured up to 1.5e-7), so only this makes an embedding independent of what else was encoded
-    with it: KgNode and the in-process policy, with different cache histories, then retrieve exactly the
-    same subgraph. The cache keeps the cost to about two short forward passes per step after warm-up.
-    ``False`` batches ``batch_size`` texts padded to the longest: faster for bulk work on a cold cache.
+    ``deterministic=True`` (default): an embedding must not depend on what else was encoded with it, so
+    KgNode and the in-process policy, with different cache histories, retrieve exactly the same subgraph.
+    Padding changes the last float bits (up to 1.5e-7 measured), and so does the batch size for very
+    short padded lengths (8 and 12 tokens here; 16 and more were bit-identical for 1-80 rows). So texts
+    are padded to a fixed bucket (:data:`LENGTH_BUCKETS`, >= 16 tokens) that depends on the text alone and
+    batched per bucket, after a start-up probe confirms on this machine that batched rows equal single
+    ones bit for bit; if the probe fails, every new text gets its own unpadded forward pass (exact, slower
+    on a cold cache). ``False`` pads each batch to its longest text: fastest, equal only to ~1e-7.
     """
 
     name = "minilm"
@@ -181,21 +189,46 @@ class SentenceEncoder(_CachedEncoder):
         self.tokenizer = AutoTokenizer.from_pretrained(self.model_dir, local_files_only=True)
         self.model = AutoModel.from_pretrained(self.model_dir, local_files_only=True).to(device).eval()
         self.dim = int(self.model.config.hidden_size)
+        self.bucketed = deterministic and self._batching_is_exact()
 
-    def _batches(self, texts: list[str]) -> list[list[int]]:
-        """Text indices per forward pass: one each (deterministic), else length-sorted runs of ``batch_size``."""
-        if self.deterministic:
-            return [[i] for i in range(len(texts))]
-        order = sorted(range(len(texts)), key=lambda i: len(texts[i]))  # short with short: less padding
-        return [order[i : i + self.batch_size] for i in range(0, len(order), self.batch_size)]
+    def _batching_is_exact(self) -> bool:
+        """Start-up probe: are bucket-padded batched rows bit-identical to single ones on this machine?"""
+        self.bucketed = True
+        texts = list(_PROBE) * 3
+        batched = self._encode_uncached(texts)
+        single = np.stack([self._encode_uncached([t])[0] for t in _PROBE])
+        return bool((batched == np.tile(single, (3, 1))).all() and (self._encode_uncached(texts[:5]) == single[:5]).all())
+
+    def _bucket(self, n_tokens: int) -> int:
+        return next((b for b in LENGTH_BUCKETS if n_tokens <= b < self.max_length), self.max_length)
+
+    def _batches(self, texts: list[str]) -> list[tuple[list[int], int | None]]:
+        """(text indices, padded length or None = no fixed padding) for each forward pass."""
+        if self.deterministic and not self.bucketed:
+            return [([i], None) for i in range(len(texts))]
+        if not self.deterministic:
+            order = sorted(range(len(texts)), key=lambda i: len(texts[i]))  # short with short: less padding
+            return [(order[i : i + self.batch_size], None) for i in range(0, len(order), self.batch_size)]
+        lengths = [len(ids) for ids in self.tokenizer(texts, truncation=True, max_length=self.max_length)["input_ids"]]
+        groups: dict[int, list[int]] = {}
+        for i in range(len(texts)):
+            groups.setdefault(self._bucket(lengths[i]), []).append(i)
+        return [
+            (idx[i : i + self.batch_size], size)
+            for size, idx in sorted(groups.items())
+            for i in range(0, len(idx), self.batch_size)
+        ]
 
     def _encode_uncached(self, texts: list[str]) -> np.ndarray:
         torch = self._torch
         rows = np.zeros((len(texts), self.dim), dtype=np.float32)
         with torch.inference_mode():
-            for idx in self._batches(texts):
+            for idx, padded in self._batches(texts):
                 batch = self.tokenizer(
-                    [texts[i] for i in idx], padding=True, truncation=True, max_length=self.max_length,
+                    [texts[i] for i in idx],
+                    padding="max_length" if padded else True,
+                    truncation=True,
+                    max_length=padded or self.max_length,
                     return_tensors="pt",
                 ).to(self.device)
                 hidden = self.model(**batch).last_hidden_state  # (B, T, d)

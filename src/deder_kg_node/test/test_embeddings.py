@@ -42,7 +42,12 @@ def test_minilm_batch_equals_single_and_cache_hits(minilm: SentenceEncoder) -> N
     np.testing.assert_array_equal(mixed, single)
     # Deterministic mode: an embedding does not depend on what else was encoded with it, bit for bit.
     np.testing.assert_array_equal(batch, single)
-    assert len(fresh.cache) == 0
+    assert len(fresh.cache) == 0 and fresh.bucketed  # the start-up probe found batching exact here
+    unbatched = SentenceEncoder(cache_size=0)
+    unbatched.bucketed = False  # the fallback when the probe fails: one unpadded forward per text
+    alone = unbatched.encode(texts)
+    np.testing.assert_array_equal(alone, unbatched.encode(["filler"] + texts)[1:])
+    np.testing.assert_allclose(alone, single, atol=1e-5)
     batched = SentenceEncoder(cache_size=0, deterministic=False).encode(texts)
     # Padding in a batch must not change a sentence's embedding beyond float noise (pad tokens are masked).
     np.testing.assert_allclose(batched, single, atol=1e-5)

@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
 from deder_kg_node.embeddings import LexicalEncoder, SentenceEncoder
 from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig
-from deder_kg_node.retrieval import candidates, natural_text, retrieve_subgraph, retrieve_with_config
+from deder_kg_node.retrieval import (
+    candidates,
+    natural_text,
+    retrieve_subgraph,
+    retrieve_with_config,
+    score_candidates,
+)
 from deder_kg_node.update import update_graph
 
 TASK = "put a clean ladle in countertop"
@@ -93,3 +100,28 @@ def test_config_defaults_and_natural_text() -> None:
     assert 3 <= len(got) <= 8
     assert natural_text(("AlarmClock", "On", "SinkBasin")) == "alarm clock on sink basin"
     assert retrieve_subgraph(EmbodiedKG(), OBS, TASK, 0.3, "lexical") == []
+
+
+def test_two_processes_worth_of_history_retrieve_the_same(minilm: SentenceEncoder) -> None:
+    """KgNode and the in-process policy have different cache histories; their subgraphs must agree exactly."""
+    from pathlib import Path
+
+    from deder_kg_node.replay import load_transcripts, replay
+
+    path = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "alfworld" / "transcripts" / "valid_seen.jsonl"
+    if not path.is_file():
+        pytest.skip("shared transcripts not present")
+    episodes = load_transcripts(path)[::20][:7]
+    warm = minilm  # has encoded other texts in other batches before
+    fresh = SentenceEncoder()
+    for episode in reversed(episodes):  # a different order fills the caches differently
+        for _, kg, obs, task in replay(episode):
+            retrieve_subgraph(kg, obs, task, None, warm)
+    for episode in episodes:
+        for _, kg, obs, task in replay(episode):
+            assert retrieve_subgraph(kg, obs, task, None, fresh) == retrieve_subgraph(kg, obs, task, None, warm)
+            cands = candidates(kg)
+            # Not just the same list: the very same scores, bit for bit.
+            np.testing.assert_array_equal(
+                score_candidates(cands, obs, task, fresh), score_candidates(cands, obs, task, warm)
+            )
