@@ -78,26 +78,28 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
         model.to(getattr(torch, dtype)).eval()
     inputs = _inputs(steps + warmup, triples, seed)
     times: dict[str, list[float]] = {"single_step": [], "iterative": []}
-    parts: dict[str, list[float]] = {"single_step_reasoner": [], "iterative_reasoner": []}
+    parts: dict[str, list[float]] = {f"{v}_{k}": [] for v in times for k in ("reasoner", "cpu")}
     for i in tqdm(range(len(inputs)), desc=f"{size}", leave=False):
         task, subgraph = inputs[i % len(inputs)]
         entities = subgraph_entities(subgraph) if train_steps == 0 else None
         # Alternate which variant goes first so drifting machine load hits both alike.
         order = [("single_step", single), ("iterative", iterative)][:: 1 if i % 2 == 0 else -1]
         for name, reasoner in order:
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             rationales = reasoner.generate(task, subgraph)
             t1 = time.perf_counter()
             planner.generate(rationales, entities)
-            t2 = time.perf_counter()
+            c2, t2 = time.process_time(), time.perf_counter()
             if i >= warmup:
                 times[name].append(t2 - t0)
                 parts[f"{name}_reasoner"].append(t1 - t0)
+                parts[f"{name}_cpu"].append(c2 - c0)  # CPU time: what the step costs without contention
     result = {"size": size, "steps": len(times["single_step"]), "max_new_tokens": max_new_tokens, "triples": triples,
               "train_steps": train_steps, "shared_graph": shared_graph, "dtype": dtype}
     for name, values in {**times, **parts}.items():
         result[name] = {"median_s": statistics.median(values), "p99_s": _percentile(values, 0.99)}
     result["ratio_iterative_over_single"] = result["iterative"]["median_s"] / result["single_step"]["median_s"]
+    result["ratio_cpu"] = result["iterative_cpu"]["median_s"] / result["single_step_cpu"]["median_s"]
     result["parameters_M"] = {
         "reasoner": sum(p.numel() for p in single.parameters()) / 1e6,
         "planner": sum(p.numel() for p in planner.parameters()) / 1e6,
@@ -127,12 +129,13 @@ def main() -> None:
                    not args.no_shared_graph, args.dtype)
         for s in args.sizes
     ]
-    print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13}")
+    print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13} {'CPU ms':>8}")
     for r in results:
         for name in ("single_step", "iterative"):
             print(f"{r['size']:6} {name:12} {r[name]['median_s'] * 1e3:10.1f} {r[name]['p99_s'] * 1e3:9.1f} "
-                  f"{r[name + '_reasoner']['median_s'] * 1e3:13.1f}")
-        print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x")
+                  f"{r[name + '_reasoner']['median_s'] * 1e3:13.1f} {r[name + '_cpu']['median_s'] * 1e3:8.1f}")
+        print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x wall, "
+              f"{r['ratio_cpu']:.2f}x CPU")
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"threads": args.threads, "load_avg_1min": os.getloadavg()[0], "results": results}, handle, indent=2)

@@ -50,29 +50,38 @@ def fast_greedy_decode(
     scaling = float(getattr(self_attn0, "scaling", 1.0) or 1.0)
     embed = backbone.get_input_embeddings()
 
+    # Fewer ops per step, same arithmetic: one fused q/k/v matmul and one rms_norm kernel per norm
+    # (T5LayerNorm is five elementwise ops). Weights are concatenated once per call.
+    qkv = [torch.cat([b.layer[0].SelfAttention.q.weight, b.layer[0].SelfAttention.k.weight,
+                      b.layer[0].SelfAttention.v.weight]) for b in blocks]  # fmt: skip
+    inner = heads * dk
+
+    def norm(ln: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
+        return F.rms_norm(x, (x.shape[-1],), ln.weight, ln.variance_epsilon)
+
     def run(x: torch.Tensor, start: int) -> torch.Tensor:
         """Positions [start, start + q) of every live row through the decoder -> (N, q, d)."""
-        q_len = x.shape[1]
+        n_live, q_len = x.shape[0], x.shape[1]
         end = start + q_len
         for i, block in enumerate(blocks):
             sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
-            h = sa.layer_norm(x)
-            att = sa.SelfAttention
-            self_k[i][:, :, start:end] = _heads(att.k(h), heads)
-            self_v[i][:, :, start:end] = _heads(att.v(h), heads)
+            q, k, v = F.linear(norm(sa.layer_norm, x), qkv[i]).split(inner, dim=-1)
+            self_k[i][:, :, start:end] = _heads(k, heads)
+            self_v[i][:, :, start:end] = _heads(v, heads)
             o = F.scaled_dot_product_attention(
-                _heads(att.q(h), heads), self_k[i][:, :, :end], self_v[i][:, :, :end],
+                _heads(q, heads), self_k[i][:, :, :end], self_v[i][:, :, :end],
                 attn_mask=bias[:, :, start:end, :end], scale=scaling,
             )  # fmt: skip
-            x = x + att.o(o.transpose(1, 2).reshape(x.shape[0], q_len, -1))
-            h = ca.layer_norm(x)
+            x = x + sa.SelfAttention.o(o.transpose(1, 2).reshape(n_live, q_len, inner))
             att = ca.EncDecAttention
             o = F.scaled_dot_product_attention(
-                _heads(att.q(h), heads), cross_k[i], cross_v[i], attn_mask=cross_bias, scale=scaling
+                _heads(att.q(norm(ca.layer_norm, x)), heads), cross_k[i], cross_v[i], attn_mask=cross_bias, scale=scaling
             )
-            x = x + att.o(o.transpose(1, 2).reshape(x.shape[0], q_len, -1))
-            x = x + ff.DenseReluDense(ff.layer_norm(x))
-        return backbone.decoder.final_layer_norm(x[:, -1])
+            x = x + att.o(o.transpose(1, 2).reshape(n_live, q_len, inner))
+            dense = ff.DenseReluDense
+            h = norm(ff.layer_norm, x)
+            x = x + (dense.wo(dense.act(dense.wi(h))) if hasattr(dense, "wi") else dense(h))
+        return norm(backbone.decoder.final_layer_norm, x[:, -1])
 
     def logits(hidden: torch.Tensor) -> torch.Tensor:
         if cfg.tie_word_embeddings:

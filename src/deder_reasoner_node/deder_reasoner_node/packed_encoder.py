@@ -14,6 +14,7 @@ outputs, θ_Dec and Ψ), which is the KV reuse the m slots allow: for m = 7, P =
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from transformers import T5ForConditionalGeneration
 
 
@@ -21,16 +22,19 @@ def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor
     """T5's encoder blocks + final norm on ``hidden`` (N, S, d) with a full additive ``bias`` (N, H, S, S)."""
     heads = backbone.config.num_heads
     n, s, _ = hidden.shape
+    def norm(ln: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
+        return F.rms_norm(x, (x.shape[-1],), ln.weight, ln.variance_epsilon)  # = T5LayerNorm, one kernel
+
     for block in backbone.encoder.block:
         sa, ff = block.layer[0], block.layer[1]
-        h = sa.layer_norm(hidden)
+        h = norm(sa.layer_norm, hidden)
         att = sa.SelfAttention
         q, k, v = (proj(h).view(n, s, heads, -1).transpose(1, 2) for proj in (att.q, att.k, att.v))
-        scores = q @ k.transpose(-1, -2) * float(getattr(att, "scaling", 1.0) or 1.0) + bias  # (N, H, S, S)
-        o = (scores.softmax(-1) @ v).transpose(1, 2).reshape(n, s, -1)
-        hidden = hidden + att.o(o)
-        hidden = hidden + ff.DenseReluDense(ff.layer_norm(hidden))
-    return backbone.encoder.final_layer_norm(hidden)
+        scale = float(getattr(att, "scaling", 1.0) or 1.0)
+        o = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, scale=scale)  # (N, H, S, dk)
+        hidden = hidden + att.o(o.transpose(1, 2).reshape(n, s, -1))
+        hidden = hidden + ff.DenseReluDense(norm(ff.layer_norm, hidden))
+    return norm(backbone.encoder.final_layer_norm, hidden)
 
 
 def packed_layout(lengths: list[int], m: int, p: int, device: torch.device) -> dict[str, torch.Tensor]:
