@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from deder_kg_node.actions import command_to_plan
 from deder_kg_node.graph import AGENT, ROOM, EmbodiedKG, KGConfig
@@ -174,3 +176,22 @@ def test_config_validation() -> None:
         KGConfig(delta=2.0)
     with pytest.raises(ValueError, match="encoder"):
         KGConfig(encoder="bm25")
+
+
+SENTENCES = [
+    "You arrive at loc 4. On the countertop 1, you see a apple 1, and a knife 2.", "You close the fridge 1.",
+    "You pick up the apple 1 from the countertop 1.", "You put the apple 1 in/on the fridge 1.", "Nothing happens.",
+    "You open the fridge 1. The fridge 1 is open. In it, you see a egg 1.", "You are carrying: a mug 1.",
+]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.sampled_from(SENTENCES), st.text(max_size=60)), max_size=6),
+       st.one_of(st.none(), st.text(max_size=30), st.sampled_from(["take apple 1 from countertop 1", "End"])))
+def test_arbitrary_text_never_raises_and_invariants_hold(parts: list[str], action: str | None) -> None:
+    kg = EmbodiedKG(max_triples=16)
+    for _ in range(2):
+        update_graph(kg, action, " ".join(parts))
+    assert len(kg) <= 16 and len(kg.objects(AGENT, "Holding")) <= 1 and len(kg.objects(AGENT, "At")) <= 1
+    for node in list(kg.graph.nodes):
+        assert len(kg.objects(node, "In") + kg.objects(node, "On")) <= 1
