@@ -213,3 +213,18 @@ def test_cli_build(tmp_path, capsys):
     with pytest.raises(SystemExit):
         deder_main(["rationales", "build", "--expert", str(expert), "--out", str(tmp_path / "bad"),
                     "--k", "-1"])
+
+
+def test_query_prompt_follows_eq1():
+    from deder_training.rationales.queries import QUERIES, query_messages
+
+    row, examples = fixture_rows()[2], list(SEED_EXAMPLES[:2])
+    previous = oracle_rationales(row)[:3]
+    messages = query_messages(examples, row, previous, 3)
+    assert [m["role"] for m in messages] == ["system", "user", "assistant", "user", "assistant", "user"]
+    assert messages[2]["content"] == examples[0]["rationales"][3]  # the example's answer to q_4
+    current = messages[-1]["content"]
+    assert row["plan"] in current and current.endswith(QUERIES[3])
+    assert all(f"{QUERIES[j]} {previous[j]}" in current for j in range(3))  # {r_j}_{j<l}
+    with pytest.raises(ValueError, match="earlier rationales"):
+        query_messages(examples, row, previous[:1], 3)

@@ -196,7 +196,7 @@ def test_faults_during_a_build_end_in_retry_or_recorded_rejection(tmp_path, faul
 
     def flaky(n, body, tries):
         prompt = body["messages"][-1]["content"]
-        if broken_step in prompt.split("Current step:")[-1]:
+        if broken_step in prompt:  # the last message is the current step (examples are earlier turns)
             return "500", ""
         # Every third distinct prompt fails once (malformed body or timeout), then succeeds on retry.
         if tries == 0 and len(prompt) % 3 == 0:
@@ -227,7 +227,7 @@ def test_faults_during_a_build_end_in_retry_or_recorded_rejection(tmp_path, faul
     assert len(healthy.requests) == summary["calls"] and summary["cache_hits"] > 0
     # Transitions before the failed one were answered from the cache; the failed one was asked again
     # (later ones may be re-asked too: D_Rtn grew by the failed transition, so their examples changed).
-    current = [body["messages"][-1]["content"].split("Current step:")[-1] for body, _ in healthy.requests]
+    current = [body["messages"][-1]["content"] for body, _ in healthy.requests]
     assert any(broken_step in c for c in current)
     assert not any(rows[0]["observation"][:40] in c or rows[1]["observation"][:40] in c for c in current)
 

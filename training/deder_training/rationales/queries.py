@@ -66,26 +66,26 @@ def retrieval_text(row: Mapping[str, Any]) -> str:
     return f"{str(row['task']).strip()} | {str(row['plan']).strip()} | {_observation(row)}"
 
 
-def _qa_lines(rationales: Sequence[str], upto: int) -> list[str]:
-    return [f"Q{j + 1}: {QUERIES[j]}\nA{j + 1}: {rationales[j]}" for j in range(upto)]
-
-
 def query_messages(
     examples: Sequence[Mapping[str, Any]], row: Mapping[str, Any], previous: Sequence[str], index: int
 ) -> tuple[dict[str, str], ...]:
-    """Eq. 1's prompt for r_l: examples C_k (answers up to q_l), τ, {r_j}_{j<l}, then q_l."""
+    """Eq. 1's prompt for r_l: examples C_k as earlier chat turns answering q_l, then τ, {r_j}_{j<l}, q_l.
+
+    Dialogue turns rather than one text block: the paper (App. C) notes chat LLMs need in-context examples
+    designed as dialogue, and SmolLM2 copied example text verbatim from a block (measured: 0/2 vs 1/2 sets
+    passing the rule critic on the fixture).
+    """
     if not 0 <= index < M_RATIONALES:
         raise ValueError(f"query index must be in [0, {M_RATIONALES}), got {index}")
     if len(previous) != index:
         raise ValueError(f"query {index} needs {index} earlier rationales, got {len(previous)}")
-    blocks = []
-    for n, example in enumerate(examples, 1):
-        lines = [f"Example {n}:", transition_text(example), *_qa_lines(example["rationales"], index + 1)]
-        blocks.append("\n".join(lines))
-    current = ["Current step:", transition_text(row), *_qa_lines(previous, index)]
-    current.append(f"Q{index + 1}: {QUERIES[index]}\nA{index + 1}:")
-    user = "\n\n".join(blocks + ["\n".join(current)])
-    return ({"role": "system", "content": SYSTEM_PROMPT}, {"role": "user", "content": user})
+    messages = [{"role": "system", "content": SYSTEM_PROMPT}]
+    for example in examples:
+        messages.append({"role": "user", "content": f"{transition_text(example)}\nQuestion: {QUERIES[index]}"})
+        messages.append({"role": "assistant", "content": str(example["rationales"][index])})
+    earlier = "".join(f"\n{QUERIES[j]} {previous[j]}" for j in range(index))
+    messages.append({"role": "user", "content": f"{transition_text(row)}{earlier}\nQuestion: {QUERIES[index]}"})
+    return tuple(messages)
 
 
 def critic_messages(rationales: Sequence[str], plan: str, phrasing: int) -> tuple[dict[str, str], ...]:
