@@ -228,3 +228,16 @@ def test_query_prompt_follows_eq1():
     assert all(f"{QUERIES[j]} {previous[j]}" in current for j in range(3))  # {r_j}_{j<l}
     with pytest.raises(ValueError, match="earlier rationales"):
         query_messages(examples, row, previous[:1], 3)
+
+
+def test_cli_reads_a_yaml_config(tmp_path, capsys):
+    expert = write_rows(tmp_path / "dexp.jsonl", fixture_rows())
+    config = tmp_path / "teacher.yaml"
+    config.write_text("teacher:\n  kind: oracle\nrationales:\n  encoder: lexical\n  limit: 2\n")
+    assert deder_main(["rationales", "build", "--expert", str(expert), "--out", str(tmp_path / "y"),
+                       "--config", str(config), "--no-progress"]) == 0
+    assert "2 transitions, 2 accepted" in capsys.readouterr().out
+    config.write_text("teacher:\n  kind: oracle\n  temprature: 1\n")
+    with pytest.raises(SystemExit, match="unknown teacher config keys"):
+        deder_main(["rationales", "build", "--expert", str(expert), "--out", str(tmp_path / "z"),
+                    "--config", str(config)])
