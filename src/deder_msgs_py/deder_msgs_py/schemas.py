@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, ClassVar
 
 SCHEMA_VERSION = 1
@@ -182,8 +182,8 @@ def _schema(kind: str | type) -> type:
     return cls
 
 
-def _build(cls: type, data: dict[str, Any]) -> Any:
-    """Validate ``data`` field by field (version included) and construct ``cls``."""
+def _checked(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+    """Validate ``data`` field by field (version included); returns the normalised field values."""
     version = data.get("version")
     if isinstance(version, bool) or not isinstance(version, int):
         raise PayloadError(f"field 'version': expected an integer, got {type(version).__name__}")
@@ -202,22 +202,27 @@ def _build(cls: type, data: dict[str, Any]) -> Any:
                 raise PayloadError(f"missing required field {f.name!r} in {cls.KIND!r} payload")
             continue
         values[f.name] = cls.CHECKS[f.name](f.name, data[f.name])
-    return cls(**values)
+    return values
+
+
+def _fields_of(obj: Any) -> dict[str, Any]:
+    """Shallow field dict (``asdict`` deep-copies every triple, which dominated encode time)."""
+    return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
 def validate(obj: Any) -> Any:
     """Check a schema object's fields; returns a validated copy or raises :class:`PayloadError`."""
     cls = _schema(type(obj))
-    return _build(cls, asdict(obj))
+    return cls(**_checked(cls, _fields_of(obj)))
 
 
 def encode(obj: Any) -> str:
     """Compact JSON for ``std_msgs/String.data``; raises :class:`PayloadError` for an invalid object."""
-    clean = validate(obj)
-    payload = {"kind": clean.KIND, **asdict(clean)}
+    cls = _schema(type(obj))
+    payload = {"kind": cls.KIND, **_checked(cls, _fields_of(obj))}
     text = json.dumps(payload, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     if len(text.encode("utf-8")) > MAX_PAYLOAD_BYTES:
-        raise PayloadError(f"encoded {clean.KIND!r} payload is {len(text)} bytes, over {MAX_PAYLOAD_BYTES}")
+        raise PayloadError(f"encoded {cls.KIND!r} payload is {len(text)} bytes, over {MAX_PAYLOAD_BYTES}")
     return text
 
 
@@ -247,4 +252,4 @@ def decode(kind: str | type, text: Any) -> Any:
         raise PayloadError(f"payload must be a JSON object, got {type(data).__name__}")
     if data.get("kind") != cls.KIND:
         raise PayloadError(f"payload kind {data.get('kind')!r:.40} does not match expected {cls.KIND!r}")
-    return _build(cls, data)
+    return cls(**_checked(cls, data))
