@@ -111,6 +111,57 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
             "flood_served": served, "flood_s": elapsed}
 
 
+ECHO_NODE = """
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node("bench_echo")
+pub = node.create_publisher(String, "/bench/pong", 10)
+node.create_subscription(String, "/bench/ping", lambda m: pub.publish(m), 10)
+executor = MultiThreadedExecutor(num_threads=4)
+executor.add_node(node)
+try:
+    executor.spin()
+except BaseException:
+    pass
+"""
+
+
+def rclpy_round_trip_ms(n: int = 100) -> list[float]:
+    """The floor: round trips to an echo node in another process (one hop each way, same executor type)."""
+    import subprocess
+    import threading
+
+    from std_msgs.msg import String
+
+    from deder_training.ros.graph import StackClient, ros_env, wait_until
+
+    domain = random.randint(101, 232)
+    echo = subprocess.Popen([sys.executable, "-c", ECHO_NODE], env=ros_env(domain))
+    client = StackClient("bench_ping", domain_id=domain)
+    got = threading.Event()
+    client.node.create_subscription(String, "/bench/pong", lambda m: got.set(), 10)
+    ping = client.node.create_publisher(String, "/bench/ping", 10)
+    try:
+        wait_until(lambda: ping.get_subscription_count() > 0 and client.node.count_publishers("/bench/pong") > 0,
+                   60.0, "the echo node")
+        times = []
+        for i in range(n + 5):
+            got.clear()
+            start = time.perf_counter()
+            ping.publish(String(data="x" * 800))  # about the size of a KG or rationale payload
+            if not got.wait(5.0):
+                continue
+            if i >= 5:  # the first few include discovery settling
+                times.append((time.perf_counter() - start) * 1000.0)
+        return times
+    finally:
+        client.close()
+        echo.terminate()
+        echo.wait()
+
+
 def main() -> int:
     """Run the benchmark and print a short report."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -137,15 +188,20 @@ def main() -> int:
         planner.save_pretrained(checkpoint / "planner")
         kg_file = checkpoint / "kg_config.json"
         kg_file.write_text(json.dumps(json.loads(kg_file.read_text()) | {"encoder": args.encoder}))
+    floor = rclpy_round_trip_ms()
+    report_floor = {"round_trip_ms": floor}
     episodes = observations(args.steps, args.seed)
     local = in_process(checkpoint, episodes)
-    report = {"in_process_ms": local}
+    report = {"in_process_ms": local, "rclpy_floor": report_floor}
     for label, single in (("three_processes", False), ("single_process", True)):
         report[label] = through_stack(checkpoint, episodes, single, args.flood_hz, args.flood_seconds)
     med = statistics.median
     print(f"steps: {len(local)} lockstep; flood {args.flood_hz:g} Hz for {args.flood_seconds:g} s; "
           f"torch threads 1 per process; load average {psutil.getloadavg()[0]:.1f} on {psutil.cpu_count()} CPUs")
     print(f"in-process DederPolicy.act: median {med(local):.1f} ms, p99 {percentile(local, 99):.1f} ms")
+    if floor:
+        print(f"rclpy floor: round trip to an echo process median {med(floor):.2f} ms, p99 "
+              f"{percentile(floor, 99):.2f} ms (a step makes 4 one-way hops and 2 guard-condition dispatches)")
     for label in ("three_processes", "single_process"):
         r = report[label]
         print(f"{label:16s} e2e: median {med(r['e2e_ms']):.1f} ms, p99 {percentile(r['e2e_ms'], 99):.1f} ms; "
