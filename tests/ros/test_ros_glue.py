@@ -1,6 +1,6 @@
 """The pure parts of the node glue: the (episode, step) gate, the latest-input slot, payload checks."""
 
-from deder_msgs_py.ros_glue import LatestSlot, StepGate, device_name, positive_int, text_problem, unit_float
+from deder_msgs_py.ros_glue import LatestSlot, StepGate, device_name, positive_float, positive_int, text_problem
 
 
 def test_step_gate_classifies_stale_and_out_of_order() -> None:
@@ -34,5 +34,5 @@ def test_text_problem_reasons() -> None:
 
 def test_validators() -> None:
     assert positive_int(3) is None and positive_int(0) and positive_int(True) and positive_int(2.0)
-    assert unit_float(0.3) is None and unit_float(1.5) and unit_float("0.3")
+    assert positive_float(0.5) is None and positive_float(0) and positive_float("1")
     assert device_name("cpu") is None and device_name("cuda:1") is None and device_name("gpu")

@@ -119,12 +119,6 @@ def positive_float(value: Any) -> str | None:
     return None if ok else f"expected a number > 0, got {value!r}"
 
 
-def unit_float(value: Any) -> str | None:
-    """Validator: a number in [0, 1] (the retrieval threshold δ)."""
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and 0.0 <= value <= 1.0
-    return None if ok else f"expected a number in [0, 1], got {value!r}"
-
-
 def device_name(value: Any) -> str | None:
     """Validator: ``cpu``, ``cuda`` or ``cuda:<index>``."""
     ok = isinstance(value, str) and (value in ("cpu", "cuda") or (value.startswith("cuda:") and value[5:].isdigit()))
@@ -243,14 +237,6 @@ class NodeHealth:
         array.header.stamp = self._node.get_clock().now().to_msg()
         array.status = [status]
         self._pub.publish(array)
-
-
-def diagnostics_values(array: Any, node_name: str) -> dict[str, str] | None:
-    """The key/values a DiagnosticArray reports for ``deder/<node_name>``, or None if absent."""
-    for status in array.status:
-        if status.name == f"deder/{node_name}":
-            return {kv.key: kv.value for kv in status.values}
-    return None
 
 
 def run_nodes(factories: Sequence[Callable[[], Any]], args: list[str] | None = None, threads: int = 4) -> int:
