@@ -1,0 +1,87 @@
+"""KgNode's ordering rules, driven by calling its callbacks directly (no DDS, no other processes)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from std_msgs.msg import String
+
+from deder_msgs_py.schemas import Plan, decode, encode
+
+TASK = "put a apple in fridge."
+OBS0 = "You are in the middle of a room. Looking quickly around you, you see a fridge 1, and a countertop 1.\n\n" \
+       f"Your task is to: {TASK}"
+OBS1 = "You arrive at loc 3. On the countertop 1, you see a apple 1."
+OBS2 = "You pick up the apple 1 from the countertop 1."
+
+
+@pytest.fixture
+def node(tmp_path: Path):
+    from deder_kg_node.kg_node import KgNode
+
+    (tmp_path / "kg_config.json").write_text(json.dumps({"encoder": "lexical"}))
+    rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tmp_path}", "-p", "plan_timeout_s:=0.2"])
+    kg = KgNode()
+    kg.sent = []
+    kg.pub.publish = lambda msg: kg.sent.append(decode("kg", msg.data))  # capture instead of DDS
+    try:
+        yield kg
+    finally:
+        kg.destroy_node()
+        rclpy.try_shutdown()
+
+
+def plan(node, episode: int, step: int, text: str) -> None:
+    node.on_plan_info(String(data=encode(Plan(episode=episode, step=step, plan=text))))
+
+
+def test_observation_before_the_task_waits_for_it(node) -> None:
+    node.on_observation(String(data=OBS0))
+    assert node.sent == []
+    node.on_task(String(data=TASK))
+    assert [(k.episode, k.step, k.task) for k in node.sent] == [(0, 0, TASK)]
+
+
+def test_step_waits_for_the_previous_plan_then_sees_it(node) -> None:
+    node.on_task(String(data=TASK))
+    node.on_observation(String(data=OBS0))
+    node.on_observation(String(data=OBS1))
+    assert [k.step for k in node.sent] == [0]  # o_1 waits for a_0
+    plan(node, 0, 0, "GotoLocation CounterTop")
+    assert [k.step for k in node.sent] == [0, 1]
+    assert ("Agent", "At", "CounterTop") in node.sent[1].triples  # U used a_0 and o_1
+
+
+def test_backlog_is_folded_and_counted_stale(node) -> None:
+    node.on_task(String(data=TASK))
+    node.on_observation(String(data=OBS0))
+    for text in (OBS1, OBS2, OBS1):
+        node.on_observation(String(data=text))
+    plan(node, 0, 0, "GotoLocation CounterTop")
+    assert [k.step for k in node.sent] == [0, 3]
+    assert node.health.dropped["stale"] == 2
+
+
+def test_a_missing_plan_times_out_and_the_episode_goes_on(node) -> None:
+    node.on_task(String(data=TASK))
+    node.on_observation(String(data=OBS0))
+    node.on_observation(String(data=OBS1))
+    time.sleep(0.25)  # past plan_timeout_s = 0.2; the timer callback is called by hand below
+    node.check_timeout()
+    assert [k.step for k in node.sent] == [0, 1]
+    assert node.health.dropped["plan_timeout"] == 1
+
+
+def test_plans_of_an_old_episode_and_bad_payloads_are_counted(node) -> None:
+    node.on_task(String(data=TASK))
+    node.on_task(String(data=TASK))  # same text: still a new episode
+    plan(node, 0, 0, "End")
+    node.on_plan_info(String(data="{}"))
+    node.on_observation(String(data=""))
+    assert node.episode == 1
+    assert node.health.dropped["stale"] == 1
+    assert node.health.rejected["/deder/plan_info"] == 1 and node.health.rejected["/deder/observation"] == 1
