@@ -38,8 +38,8 @@ class KGConfig:
     """At most this many (type-level) triples are retrieved, so prompts stay short."""
     encoder: str = "minilm"
     """Relevance function S: ``minilm`` (all-MiniLM-L6-v2 cosine) or ``lexical`` (word-overlap cosine)."""
-    pinned: tuple[str, ...] = ("Task", "At", "Holding")
-    """Relations always retrieved regardless of δ: the agent's own state (goal, place, hand)."""
+    pinned: tuple[str, ...] = ("Task", "At", "Holding", "Did", "Failed")
+    """Relations always retrieved regardless of δ (earlier first under top_k): goal, place, hand, plan history."""
     level: str = "type"
     """``type``: instance numbers dropped and duplicates merged (``x2``); ``instance``: as stored."""
 

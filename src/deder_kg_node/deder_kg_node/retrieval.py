@@ -6,8 +6,8 @@ form (``alarm clock on desk``), which suits the sentence encoder better than Cam
 
 Determinism and size: at the type level, instance numbers are dropped and identical triples merge into
 one, rendered with a count (``Drawer Is Closed x5``; repeats of an experience triple count too). Pinned
-relations (the agent's task, place and hand) are always kept. Then the δ filter, then at most ``top_k``
-triples by score (ties by insertion order, scores rounded to 1e-4 so float noise cannot reorder them),
+relations (the agent's task, place, hand and plan history) are always kept. Then the δ filter, then at
+most ``top_k`` triples by score (ties by insertion order, scores rounded to 1e-4 so float noise cannot reorder them),
 and the result is returned in a canonical order: task, agent state, world facts by first insertion,
 experience oldest first. The same graph and text always give the same list.
 """
@@ -28,6 +28,9 @@ EXPERIENCE_RELATIONS = frozenset({"Did", "Failed"})
 # δ per relevance function, chosen on the engine transcripts (docs/knowledge_graph.md): MiniLM cosines of
 # related short texts sit around 0.4-0.8 and unrelated ones 0.1-0.3; lexical overlap is 0 when unrelated.
 DEFAULT_DELTA = {"minilm": 0.35, "lexical": 0.15}
+# Always retrieved: the agent's goal, place and hand, and its plan history (the reasoning-policy's "which
+# plans have been executed" query needs all of it; merged repeats keep it short).
+DEFAULT_PINNED = ("Task", "At", "Holding", "Did", "Failed")
 _CAMEL_PART = re.compile(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|\d+")
 
 
@@ -107,7 +110,7 @@ def retrieve_subgraph(
     scorer: Encoder | str | None = None,
     *,
     top_k: int = 32,
-    pinned: Sequence[str] = ("Task", "At", "Holding"),
+    pinned: Sequence[str] = DEFAULT_PINNED,
     level: str = "type",
 ) -> list[Triple]:
     """V: the triples of ``kg`` relevant to (``task``, ``observation``), deterministic and at most ``top_k``.
@@ -115,7 +118,7 @@ def retrieve_subgraph(
     Args:
         delta: the threshold δ; None takes the encoder's default (:data:`DEFAULT_DELTA`).
         scorer: an encoder (``SentenceEncoder``/``LexicalEncoder``) or its name; None means ``minilm``.
-        pinned: relations kept whatever their score (they still count toward ``top_k``).
+        pinned: relations kept whatever their score, earlier ones first when ``top_k`` cuts among them.
     """
     if level not in ("type", "instance"):
         raise ValueError(f"level must be 'type' or 'instance', got {level!r}")
@@ -126,10 +129,11 @@ def retrieve_subgraph(
         delta = DEFAULT_DELTA.get(getattr(encoder, "name", ""), 0.3)
     cands = candidates(kg, level)
     scores = np.round(score_candidates(cands, observation, task, encoder).astype(np.float64), 4)
-    pinned_set = set(pinned)
+    rank = {r: n for n, r in enumerate(pinned)}
+    unpinned = len(rank)
     ranked = sorted(
-        (i for i, c in enumerate(cands) if c.relation in pinned_set or scores[i] >= delta),
-        key=lambda i: (cands[i].relation not in pinned_set, -scores[i], cands[i].seq),
+        (i for i, c in enumerate(cands) if c.relation in rank or scores[i] >= delta),
+        key=lambda i: (rank.get(cands[i].relation, unpinned), -scores[i], cands[i].seq),
     )[:top_k]
     chosen = sorted(ranked, key=lambda i: (_group(cands[i].relation), cands[i].seq))
     return [cands[i].triple for i in chosen]

@@ -67,7 +67,13 @@ def test_top_k_bounds_size_and_pinned_survive(minilm: SentenceEncoder) -> None:
     assert len(got) == 4
     assert got[0] == (AGENT, "Task", TASK) and (AGENT, "Holding", "Ladle") in got and (AGENT, "At", "SinkBasin") in got
     high = retrieve_subgraph(kg, OBS, TASK, 1.0, minilm)
-    assert {r for _, r, _ in high} == {"Task", "At", "Holding"}
+    assert {r for _, r, _ in high} == {"Task", "At", "Holding", "Did"}  # the whole plan history is kept
+    assert [o for _, r, o in high if r == "Did"] == [
+        "GotoLocation CounterTop", "PickupObject Ladle CounterTop", "GotoLocation Cabinet x2",
+        "GotoLocation SinkBasin", "CleanObject Ladle SinkBasin",
+    ]
+    only_state = retrieve_subgraph(kg, OBS, TASK, 1.0, minilm, pinned=("Task", "At", "Holding"))
+    assert {r for _, r, _ in only_state} == {"Task", "At", "Holding"}
 
 
 def test_type_level_merges_with_counts_and_instance_level_keeps_numbers() -> None:
