@@ -106,3 +106,11 @@ def test_round_trip_and_broken_checkpoints(make_planner, plan_records, tmp_path)
 def test_config_validation() -> None:
     with pytest.raises(ValueError, match="num_beams"):
         PlannerConfig(num_beams=0)
+
+
+def test_word_concatenation_tokenizes_plans_exactly(plan_tokenizer) -> None:
+    """The fast trie path (plans as concatenated word ids) must equal tokenizing each plan in full."""
+    from deder_planner_node.plan_grammar import _plan_ids
+
+    plans = admissible_plans(ENTITIES | {"Microwave"})
+    assert _plan_ids(plan_tokenizer, plans) == [plan_token_ids(plan_tokenizer, p) for p in plans]
