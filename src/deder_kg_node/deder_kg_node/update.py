@@ -96,6 +96,7 @@ def _apply(kg: EmbodiedKG, event: Event, arrived_at: str) -> None:
             kg.remove(event.subject, rel, r)
         kg.replace(AGENT, "Holding", event.subject)
     elif kind == "put":
+        kg.remove(AGENT, "Holding", event.subject)  # the action itself, not a contradiction
         _place(kg, event.subject, event.obj)
     elif kind == "transform":
         _set_state(kg, event.subject, event.value)
