@@ -15,12 +15,21 @@ from deder_training.deder_policy import (
 
 
 def deder_act_batch(policies: Sequence[DederPolicy], observations: Sequence[str]) -> list[str]:
-    """``[p.act(o) for p, o in ...]`` with one Φ_R call for the batch; policies must share Φ_R."""
-    if not policies:
-        return []
+    """``[p.act(o) for p, o in ...]`` with one Φ_R call per distinct reasoner in the batch."""
+    groups: dict[int, list[int]] = {}
+    for i, p in enumerate(policies):
+        groups.setdefault(id(p.reasoner), []).append(i)
+    plans: list[str] = [""] * len(policies)
+    for members in groups.values():
+        done = _act_shared([policies[i] for i in members], [observations[i] for i in members])
+        for i, plan in zip(members, done, strict=True):
+            plans[i] = plan
+    return plans
+
+
+def _act_shared(policies: Sequence[DederPolicy], observations: Sequence[str]) -> list[str]:
+    """One lockstep step of policies that share one Φ_R."""
     reasoner = policies[0].reasoner
-    if any(p.reasoner is not reasoner for p in policies):
-        raise ValueError("deder_act_batch: every policy in a batch must share one ReasoningPolicy")
     for p in policies:
         if p._kg_fn is None:
             raise RuntimeError("DederPolicy.act() called before reset(task)")
@@ -43,12 +52,24 @@ def deder_act_batch(policies: Sequence[DederPolicy], observations: Sequence[str]
 
 
 class DederFactory:
-    """A policy factory ``(task, seed) -> DederPolicy`` over shared models, batch-capable for the harness."""
+    """A policy factory ``(task, seed) -> DederPolicy``, batch-capable for the harness.
 
-    def __init__(self, reasoner, planner, kg_factory, constrained: bool = False) -> None:
-        self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
+    ``models`` maps a training seed to its (Φ_R, Φ_P) pair, so evaluating over seeds means over
+    independently trained policies, as the paper reports; with one pair it serves every seed.
+    """
+
+    def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False) -> None:
+        if not models:
+            raise ValueError("DederFactory: expected at least one (reasoner, planner) pair")
+        self.models, self.kg_factory, self.constrained = dict(models), kg_factory, constrained
 
     def __call__(self, task, seed: int) -> DederPolicy:
-        return DederPolicy(self.reasoner, self.planner, self.kg_factory, self.constrained)
+        if seed in self.models:
+            reasoner, planner = self.models[seed]
+        elif len(self.models) == 1:
+            reasoner, planner = next(iter(self.models.values()))
+        else:
+            raise KeyError(f"DederFactory: no policy trained with seed {seed}; have {sorted(self.models)}")
+        return DederPolicy(reasoner, planner, self.kg_factory, self.constrained)
 
     act_batch = staticmethod(deder_act_batch)

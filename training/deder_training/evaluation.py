@@ -54,7 +54,7 @@ def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None) ->
 
     reasoner = ReasoningPolicy.from_pretrained(reasoner_dir)
     planner = PlanningPolicy.from_pretrained(planner_dir)
-    return DederFactory(reasoner, planner, deder_kg_factory(kg_config))
+    return DederFactory({0: (reasoner, planner)}, deder_kg_factory(kg_config))
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -204,13 +204,23 @@ def evaluate_categories(policy_factory: PolicyFactory, categories: dict[str, lis
     return report
 
 
-def evaluate_checkpoints(reasoner_dir: str | Path, planner_dir: str | Path, categories_dir: str | Path,
-                         out_dir: str | Path, seeds: Sequence[int] = (0, 1, 2), max_steps: int = 50,
-                         kg_config=None) -> dict:
-    """The pipeline's evaluation stage: DederPolicy from Φ_R / Φ_P checkpoints over the saved categories."""
-    from deder_training.categories import load_categories
+def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
+                         out_dir: str | Path, max_steps: int = 50, kg_config=None) -> dict:
+    """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
 
-    factory = checkpoint_factory(Path(reasoner_dir), Path(planner_dir), kg_config)
-    config = {"policy": "deder", "reasoner": str(reasoner_dir), "planner": str(planner_dir),
+    SR and GC are reported as mean ± std over the training seeds (the paper's protocol).
+    """
+    from deder_planner_node.modeling_planner import PlanningPolicy
+    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+    from deder_training.categories import load_categories
+    from deder_training.deder_batch import DederFactory
+    from deder_training.deder_policy import deder_kg_factory
+
+    models = {seed: (ReasoningPolicy.from_pretrained(r), PlanningPolicy.from_pretrained(p))
+              for seed, (r, p) in checkpoints.items()}
+    factory = DederFactory(models, deder_kg_factory(kg_config))
+    config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
               "categories": str(categories_dir)}
-    return evaluate_categories(factory, load_categories(categories_dir), out_dir, seeds, max_steps, config)
+    return evaluate_categories(factory, load_categories(categories_dir), out_dir, sorted(checkpoints), max_steps,
+                               config)

@@ -52,7 +52,8 @@ class Stage:
     def fingerprint(self) -> dict:
         return {
             "config_sha256": config_hash(self.config),
-            "inputs": {str(p): sha256_tree(p) for p in self.inputs},
+            # Keyed by the last two path parts, so a moved output root still resumes.
+            "inputs": {f"{p.parent.name}/{p.name}": sha256_tree(p) for p in self.inputs},
         }
 
 

@@ -1,0 +1,37 @@
+"""The main job end to end on a tiny budget: every stage produces its outputs, and a rerun resumes."""
+
+import json
+
+import pytest
+import torch
+
+from deder_training.pipeline import PipelineConfig, run_pipeline
+
+
+@pytest.mark.slow
+def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
+    torch.set_num_threads(1)
+    config = PipelineConfig(
+        out=str(tmp_path / "run"), n_trajectories=6,
+        category_sizes={"train": 3, "seen": 3, "unseen_spatial": 3, "unseen_environment": 2},
+        train_seeds=(0, 1), max_steps=4, reasoner_steps=2, planner_steps=2, batch_size=2,
+        kg={"encoder": "lexical"}, threads=1,
+    )
+    logs: list[str] = []
+    eval_dir = run_pipeline(config, log=logs.append)
+    report = json.loads((eval_dir / "results.json").read_text())
+    assert set(report["results"]) == {"train", "seen", "unseen_spatial", "unseen_environment"}
+    assert report["config"]["seeds"] == [0, 1]
+    assert all(0.0 <= r["sr_mean"] <= 100.0 for r in report["results"].values())
+    assert (eval_dir / "sr_gc.png").stat().st_size > 0
+    for seed in (0, 1):
+        policy = tmp_path / "run" / f"seed{seed}" / "policy"
+        assert json.loads((policy / "kg_config.json").read_text())["encoder"] == "lexical"
+        assert (policy / "reasoner" / "model.safetensors").exists()
+        assert (policy / "planner" / "model.safetensors").exists()
+    # Every stage ran once; the rerun skips them all.
+    assert sum("running" in line for line in logs) == 4 + 2 * 2 + 1
+    rerun: list[str] = []
+    run_pipeline(config, log=rerun.append)
+    assert not any("running" in line for line in rerun)
+    assert sum("skipping" in line for line in rerun) == 4 + 2 * 2 + 1

@@ -1,0 +1,62 @@
+"""``deder pipeline``: the main job on the embedded default (no dataset, no network, no GPU)."""
+
+from __future__ import annotations
+
+import argparse
+
+DESCRIPTION = """\
+Run the whole DeDer pipeline, resumable stage by stage:
+  1. expert     PDDL-rule expert rolls out D_exp (default 312 trajectories, procedurally generated
+                tasks over the 120 ALFRED scene layouts shipped in the alfworld wheel)
+  2. categories the four evaluation categories (Train / Seen / Unseen Spatial / Unseen Environment)
+  3. rationales D_Rtn from the teacher (default: the oracle annotator, simulator ground truth)
+  4. reasoner   Φ_R (T5 + prompt pools + Ψ) with L_Rtn + L_Con
+  5. planner    Φ_P (GPT-2) with L_Plan on Φ_R's own rationales
+  6. eval       SR / GC per category, mean ± std over seeds, table + PNG plot
+A rerun skips finished stages whose config and inputs are unchanged."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pipeline", help="run the main job (expert data -> rationales -> Φ_R -> Φ_P -> eval)",
+                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/default", help="output root (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="data and training seed (default: %(default)s)")
+    p.add_argument("--trajectories", type=int, default=312, help="expert trajectories (default: %(default)s)")
+    p.add_argument("--train-size", type=int, default=312, help="Train category size (default: %(default)s)")
+    p.add_argument("--seen-size", type=int, default=528, help="Seen category size (default: %(default)s)")
+    p.add_argument("--unseen-spatial-size", type=int, default=1415,
+                   help="Unseen Spatial category size (default: %(default)s)")
+    p.add_argument("--unseen-environment-size", type=int, default=58,
+                   help="Unseen Environment category size (default: %(default)s)")
+    p.add_argument("--train-seeds", type=int, nargs="+", default=[0],
+                   help="train one (Φ_R, Φ_P) pair per seed; SR/GC are mean ± std over them "
+                        "(paper: 0 1 2; default: %(default)s)")
+    p.add_argument("--teacher", choices=["oracle", "local", "openai"], default="oracle",
+                   help="rationale teacher (default: %(default)s; oracle = simulator ground truth)")
+    p.add_argument("--size", choices=["tiny", "paper"], default="tiny", help="model sizes (default: %(default)s)")
+    p.add_argument("--reasoner-steps", type=int, default=300, help="Φ_R optimizer steps (default: %(default)s)")
+    p.add_argument("--planner-steps", type=int, default=300, help="Φ_P optimizer steps (default: %(default)s)")
+    p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default="minilm",
+                   help="relevance function S of the KG retriever (default: %(default)s)")
+    p.add_argument("--prompt-length", type=int, default=8,
+                   help="soft prompt length per pool (paper: 20; tiny default: %(default)s)")
+    p.add_argument("--batch-size", type=int, default=8, help="anchors per optimizer step (default: %(default)s)")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from deder_training.pipeline import PipelineConfig, run_pipeline
+
+    config = PipelineConfig(
+        out=args.out, seed=args.seed, n_trajectories=args.trajectories,
+        category_sizes={"train": args.train_size, "seen": args.seen_size,
+                        "unseen_spatial": args.unseen_spatial_size,
+                        "unseen_environment": args.unseen_environment_size},
+        train_seeds=tuple(args.train_seeds), teacher=args.teacher, size=args.size,
+        reasoner_steps=args.reasoner_steps, planner_steps=args.planner_steps,
+        kg={"encoder": args.kg_encoder}, threads=args.threads,
+        prompt_length=args.prompt_length, batch_size=args.batch_size,
+    )
+    run_pipeline(config)
+    return 0

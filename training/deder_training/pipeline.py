@@ -1,0 +1,201 @@
+"""The main job, ``deder pipeline``: D_exp -> D_Rtn -> Φ_R -> Φ_P -> evaluation on the four categories.
+
+Each stage is resumable (``deder_training.stages``): a rerun skips finished stages whose config and inputs
+are unchanged, and the training stages resume from their last checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.graph import KGConfig
+from tqdm.auto import tqdm
+
+from deder_training.stages import Stage, run_stage
+
+
+@dataclass
+class PipelineConfig:
+    """Everything the main job needs; the defaults are the embedded default (CPU, no dataset)."""
+
+    out: str = "runs/default"
+    """Output root: one folder per stage."""
+    seed: int = 0
+    """Seed of data generation and of training."""
+    n_trajectories: int = 312
+    """Expert trajectories in D_exp (the paper: 312)."""
+    category_sizes: dict = field(default_factory=lambda: {
+        "train": 312, "seen": 528, "unseen_spatial": 1415, "unseen_environment": 58})
+    """Tasks per evaluation category (the paper: 312 / 528 / 1415 / 58)."""
+    train_seeds: tuple[int, ...] = (0,)
+    """Seeds of independently trained (Φ_R, Φ_P) pairs; SR and GC are mean ± std over them (the paper
+    trains 3: ``--train-seeds 0 1 2``; the CPU default trains one to stay within 30 minutes)."""
+    max_steps: int = 50
+    """Step limit per evaluation episode."""
+    teacher: str = "oracle"
+    """Teacher of the rationale dataset: oracle (simulator ground truth), local (SmolLM2) or openai."""
+    size: str = "tiny"
+    """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
+    reasoner_steps: int = 300
+    """Optimizer steps of the Φ_R loop."""
+    planner_steps: int = 300
+    """Optimizer steps of the Φ_P loop."""
+    kg: dict = field(default_factory=lambda: {"encoder": "minilm"})
+    """KGConfig fields (δ, top_k, encoder, ...)."""
+    prompt_length: int = 8
+    """Length of each soft prompt θ_Pre/θ_Pos/θ_Dec. The paper uses 20; the tiny CPU default uses 8,
+    which makes a Φ_R training step about 3x cheaper (measured on this 2-core CPU)."""
+    batch_size: int = 8
+    """Anchors per optimizer step of both loops."""
+    threads: int = 2
+    """torch CPU threads (more than the free cores slows small models down sharply)."""
+
+    def __post_init__(self) -> None:
+        if self.n_trajectories < 1:
+            raise ValueError(f"PipelineConfig.n_trajectories must be >= 1, got {self.n_trajectories}")
+        unknown = set(self.category_sizes) - {"train", "seen", "unseen_spatial", "unseen_environment"}
+        if unknown:
+            raise ValueError(f"PipelineConfig.category_sizes: unknown categories {sorted(unknown)}")
+        if not self.train_seeds or len(set(self.train_seeds)) != len(self.train_seeds):
+            raise ValueError(f"PipelineConfig.train_seeds must name distinct seeds, got {self.train_seeds}")
+        KGConfig(**self.kg)  # validates the KG fields early
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """All rows of a JSONL file."""
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def attach_subgraphs(expert_rows: Iterable[dict], kg_config: KGConfig, progress: bool = True) -> dict[tuple, str]:
+    """Replay every D_exp episode through the KG stage; (episode, step) -> the subgraph text Φ_R sees.
+
+    The replay runs over the full expert episodes (not only accepted D_Rtn rows) because g_t depends on
+    every earlier observation and action of the episode.
+    """
+    episodes: dict[int, list[dict]] = defaultdict(list)
+    for row in expert_rows:
+        episodes[row["episode"]].append(row)
+    subgraphs: dict[tuple, str] = {}
+    kg = EpisodeKG(kg_config)
+    for episode, rows in tqdm(sorted(episodes.items()), desc="knowledge graphs", disable=not progress):
+        rows.sort(key=lambda r: r["step"])
+        kg.reset(rows[0]["task"])
+        for row in rows:
+            subgraphs[(episode, row["step"])] = kg.observe_text(row["observation"], row["prev_plan"] or None)
+    return subgraphs
+
+
+def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
+    """The ordered stages of the main job and their output folders."""
+    # Imported here: each stage's module is heavy (torch, transformers) and the CLI's --help must be fast.
+    from deder_training import categories, distill, evaluation, expert_dataset
+    from deder_training.rationales.build import build_rationale_dataset
+
+    root = Path(config.out)
+    d = {name: root / name for name in ("expert", "categories", "rationales", "kg", "eval")}
+    expert_jsonl = d["expert"] / "expert.jsonl"
+    rationales_jsonl = d["rationales"] / "rationales.jsonl"
+    records_jsonl = d["kg"] / "records.jsonl"
+    kg_config = KGConfig(**config.kg)
+
+    def expert(out: Path) -> None:
+        expert_dataset.build_expert_dataset(out, n_trajectories=config.n_trajectories, seed=config.seed)
+
+    def cats(out: Path) -> None:
+        categories.build_and_save(out, expert_jsonl, sizes=config.category_sizes, seed=config.seed)
+
+    def rationales(out: Path) -> None:
+        build_rationale_dataset(expert_jsonl, out, teacher_config={"kind": config.teacher})
+
+    def kg(out: Path) -> None:
+        subgraphs = attach_subgraphs(read_jsonl(expert_jsonl), kg_config)
+        with open(out / "records.jsonl", "w") as f:
+            for row in read_jsonl(rationales_jsonl):
+                row["subgraph"] = subgraphs[(row["episode"], row["step"])]
+                f.write(json.dumps(row, sort_keys=True) + "\n")
+
+    def _distill_config(out: Path, seed: int) -> distill.DistillConfig:
+        from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+
+        return distill.DistillConfig(size=config.size, seed=seed, reasoner_steps=config.reasoner_steps,
+                                     planner_steps=config.planner_steps, batch_size=config.batch_size,
+                                     output_dir=str(out),
+                                     reasoner=ReasonerConfig(prompt_length=config.prompt_length))
+
+    def reasoner(seed: int) -> Callable[[Path], None]:
+        def run(out: Path) -> None:
+            policy = distill.train_reasoning_policy(read_jsonl(records_jsonl), _distill_config(out, seed))
+            policy.save_pretrained(out / "final")
+        return run
+
+    def planner(seed: int) -> Callable[[Path], None]:
+        def run(out: Path) -> None:
+            from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+            reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
+            policy = distill.train_planning_policy(read_jsonl(records_jsonl), reasoning, _distill_config(out, seed))
+            policy.save_pretrained(out / "final")
+            export_policy(out.parent, kg_config)
+        return run
+
+    def evaluate(out: Path) -> None:
+        checkpoints = {s: (root / f"seed{s}" / "reasoner" / "final", root / f"seed{s}" / "planner" / "final")
+                       for s in config.train_seeds}
+        evaluation.evaluate_checkpoints(checkpoints, d["categories"], out, max_steps=config.max_steps,
+                                        kg_config=kg_config)
+
+    data = {"seed": config.seed}
+    stages = [
+        (Stage("expert", {**data, "n": config.n_trajectories}, (), expert), d["expert"]),
+        (Stage("categories", {**data, "sizes": config.category_sizes}, (expert_jsonl,), cats), d["categories"]),
+        (Stage("rationales", {"teacher": config.teacher}, (expert_jsonl,), rationales), d["rationales"]),
+        (Stage("kg", {"kg": config.kg}, (expert_jsonl, rationales_jsonl), kg), d["kg"]),
+    ]
+    train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size}
+    finals = []
+    for seed in config.train_seeds:
+        run_dir = root / f"seed{seed}"
+        stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps},
+                             (records_jsonl,), reasoner(seed)), run_dir / "reasoner"))
+        stages.append((Stage(f"planner (seed {seed})", {**train, "seed": seed, "steps": config.planner_steps},
+                             (records_jsonl, run_dir / "reasoner" / "final"), planner(seed)), run_dir / "planner"))
+        finals += [run_dir / "reasoner" / "final", run_dir / "planner" / "final"]
+    stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps},
+                         (d["categories"], *finals), evaluate), d["eval"]))
+    return stages
+
+
+def export_policy(run_dir: Path, kg_config: KGConfig) -> Path:
+    """``run_dir/policy``: the DederPolicy layout ``deder up --checkpoint`` and ``deder eval`` load
+    (``kg_config.json`` + links to the final Φ_R and Φ_P checkpoints)."""
+    policy = run_dir / "policy"
+    policy.mkdir(exist_ok=True)
+    (policy / "kg_config.json").write_text(json.dumps(asdict(kg_config), indent=2, default=list))
+    for part in ("reasoner", "planner"):
+        link = policy / part
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.symlink_to(Path("..") / part / "final", target_is_directory=True)
+    return policy
+
+
+def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> Path:
+    """Run (or resume) every stage; returns the evaluation folder."""
+    import torch
+
+    torch.set_num_threads(config.threads)
+    root = Path(config.out)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "pipeline_config.json").write_text(json.dumps(asdict(config), indent=2, default=str))
+    stages = build_stages(config)
+    for stage, out in stages:
+        run_stage(stage, out, log=log)
+    log(f"results: {stages[-1][1] / 'results.json'} and sr_gc.png; serve the policy with "
+        f"`deder up --checkpoint {root / f'seed{config.train_seeds[0]}' / 'policy'}`")
+    return stages[-1][1]
