@@ -39,7 +39,8 @@ def main() -> None:
     parser.add_argument("--trajectories", type=int, default=40, help="expert episodes for the oracle run")
     parser.add_argument("--llm-transitions", type=int, default=3, help="transitions for the SmolLM2 runs (0: skip)")
     parser.add_argument("--max-new-tokens", type=int, default=12, help="SmolLM2 rationale length cap")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads for SmolLM2")
+    # 1 thread: on this shared 2-core machine 2 threads ran 3.5x slower per call (7 s vs 2 s) from oversubscription.
+    parser.add_argument("--threads", type=int, default=1, help="torch threads for SmolLM2")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="also write the results here")
     args = parser.parse_args()
