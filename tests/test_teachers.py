@@ -245,3 +245,19 @@ def test_waves_run_transitions_concurrently_and_keep_every_row_once(tmp_path, fa
                                     encoder="lexical", progress=False)
     assert again.read_bytes() == out.read_bytes()  # same wave width, same prompts: all from the cache
     assert json.loads((tmp_path / "b" / "manifest.json").read_text())["summary"]["calls"] == 0
+
+
+def test_misconfigured_teachers_fail_with_clear_errors(tmp_path, monkeypatch):
+    from deder_training.teachers.local_teacher import _model_location, smollm2_gguf_path
+
+    assert smollm2_gguf_path().name == "SmolLM2-135M-Instruct.Q4_1.gguf"  # found without importing it
+    with pytest.raises(FileNotFoundError, match="GGUF file not found"):
+        _model_location(str(tmp_path / "missing.gguf"))
+    with pytest.raises(FileNotFoundError, match="neither a .gguf file nor a model directory"):
+        _model_location(str(tmp_path))
+    with pytest.raises(ValueError, match="needs teacher.model"):
+        make_teacher({"kind": "openai", "base_url": "http://127.0.0.1:1/v1"})
+    monkeypatch.delenv("DEDER_TEACHER_BASE_URL", raising=False)
+    monkeypatch.delenv("OPENAI_BASE_URL", raising=False)
+    with pytest.raises(ValueError, match="needs a base URL"):
+        make_teacher({"kind": "openai", "model": "m"})
