@@ -150,6 +150,10 @@ def build_rationale_dataset(
     write_json(out_dir / MANIFEST_FILE, manifest)
     cache.close()
     log.info("D_Rtn: %s", json.dumps(summary, sort_keys=True))
+    if summary["transitions"] and not summary["accepted"]:
+        # A weak LLM judging itself (SmolLM2 says "No" to everything) leaves nothing to distill.
+        log.warning("D_Rtn is empty: all %d transitions rejected (%s); try critic 'rule' or mode 'few-shot'",
+                    summary["transitions"], summary["rejected_by"])
     return rationales_path
 
 
