@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from conftest import make_task
+from sim_helpers import make_task
 
 from deder_training.sim.env import AlfredEnv
 
@@ -146,7 +146,7 @@ def test_admissible_commands_follow_preconditions(env):
 
 
 def test_malformed_tasks_fail_with_a_clear_error():
-    from conftest import O, R
+    from sim_helpers import O, R
     with pytest.raises(ValueError, match="not in task.objects"):
         AlfredEnv(make_task("pick_and_place_simple", "Apple", "Fridge",
                             objects=(R("Fridge_1", "Fridge"), O("Apple_1", "Apple", "Table_9"))))
@@ -156,7 +156,7 @@ def test_malformed_tasks_fail_with_a_clear_error():
 
 
 def test_look_lists_objects_here_outside_the_faced_receptacle():
-    from conftest import O, R
+    from sim_helpers import O, R
     objects = (R("Desk_1", "Desk", location="loc_bar_1"), R("Bed_1", "Bed", location="loc_bar_2"),
                O("Book_1", "Book", "Desk_1"), O("BasketBall_1", "BasketBall", None, location="loc_bar_1"))
     env = AlfredEnv(make_task("pick_and_place_simple", "Book", "Bed", objects=objects))

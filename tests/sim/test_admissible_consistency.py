@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import random
 
-from conftest import KITCHEN, O, make_task
+from sim_helpers import KITCHEN, O, make_task
 
 from deder_training.sim.env import AlfredEnv
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import ALFWORLD, DATA, needs_data
+from sim_helpers import ALFWORLD, DATA, needs_data
 
 from deder_training.sim.alfworld_games import TaskRejected, load_game, load_split
 from deder_training.sim.env import AlfredEnv

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from conftest import DATA, needs_data
+from sim_helpers import DATA, needs_data
 
 from deder_training.cli import main
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import KITCHEN, O, R, make_task
+from sim_helpers import KITCHEN, O, R, make_task
 
 from deder_training.sim.env import AlfredEnv
 

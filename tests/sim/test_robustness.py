@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import make_task
+from sim_helpers import make_task
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
