@@ -32,23 +32,15 @@ def expert_jsonl(tmp_path_factory) -> Path:
     return real if real is not None else write_rows(folder / "fixture.jsonl", fixture_rows())
 
 
-def _known_movable_recep_mismatch(row: dict[str, Any]) -> bool:
-    """D_exp's oracle names (Box, ArmChair) for ``PutObject Vase Box``: reported to the D_exp owner."""
-    return row["task_type"] == "pick_and_place_with_movable_recep" and row["plan"].startswith("PutObject")
-
-
 def test_oracle_rationales_pass_the_critic_on_every_expert_row(tmp_path):
     real = real_expert_jsonl(tmp_path, n_trajectories=24, seed=1)
     rows = _read(real) if real is not None else fixture_rows()
-    critic, rejected = RuleCritic(), []
+    critic = RuleCritic()
     for row in rows:
         rationales = oracle_rationales(row)
         assert len(rationales) == len(QUERY_NAMES) and all(r.strip() for r in rationales)
         verdict = critic.judge(row, rationales)
-        if not verdict.accepted:
-            rejected.append((row["plan"], verdict.reason))
-            assert _known_movable_recep_mismatch(row), (row["plan"], rationales, verdict.reason)
-    assert len(rejected) <= 0.05 * len(rows), rejected
+        assert verdict.accepted, (row["plan"], rationales, verdict.reason)
 
 
 def test_oracle_phrases_are_short_and_observable():

@@ -69,10 +69,14 @@ def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
             if otype in kinds:
                 rel = "in" if cat.is_openable(rtype) or rtype in _CONTAINERS else "on"
                 relevant.add((otype, rel, rtype))
+    target_object, target_receptacle = intent.target_object, intent.target_receptacle
+    words = intent.plan.split() if intent.plan else []
+    if len(words) == 3:  # an object-and-receptacle plan acts on exactly its own arguments
+        target_object, target_receptacle = words[1], words[2]
     return {
         "goal_text": task.description.rstrip("."), "location": here, "holding": holding,
         "relevant": [list(r) for r in sorted(relevant)], "subgoal": intent.subgoal, "remaining": intent.remaining,
-        "target_object": intent.target_object, "target_receptacle": intent.target_receptacle,
+        "target_object": target_object, "target_receptacle": target_receptacle,
         "action_type": intent.plan.split()[0] if intent.plan else "",
     }
 
