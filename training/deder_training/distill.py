@@ -191,7 +191,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
 
 
 def reasoner_terms(policy: ReasoningPolicy, records: Sequence[Record], batch: Sequence[int], rng: random.Random) -> dict[str, torch.Tensor]:
-    """L_Rtn on the batch and L_Con on its Algorithm-1 triplets, from one encoder pass over all KGs."""
+    """L_Rtn on all KGs of the step and L_Con on its Algorithm-1 triplets, from one encoder pass."""
     triplets = contrastive_triplets(records, batch, rng)
     rows = list(dict.fromkeys([*batch, *(j for t in triplets for j in t[1:])]))
     where = {r: i for i, r in enumerate(rows)}
@@ -199,8 +199,9 @@ def reasoner_terms(policy: ReasoningPolicy, records: Sequence[Record], batch: Se
     z_hat, mask = policy.prompted_encodings(
         [r["task"] for r in sel], [r["subgraph"] for r in sel], [r["rationales"] for r in sel]
     )  # (R, m, T, d)
-    idx = torch.tensor([where[b] for b in batch])
-    l_rtn = rationale_loss(policy.rationale_log_likelihood(z_hat[idx], mask[idx], [records[b]["rationales"] for b in batch]))
+    # L_Rtn on every KG of the step (anchors, positives, negatives): they are encoded for L_Con anyway,
+    # so this triples the supervised rows per step for the cost of the extra decoder passes.
+    l_rtn = rationale_loss(policy.rationale_log_likelihood(z_hat, mask, [r["rationales"] for r in sel]))
     emb = slot_embeddings(z_hat, mask)  # (R, m, d)
     pick = lambda k: emb[torch.tensor([where[t[k]] for t in triplets], dtype=torch.long)]  # noqa: E731
     l_con = contrastive_loss(pick(0), pick(1), pick(2), policy.config.contrastive_margin)
