@@ -204,11 +204,19 @@ def evaluate_categories(policy_factory: PolicyFactory, categories: dict[str, lis
     return report
 
 
+def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
+    """At most ``limit`` tasks spread evenly over ``tasks`` (all of them when ``limit`` <= 0)."""
+    if limit <= 0 or len(tasks) <= limit:
+        return list(tasks)
+    return [tasks[i * len(tasks) // limit] for i in range(limit)]
+
+
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
-                         out_dir: str | Path, max_steps: int = 50, kg_config=None) -> dict:
+                         out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0) -> dict:
     """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
 
-    SR and GC are reported as mean ± std over the training seeds (the paper's protocol).
+    SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
+    evaluates at most that many tasks per category, spread evenly over it.
     """
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
@@ -221,6 +229,6 @@ def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], 
               for seed, (r, p) in checkpoints.items()}
     factory = DederFactory(models, deder_kg_factory(kg_config))
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
-              "categories": str(categories_dir)}
-    return evaluate_categories(factory, load_categories(categories_dir), out_dir, sorted(checkpoints), max_steps,
-                               config)
+              "categories": str(categories_dir), "limit_per_category": limit}
+    categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
+    return evaluate_categories(factory, categories, out_dir, sorted(checkpoints), max_steps, config)

@@ -36,14 +36,17 @@ class PipelineConfig:
     """Seeds of independently trained (Φ_R, Φ_P) pairs; SR and GC are mean ± std over them (the paper
     trains 3: ``--train-seeds 0 1 2``; the CPU default trains one to stay within 30 minutes)."""
     max_steps: int = 50
-    """Step limit per evaluation episode."""
+    """Step limit per evaluation episode (ALFWorld's cap)."""
+    eval_limit: int = 100
+    """Evaluate at most this many tasks per category, spread evenly (0: every task). Failing episodes run to
+    the step limit, so the full 2,313 tasks cost far more than the CPU default's 30-minute budget."""
     teacher: str = "oracle"
     """Teacher of the rationale dataset: oracle (simulator ground truth), local (SmolLM2) or openai."""
     size: str = "tiny"
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
-    reasoner_steps: int = 300
+    reasoner_steps: int = 800
     """Optimizer steps of the Φ_R loop."""
-    planner_steps: int = 300
+    planner_steps: int = 600
     """Optimizer steps of the Φ_P loop."""
     kg: dict = field(default_factory=lambda: {"encoder": "minilm"})
     """KGConfig fields (δ, top_k, encoder, ...)."""
@@ -148,7 +151,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         checkpoints = {s: (root / f"seed{s}" / "reasoner" / "final", root / f"seed{s}" / "planner" / "final")
                        for s in config.train_seeds}
         evaluation.evaluate_checkpoints(checkpoints, d["categories"], out, max_steps=config.max_steps,
-                                        kg_config=kg_config)
+                                        kg_config=kg_config, limit=config.eval_limit)
 
     data = {"seed": config.seed}
     stages = [
@@ -166,7 +169,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         stages.append((Stage(f"planner (seed {seed})", {**train, "seed": seed, "steps": config.planner_steps},
                              (records_jsonl, run_dir / "reasoner" / "final"), planner(seed)), run_dir / "planner"))
         finals += [run_dir / "reasoner" / "final", run_dir / "planner" / "final"]
-    stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps},
+    stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps,
+                                  "limit": config.eval_limit},
                          (d["categories"], *finals), evaluate), d["eval"]))
     return stages
 

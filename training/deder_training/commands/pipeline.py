@@ -31,11 +31,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-seeds", type=int, nargs="+", default=[0],
                    help="train one (Φ_R, Φ_P) pair per seed; SR/GC are mean ± std over them "
                         "(paper: 0 1 2; default: %(default)s)")
+    p.add_argument("--eval-limit", type=int, default=100,
+                   help="at most this many tasks per category are evaluated, spread evenly; 0 = all "
+                        "(default: %(default)s)")
+    p.add_argument("--max-steps", type=int, default=50, help="step limit per episode (default: %(default)s)")
     p.add_argument("--teacher", choices=["oracle", "local", "openai"], default="oracle",
                    help="rationale teacher (default: %(default)s; oracle = simulator ground truth)")
     p.add_argument("--size", choices=["tiny", "paper"], default="tiny", help="model sizes (default: %(default)s)")
-    p.add_argument("--reasoner-steps", type=int, default=300, help="Φ_R optimizer steps (default: %(default)s)")
-    p.add_argument("--planner-steps", type=int, default=300, help="Φ_P optimizer steps (default: %(default)s)")
+    p.add_argument("--reasoner-steps", type=int, default=800, help="Φ_R optimizer steps (default: %(default)s)")
+    p.add_argument("--planner-steps", type=int, default=600, help="Φ_P optimizer steps (default: %(default)s)")
     p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default="minilm",
                    help="relevance function S of the KG retriever (default: %(default)s)")
     p.add_argument("--prompt-length", type=int, default=8,
@@ -53,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
         category_sizes={"train": args.train_size, "seen": args.seen_size,
                         "unseen_spatial": args.unseen_spatial_size,
                         "unseen_environment": args.unseen_environment_size},
-        train_seeds=tuple(args.train_seeds), teacher=args.teacher, size=args.size,
+        train_seeds=tuple(args.train_seeds), eval_limit=args.eval_limit,
+        max_steps=args.max_steps, teacher=args.teacher, size=args.size,
         reasoner_steps=args.reasoner_steps, planner_steps=args.planner_steps,
         kg={"encoder": args.kg_encoder}, threads=args.threads,
         prompt_length=args.prompt_length, batch_size=args.batch_size,
