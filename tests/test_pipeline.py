@@ -24,6 +24,9 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
     assert report["config"]["seeds"] == [0, 1]
     assert all(0.0 <= r["sr_mean"] <= 100.0 for r in report["results"].values())
     assert (eval_dir / "sr_gc.png").stat().st_size > 0
+    expert = json.loads((eval_dir / "reference" / "expert" / "results.json").read_text())["results"]
+    random = json.loads((eval_dir / "reference" / "random" / "results.json").read_text())["results"]
+    assert all(expert[c]["gc_mean"] >= random[c]["gc_mean"] for c in expert)
     for seed in (0, 1):
         policy = tmp_path / "run" / f"seed{seed}" / "policy"
         assert json.loads((policy / "kg_config.json").read_text())["encoder"] == "lexical"

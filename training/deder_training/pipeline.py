@@ -152,6 +152,13 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                        for s in config.train_seeds}
         evaluation.evaluate_checkpoints(checkpoints, d["categories"], out, max_steps=config.max_steps,
                                         kg_config=kg_config, limit=config.eval_limit)
+        # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
+        cats = {name: evaluation.spread_subset(tasks, config.eval_limit)
+                for name, tasks in categories.load_categories(d["categories"]).items()}
+        for name in ("expert", "random"):
+            evaluation.evaluate_categories(evaluation.make_policy_factory(name), cats, out / "reference" / name,
+                                           seeds=list(config.train_seeds), max_steps=config.max_steps,
+                                           config={"policy": name})
 
     data = {"seed": config.seed}
     stages = [
