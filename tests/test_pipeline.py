@@ -5,6 +5,8 @@ import json
 import pytest
 import torch
 
+from deder_training.categories import load_categories
+from deder_training.evaluation import evaluate, make_policy_factory
 from deder_training.pipeline import PipelineConfig, run_pipeline
 
 
@@ -32,6 +34,10 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
         assert json.loads((policy / "kg_config.json").read_text())["encoder"] == "lexical"
         assert (policy / "reasoner" / "model.safetensors").exists()
         assert (policy / "planner" / "model.safetensors").exists()
+    # The exported policy loads through the harness's registry and plays without errors.
+    tasks = load_categories(tmp_path / "run" / "categories")["train"][:1]
+    result = evaluate(make_policy_factory(str(tmp_path / "run" / "seed0" / "policy")), tasks, seeds=[0], max_steps=2)
+    assert sum(e.policy_errors for e in result.episodes) == 0
     # Every stage ran once; the rerun skips them all.
     assert sum("running" in line for line in logs) == 4 + 2 * 2 + 1
     rerun: list[str] = []

@@ -42,7 +42,13 @@ def _checkpoint_builder(spec: str) -> PolicyFactory:
             raise FileNotFoundError(f"{root}: no {part} checkpoint (looked for {part}/final/ and {part}/ "
                                     "with config.json); train one with `deder pipeline`")
         dirs[part] = found[0]
-    return checkpoint_factory(dirs["reasoner"], dirs["planner"])
+    kg_config = None
+    if (root / "kg_config.json").is_file():  # an exported policy: serve it with the KG it was trained on
+        from deder_kg_node.graph import KGConfig
+
+        fields = json.loads((root / "kg_config.json").read_text())
+        kg_config = KGConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+    return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config)
 
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None) -> PolicyFactory:
