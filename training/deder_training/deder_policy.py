@@ -50,23 +50,20 @@ def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities:
 
 
 def deder_kg_factory(config=None) -> KgFactory:
-    """Per-episode subgraph functions over deder_kg_node's EmbodiedKG (U = update_graph, V = retrieve)."""
-    from deder_kg_node.graph import EmbodiedKG, KGConfig
-    from deder_kg_node.retrieval import retrieve_with_config
-    from deder_kg_node.update import set_task, update_graph
+    """Per-episode subgraph functions over deder_kg_node's ``EpisodeKG`` (U = update_graph, V = retrieve):
+    the same KG stage KgNode runs and the pipeline trained on."""
+    from deder_kg_node.episode import EpisodeKG
+    from deder_kg_node.graph import KGConfig
 
     cfg = config or KGConfig()
 
     def factory() -> SubgraphFn:
-        kg = EmbodiedKG(cfg.max_triples)
-        state = {"task": None}
+        kg = EpisodeKG(cfg)
 
         def subgraph(task: str, last_plan: str | None, observation: str) -> list[Triple]:
-            update_graph(kg, last_plan, observation)
-            if state["task"] != task:  # the first observation of an episode resets the graph
-                set_task(kg, task)
-                state["task"] = task
-            return retrieve_with_config(kg, observation, task, cfg)
+            if kg.task != task:  # the first observation of an episode
+                kg.reset(task)
+            return kg.observe(observation, last_plan)
 
         return subgraph
 
