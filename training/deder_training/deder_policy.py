@@ -10,26 +10,16 @@ V = retrieve_subgraph), any other callable (a fixed text in a test, say) works t
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from deder_msgs_py.prompts import TRIPLE_SEP, format_subgraph
+from deder_msgs_py.prompts import format_subgraph, subgraph_entities
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
 Triple = Sequence[str]
 SubgraphFn = Callable[[str, str | None, str], "str | list[Triple]"]
 KgFactory = Callable[[], SubgraphFn]
-
-
-def subgraph_entities(subgraph: str | Iterable[Triple]) -> set[str]:
-    """The names a plan may mention: subjects and objects of the retrieved triples."""
-    if isinstance(subgraph, str):
-        triples = [t.split() for t in subgraph.split(TRIPLE_SEP.strip()) if t.split()]
-        # Subject and object are the first and last word; an ``xN`` count suffix is not a name.
-        triples = [[w for w in t if not (w.startswith("x") and w[1:].isdigit())] for t in triples]
-        return {w for t in triples if t for w in (t[0], t[-1])}
-    return {name for t in subgraph for name in (t[0], t[-1])}
 
 
 def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observation: str) -> tuple[str, set[str]]:

@@ -42,6 +42,16 @@ def format_subgraph(triples: Iterable[Sequence[str]]) -> str:
     return TRIPLE_SEP.join(format_triple(t) for t in triples)
 
 
+def subgraph_entities(subgraph: str | Iterable[Sequence[str]]) -> set[str]:
+    """The names a constrained plan may mention: subject and object of every retrieved triple (from the
+    triples, or from their :func:`format_subgraph` text, where an ``xN`` count suffix is not a name)."""
+    if isinstance(subgraph, str):
+        triples = [t.split() for t in subgraph.split(TRIPLE_SEP.strip()) if t.split()]
+        triples = [[w for w in t if not (w.startswith("x") and w[1:].isdigit())] for t in triples]
+        return {w for t in triples if t for w in (t[0], t[-1])}
+    return {name for t in subgraph for name in (t[0], t[-1])}
+
+
 def reasoner_input(task: str, subgraph: str) -> str:
     """Encoder text of Φ_R for one step; the query identity comes from the soft prompt pools."""
     return f"task: {task.strip()} graph: {subgraph}"

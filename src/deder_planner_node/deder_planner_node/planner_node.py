@@ -18,6 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from deder_msgs_py import ros_glue
+from deder_msgs_py.prompts import subgraph_entities
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
 from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
@@ -158,11 +159,6 @@ class PlannerNode(Node):
         self.plan_pub.publish(String(data=plan))
         self.info_pub.publish(String(data=text))
         self.health.served(latency_ms)
-
-
-def subgraph_entities(triples: list) -> set[str]:
-    """The names a constrained plan may mention: subject and object of every retrieved triple."""
-    return {name for t in triples for name in (t[0], t[-1])}
 
 
 def main(args: list[str] | None = None) -> None:
