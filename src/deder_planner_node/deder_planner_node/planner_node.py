@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 from collections import OrderedDict
+from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -53,10 +54,15 @@ def load_planner(params: dict) -> tuple[object, str]:
     Raises:
         CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
     """
-    from deder_reasoner_node.checkpoint import load_for_node
-    from deder_planner_node.modeling_planner import PlanningPolicy
+    import torch
 
-    return load_for_node(PlanningPolicy, params)
+    from deder_planner_node.modeling_planner import PlanningPolicy
+    from deder_reasoner_node.checkpoint import sha256_file
+
+    torch.set_num_threads(params["torch_threads"])
+    policy = PlanningPolicy.from_pretrained(params["checkpoint"]).to(params["device"])
+    digest = sha256_file(Path(params["checkpoint"]) / "manifest.json")[:12]
+    return policy, f"{Path(params['checkpoint']).resolve()}@{digest}"
 
 
 class PlannerNode(Node):

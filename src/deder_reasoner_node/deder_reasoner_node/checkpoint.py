@@ -179,17 +179,3 @@ def load_training_state(directory: Path, optimizer: torch.optim.Optimizer) -> di
     except (KeyError, ValueError) as exc:
         raise CheckpointError(f"{directory}: optimizer state does not fit this model ({exc})") from exc
     return meta
-
-
-def load_for_node(policy_cls: Any, params: dict) -> tuple[Any, str]:
-    """A policy from its verified checkpoint for a node, and its identity (``path@manifest-sha``).
-
-    ``params`` holds the node's ``checkpoint``, ``device`` and ``torch_threads``.
-
-    Raises:
-        CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
-    """
-    torch.set_num_threads(params["torch_threads"])
-    policy = policy_cls.from_pretrained(params["checkpoint"]).to(params["device"])
-    digest = sha256_file(Path(params["checkpoint"]) / "manifest.json")[:12]
-    return policy, f"{Path(params['checkpoint']).resolve()}@{digest}"

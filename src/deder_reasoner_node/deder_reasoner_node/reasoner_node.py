@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -42,10 +43,15 @@ def load_reasoner(params: dict) -> tuple[object, str]:
     Raises:
         CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
     """
-    from deder_reasoner_node.checkpoint import load_for_node
+    import torch
+
+    from deder_reasoner_node.checkpoint import sha256_file
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-    return load_for_node(ReasoningPolicy, params)
+    torch.set_num_threads(params["torch_threads"])
+    policy = ReasoningPolicy.from_pretrained(params["checkpoint"]).to(params["device"])
+    digest = sha256_file(Path(params["checkpoint"]) / "manifest.json")[:12]
+    return policy, f"{Path(params['checkpoint']).resolve()}@{digest}"
 
 
 class ReasonerNode(Node):
