@@ -265,8 +265,23 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: list[str] | None = N
     finally:
         for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown_quietly(rclpy.get_default_context())
     return code
+
+
+def shutdown_quietly(context: Any) -> None:
+    """Shut ``context`` down unless rclpy's SIGINT handler already did.
+
+    rclpy's signal handler shuts the context down on its own thread, so a Ctrl-C that lands while
+    ``try_shutdown`` runs makes it raise "rcl_shutdown already called"; that is a clean exit, not an error.
+    """
+    from rclpy._rclpy_pybind11 import RCLError
+
+    try:
+        context.try_shutdown()
+    except RCLError:
+        if context.ok():
+            raise
 
 
 def exit_with(code: int) -> None:

@@ -187,5 +187,5 @@ class StackClient:
         """Stop spinning and release the private context."""
         self.executor.shutdown()
         self.node.destroy_node()
-        self.context.try_shutdown()
+        ros_glue.shutdown_quietly(self.context)
         self._thread.join(timeout=5)
