@@ -1,6 +1,7 @@
 """Algorithm 1 end to end on tiny models: losses fall, runs resume exactly, DederPolicy wires U→V→Φ_R→Φ_P."""
 
 import json
+import math
 
 import pytest
 import torch
@@ -134,3 +135,34 @@ def test_pretrained_weights_load_from_a_local_directory(rows, tmp_path) -> None:
     # Nothing there: built from config instead, never a download (HF_HUB_OFFLINE is set for tests).
     fallback = build_reasoning_policy("tiny", tokenizer, ReasonerConfig(prompt_length=4), pretrained=tmp_path / "none")
     assert fallback.backbone.config.d_model == 192
+
+
+@pytest.mark.parametrize("mode", ["single_step", "iterative"])
+def test_length_chunked_losses_equal_one_padded_batch(rows, mode) -> None:
+    """Encoding the step's rows in length-sorted chunks changes the arithmetic, not the losses."""
+    import random
+
+    from deder_training.distill import reasoner_terms
+    from deder_training.model_sizes import build_reasoning_policy
+    from deder_training.tokenization import tokenizer_from_records
+
+    policy = build_reasoning_policy("tiny", tokenizer_from_records(rows), ReasonerConfig(prompt_length=4, mode=mode))
+    policy.eval()
+    batch = list(range(0, len(rows), max(1, len(rows) // 8)))[:8]
+    with torch.no_grad():
+        whole = reasoner_terms(policy, rows, batch, random.Random(3), chunk_rows=None)
+        chunked = reasoner_terms(policy, rows, batch, random.Random(3), chunk_rows=3)
+    assert float(whole["l_con"]) > 0.0
+    for key in ("l_rtn", "l_con"):
+        assert torch.allclose(whole[key], chunked[key], rtol=1e-4, atol=1e-4), (key, whole[key], chunked[key])
+
+
+def test_lr_schedule_warms_up_then_decays() -> None:
+    cosine = DistillConfig(lr=1e-3, lr_schedule="cosine", warmup_fraction=0.1)
+    lrs = [cosine.lr_at(s, 100) for s in range(100)]
+    assert lrs[0] < lrs[5] < lrs[9] == pytest.approx(1e-3 * 0.5 * (1 + math.cos(math.pi * 0.09)))
+    assert all(a >= b for a, b in zip(lrs[10:], lrs[11:])) and lrs[-1] < 1e-5
+    constant = DistillConfig(lr=1e-3, warmup_fraction=0.1)
+    assert [constant.lr_at(s, 100) for s in (0, 9, 50, 99)] == [1e-4, 1e-3, 1e-3, 1e-3]
+    with pytest.raises(ValueError, match="lr_schedule"):
+        DistillConfig(lr_schedule="linear")

@@ -47,10 +47,10 @@ def test_oracle_phrases_are_short_and_observable():
     row = fixture_rows()[1]
     goal, state, history, subgoal, rtg, target, action = oracle_rationales(row)
     assert goal == "put a clean apple in fridge"
-    assert state == "apple on countertop; agent at countertop; holding nothing"
+    assert state == "Apple On CounterTop; Agent At CounterTop; holding nothing"  # the KG's own spelling
     assert history == "GotoLocation CounterTop"
     assert (subgoal, rtg, target, action) == ("pick up apple", "clean apple, put apple in fridge",
-                                              "apple countertop", "PickupObject")
+                                              "Apple CounterTop", "PickupObject")
 
 
 def test_seed_examples_are_nine_and_self_consistent():

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import random
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -31,6 +32,7 @@ from deder_training.tokenization import tokenizer_from_records
 
 log = logging.getLogger(__name__)
 Record = dict[str, Any]
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass
@@ -48,7 +50,11 @@ class DistillConfig:
     batch_size: int = 8
     """Anchors per step (each also brings a positive and a negative KG for L_Con)."""
     lr: float = 1e-3
-    """AdamW learning rate of both loops."""
+    """Peak AdamW learning rate of both loops."""
+    lr_schedule: str = "constant"
+    """constant, or cosine (decay to 0 over the loop's steps); both after a linear warm-up."""
+    warmup_fraction: float = 0.05
+    """Share of each loop's steps spent warming the learning rate up linearly from ~0."""
     grad_clip: float = 1.0
     """Gradient-norm clip."""
     save_every: int = 100
@@ -59,6 +65,9 @@ class DistillConfig:
     """Root of checkpoints/metrics; None trains in memory without checkpoints (tests)."""
     planner_rationales: str = "generated"
     """generated: Φ_P learns from Φ_R's own rationales (Algorithm 1); teacher: from D_Rtn's (ablation)."""
+    copy_pretrain_steps: int = 0
+    """Steps of copy pretraining (deder_training.pretrain) of a randomly initialised T5 backbone on the
+    records' input texts before the Φ_R loop; skipped when pretrained weights were loaded."""
     pretrained_t5: str | None = None
     """Local directory of pretrained T5 weights (else the HF cache for `paper`, else random)."""
     pretrained_gpt2: str | None = None
@@ -75,13 +84,26 @@ class DistillConfig:
         for name in ("batch_size", "save_every", "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"DistillConfig.{name} must be >= 1, got {getattr(self, name)!r}")
-        for name in ("reasoner_steps", "planner_steps"):
+        for name in ("reasoner_steps", "planner_steps", "copy_pretrain_steps"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"DistillConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         if self.planner_rationales not in ("generated", "teacher"):
             raise ValueError(f"DistillConfig.planner_rationales must be generated|teacher, got {self.planner_rationales!r}")
         if not self.lr > 0:
             raise ValueError(f"DistillConfig.lr must be > 0, got {self.lr!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"DistillConfig.lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if not 0.0 <= float(self.warmup_fraction) < 1.0:
+            raise ValueError(f"DistillConfig.warmup_fraction must be in [0, 1), got {self.warmup_fraction!r}")
+
+    def lr_at(self, step: int, steps: int) -> float:
+        """Learning rate of optimizer step ``step`` (0-based) of a ``steps``-step loop; a pure function of
+        the step, so a resumed loop continues the schedule exactly."""
+        warmup = max(1, round(self.warmup_fraction * steps))
+        scale = min(1.0, (step + 1) / warmup)
+        if self.lr_schedule == "cosine":
+            scale *= 0.5 * (1.0 + math.cos(math.pi * min(step, steps) / max(1, steps)))
+        return self.lr * scale
 
 
 def records_hash(records: Sequence[Record]) -> str:
@@ -176,6 +198,8 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
     bar = tqdm(range(start, steps), initial=start, total=steps, desc=desc, disable=not config.progress)
     for step in bar:
         rng = random.Random(config.seed * 1_000_003 + step)
+        for group in optimizer.param_groups:
+            group["lr"] = config.lr_at(step, steps)
         terms = loss_fn(policy, rng)
         optimizer.zero_grad(set_to_none=True)
         terms["loss"].backward()
@@ -190,20 +214,37 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
     return policy.eval(), metrics
 
 
-def reasoner_terms(policy: ReasoningPolicy, records: Sequence[Record], batch: Sequence[int], rng: random.Random) -> dict[str, torch.Tensor]:
-    """L_Rtn on all KGs of the step and L_Con on its Algorithm-1 triplets, from one encoder pass."""
+def reasoner_terms(
+    policy: ReasoningPolicy, records: Sequence[Record], batch: Sequence[int], rng: random.Random,
+    chunk_rows: int | None = 8,
+) -> dict[str, torch.Tensor]:  # fmt: skip
+    """L_Rtn on all KGs of the step and L_Con on its Algorithm-1 triplets, from one encoder pass per row.
+
+    The rows (anchors, positives, negatives) are encoded in chunks of ``chunk_rows`` rows of similar
+    subgraph length, so a short graph is not padded to the longest of the step: the same losses as one
+    padded batch (padding is masked out), at about two thirds of the arithmetic. None: one batch.
+    """
     triplets = contrastive_triplets(records, batch, rng)
     rows = list(dict.fromkeys([*batch, *(j for t in triplets for j in t[1:])]))
     where = {r: i for i, r in enumerate(rows)}
-    sel = [records[r] for r in rows]
-    z_hat, mask = policy.prompted_encodings(
-        [r["task"] for r in sel], [r["subgraph"] for r in sel], [r["rationales"] for r in sel]
-    )  # (R, m, T, d)
+    size = len(rows) if chunk_rows is None else max(1, chunk_rows)
+    by_length = sorted(range(len(rows)), key=lambda i: len(records[rows[i]]["subgraph"]))
+    log_lik, emb = [None] * len(rows), [None] * len(rows)
+    for start in range(0, len(rows), size):
+        part = by_length[start : start + size]
+        sel = [records[rows[i]] for i in part]
+        z_hat, mask = policy.prompted_encodings(
+            [r["task"] for r in sel], [r["subgraph"] for r in sel], [r["rationales"] for r in sel]
+        )  # (n, m, T, d)
+        ll = policy.rationale_log_likelihood(z_hat, mask, [r["rationales"] for r in sel])  # (n, m)
+        e = slot_embeddings(z_hat, mask)  # (n, m, d)
+        for k, i in enumerate(part):
+            log_lik[i], emb[i] = ll[k], e[k]
     # L_Rtn on every KG of the step (anchors, positives, negatives): they are encoded for L_Con anyway,
     # so this triples the supervised rows per step for the cost of the extra decoder passes.
-    l_rtn = rationale_loss(policy.rationale_log_likelihood(z_hat, mask, [r["rationales"] for r in sel]))
-    emb = slot_embeddings(z_hat, mask)  # (R, m, d)
-    pick = lambda k: emb[torch.tensor([where[t[k]] for t in triplets], dtype=torch.long)]  # noqa: E731
+    l_rtn = rationale_loss(torch.stack(log_lik))
+    embeddings = torch.stack(emb)  # (R, m, d)
+    pick = lambda k: embeddings[torch.tensor([where[t[k]] for t in triplets], dtype=torch.long)]  # noqa: E731
     l_con = contrastive_loss(pick(0), pick(1), pick(2), policy.config.contrastive_margin)
     return {"loss": l_rtn + policy.config.contrastive_weight * l_con, "l_rtn": l_rtn, "l_con": l_con}
 
@@ -215,11 +256,21 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
     policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
     data = {"records_sha256": records_hash(records), "n_records": str(len(records))}
     n = len(records)
+    run_dir = _run_dir(config, "reasoner")
+    resuming = run_dir is not None and (run_dir / "checkpoints" / "last").exists()
+    if config.copy_pretrain_steps and not resuming and not getattr(policy.backbone, "deder_pretrained", False):
+        from deder_msgs_py.prompts import reasoner_input
+
+        from deder_training.pretrain import pretrain_copy
+
+        texts = [reasoner_input(r["task"], r["subgraph"]) for r in records]
+        pretrain_copy(policy.backbone, policy.tokenizer, texts, config.copy_pretrain_steps, lr=config.lr,
+                      seed=config.seed, max_input_tokens=config.reasoner.max_input_tokens, progress=config.progress)
 
     def loss_fn(p: ReasoningPolicy, rng: random.Random) -> dict[str, torch.Tensor]:
         return reasoner_terms(p, records, rng.sample(range(n), min(config.batch_size, n)), rng)
 
-    policy, metrics = _loop(policy, config.reasoner_steps, config, _run_dir(config, "reasoner"), data, loss_fn, "Φ_R")
+    policy, metrics = _loop(policy, config.reasoner_steps, config, run_dir, data, loss_fn, "Φ_R")
     policy.metrics = metrics
     return policy
 

@@ -218,11 +218,13 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
-                         out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0) -> dict:
+                         out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0,
+                         constrained: bool = False) -> dict:
     """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
 
     SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
-    evaluates at most that many tasks per category, spread evenly over it.
+    evaluates at most that many tasks per category, spread evenly over it; ``constrained`` restricts
+    Φ_P's decoding to the plan grammar and the objects in the KG.
     """
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
@@ -233,8 +235,8 @@ def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], 
 
     models = {seed: (ReasoningPolicy.from_pretrained(r), PlanningPolicy.from_pretrained(p))
               for seed, (r, p) in checkpoints.items()}
-    factory = DederFactory(models, deder_kg_factory(kg_config))
+    factory = DederFactory(models, deder_kg_factory(kg_config), constrained=constrained)
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
-              "categories": str(categories_dir), "limit_per_category": limit}
+              "categories": str(categories_dir), "limit_per_category": limit, "constrained": constrained}
     categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
     return evaluate_categories(factory, categories, out_dir, sorted(checkpoints), max_steps, config)

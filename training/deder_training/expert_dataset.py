@@ -16,6 +16,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from deder_kg_node.names import location_relation
 from tqdm import tqdm
 
 from deder_training import __version__
@@ -29,7 +30,6 @@ from deder_training.task_io import sha256_file, write_tasks
 
 # ALFRED's valid_unseen scenes (one per room type): never in D_exp, they form Unseen Environment.
 HOLDOUT_SCENES: tuple[str, ...] = ("FloorPlan10", "FloorPlan219", "FloorPlan308", "FloorPlan424")
-_CONTAINERS = {"SinkBasin", "BathtubBasin", "GarbageCan", "LaundryHamper"}
 
 
 @dataclass
@@ -67,7 +67,7 @@ def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
         for o in objs:
             otype = expert.camel(name_type(o))
             if otype in kinds:
-                rel = "in" if cat.is_openable(rtype) or rtype in _CONTAINERS else "on"
+                rel = location_relation(rtype)  # the relation the KG itself writes for this receptacle
                 relevant.add((otype, rel, rtype))
     target_object, target_receptacle = intent.target_object, intent.target_receptacle
     words = intent.plan.split() if intent.plan else []

@@ -74,6 +74,7 @@ def _pretrained(cls, source: str | Path | None):
         log.info("no local pretrained weights for %s (%s); building from config", source, exc)
         return None
     log.info("loaded pretrained %s from %s", cls.__name__, source)
+    model.deder_pretrained = True  # distill skips copy pretraining for real pretrained weights
     return model, tokenizer
 
 

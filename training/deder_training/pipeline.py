@@ -46,6 +46,9 @@ class PipelineConfig:
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
     reasoner_steps: int = 800
     """Optimizer steps of the Φ_R loop."""
+    copy_pretrain_steps: int = 1000
+    """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
+    in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
     planner_steps: int = 600
     """Optimizer steps of the Φ_P loop."""
     kg: dict = field(default_factory=lambda: {"encoder": "minilm"})
@@ -55,6 +58,13 @@ class PipelineConfig:
     which makes a Φ_R training step about 3x cheaper (measured on this 2-core CPU)."""
     batch_size: int = 8
     """Anchors per optimizer step of both loops."""
+    lr: float = 1e-3
+    """Peak learning rate of both loops."""
+    lr_schedule: str = "constant"
+    """constant or cosine, after a linear warm-up over 5% of the steps (DistillConfig.lr_schedule)."""
+    constrained: str = "both"
+    """Evaluate Φ_P's decoding constrained to the plan grammar and the KG's objects (on), free (off), or
+    both: eval/ holds the free-decoding results, eval/constrained/ the constrained ones."""
     threads: int = 2
     """torch CPU threads (more than the free cores slows small models down sharply)."""
 
@@ -64,6 +74,8 @@ class PipelineConfig:
         unknown = set(self.category_sizes) - {"train", "seen", "unseen_spatial", "unseen_environment"}
         if unknown:
             raise ValueError(f"PipelineConfig.category_sizes: unknown categories {sorted(unknown)}")
+        if self.constrained not in ("both", "on", "off"):
+            raise ValueError(f"PipelineConfig.constrained must be both|on|off, got {self.constrained!r}")
         if not self.train_seeds or len(set(self.train_seeds)) != len(self.train_seeds):
             raise ValueError(f"PipelineConfig.train_seeds must name distinct seeds, got {self.train_seeds}")
         KGConfig(**self.kg)  # validates the KG fields early
@@ -128,7 +140,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
 
         return distill.DistillConfig(size=config.size, seed=seed, reasoner_steps=config.reasoner_steps,
                                      planner_steps=config.planner_steps, batch_size=config.batch_size,
-                                     output_dir=str(out),
+                                     copy_pretrain_steps=config.copy_pretrain_steps,
+                                     lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
                                      reasoner=ReasonerConfig(prompt_length=config.prompt_length))
 
     def reasoner(seed: int) -> Callable[[Path], None]:
@@ -150,8 +163,11 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     def evaluate(out: Path) -> None:
         checkpoints = {s: (root / f"seed{s}" / "reasoner" / "final", root / f"seed{s}" / "planner" / "final")
                        for s in config.train_seeds}
-        evaluation.evaluate_checkpoints(checkpoints, d["categories"], out, max_steps=config.max_steps,
-                                        kg_config=kg_config, limit=config.eval_limit)
+        for constrained, where in (("off", out), ("on", out / "constrained")):
+            if config.constrained in (constrained, "both"):
+                evaluation.evaluate_checkpoints(checkpoints, d["categories"], where, max_steps=config.max_steps,
+                                                kg_config=kg_config, limit=config.eval_limit,
+                                                constrained=constrained == "on")
         # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
         cats = {name: evaluation.spread_subset(tasks, config.eval_limit)
                 for name, tasks in categories.load_categories(d["categories"]).items()}
@@ -167,17 +183,19 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         (Stage("rationales", {"teacher": config.teacher}, (expert_jsonl,), rationales), d["rationales"]),
         (Stage("kg", {"kg": config.kg}, (expert_jsonl, rationales_jsonl), kg), d["kg"]),
     ]
-    train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size}
+    train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size,
+             "lr": config.lr, "lr_schedule": config.lr_schedule}
     finals = []
     for seed in config.train_seeds:
         run_dir = root / f"seed{seed}"
-        stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps},
+        stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps,
+                                                         "copy_pretrain_steps": config.copy_pretrain_steps},
                              (records_jsonl,), reasoner(seed)), run_dir / "reasoner"))
         stages.append((Stage(f"planner (seed {seed})", {**train, "seed": seed, "steps": config.planner_steps},
                              (records_jsonl, run_dir / "reasoner" / "final"), planner(seed)), run_dir / "planner"))
         finals += [run_dir / "reasoner" / "final", run_dir / "planner" / "final"]
     stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps,
-                                  "limit": config.eval_limit},
+                                  "limit": config.eval_limit, "constrained": config.constrained},
                          (d["categories"], *finals), evaluate), d["eval"]))
     return stages
 

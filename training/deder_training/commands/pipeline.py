@@ -17,6 +17,9 @@ A rerun skips finished stages whose config and inputs are unchanged."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from deder_training.pipeline import PipelineConfig
+
+    defaults = PipelineConfig()
     p = sub.add_parser("pipeline", help="run the main job (expert data -> rationales -> Φ_R -> Φ_P -> eval)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/default", help="output root (default: %(default)s)")
@@ -39,12 +42,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="rationale teacher (default: %(default)s; oracle = simulator ground truth)")
     p.add_argument("--size", choices=["tiny", "paper"], default="tiny", help="model sizes (default: %(default)s)")
     p.add_argument("--reasoner-steps", type=int, default=800, help="Φ_R optimizer steps (default: %(default)s)")
+    p.add_argument("--copy-pretrain-steps", type=int, default=defaults.copy_pretrain_steps,
+                   help="copy pretraining of a from-scratch T5 before Φ_R (0: none; default: %(default)s)")
     p.add_argument("--planner-steps", type=int, default=600, help="Φ_P optimizer steps (default: %(default)s)")
     p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default="minilm",
                    help="relevance function S of the KG retriever (default: %(default)s)")
     p.add_argument("--prompt-length", type=int, default=8,
                    help="soft prompt length per pool (paper: 20; tiny default: %(default)s)")
     p.add_argument("--batch-size", type=int, default=8, help="anchors per optimizer step (default: %(default)s)")
+    p.add_argument("--lr", type=float, default=defaults.lr, help="peak learning rate of both loops (default: %(default)s)")
+    p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=defaults.lr_schedule,
+                   help="learning-rate schedule after a 5%% linear warm-up (default: %(default)s)")
+    p.add_argument("--constrained", choices=["both", "on", "off"], default=defaults.constrained,
+                   help="evaluate Φ_P with decoding constrained to the plan grammar and the KG's objects, "
+                        "without, or both (default: %(default)s)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
     p.set_defaults(func=run)
 
@@ -60,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
         train_seeds=tuple(args.train_seeds), eval_limit=args.eval_limit,
         max_steps=args.max_steps, teacher=args.teacher, size=args.size,
         reasoner_steps=args.reasoner_steps, planner_steps=args.planner_steps,
+        copy_pretrain_steps=args.copy_pretrain_steps,
         kg={"encoder": args.kg_encoder}, threads=args.threads,
         prompt_length=args.prompt_length, batch_size=args.batch_size,
+        lr=args.lr, lr_schedule=args.lr_schedule, constrained=args.constrained,
     )
     run_pipeline(config)
     return 0

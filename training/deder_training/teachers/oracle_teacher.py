@@ -1,6 +1,8 @@
 """The oracle teacher: a deterministic annotator, not an LLM. It answers each RL-specific query from the
 ``oracle`` dict of a D_exp row (simulator ground truth restricted to what the agent has observed) in
-short phrases a tiny student can learn to produce from the knowledge graph."""
+short phrases a tiny student can learn to produce from the knowledge graph. Facts about the scene are
+written the way the KG writes its triples (``Apple On CounterTop``, ``Agent At CounterTop``): the student
+then copies tokens it reads in its input instead of learning a second spelling of every object type."""
 
 from __future__ import annotations
 
@@ -27,14 +29,19 @@ def answer_goal(row: Mapping[str, Any]) -> str:
     return _low(row["oracle"].get("goal_text")) or _low(row.get("task"))
 
 
+def _kg(text: Any) -> str:
+    """An object type or relation as the KG spells it (``CounterTop``, ``On``)."""
+    return str(text or "").strip()
+
+
 def answer_state(row: Mapping[str, Any]) -> str:
-    """``apple on countertop; agent at countertop; holding nothing``."""
+    """``Apple On CounterTop; Agent At CounterTop; holding nothing`` (KG triples, KG spelling)."""
     oracle = row["oracle"]
-    facts = [f"{_low(o)} {_low(r)} {_low(p)}" for o, r, p in list(oracle.get("relevant") or [])[:STATE_FACTS]]
-    location = _low(oracle.get("location"))
-    facts.append(f"agent at {location}" if location else "agent in middle of room")
-    holding = _low(oracle.get("holding"))
-    facts.append(f"holding {holding}" if holding else "holding nothing")
+    facts = [f"{_kg(o)} {_kg(r).capitalize()} {_kg(p)}" for o, r, p in list(oracle.get("relevant") or [])[:STATE_FACTS]]
+    location = _kg(oracle.get("location"))
+    facts.append(f"Agent At {location}" if location else "agent in middle of room")
+    holding = _kg(oracle.get("holding"))
+    facts.append(f"Agent Holding {holding}" if holding else "holding nothing")
     return "; ".join(facts)
 
 
@@ -56,9 +63,9 @@ def answer_return_to_go(row: Mapping[str, Any]) -> str:
 
 
 def answer_target(row: Mapping[str, Any]) -> str:
-    """``apple countertop``: the object and receptacle the next plan acts on."""
+    """``Apple CounterTop``: the object and receptacle the next plan acts on (KG spelling)."""
     oracle = row["oracle"]
-    parts = [_low(oracle.get("target_object")), _low(oracle.get("target_receptacle"))]
+    parts = [_kg(oracle.get("target_object")), _kg(oracle.get("target_receptacle"))]
     return " ".join(p for p in parts if p) or "none"
 
 

@@ -1,0 +1,87 @@
+"""Copy pretraining of a from-scratch T5 backbone on Φ_R's own input texts.
+
+The paper starts Φ_R from pretrained t5-small, which already knows how to carry tokens from its input to
+its output. The ``tiny`` preset (and ``paper`` without local weights) starts from random weights, and the
+rationales mostly restate what the knowledge graph says (``Agent At CounterTop``, the goal, the target
+object), so a randomly initialised student spends most of its distillation budget learning to copy at
+all. This stage gives it that skill first, cheaply and without any label: the plain backbone (no prompt
+pools, no Ψ, one sequence per step instead of m) learns to reproduce a random window of its encoder
+input. Reproducing a window token by token is the "find the previous token in the input, emit the one
+after it" behaviour that copying a fact out of the graph needs. Only the task + subgraph texts of D_Rtn
+are used (what the student reads at run time), never a rationale or a plan.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Sequence
+
+import torch
+from tqdm.auto import tqdm
+from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
+
+from deder_reasoner_node.losses import IGNORE_INDEX
+
+
+def copy_example(ids: Sequence[int], rng: random.Random, max_target: int) -> tuple[list[int], list[int]]:
+    """(encoder ids, target ids): the text itself and a window of it, from its start half of the time
+    (a deterministic target) or from a random token (what copying mid-text needs)."""
+    ids = list(ids)
+    start = 0 if rng.random() < 0.5 or len(ids) <= 1 else rng.randrange(len(ids) - 1)
+    length = rng.randint(min(4, max_target), max_target)
+    return ids, ids[start : start + length]
+
+
+def copy_batch(
+    token_lists: Sequence[Sequence[int]], rng: random.Random, max_target: int, pad: int, eos: int, start_id: int
+) -> dict[str, torch.Tensor]:  # fmt: skip
+    """Padded encoder ids/mask, teacher-forced decoder ids and labels (-100 on padding)."""
+    pairs = [copy_example(t, rng, max_target) for t in token_lists]
+    enc_len = max(len(x) for x, _ in pairs)
+    dec_len = max(len(y) for _, y in pairs) + 1
+    input_ids = torch.full((len(pairs), enc_len), pad, dtype=torch.long)
+    labels = torch.full((len(pairs), dec_len), IGNORE_INDEX, dtype=torch.long)
+    decoder_ids = torch.full((len(pairs), dec_len), pad, dtype=torch.long)
+    for row, (x, y) in enumerate(pairs):
+        target = [*y, eos]
+        input_ids[row, : len(x)] = torch.tensor(x)
+        labels[row, : len(target)] = torch.tensor(target)
+        decoder_ids[row, : len(target)] = torch.tensor([start_id, *target[:-1]])
+    return {"input_ids": input_ids, "attention_mask": (input_ids != pad).long() | (torch.arange(enc_len) == 0).long(),
+            "decoder_input_ids": decoder_ids, "labels": labels}
+
+
+def pretrain_copy(
+    backbone: T5ForConditionalGeneration, tokenizer: PreTrainedTokenizerFast, texts: Sequence[str],
+    steps: int, batch_size: int = 32, lr: float = 1e-3, seed: int = 0, max_input_tokens: int = 192,
+    max_target: int = 24, progress: bool = True,
+) -> list[float]:  # fmt: skip
+    """Train ``backbone`` in place to copy windows of ``texts``; returns the loss of every step.
+
+    Deterministic for a given seed: the batches come from ``Random(seed)``.
+    """
+    if steps <= 0 or not texts:
+        return []
+    ids = [x[:max_input_tokens] or [tokenizer.unk_token_id] for x in tokenizer(list(texts), add_special_tokens=False)["input_ids"]]
+    rng = random.Random(seed)
+    optimizer = torch.optim.AdamW(backbone.parameters(), lr=lr)
+    warmup = max(1, steps // 20)
+    start_id = backbone.config.decoder_start_token_id
+    losses: list[float] = []
+    was_training = backbone.training
+    backbone.train()
+    bar = tqdm(range(steps), desc="Φ_R copy pretraining", disable=not progress)
+    for step in bar:
+        for group in optimizer.param_groups:
+            group["lr"] = lr * min(1.0, (step + 1) / warmup)
+        batch = copy_batch([ids[i] for i in rng.sample(range(len(ids)), min(batch_size, len(ids)))], rng,
+                           max_target, tokenizer.pad_token_id, tokenizer.eos_token_id, start_id)
+        loss = backbone(**batch).loss
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(backbone.parameters(), 1.0)
+        optimizer.step()
+        losses.append(float(loss.detach()))
+        bar.set_postfix(loss=f"{losses[-1]:.3f}")
+    backbone.train(was_training)
+    return losses
