@@ -16,7 +16,7 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
     config = PipelineConfig(
         out=str(tmp_path / "run"), n_trajectories=6,
         category_sizes={"train": 3, "seen": 3, "unseen_spatial": 3, "unseen_environment": 2},
-        train_seeds=(0, 1), max_steps=4, reasoner_steps=2, planner_steps=2, batch_size=2,
+        train_seeds=(0, 1), max_steps=4, reasoner_steps=2, planner_steps=2, batch_size=2, copy_pretrain_steps=2,
         kg={"encoder": "lexical"}, threads=1,
     )
     logs: list[str] = []
@@ -26,6 +26,9 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
     assert report["config"]["seeds"] == [0, 1]
     assert all(0.0 <= r["sr_mean"] <= 100.0 for r in report["results"].values())
     assert (eval_dir / "sr_gc.png").stat().st_size > 0
+    assert report["config"]["constrained"] is False
+    constrained = json.loads((eval_dir / "constrained" / "results.json").read_text())
+    assert constrained["config"]["constrained"] is True and set(constrained["results"]) == set(report["results"])
     expert = json.loads((eval_dir / "reference" / "expert" / "results.json").read_text())["results"]
     random = json.loads((eval_dir / "reference" / "random" / "results.json").read_text())["results"]
     assert all(expert[c]["gc_mean"] >= random[c]["gc_mean"] for c in expert)

@@ -32,7 +32,7 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
     _REGISTRY[name] = builder
 
 
-def _checkpoint_builder(spec: str) -> PolicyFactory:
+def _checkpoint_builder(spec: str, constrained: bool = False) -> PolicyFactory:
     """A DederPolicy factory from ``spec``: a folder with ``reasoner/`` and ``planner/`` checkpoints."""
     root = Path(spec)
     dirs = {}
@@ -48,11 +48,12 @@ def _checkpoint_builder(spec: str) -> PolicyFactory:
 
         fields = json.loads((root / "kg_config.json").read_text())
         kg_config = KGConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
-    return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config)
+    return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config, constrained)
 
 
-def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None) -> PolicyFactory:
-    """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once)."""
+def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False) -> PolicyFactory:
+    """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
+    restricts Φ_P's decoding to the plan grammar and the objects in the KG."""
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
     from deder_training.deder_batch import DederFactory
@@ -60,7 +61,7 @@ def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None) ->
 
     reasoner = ReasoningPolicy.from_pretrained(reasoner_dir)
     planner = PlanningPolicy.from_pretrained(planner_dir)
-    return DederFactory({0: (reasoner, planner)}, deder_kg_factory(kg_config))
+    return DederFactory({0: (reasoner, planner)}, deder_kg_factory(kg_config), constrained=constrained)
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -68,12 +69,13 @@ register_policy("random", lambda spec: random_factory)
 register_policy("checkpoint", _checkpoint_builder)
 
 
-def make_policy_factory(spec: str) -> PolicyFactory:
-    """``expert``, ``random``, any registered name, or a checkpoint directory."""
+def make_policy_factory(spec: str, constrained: bool = False) -> PolicyFactory:
+    """``expert``, ``random``, any registered name, or a checkpoint directory (``constrained``: Φ_P's
+    decoding limited to the plan grammar and the KG's objects; checkpoints only)."""
     if spec in _REGISTRY:
         return _REGISTRY[spec](spec)
     if Path(spec).is_dir():
-        return _REGISTRY["checkpoint"](spec)
+        return _checkpoint_builder(spec, constrained)
     raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
 
 

@@ -46,7 +46,7 @@ class PipelineConfig:
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
     reasoner_steps: int = 800
     """Optimizer steps of the Φ_R loop."""
-    copy_pretrain_steps: int = 1000
+    copy_pretrain_steps: int = 600
     """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
     in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
     planner_steps: int = 600

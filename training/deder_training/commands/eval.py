@@ -30,6 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--limit", type=int, help="evaluate only the first N tasks of each category")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds (default 0 1 2)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of on-the-fly category building")
+    p.add_argument("--constrained", action="store_true",
+                   help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
     p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     p.set_defaults(func=run_eval)
@@ -40,7 +42,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from deder_training.categories import build_and_save, load_categories
     from deder_training.evaluation import evaluate_categories, make_policy_factory
 
-    factory = make_policy_factory(args.policy)
+    factory = make_policy_factory(args.policy, constrained=args.constrained)
     cat_dir = args.categories
     if cat_dir is None:
         from deder_training.expert_dataset import build_expert_dataset
@@ -54,7 +56,7 @@ def run_eval(args: argparse.Namespace) -> int:
     cats = load_categories(cat_dir, tuple(args.category))
     if args.limit:
         cats = {k: v[: args.limit] for k, v in cats.items()}
-    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit}
+    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained}
     evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config)
     print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
     return 0
