@@ -48,3 +48,28 @@ def test_interrupted_stage_is_not_marked_done(tmp_path):
     except RuntimeError:
         pass
     assert not is_done(stage, out)
+
+
+def test_a_changed_config_starts_over_but_an_interrupted_run_resumes(tmp_path):
+    """Checkpoints left by another config are cleared; those of the same config are kept for resuming."""
+    out = tmp_path / "demo"
+    seen = []
+
+    def run_keeping(out_dir):
+        seen.append(sorted(p.name for p in out_dir.iterdir()))
+        (out_dir / "checkpoint").write_text("partial")
+        raise RuntimeError("killed")
+
+    for config in ({"steps": 600}, {"steps": 600}, {"steps": 2000}):
+        try:
+            run_stage(Stage(name="demo", config=config, inputs=(), run=run_keeping), out, log=lambda _: None)
+        except RuntimeError:
+            pass
+    assert seen[0] == ["stage.started.json"]
+    assert seen[1] == ["checkpoint", "stage.started.json"]  # same config: resume from the checkpoint
+    assert seen[2] == ["stage.started.json"]  # other config: its checkpoint is gone
+    calls = []
+    run_stage(_stage(tmp_path, calls, config={"a": 1}), out, log=lambda _: None)
+    (out / "extra.txt").write_text("from a=1")
+    run_stage(_stage(tmp_path, calls, config={"a": 2}), out, log=lambda _: None)
+    assert not (out / "extra.txt").exists() and not (out / "stage.started.json").exists()

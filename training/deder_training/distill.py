@@ -48,7 +48,9 @@ class DistillConfig:
     planner_steps: int = 300
     """Optimizer steps of the planning-policy loop."""
     batch_size: int = 8
-    """Anchors per step (each also brings a positive and a negative KG for L_Con)."""
+    """Φ_R anchors per step (each also brings a positive and a negative KG for L_Con)."""
+    planner_batch_size: int = 32
+    """Φ_P rows per step (a Φ_P step is ~30x cheaper than a Φ_R step)."""
     lr: float = 1e-3
     """Peak AdamW learning rate of both loops."""
     lr_schedule: str = "constant"
@@ -81,7 +83,7 @@ class DistillConfig:
 
     def __post_init__(self) -> None:
         """Validate; errors name the field, the expectation and the value given."""
-        for name in ("batch_size", "save_every", "log_every"):
+        for name in ("batch_size", "planner_batch_size", "save_every", "log_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"DistillConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         for name in ("reasoner_steps", "planner_steps", "copy_pretrain_steps"):
@@ -300,7 +302,7 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     n = len(records)
 
     def loss_fn(p: PlanningPolicy, rng: random.Random) -> dict[str, torch.Tensor]:
-        batch = rng.sample(range(n), min(config.batch_size, n))
+        batch = rng.sample(range(n), min(config.planner_batch_size, n))
         return {"loss": p.plan_loss([rationales[b] for b in batch], [plans[b] for b in batch])}
 
     policy, metrics = _loop(policy, config.planner_steps, config, _run_dir(config, "planner"), data, loss_fn, "Φ_P")

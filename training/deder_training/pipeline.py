@@ -44,13 +44,14 @@ class PipelineConfig:
     """Teacher of the rationale dataset: oracle (simulator ground truth), local (SmolLM2) or openai."""
     size: str = "tiny"
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
-    reasoner_steps: int = 800
+    reasoner_steps: int = 900
     """Optimizer steps of the Φ_R loop."""
     copy_pretrain_steps: int = 600
     """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
     in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
-    planner_steps: int = 600
-    """Optimizer steps of the Φ_P loop."""
+    planner_steps: int = 2000
+    """Optimizer steps of the Φ_P loop (batch 32; 600 steps left Φ_P copying the wrong object out of
+    right rationales: plan accuracy on Φ_R's rationales 0.43 at 600 x 8, 0.87 at 2000 x 32)."""
     kg: dict = field(default_factory=lambda: {"encoder": "minilm"})
     """KGConfig fields (δ, top_k, encoder, ...)."""
     prompt_length: int = 8
@@ -60,7 +61,7 @@ class PipelineConfig:
     """Anchors per optimizer step of both loops."""
     lr: float = 1e-3
     """Peak learning rate of both loops."""
-    lr_schedule: str = "constant"
+    lr_schedule: str = "cosine"
     """constant or cosine, after a linear warm-up over 5% of the steps (DistillConfig.lr_schedule)."""
     constrained: str = "both"
     """Evaluate Φ_P's decoding constrained to the plan grammar and the KG's objects (on), free (off), or
@@ -185,13 +186,14 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     ]
     train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size,
              "lr": config.lr, "lr_schedule": config.lr_schedule}
+    plan_train = {**train, "planner_batch_size": distill.DistillConfig.planner_batch_size}
     finals = []
     for seed in config.train_seeds:
         run_dir = root / f"seed{seed}"
         stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps,
                                                          "copy_pretrain_steps": config.copy_pretrain_steps},
                              (records_jsonl,), reasoner(seed)), run_dir / "reasoner"))
-        stages.append((Stage(f"planner (seed {seed})", {**train, "seed": seed, "steps": config.planner_steps},
+        stages.append((Stage(f"planner (seed {seed})", {**plan_train, "seed": seed, "steps": config.planner_steps},
                              (records_jsonl, run_dir / "reasoner" / "final"), planner(seed)), run_dir / "planner"))
         finals += [run_dir / "reasoner" / "final", run_dir / "planner" / "final"]
     stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps,

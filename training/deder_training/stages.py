@@ -6,12 +6,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 MARKER = "stage.json"
+#: Written when a stage starts: an interrupted run with the same fingerprint resumes in place, one with
+#: another fingerprint (a changed config or input) starts over in an emptied folder.
+STARTED = "stage.started.json"
 
 
 def sha256_file(path: Path) -> str:
@@ -29,7 +33,7 @@ def sha256_tree(path: Path) -> str:
     if path.is_file():
         return sha256_file(path)
     digest = hashlib.sha256()
-    for file in sorted(p for p in path.rglob("*") if p.is_file() and p.name != MARKER):
+    for file in sorted(p for p in path.rglob("*") if p.is_file() and p.name not in (MARKER, STARTED)):
         digest.update(str(file.relative_to(path)).encode())
         digest.update(sha256_file(file).encode())
     return digest.hexdigest()
@@ -69,13 +73,29 @@ def is_done(stage: Stage, out_dir: Path) -> bool:
     return recorded.get("fingerprint") == stage.fingerprint()
 
 
+def _fingerprint_in(path: Path):
+    """The fingerprint recorded in a marker file, or None when there is none (or it is unreadable)."""
+    try:
+        return json.loads(path.read_text()).get("fingerprint")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
+
+
 def run_stage(stage: Stage, out_dir: Path, log: Callable[[str], None] = print) -> bool:
     """Run ``stage`` unless already done; returns True when it ran. The marker is written last."""
     out_dir.mkdir(parents=True, exist_ok=True)
     if is_done(stage, out_dir):
         log(f"[{stage.name}] done already, skipping ({out_dir})")
         return False
+    fingerprint = stage.fingerprint()
+    recorded = [_fingerprint_in(out_dir / name) for name in (MARKER, STARTED)]
+    if any(r is not None and r != fingerprint for r in recorded):
+        # Another config or input made what is here: resuming from its checkpoints would mix the two.
+        log(f"[{stage.name}] config or inputs changed: clearing {out_dir}")
+        shutil.rmtree(out_dir)
+        out_dir.mkdir(parents=True)
     (out_dir / MARKER).unlink(missing_ok=True)
+    (out_dir / STARTED).write_text(json.dumps({"fingerprint": fingerprint}, sort_keys=True, default=str))
     log(f"[{stage.name}] running -> {out_dir}")
     start = time.perf_counter()
     stage.run(out_dir)
@@ -88,5 +108,6 @@ def run_stage(stage: Stage, out_dir: Path, log: Callable[[str], None] = print) -
         "seconds": round(elapsed, 2),
     }
     (out_dir / MARKER).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
+    (out_dir / STARTED).unlink(missing_ok=True)
     log(f"[{stage.name}] finished in {elapsed:.1f} s")
     return True

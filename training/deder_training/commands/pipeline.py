@@ -41,10 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--teacher", choices=["oracle", "local", "openai"], default="oracle",
                    help="rationale teacher (default: %(default)s; oracle = simulator ground truth)")
     p.add_argument("--size", choices=["tiny", "paper"], default="tiny", help="model sizes (default: %(default)s)")
-    p.add_argument("--reasoner-steps", type=int, default=800, help="Φ_R optimizer steps (default: %(default)s)")
+    p.add_argument("--reasoner-steps", type=int, default=defaults.reasoner_steps, help="Φ_R optimizer steps (default: %(default)s)")
     p.add_argument("--copy-pretrain-steps", type=int, default=defaults.copy_pretrain_steps,
                    help="copy pretraining of a from-scratch T5 before Φ_R (0: none; default: %(default)s)")
-    p.add_argument("--planner-steps", type=int, default=600, help="Φ_P optimizer steps (default: %(default)s)")
+    p.add_argument("--planner-steps", type=int, default=defaults.planner_steps, help="Φ_P optimizer steps (default: %(default)s)")
     p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default="minilm",
                    help="relevance function S of the KG retriever (default: %(default)s)")
     p.add_argument("--prompt-length", type=int, default=8,
