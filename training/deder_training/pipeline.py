@@ -37,20 +37,20 @@ class PipelineConfig:
     trains 3: ``--train-seeds 0 1 2``; the CPU default trains one to stay within 30 minutes)."""
     max_steps: int = 50
     """Step limit per evaluation episode (ALFWorld's cap)."""
-    eval_limit: int = 100
+    eval_limit: int = 50
     """Evaluate at most this many tasks per category, spread evenly (0: every task). Failing episodes run to
     the step limit, so the full 2,313 tasks cost far more than the CPU default's 30-minute budget."""
     teacher: str = "oracle"
     """Teacher of the rationale dataset: oracle (simulator ground truth), local (SmolLM2) or openai."""
     size: str = "tiny"
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
-    reasoner_steps: int = 900
+    reasoner_steps: int = 800
     """Optimizer steps of the Φ_R loop."""
-    copy_pretrain_steps: int = 600
+    copy_pretrain_steps: int = 400
     """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
     in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
-    planner_steps: int = 2000
-    """Optimizer steps of the Φ_P loop (batch 32; 600 steps left Φ_P copying the wrong object out of
+    planner_steps: int = 1500
+    """Optimizer steps of the Φ_P loop (batch 32; 600 steps of 8 left Φ_P copying the wrong object out of
     right rationales: plan accuracy on Φ_R's rationales 0.43 at 600 x 8, 0.87 at 2000 x 32)."""
     kg: dict = field(default_factory=lambda: {"encoder": "minilm"})
     """KGConfig fields (δ, top_k, encoder, ...)."""

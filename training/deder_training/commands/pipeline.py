@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-seeds", type=int, nargs="+", default=[0],
                    help="train one (Φ_R, Φ_P) pair per seed; SR/GC are mean ± std over them "
                         "(paper: 0 1 2; default: %(default)s)")
-    p.add_argument("--eval-limit", type=int, default=100,
+    p.add_argument("--eval-limit", type=int, default=defaults.eval_limit,
                    help="at most this many tasks per category are evaluated, spread evenly; 0 = all "
                         "(default: %(default)s)")
     p.add_argument("--max-steps", type=int, default=50, help="step limit per episode (default: %(default)s)")
