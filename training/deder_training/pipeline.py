@@ -44,9 +44,9 @@ class PipelineConfig:
     """Teacher of the rationale dataset: oracle (simulator ground truth), local (SmolLM2) or openai."""
     size: str = "tiny"
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
-    reasoner_steps: int = 800
+    reasoner_steps: int = 700
     """Optimizer steps of the Φ_R loop."""
-    copy_pretrain_steps: int = 400
+    copy_pretrain_steps: int = 300
     """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
     in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
     planner_steps: int = 1500
