@@ -58,7 +58,7 @@ class PipelineConfig:
     """Length of each soft prompt θ_Pre/θ_Pos/θ_Dec. The paper uses 20; the tiny CPU default uses 8,
     which makes a Φ_R training step about 3x cheaper (measured on this 2-core CPU)."""
     batch_size: int = 8
-    """Anchors per optimizer step of both loops."""
+    """Φ_R anchors per optimizer step (Φ_P takes DistillConfig.planner_batch_size rows)."""
     lr: float = 1e-3
     """Peak learning rate of both loops."""
     lr_schedule: str = "cosine"

@@ -63,14 +63,7 @@ class Stage:
 
 def is_done(stage: Stage, out_dir: Path) -> bool:
     """True when ``out_dir`` holds a finished run of ``stage`` with the same config and inputs."""
-    marker = out_dir / MARKER
-    if not marker.exists():
-        return False
-    try:
-        recorded = json.loads(marker.read_text())
-    except json.JSONDecodeError:
-        return False
-    return recorded.get("fingerprint") == stage.fingerprint()
+    return _fingerprint_in(out_dir / MARKER) == stage.fingerprint()
 
 
 def _fingerprint_in(path: Path):

@@ -22,41 +22,42 @@ def register(sub: argparse._SubParsersAction) -> None:
     defaults = PipelineConfig()
     p = sub.add_parser("pipeline", help="run the main job (expert data -> rationales -> Φ_R -> Φ_P -> eval)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="runs/default", help="output root (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="data and training seed (default: %(default)s)")
-    p.add_argument("--trajectories", type=int, default=312, help="expert trajectories (default: %(default)s)")
-    p.add_argument("--train-size", type=int, default=312, help="Train category size (default: %(default)s)")
-    p.add_argument("--seen-size", type=int, default=528, help="Seen category size (default: %(default)s)")
-    p.add_argument("--unseen-spatial-size", type=int, default=1415,
+    p.add_argument("--out", default=defaults.out, help="output root (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=defaults.seed, help="data and training seed (default: %(default)s)")
+    p.add_argument("--trajectories", type=int, default=defaults.n_trajectories, help="expert trajectories (default: %(default)s)")
+    p.add_argument("--train-size", type=int, default=defaults.category_sizes["train"], help="Train category size (default: %(default)s)")
+    p.add_argument("--seen-size", type=int, default=defaults.category_sizes["seen"], help="Seen category size (default: %(default)s)")
+    p.add_argument("--unseen-spatial-size", type=int, default=defaults.category_sizes["unseen_spatial"],
                    help="Unseen Spatial category size (default: %(default)s)")
-    p.add_argument("--unseen-environment-size", type=int, default=58,
+    p.add_argument("--unseen-environment-size", type=int, default=defaults.category_sizes["unseen_environment"],
                    help="Unseen Environment category size (default: %(default)s)")
-    p.add_argument("--train-seeds", type=int, nargs="+", default=[0],
+    p.add_argument("--train-seeds", type=int, nargs="+", default=list(defaults.train_seeds),
                    help="train one (Φ_R, Φ_P) pair per seed; SR/GC are mean ± std over them "
                         "(paper: 0 1 2; default: %(default)s)")
     p.add_argument("--eval-limit", type=int, default=defaults.eval_limit,
                    help="at most this many tasks per category are evaluated, spread evenly; 0 = all "
                         "(default: %(default)s)")
-    p.add_argument("--max-steps", type=int, default=50, help="step limit per episode (default: %(default)s)")
-    p.add_argument("--teacher", choices=["oracle", "local", "openai"], default="oracle",
+    p.add_argument("--max-steps", type=int, default=defaults.max_steps, help="step limit per episode (default: %(default)s)")
+    p.add_argument("--teacher", choices=["oracle", "local", "openai"], default=defaults.teacher,
                    help="rationale teacher (default: %(default)s; oracle = simulator ground truth)")
-    p.add_argument("--size", choices=["tiny", "paper"], default="tiny", help="model sizes (default: %(default)s)")
+    p.add_argument("--size", choices=["tiny", "paper"], default=defaults.size, help="model sizes (default: %(default)s)")
     p.add_argument("--reasoner-steps", type=int, default=defaults.reasoner_steps, help="Φ_R optimizer steps (default: %(default)s)")
     p.add_argument("--copy-pretrain-steps", type=int, default=defaults.copy_pretrain_steps,
                    help="copy pretraining of a from-scratch T5 before Φ_R (0: none; default: %(default)s)")
     p.add_argument("--planner-steps", type=int, default=defaults.planner_steps, help="Φ_P optimizer steps (default: %(default)s)")
-    p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default="minilm",
+    p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default=defaults.kg["encoder"],
                    help="relevance function S of the KG retriever (default: %(default)s)")
-    p.add_argument("--prompt-length", type=int, default=8,
+    p.add_argument("--prompt-length", type=int, default=defaults.prompt_length,
                    help="soft prompt length per pool (paper: 20; tiny default: %(default)s)")
-    p.add_argument("--batch-size", type=int, default=8, help="anchors per optimizer step (default: %(default)s)")
+    p.add_argument("--batch-size", type=int, default=defaults.batch_size,
+                   help="Φ_R anchors per optimizer step (default: %(default)s)")
     p.add_argument("--lr", type=float, default=defaults.lr, help="peak learning rate of both loops (default: %(default)s)")
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=defaults.lr_schedule,
                    help="learning-rate schedule after a 5%% linear warm-up (default: %(default)s)")
     p.add_argument("--constrained", choices=["both", "on", "off"], default=defaults.constrained,
                    help="evaluate Φ_P with decoding constrained to the plan grammar and the KG's objects, "
                         "without, or both (default: %(default)s)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--threads", type=int, default=defaults.threads, help="torch CPU threads (default: %(default)s)")
     p.set_defaults(func=run)
 
 
