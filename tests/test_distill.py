@@ -119,6 +119,26 @@ def test_deder_policy_over_the_embodied_kg(trained) -> None:
     assert "Apple" in policy.last_step.subgraph
 
 
+def test_constrained_entities_are_the_whole_kg_not_only_the_retrieved_subgraph() -> None:
+    """The issue's "objects present in the KG": a receptacle seen earlier but not retrieved this step (top_k
+    1 keeps only the goal) may still be named by a constrained plan."""
+    from deder_kg_node.graph import KGConfig
+    from deder_msgs_py.prompts import format_subgraph
+    from deder_training.deder_policy import subgraph_stage
+
+    kg_fn = deder_kg_factory(KGConfig(encoder="lexical", top_k=1))()
+    task = "put a clean apple in fridge."
+    first = "You are in the middle of a room. Looking quickly around you, you see a countertop 1, a fridge 1, and a drawer 2.\n\nYour task is to: " + task
+    step = kg_fn(task, None, first)
+    retrieved = subgraph_entities([t for t in step.subgraph if t[1] != "Task"])
+    text, entities = subgraph_stage(lambda *_: step, task, None, first)
+    assert text == format_subgraph(step.subgraph) and entities == set(step.entities)
+    assert retrieved < entities  # strictly more than the subgraph's own names
+    assert {"CounterTop", "Fridge", "Drawer"} <= entities and "Drawer" not in retrieved
+    _, later = subgraph_stage(kg_fn, task, "GotoLocation CounterTop", "You arrive at loc 3. On the countertop 1, you see a apple 1.")
+    assert {"Apple", "Drawer"} <= later  # the graph accumulates; nothing seen is forgotten
+
+
 def test_pretrained_weights_load_from_a_local_directory(rows, tmp_path) -> None:
     """A local save_pretrained dir (as a user's t5-small would be) is used with its own tokenizer."""
     from deder_training.model_sizes import build_reasoning_policy, build_t5

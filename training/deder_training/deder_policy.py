@@ -4,7 +4,9 @@ The three stages are module-level functions (``subgraph_stage``, ``reasoning_sta
 ``planning_stage``) so the ROS nodes call exactly the code the in-process policy runs, in this order.
 The KG is supplied as a factory of per-episode subgraph functions ``(task, last_plan, observation) ->
 subgraph``; :func:`deder_kg_factory` wires the embodied KG of ``deder_kg_node`` (U = update_graph,
-V = retrieve_subgraph), any other callable (a fixed text in a test, say) works the same way.
+V = retrieve_subgraph), any other callable (a fixed text in a test, say) works the same way. A function
+may return a :class:`Retrieved` to name the whole KG's entities for constrained decoding; otherwise the
+retrieved subgraph's own names are used.
 """
 
 from __future__ import annotations
@@ -18,15 +20,30 @@ from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
 Triple = Sequence[str]
-SubgraphFn = Callable[[str, str | None, str], "str | list[Triple]"]
+
+
+@dataclass(frozen=True)
+class Retrieved:
+    """V's subgraph of one step together with every entity of the whole KG it was retrieved from."""
+
+    subgraph: str | list[Triple]
+    entities: frozenset[str]
+
+
+SubgraphFn = Callable[[str, str | None, str], "str | list[Triple] | Retrieved"]
 KgFactory = Callable[[], SubgraphFn]
 
 
 def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observation: str) -> tuple[str, set[str]]:
-    """U then V: the subgraph text Φ_R is prompted with and the entity names it contains."""
+    """U then V: the subgraph text Φ_R is prompted with, and the entity names a constrained plan may use
+    (the objects present in the whole KG when ``kg_fn`` reports them, else the subgraph's own)."""
     retrieved = kg_fn(task, last_plan, observation)
+    if isinstance(retrieved, Retrieved):
+        entities, retrieved = set(retrieved.entities), retrieved.subgraph
+    else:
+        entities = subgraph_entities(retrieved)
     text = retrieved if isinstance(retrieved, str) else format_subgraph(retrieved)
-    return text, subgraph_entities(retrieved)
+    return text, entities
 
 
 def reasoning_stage(reasoner: ReasoningPolicy, task: str, subgraph: str) -> list[str]:
@@ -50,10 +67,11 @@ def deder_kg_factory(config=None) -> KgFactory:
     def factory() -> SubgraphFn:
         kg = EpisodeKG(cfg)
 
-        def subgraph(task: str, last_plan: str | None, observation: str) -> list[Triple]:
+        def subgraph(task: str, last_plan: str | None, observation: str) -> Retrieved:
             if kg.task != task:  # the first observation of an episode
                 kg.reset(task)
-            return kg.observe(observation, last_plan)
+            triples = kg.observe(observation, last_plan)
+            return Retrieved(triples, frozenset(kg.entities()))
 
         return subgraph
 

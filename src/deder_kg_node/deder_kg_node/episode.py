@@ -6,6 +6,7 @@ from __future__ import annotations
 from deder_msgs_py.prompts import format_subgraph
 
 from deder_kg_node.graph import EmbodiedKG, KGConfig, Triple
+from deder_kg_node.names import type_of
 from deder_kg_node.retrieval import retrieve_with_config
 from deder_kg_node.update import set_task, update_graph
 
@@ -30,6 +31,13 @@ class EpisodeKG:
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph
         return retrieve_with_config(self.kg, observation, self.task, self.config)
+
+    def entities(self) -> set[str]:
+        """Every entity name in the whole KG g_t (subjects and objects of all its triples): the objects
+        present in the KG, which constrained decoding lets a plan name. Names are at the retriever's
+        level (``type``: ``Drawer`` for ``Drawer 2``); the task description is not a name."""
+        rename = type_of if self.config.level == "type" else str
+        return {rename(n) for s, r, o in self.kg.triples() if r != "Task" for n in (s, o)}
 
     def observe_text(self, observation: str, last_action: str | None) -> str:
         """:meth:`observe` formatted as model input text (``deder_msgs_py.prompts.format_subgraph``)."""

@@ -105,11 +105,14 @@ class KnowledgeGraph:
     total_triples: int = 0  # size of the full embodied KG the subgraph came from
     stamp: float = 0.0  # wall-clock seconds (time.time()) when the observation arrived
     latency_ms: float = 0.0  # U + V time for this step
+    # Every entity name of the full embodied KG (not only the retrieved subgraph): the objects a
+    # constrained plan may name. Optional and additive: a payload without it still decodes (empty).
+    entities: list[str] = field(default_factory=list)
     version: int = SCHEMA_VERSION
 
     CHECKS: ClassVar[dict[str, Any]] = {
         "episode": _count, "step": _count, "triples": _triples, "task": _text,
-        "total_triples": _count, "stamp": _seconds, "latency_ms": _seconds,
+        "total_triples": _count, "stamp": _seconds, "latency_ms": _seconds, "entities": _texts,
     }
 
 

@@ -27,7 +27,7 @@ latencies = st.dictionaries(st.text(max_size=10), seconds, max_size=4)
 triples = st.lists(st.tuples(text, text, text), max_size=12)
 
 kgs = st.builds(KnowledgeGraph, episode=count, step=count, triples=triples, task=text,
-                total_triples=count, stamp=seconds, latency_ms=seconds)
+                total_triples=count, stamp=seconds, latency_ms=seconds, entities=st.lists(text, max_size=6))
 rationale_sets = st.builds(RationaleSet, episode=count, step=count, rationales=st.lists(text, max_size=8),
                            task=text, stamp=seconds, latency_ms=seconds, latencies_ms=latencies)
 plans = st.builds(Plan, episode=count, step=count, plan=text, rationales=st.lists(text, max_size=8),
@@ -125,3 +125,15 @@ def test_wire_form_is_compact_and_versioned() -> None:
     data = json.loads(wire)
     assert data["kind"] == "plan" and data["version"] == SCHEMA_VERSION
     assert ", " not in wire and len(wire) < 200
+
+
+def test_kg_payload_without_entities_still_decodes() -> None:
+    """``entities`` is additive: a publisher that predates it sends none and the field reads as empty."""
+    full = KnowledgeGraph(episode=1, step=2, triples=[("Apple", "On", "Desk")], entities=["Apple", "Desk", "Bed"])
+    data = json.loads(encode(full))
+    assert decode("kg", json.dumps(data)).entities == ["Apple", "Desk", "Bed"]
+    del data["entities"]
+    assert decode("kg", json.dumps(data)).entities == []
+    data["entities"] = ["Apple", 3]
+    with pytest.raises(PayloadError, match=r"entities\[1\]"):
+        decode("kg", json.dumps(data))

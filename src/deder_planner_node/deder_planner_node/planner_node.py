@@ -44,7 +44,7 @@ def generation_parameters(policy: object) -> dict[str, ParamSpec]:
                                     "most tokens of one plan string (default: the checkpoint's)"),
         # Off by default, as in DederPolicy; on, plans may only name the entities of the step's subgraph.
         "constrained_decoding": ParamSpec(False, lambda v: None if isinstance(v, bool) else f"expected a bool, got {v!r}",
-                                          "restrict decoding to Table A.6 plans over the step's KG entities"),
+                                          "restrict decoding to Table A.6 plans over the objects in the KG"),
     }
 
 
@@ -94,13 +94,14 @@ class PlannerNode(Node):
         self.get_logger().info(f"ready: {identity}")
 
     def on_kg(self, msg: String) -> None:
-        """Remember the entity names of a step's subgraph (subjects and objects of its triples)."""
+        """Remember the entity names a step's plan may use: the whole KG's (``entities``), or, from a
+        publisher that does not send them, the subjects and objects of the retrieved triples."""
         try:
             kg = decode("kg", msg.data)
         except PayloadError:
             return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
         with self._entities_cond:
-            self.entities[(kg.episode, kg.step)] = subgraph_entities(kg.triples)
+            self.entities[(kg.episode, kg.step)] = set(kg.entities) or subgraph_entities(kg.triples)
             while len(self.entities) > ENTITY_CACHE:
                 self.entities.popitem(last=False)
             self._entities_cond.notify_all()
