@@ -113,13 +113,13 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
 
 ECHO_NODE = """
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from deder_msgs_py.ros_glue import handoff_executor
 from std_msgs.msg import String
 rclpy.init()
 node = rclpy.create_node("bench_echo")
 pub = node.create_publisher(String, "/bench/pong", 10)
 node.create_subscription(String, "/bench/ping", lambda m: pub.publish(m), 10)
-executor = MultiThreadedExecutor(num_threads=4)
+executor = handoff_executor(4)
 executor.add_node(node)
 try:
     executor.spin()

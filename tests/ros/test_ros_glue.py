@@ -1,6 +1,22 @@
-"""The pure parts of the node glue: the (episode, step) gate, the latest-input slot, payload checks."""
+"""The node glue: the (episode, step) gate, the latest-input slot, payload checks, the executor."""
 
-from deder_msgs_py.ros_glue import LatestSlot, StepGate, device_name, positive_float, positive_int, text_problem
+import random
+import threading
+import time
+
+import pytest
+from deder_training.ros.graph import ros_env
+
+from deder_msgs_py.ros_glue import (
+    LatestSlot,
+    StepGate,
+    device_name,
+    handoff_executor,
+    positive_float,
+    positive_int,
+    shutdown_quietly,
+    text_problem,
+)
 
 
 def test_step_gate_classifies_stale_and_out_of_order() -> None:
@@ -36,3 +52,54 @@ def test_validators() -> None:
     assert positive_int(3) is None and positive_int(0) and positive_int(True) and positive_int(2.0)
     assert positive_float(0.5) is None and positive_float(0) and positive_float("1")
     assert device_name("cpu") is None and device_name("cuda:1") is None and device_name("gpu")
+
+
+def _spin_until(executor, condition, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not reached"
+        executor.spin_once(timeout_sec=0.1)
+
+
+def test_handoff_executor_runs_callback_groups_in_parallel_and_reraises(monkeypatch) -> None:
+    """A callback blocked in one group does not stop another group's callback (so it stays a
+    multi-threaded executor), and an exception raised in a callback reaches the spinning thread."""
+    import rclpy
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+    for key, value in ros_env(random.randint(101, 200)).items():
+        monkeypatch.setenv(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("handoff_test", context=context, start_parameter_services=False)
+        executor = handoff_executor(3, context=context)
+        executor.add_node(node)
+        release, order = threading.Event(), []
+
+        def slow() -> None:  # holds its worker until the other group's callback releases it
+            order.append("slow start")
+            order.append("slow end" if release.wait(5.0) else "slow timed out")
+
+        def fast() -> None:
+            order.append("fast")
+            release.set()
+
+        def broken() -> None:
+            raise ValueError("callback failed")
+
+        slow_gc = node.create_guard_condition(slow, MutuallyExclusiveCallbackGroup())
+        fast_gc = node.create_guard_condition(fast, MutuallyExclusiveCallbackGroup())
+        slow_gc.trigger()
+        _spin_until(executor, lambda: "slow start" in order)
+        fast_gc.trigger()
+        _spin_until(executor, lambda: "slow end" in order or "slow timed out" in order)
+        assert order == ["slow start", "fast", "slow end"]
+
+        node.create_guard_condition(broken, MutuallyExclusiveCallbackGroup()).trigger()
+        with pytest.raises(ValueError, match="callback failed"):
+            _spin_until(executor, lambda: False, timeout_s=5.0)
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        shutdown_quietly(context)

@@ -239,13 +239,58 @@ class NodeHealth:
         self._pub.publish(array)
 
 
+def handoff_executor(threads: int = 4, context: Any = None) -> Any:
+    """A ``MultiThreadedExecutor`` whose spin thread waits until each dispatched callback has started.
+
+    Jazzy's MultiThreadedExecutor submits a ready callback to its thread pool and goes straight back to
+    ``wait_for_ready_callbacks``, which yields the same task again for as long as no worker has picked
+    it up (it is neither executing nor done): the spin thread busy-loops on the GIL the worker needs to
+    start. Measured through 3 relay processes (/tmp-style bench in docs/ros.md): 6.0 ms per hop and
+    5 ms of CPU per message, against 2.0 ms and 1.3 ms with this wait. Waiting for the *start*, not the
+    end, keeps the executor multi-threaded: a long inference callback still runs beside the
+    subscriptions of its node, each group on its own worker.
+    """
+    import threading
+
+    from rclpy.executors import (
+        ConditionReachedException,
+        ExternalShutdownException,
+        MultiThreadedExecutor,
+        ShutdownException,
+        TimeoutException,
+    )
+
+    class HandoffExecutor(MultiThreadedExecutor):
+        def _spin_once_impl(self, timeout_sec: Any = None, wait_condition: Callable[[], bool] = lambda: False) -> None:
+            try:
+                handler, _entity, _node = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
+            except (ExternalShutdownException, ShutdownException, TimeoutException, ConditionReachedException):
+                return
+            started = threading.Event()
+
+            def run() -> None:
+                started.set()
+                handler()
+
+            self._executor.submit(run)
+            self._futures.append(handler)  # the rclpy Task: result() re-raises a callback's exception
+            started.wait()
+            for future in self._futures[:]:
+                if future.done():
+                    self._futures.remove(future)
+                    future.result()
+
+    return HandoffExecutor(num_threads=threads, context=context)
+
+
 def run_nodes(factories: Sequence[Callable[[], Any]], args: list[str] | None = None, threads: int = 4) -> int:
-    """Build nodes and spin them on one MultiThreadedExecutor (Jazzy entry shape); returns the exit code.
+    """Build nodes and spin them on one multi-threaded executor (:func:`handoff_executor`, Jazzy entry
+    shape); returns the exit code.
 
     A ``StartupError`` from any factory is logged and gives exit code 1 before anything is served.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=args)
     nodes: list[Any] = []
@@ -253,7 +298,7 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: list[str] | None = N
     try:
         for factory in factories:
             nodes.append(factory())
-        executor = MultiThreadedExecutor(num_threads=threads)
+        executor = handoff_executor(threads)
         for node in nodes:
             executor.add_node(node)
         executor.spin()
