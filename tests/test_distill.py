@@ -131,12 +131,46 @@ def test_constrained_entities_are_the_whole_kg_not_only_the_retrieved_subgraph()
     first = "You are in the middle of a room. Looking quickly around you, you see a countertop 1, a fridge 1, and a drawer 2.\n\nYour task is to: " + task
     step = kg_fn(task, None, first)
     retrieved = subgraph_entities([t for t in step.subgraph if t[1] != "Task"])
-    text, entities = subgraph_stage(lambda *_: step, task, None, first)
-    assert text == format_subgraph(step.subgraph) and entities == set(step.entities)
+    staged = subgraph_stage(lambda *_: step, task, None, first)
+    entities = set(staged.entities)
+    assert staged.subgraph == format_subgraph(step.subgraph) and entities == set(step.entities)
     assert retrieved < entities  # strictly more than the subgraph's own names
     assert {"CounterTop", "Fridge", "Drawer"} <= entities and "Drawer" not in retrieved
-    _, later = subgraph_stage(kg_fn, task, "GotoLocation CounterTop", "You arrive at loc 3. On the countertop 1, you see a apple 1.")
-    assert {"Apple", "Drawer"} <= later  # the graph accumulates; nothing seen is forgotten
+    later = subgraph_stage(kg_fn, task, "GotoLocation CounterTop", "You arrive at loc 3. On the countertop 1, you see a apple 1.")
+    assert {"Apple", "Drawer"} <= later.entities  # the graph accumulates; nothing seen is forgotten
+
+
+def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> None:
+    """EpisodeKG marks a_{t-1} futile after "Nothing happens." or a repeated observation; Φ_P then answers
+    with its best other hypothesis (never a_{t-1}); with the guard off it is the plain beam argmax."""
+    from deder_kg_node.episode import EpisodeKG
+    from deder_kg_node.graph import KGConfig
+
+    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg.reset("put a pen on desk.")
+    arrive = "You arrive at loc 2. On the desk 1, you see a pen 1."
+    kg.observe("You are in the middle of a room. Looking quickly around you, you see a desk 1.", None)
+    assert kg.futile == set()
+    kg.observe(arrive, "GotoLocation Desk")
+    assert kg.futile == set()  # the arrival changed the observation
+    kg.observe(arrive, "GotoLocation Desk")
+    assert kg.futile == {"GotoLocation Desk"}  # same text again: the plan changed nothing
+    kg.observe("Nothing happens.", "PutObject Pen Desk")
+    assert kg.futile == {"PutObject Pen Desk"}
+    kg.observe("You pick up the pen 1 from the desk 1.", "PickupObject Pen Desk")
+    assert kg.futile == set()
+
+    _, planner, _ = trained
+    rationales = rows[0]["rationales"]
+    plain = planner.generate(rationales)
+    guarded = planner.generate(rationales, None, {plain})
+    assert guarded and guarded != plain
+    assert planner.generate(rationales, None, {"not the plan"}) == plain  # avoiding anything else: no change
+    planner.config.avoid_futile_repeat = False
+    try:
+        assert planner.generate(rationales, None, {plain}) == plain
+    finally:
+        planner.config.avoid_futile_repeat = True
 
 
 def test_pretrained_weights_load_from_a_local_directory(rows, tmp_path) -> None:

@@ -85,3 +85,19 @@ def test_plans_of_an_old_episode_and_bad_payloads_are_counted(node) -> None:
     assert node.episode == 1
     assert node.health.dropped["stale"] == 1
     assert node.health.rejected["/deder/plan_info"] == 1 and node.health.rejected["/deder/observation"] == 1
+
+
+def test_kg_payload_names_the_whole_graph_and_the_plan_that_changed_nothing(node) -> None:
+    """``entities`` holds every object of the KG seen so far, retrieved this step or not;
+    ``avoid`` holds a_{t-1} exactly when it changed nothing (the same observation came back)."""
+    node.on_task(String(data=TASK))
+    node.on_observation(String(data=OBS0))
+    node.on_observation(String(data=OBS1))
+    plan(node, 0, 0, "GotoLocation CounterTop")
+    node.on_observation(String(data=OBS1))
+    plan(node, 0, 1, "GotoLocation CounterTop")
+    steps = {k.step: k for k in node.sent}
+    assert set(steps) == {0, 1, 2}
+    assert {"Fridge", "CounterTop"} <= set(steps[0].entities) and "Apple" in steps[1].entities
+    assert steps[0].avoid == [] and steps[1].avoid == []
+    assert steps[2].avoid == ["GotoLocation CounterTop"]

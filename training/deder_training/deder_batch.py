@@ -36,13 +36,13 @@ def _act_shared(policies: Sequence[DederPolicy], observations: Sequence[str]) ->
     t0 = time.perf_counter()
     stages = [subgraph_stage(p._kg_fn, p.task, p.last_plan, o) for p, o in zip(policies, observations, strict=True)]
     t1 = time.perf_counter()
-    rationale_sets = reasoner.generate_batch([p.task for p in policies], [g for g, _ in stages])
+    rationale_sets = reasoner.generate_batch([p.task for p in policies], [kg.subgraph for kg in stages])
     t2 = time.perf_counter()
     plans = []
-    for p, (subgraph, entities), rationales in zip(policies, stages, rationale_sets, strict=True):
-        plan = planning_stage(p.planner, rationales, entities if p.constrained else None)
+    for p, kg, rationales in zip(policies, stages, rationale_sets, strict=True):
+        plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid)
         p.last_plan = plan
-        p.last_step = StepRecord(subgraph, rationales, plan, {})
+        p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
         plans.append(plan)
     t3 = time.perf_counter()
     share = {"kg": (t1 - t0), "reasoner": (t2 - t1), "planner": (t3 - t2)}

@@ -12,7 +12,7 @@ retrieved subgraph's own names are used.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, subgraph_entities
@@ -28,22 +28,22 @@ class Retrieved:
 
     subgraph: str | list[Triple]
     entities: frozenset[str]
+    avoid: frozenset[str] = frozenset()  # plans that just made no progress (EpisodeKG.futile)
 
 
 SubgraphFn = Callable[[str, str | None, str], "str | list[Triple] | Retrieved"]
 KgFactory = Callable[[], SubgraphFn]
 
 
-def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observation: str) -> tuple[str, set[str]]:
-    """U then V: the subgraph text Φ_R is prompted with, and the entity names a constrained plan may use
-    (the objects present in the whole KG when ``kg_fn`` reports them, else the subgraph's own)."""
+def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observation: str) -> Retrieved:
+    """U then V: the subgraph text Φ_R is prompted with, the entity names a constrained plan may use
+    (the objects present in the whole KG when ``kg_fn`` reports them, else the subgraph's own) and the
+    plans the no-progress guard avoids (none unless ``kg_fn`` reports them)."""
     retrieved = kg_fn(task, last_plan, observation)
-    if isinstance(retrieved, Retrieved):
-        entities, retrieved = set(retrieved.entities), retrieved.subgraph
-    else:
-        entities = subgraph_entities(retrieved)
-    text = retrieved if isinstance(retrieved, str) else format_subgraph(retrieved)
-    return text, entities
+    if not isinstance(retrieved, Retrieved):
+        retrieved = Retrieved(retrieved, frozenset(subgraph_entities(retrieved)))
+    sub = retrieved.subgraph
+    return Retrieved(sub if isinstance(sub, str) else format_subgraph(sub), retrieved.entities, retrieved.avoid)
 
 
 def reasoning_stage(reasoner: ReasoningPolicy, task: str, subgraph: str) -> list[str]:
@@ -51,9 +51,10 @@ def reasoning_stage(reasoner: ReasoningPolicy, task: str, subgraph: str) -> list
     return reasoner.generate(task, subgraph)
 
 
-def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None) -> str:
-    """Φ_P: the plan string (grammar-constrained to ``entities`` when given)."""
-    return planner.generate(list(rationales), entities)
+def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None,
+                   avoid: Collection[str] = ()) -> str:  # fmt: skip
+    """Φ_P: the plan string (grammar-constrained to ``entities`` when given; ``avoid``: the guard's)."""
+    return planner.generate(list(rationales), entities, avoid)
 
 
 def deder_kg_factory(config=None) -> KgFactory:
@@ -71,7 +72,7 @@ def deder_kg_factory(config=None) -> KgFactory:
             if kg.task != task:  # the first observation of an episode
                 kg.reset(task)
             triples = kg.observe(observation, last_plan)
-            return Retrieved(triples, frozenset(kg.entities()))
+            return Retrieved(triples, frozenset(kg.entities()), frozenset(kg.futile))
 
         return subgraph
 
@@ -111,11 +112,12 @@ class DederPolicy:
         if self._kg_fn is None:
             raise RuntimeError("DederPolicy.act() called before reset(task)")
         t0 = time.perf_counter()
-        subgraph, entities = subgraph_stage(self._kg_fn, self.task, self.last_plan, observation)
+        kg = subgraph_stage(self._kg_fn, self.task, self.last_plan, observation)
+        subgraph = kg.subgraph
         t1 = time.perf_counter()
         rationales = reasoning_stage(self.reasoner, self.task, subgraph)
         t2 = time.perf_counter()
-        plan = planning_stage(self.planner, rationales, entities if self.constrained else None)
+        plan = planning_stage(self.planner, rationales, set(kg.entities) if self.constrained else None, kg.avoid)
         t3 = time.perf_counter()
         self.last_step = StepRecord(subgraph, rationales, plan, {"kg": t1 - t0, "reasoner": t2 - t1, "planner": t3 - t2})
         self.last_plan = plan

@@ -32,7 +32,7 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
     _REGISTRY[name] = builder
 
 
-def _checkpoint_builder(spec: str, constrained: bool = False) -> PolicyFactory:
+def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None) -> PolicyFactory:
     """A DederPolicy factory from ``spec``: a folder with ``reasoner/`` and ``planner/`` checkpoints."""
     root = Path(spec)
     dirs = {}
@@ -48,12 +48,14 @@ def _checkpoint_builder(spec: str, constrained: bool = False) -> PolicyFactory:
 
         fields = json.loads((root / "kg_config.json").read_text())
         kg_config = KGConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
-    return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config, constrained)
+    return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config, constrained, guard)
 
 
-def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False) -> PolicyFactory:
+def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
+                       guard: bool | None = None) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
-    restricts Φ_P's decoding to the plan grammar and the objects in the KG."""
+    restricts Φ_P's decoding to the plan grammar and the objects in the KG; ``guard`` turns Φ_P's
+    no-progress guard on or off (None: the checkpoint's ``avoid_futile_repeat``)."""
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
     from deder_training.deder_batch import DederFactory
@@ -61,6 +63,8 @@ def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, co
 
     reasoner = ReasoningPolicy.from_pretrained(reasoner_dir)
     planner = PlanningPolicy.from_pretrained(planner_dir)
+    if guard is not None:
+        planner.config.avoid_futile_repeat = guard
     return DederFactory({0: (reasoner, planner)}, deder_kg_factory(kg_config), constrained=constrained)
 
 
@@ -69,13 +73,14 @@ register_policy("random", lambda spec: random_factory)
 register_policy("checkpoint", _checkpoint_builder)
 
 
-def make_policy_factory(spec: str, constrained: bool = False) -> PolicyFactory:
+def make_policy_factory(spec: str, constrained: bool = False, guard: bool | None = None) -> PolicyFactory:
     """``expert``, ``random``, any registered name, or a checkpoint directory (``constrained``: Φ_P's
-    decoding limited to the plan grammar and the KG's objects; checkpoints only)."""
+    decoding limited to the plan grammar and the KG's objects; ``guard``: Φ_P's no-progress guard on or
+    off, None for the checkpoint's setting; checkpoints only)."""
     if spec in _REGISTRY:
         return _REGISTRY[spec](spec)
     if Path(spec).is_dir():
-        return _checkpoint_builder(spec, constrained)
+        return _checkpoint_builder(spec, constrained, guard)
     raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
 
 

@@ -7,6 +7,7 @@ from deder_msgs_py.prompts import format_subgraph
 
 from deder_kg_node.graph import EmbodiedKG, KGConfig, Triple
 from deder_kg_node.names import type_of
+from deder_kg_node.parsing import parse_observation
 from deder_kg_node.retrieval import retrieve_with_config
 from deder_kg_node.update import set_task, update_graph
 
@@ -18,15 +19,27 @@ class EpisodeKG:
         self.config = config or KGConfig()
         self.kg = EmbodiedKG(self.config.max_triples)
         self.task = ""
+        self.futile: set[str] = set()
+        self._last_observation: str | None = None
 
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
         self.kg.reset()
         self.task = task
+        self.futile, self._last_observation = set(), None
         set_task(self.kg, task)
 
     def observe(self, observation: str, last_action: str | None) -> list[Triple]:
-        """Apply U(g_{t-1}, a_{t-1}, o_t) and return the retrieved subgraph g (deterministic order)."""
+        """Apply U(g_{t-1}, a_{t-1}, o_t) and return the retrieved subgraph g (deterministic order).
+
+        Also sets :attr:`futile`: ``{a_{t-1}}`` when a_{t-1} changed nothing (``Nothing happens.``, or
+        o_t repeats o_{t-1} word for word), else empty. In a deterministic world repeating such a plan
+        at once cannot change anything either; the planner's no-progress guard avoids it.
+        """
+        text = observation.strip()
+        unchanged = text == self._last_observation or any(e.kind == "failed" for e in parse_observation(text))
+        self.futile = {last_action.strip()} if last_action and last_action.strip() and unchanged else set()
+        self._last_observation = text
         update_graph(self.kg, last_action, observation)
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph

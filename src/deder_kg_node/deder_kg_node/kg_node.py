@@ -225,7 +225,7 @@ class KgNode(Node):
             payload = KnowledgeGraph(
                 episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,
                 total_triples=len(self.graph.kg), stamp=obs.stamp, latency_ms=latency_ms,
-                entities=sorted(self.graph.entities()),
+                entities=sorted(self.graph.entities()), avoid=sorted(self.graph.futile),
             )
             try:
                 text = encode(payload)

@@ -108,11 +108,15 @@ class KnowledgeGraph:
     # Every entity name of the full embodied KG (not only the retrieved subgraph): the objects a
     # constrained plan may name. Optional and additive: a payload without it still decodes (empty).
     entities: list[str] = field(default_factory=list)
+    # Plans that made no progress at the previous step (EpisodeKG.futile): the planner's no-progress
+    # guard does not repeat them at once. Optional and additive like ``entities``.
+    avoid: list[str] = field(default_factory=list)
     version: int = SCHEMA_VERSION
 
     CHECKS: ClassVar[dict[str, Any]] = {
         "episode": _count, "step": _count, "triples": _triples, "task": _text,
         "total_triples": _count, "stamp": _seconds, "latency_ms": _seconds, "entities": _texts,
+        "avoid": _texts,
     }
 
 

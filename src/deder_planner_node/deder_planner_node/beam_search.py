@@ -35,6 +35,19 @@ def beam_search(
     trie: PlanTrie | None = None,
 ) -> list[int]:
     """The best continuation of ``prompt_ids`` (token ids without EOS)."""
+    return ranked_beam_search(model, prompt_ids, eos_id, num_beams, max_new_tokens, trie)[0]
+
+
+@torch.no_grad()
+def ranked_beam_search(
+    model: GPT2LMHeadModel,
+    prompt_ids: list[int],
+    eos_id: int,
+    num_beams: int,
+    max_new_tokens: int,
+    trie: PlanTrie | None = None,
+) -> list[list[int]]:
+    """The search's hypotheses, best first (the first is :func:`beam_search`'s answer)."""
     device = model.device
     cache = DynamicCache()
     out = model(
@@ -80,4 +93,5 @@ def beam_search(
     if len(finished) < num_beams:
         # Budget spent: live beams compete with the finished ones, length-normalised, as generate() does.
         finished.extend((s / max(1, len(b)), b) for s, b in zip(scores.tolist(), beams, strict=True))
-    return list(max(finished, key=lambda f: f[0])[1])
+    ranked = sorted(finished, key=lambda f: f[0], reverse=True)  # stable: ties keep finishing order
+    return [list(ids) for _, ids in ranked]

@@ -18,6 +18,10 @@ class PlannerConfig:
     """Prompt tokens kept (the rationale set); longer prompts keep their end, where the marker is."""
     max_plan_tokens: int = 16
     """Teacher-forcing cap of a plan's tokens during training."""
+    avoid_futile_repeat: bool = True
+    """No-progress guard (not in the paper): when a_{t-1} changed nothing (``Nothing happens.`` or the
+    same observation again), a_t is the best beam hypothesis other than a_{t-1}. False: the paper's
+    plain beam-search argmax."""
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field, the expectation and the value given."""
@@ -25,6 +29,8 @@ class PlannerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"PlannerConfig.{name} must be a positive int, got {value!r}")
+        if not isinstance(self.avoid_futile_repeat, bool):
+            raise ValueError(f"PlannerConfig.avoid_futile_repeat must be a bool, got {self.avoid_futile_repeat!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form for policy_config.json."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +13,7 @@ from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
 from torch import nn
 from transformers import GPT2Config, GPT2LMHeadModel, PreTrainedTokenizerFast
 
-from deder_planner_node.beam_search import beam_search
+from deder_planner_node.beam_search import ranked_beam_search
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.plan_grammar import build_trie, plan_token_ids
 
@@ -73,17 +73,25 @@ class PlanningPolicy(nn.Module):
         return -self.plan_log_likelihood(rationale_sets, plans).mean()
 
     @torch.no_grad()
-    def generate(self, rationales: Sequence[str], allowed_objects: set[str] | None = None) -> str:
-        """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names."""
+    def generate(
+        self, rationales: Sequence[str], allowed_objects: set[str] | None = None, avoid: Collection[str] = (),
+    ) -> str:  # fmt: skip
+        """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names. ``avoid``
+        (plans that just made no progress) is skipped for the next-best hypothesis when the config's
+        ``avoid_futile_repeat`` is on and another hypothesis exists."""
         was_training = self.training
         self.eval()
         try:
             trie = build_trie(self.tokenizer, allowed_objects) if allowed_objects is not None else None
-            ids = beam_search(
+            ranked = ranked_beam_search(
                 self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
                 self.config.num_beams, self.config.max_new_tokens, trie,
             )  # fmt: skip
-            return self.tokenizer.decode(ids, skip_special_tokens=True).strip()
+            plans = [self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in ranked[:self.config.num_beams]]
+            if self.config.avoid_futile_repeat and avoid:
+                banned = {a.strip() for a in avoid}
+                return next((p for p in plans if p not in banned), plans[0])
+            return plans[0]
         finally:
             self.train(was_training)
 

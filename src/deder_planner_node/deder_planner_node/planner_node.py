@@ -23,7 +23,7 @@ from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
 from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 
-ENTITY_CACHE = 64  # steps of entity sets kept for constrained decoding
+ENTITY_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
 KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
 
 PARAMETERS = {
@@ -42,10 +42,15 @@ def generation_parameters(policy: object) -> dict[str, ParamSpec]:
                                "beam size of the plan decoder (default: the checkpoint's)"),
         "max_new_tokens": ParamSpec(policy.config.max_new_tokens, ros_glue.positive_int,
                                     "most tokens of one plan string (default: the checkpoint's)"),
-        # Off by default, as in DederPolicy; on, plans may only name the entities of the step's subgraph.
-        "constrained_decoding": ParamSpec(False, lambda v: None if isinstance(v, bool) else f"expected a bool, got {v!r}",
-                                          "restrict decoding to Table A.6 plans over the objects in the KG"),
+        # Off by default, as in DederPolicy; on, plans may only name the objects present in the KG.
+        "constrained_decoding": ParamSpec(False, _bool, "restrict decoding to Table A.6 plans over the objects in the KG"),
+        "avoid_futile_repeat": ParamSpec(policy.config.avoid_futile_repeat, _bool,
+                                         "no-progress guard: never repeat at once a plan that changed nothing"),
     }
+
+
+def _bool(value: object) -> str | None:
+    return None if isinstance(value, bool) else f"expected a bool, got {value!r}"
 
 
 def load_planner(params: dict) -> tuple[object, str]:
@@ -85,9 +90,9 @@ class PlannerNode(Node):
         self.wake = self.create_guard_condition(self.infer, MutuallyExclusiveCallbackGroup())
         self.create_subscription(String, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
-        # Constrained decoding needs the entities of the step's subgraph, which the KG node published
-        # before the reasoner even started on it; they are cached by (episode, step).
-        self.entities: OrderedDict[tuple[int, int], set[str]] = OrderedDict()
+        # Constrained decoding needs the objects of the step's KG and the guard the plans to avoid, which
+        # the KG node published before the reasoner even started on it; cached by (episode, step).
+        self.entities: OrderedDict[tuple[int, int], tuple[set[str], list[str]]] = OrderedDict()
         self._entities_cond = threading.Condition()
         self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
@@ -101,7 +106,7 @@ class PlannerNode(Node):
         except PayloadError:
             return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
         with self._entities_cond:
-            self.entities[(kg.episode, kg.step)] = set(kg.entities) or subgraph_entities(kg.triples)
+            self.entities[(kg.episode, kg.step)] = (set(kg.entities) or subgraph_entities(kg.triples), list(kg.avoid))
             while len(self.entities) > ENTITY_CACHE:
                 self.entities.popitem(last=False)
             self._entities_cond.notify_all()
@@ -121,16 +126,18 @@ class PlannerNode(Node):
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
         self.wake.trigger()
 
-    def _allowed(self, episode: int, step: int) -> set[str] | None:
-        """The entity set for constrained decoding, or None when decoding is unconstrained."""
-        if not self.params["constrained_decoding"]:
-            return None
+    def _kg_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str]]:
+        """(entity set for constrained decoding or None, plans the guard avoids) of one step."""
+        constrained, guarded = self.params["constrained_decoding"], self.params["avoid_futile_repeat"]
+        if not (constrained or guarded):
+            return None, []
         with self._entities_cond:  # the KG callback runs in another group, so waiting here cannot deadlock
             self._entities_cond.wait_for(lambda: (episode, step) in self.entities, KG_WAIT_S)
-            allowed = self.entities.get((episode, step))
-        if allowed is None:
-            self.health.drop("unconstrained_no_kg", f"episode {episode} step {step}")
-        return allowed
+            facts = self.entities.get((episode, step))
+        if facts is None:
+            self.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
+            return None, []
+        return (facts[0] if constrained else None), facts[1]
 
     def infer(self) -> None:
         """Φ_P on the newest parked set; publish the plan string, then its tagged record."""
@@ -143,7 +150,9 @@ class PlannerNode(Node):
         try:
             self.policy.config.num_beams = self.params["num_beams"]
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
-            plan = self.policy.generate(list(rset.rationales), self._allowed(rset.episode, rset.step))
+            self.policy.config.avoid_futile_repeat = self.params["avoid_futile_repeat"]
+            allowed, avoid = self._kg_facts(rset.episode, rset.step)
+            plan = self.policy.generate(list(rset.rationales), allowed, avoid)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return

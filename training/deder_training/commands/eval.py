@@ -27,11 +27,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="folder of saved categories (after `deder data build --out X`: X/categories)")
     p.add_argument("--n", type=int, default=312, help="expert tasks when building categories on the fly")
     p.add_argument("--size", type=int, help="tasks per category when building on the fly (default: the paper's)")
-    p.add_argument("--limit", type=int, help="evaluate only the first N tasks of each category")
+    p.add_argument("--limit", type=int,
+                   help="evaluate N tasks of each category, spread evenly over it (as `deder pipeline --eval-limit`)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds (default 0 1 2)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of on-the-fly category building")
     p.add_argument("--constrained", action="store_true",
                    help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
+    p.add_argument("--guard", choices=("on", "off"),
+                   help="Φ_P's no-progress guard (never repeat at once a plan that changed nothing); off is the "
+                        "paper's plain beam argmax (default: the checkpoint's setting, on)")
     p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     p.set_defaults(func=run_eval)
@@ -40,9 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_eval(args: argparse.Namespace) -> int:
     """Load or build the categories, evaluate, write results.json and sr_gc.png."""
     from deder_training.categories import build_and_save, load_categories
-    from deder_training.evaluation import evaluate_categories, make_policy_factory
+    from deder_training.evaluation import evaluate_categories, make_policy_factory, spread_subset
 
-    factory = make_policy_factory(args.policy, constrained=args.constrained)
+    guard = None if args.guard is None else args.guard == "on"
+    factory = make_policy_factory(args.policy, constrained=args.constrained, guard=guard)
     cat_dir = args.categories
     if cat_dir is None:
         from deder_training.expert_dataset import build_expert_dataset
@@ -55,8 +60,9 @@ def run_eval(args: argparse.Namespace) -> int:
                                  max_steps=args.max_steps)
     cats = load_categories(cat_dir, tuple(args.category))
     if args.limit:
-        cats = {k: v[: args.limit] for k, v in cats.items()}
-    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained}
+        cats = {k: spread_subset(v, args.limit) for k, v in cats.items()}
+    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained,
+              "guard": args.guard or "checkpoint"}
     evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config)
     print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
     return 0

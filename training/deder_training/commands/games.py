@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="evaluation seeds (default: 0)")
     p.add_argument("--constrained", action="store_true",
                    help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
+    p.add_argument("--guard", choices=("on", "off"),
+                   help="Φ_P's no-progress guard; off is the paper's plain beam argmax (default: the checkpoint's, on)")
     p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default: ALFWorld's 50)")
     p.add_argument("--out", type=Path, default=Path("games_out"), help="output folder (default: %(default)s)")
     p.set_defaults(func=run)
@@ -34,7 +36,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.split.is_dir():
         raise SystemExit(f"deder games: {args.split} is not a folder of ALFWorld games")
-    factory = make_policy_factory(args.policy, constrained=args.constrained)
+    guard = None if args.guard is None else args.guard == "on"
+    factory = make_policy_factory(args.policy, constrained=args.constrained, guard=guard)
     evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), args.max_steps,
-                   {"policy": args.policy, "constrained": args.constrained})
+                   {"policy": args.policy, "constrained": args.constrained, "guard": args.guard or "checkpoint"})
     return 0
