@@ -245,8 +245,8 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
     Jazzy's MultiThreadedExecutor submits a ready callback to its thread pool and goes straight back to
     ``wait_for_ready_callbacks``, which yields the same task again for as long as no worker has picked
     it up (it is neither executing nor done): the spin thread busy-loops on the GIL the worker needs to
-    start. Measured through 3 relay processes (/tmp-style bench in docs/ros.md): 6.0 ms per hop and
-    5 ms of CPU per message, against 2.0 ms and 1.3 ms with this wait. Waiting for the *start*, not the
+    start (for up to the interpreter's 5 ms switch interval). ``benchmarks/bench_executor.py`` measures
+    both through a chain of relay processes (docs/ros.md). Waiting for the *start*, not the
     end, keeps the executor multi-threaded: a long inference callback still runs beside the
     subscriptions of its node, each group on its own worker.
     """
