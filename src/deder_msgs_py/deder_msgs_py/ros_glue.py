@@ -245,8 +245,10 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
     Jazzy's MultiThreadedExecutor submits a ready callback to its thread pool and goes straight back to
     ``wait_for_ready_callbacks``, which yields the same task again for as long as no worker has picked
     it up (it is neither executing nor done): the spin thread busy-loops on the GIL the worker needs to
-    start (for up to the interpreter's 5 ms switch interval). ``benchmarks/bench_executor.py`` measures
-    both through a chain of relay processes (docs/ros.md). Waiting for the *start*, not the
+    start (for up to the interpreter's 5 ms switch interval). ``benchmarks/bench_executor.py``, through
+    a chain of 3 relay processes: 1.92 ms per DDS leg and 2.96 ms of relay CPU per message with the stock
+    executor, 0.68 ms and 1.13 ms with this one (the single-threaded executor's own figures: 0.68 and
+    1.01). Waiting for the *start*, not the
     end, keeps the executor multi-threaded: a long inference callback still runs beside the
     subscriptions of its node, each group on its own worker.
     """
