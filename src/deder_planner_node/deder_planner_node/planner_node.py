@@ -129,7 +129,9 @@ class PlannerNode(Node):
     def _kg_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str]]:
         """(entity set for constrained decoding or None, plans the guard avoids) of one step."""
         constrained, guarded = self.params["constrained_decoding"], self.params["avoid_futile_repeat"]
-        if not (constrained or guarded):
+        # The guard only needs to wait once a KG publisher exists: a planner fed rationales alone (no
+        # kg_node on the graph) must not stall KG_WAIT_S on every step for facts that never come.
+        if not (constrained or (guarded and self.entities)):
             return None, []
         with self._entities_cond:  # the KG callback runs in another group, so waiting here cannot deadlock
             self._entities_cond.wait_for(lambda: (episode, step) in self.entities, KG_WAIT_S)

@@ -1,0 +1,38 @@
+"""PlannerNode's use of the KG facts (entities, avoided plans), driven by calling its callbacks directly."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import rclpy
+from std_msgs.msg import String
+
+from deder_msgs_py.schemas import KnowledgeGraph, encode
+
+
+def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_checkpoint: Path) -> None:
+    """With the guard on and no KG ever received (rationales fed directly), a step takes the facts at
+    once instead of waiting KG_WAIT_S; once KGs arrive, each step gets its own entities and avoided plan."""
+    from deder_planner_node.planner_node import KG_WAIT_S, PlannerNode
+
+    rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tiny_checkpoint / 'planner'}"])
+    node = PlannerNode()
+    try:
+        assert node.params["avoid_futile_repeat"] is True  # the checkpoint's default
+        started = time.monotonic()
+        assert node._kg_facts(0, 0) == (None, [])
+        assert time.monotonic() - started < KG_WAIT_S / 2
+        kg = KnowledgeGraph(episode=0, step=1, triples=[("Pen", "On", "Desk")], task="put a pen on desk.",
+                            entities=["Desk", "Pen", "Shelf"], avoid=["GotoLocation Desk"])
+        node.on_kg(String(data=encode(kg)))
+        assert node._kg_facts(0, 1) == (None, ["GotoLocation Desk"])  # unconstrained: no entity set
+        node.params["constrained_decoding"] = True
+        assert node._kg_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"])
+        started = time.monotonic()
+        assert node._kg_facts(0, 2) == (None, [])  # its KG never came: waited once, then counted
+        assert time.monotonic() - started >= KG_WAIT_S * 0.9
+        assert node.health.status().dropped == 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
