@@ -21,16 +21,16 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
     try:
         assert node.params["avoid_futile_repeat"] is True  # the checkpoint's default
         started = time.monotonic()
-        assert node._kg_facts(0, 0) == (None, [])
+        assert node._step_facts(0, 0) == (None, [])
         assert time.monotonic() - started < KG_WAIT_S / 2
         kg = KnowledgeGraph(episode=0, step=1, triples=[("Pen", "On", "Desk")], task="put a pen on desk.",
                             entities=["Desk", "Pen", "Shelf"], avoid=["GotoLocation Desk"])
         node.on_kg(String(data=encode(kg)))
-        assert node._kg_facts(0, 1) == (None, ["GotoLocation Desk"])  # unconstrained: no entity set
+        assert node._step_facts(0, 1) == (None, ["GotoLocation Desk"])  # unconstrained: no entity set
         node.params["constrained_decoding"] = True
-        assert node._kg_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"])
+        assert node._step_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"])
         started = time.monotonic()
-        assert node._kg_facts(0, 2) == (None, [])  # its KG never came: waited once, then counted
+        assert node._step_facts(0, 2) == (None, [])  # its KG never came: waited once, then counted
         assert time.monotonic() - started >= KG_WAIT_S * 0.9
         assert node.health.status().dropped == 1
     finally:

@@ -9,7 +9,7 @@ from deder_kg_node.graph import EmbodiedKG, KGConfig, Triple
 from deder_kg_node.names import type_of
 from deder_kg_node.parsing import parse_observation
 from deder_kg_node.retrieval import retrieve_with_config
-from deder_kg_node.update import set_task, update_graph
+from deder_kg_node.update import apply_events, set_task
 
 
 class EpisodeKG:
@@ -36,11 +36,12 @@ class EpisodeKG:
         o_t repeats o_{t-1} word for word), else empty. In a deterministic world repeating such a plan
         at once cannot change anything either; the planner's no-progress guard avoids it.
         """
+        events = parse_observation(observation)
         text = observation.strip()
-        unchanged = text == self._last_observation or any(e.kind == "failed" for e in parse_observation(text))
+        unchanged = text == self._last_observation or any(e.kind == "failed" for e in events)
         self.futile = {last_action.strip()} if last_action and last_action.strip() and unchanged else set()
         self._last_observation = text
-        update_graph(self.kg, last_action, observation)
+        apply_events(self.kg, last_action, events)
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph
         return retrieve_with_config(self.kg, observation, self.task, self.config)

@@ -120,7 +120,11 @@ def _arrival_target(last_action: str | None, events: list[Event]) -> str:
 
 def update_graph(kg: EmbodiedKG, last_action: str | None, observation: str) -> EmbodiedKG:
     """U: apply o_t (and a_{t-1}) to ``kg`` in place and return it; unknown text is counted, never raised."""
-    events = parse_observation(observation)
+    return apply_events(kg, last_action, parse_observation(observation))
+
+
+def apply_events(kg: EmbodiedKG, last_action: str | None, events: list[Event]) -> EmbodiedKG:
+    """U on an observation already parsed by ``parse_observation`` (callers that also read the events)."""
     new_episode = any(e.kind == "task" for e in events)
     if new_episode:
         kg.reset()

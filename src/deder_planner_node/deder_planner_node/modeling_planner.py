@@ -87,11 +87,13 @@ class PlanningPolicy(nn.Module):
                 self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
                 self.config.num_beams, self.config.max_new_tokens, trie,
             )  # fmt: skip
-            plans = [self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in ranked[:self.config.num_beams]]
+            plans = (self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in ranked[:self.config.num_beams])
+            best = next(plans)
             if self.config.avoid_futile_repeat and avoid:
                 banned = {a.strip() for a in avoid}
-                return next((p for p in plans if p not in banned), plans[0])
-            return plans[0]
+                if best in banned:
+                    return next((p for p in plans if p not in banned), best)
+            return best
         finally:
             self.train(was_training)
 

@@ -23,7 +23,7 @@ from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
 from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 
-ENTITY_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
+KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
 KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
 
 PARAMETERS = {
@@ -92,8 +92,8 @@ class PlannerNode(Node):
                                  callback_group=MutuallyExclusiveCallbackGroup())
         # Constrained decoding needs the objects of the step's KG and the guard the plans to avoid, which
         # the KG node published before the reasoner even started on it; cached by (episode, step).
-        self.entities: OrderedDict[tuple[int, int], tuple[set[str], list[str]]] = OrderedDict()
-        self._entities_cond = threading.Condition()
+        self.kg_facts: OrderedDict[tuple[int, int], tuple[set[str], list[str]]] = OrderedDict()
+        self._kg_facts_cond = threading.Condition()
         self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"ready: {identity}")
@@ -105,11 +105,11 @@ class PlannerNode(Node):
             kg = decode("kg", msg.data)
         except PayloadError:
             return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
-        with self._entities_cond:
-            self.entities[(kg.episode, kg.step)] = (set(kg.entities) or subgraph_entities(kg.triples), list(kg.avoid))
-            while len(self.entities) > ENTITY_CACHE:
-                self.entities.popitem(last=False)
-            self._entities_cond.notify_all()
+        with self._kg_facts_cond:
+            self.kg_facts[(kg.episode, kg.step)] = (set(kg.entities) or subgraph_entities(kg.triples), list(kg.avoid))
+            while len(self.kg_facts) > KG_FACTS_CACHE:
+                self.kg_facts.popitem(last=False)
+            self._kg_facts_cond.notify_all()
 
     def on_rationales(self, msg: String) -> None:
         """Validate a RationaleSet and park it for inference."""
@@ -126,16 +126,16 @@ class PlannerNode(Node):
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
         self.wake.trigger()
 
-    def _kg_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str]]:
+    def _step_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str]]:
         """(entity set for constrained decoding or None, plans the guard avoids) of one step."""
         constrained, guarded = self.params["constrained_decoding"], self.params["avoid_futile_repeat"]
         # The guard only needs to wait once a KG publisher exists: a planner fed rationales alone (no
         # kg_node on the graph) must not stall KG_WAIT_S on every step for facts that never come.
-        if not (constrained or (guarded and self.entities)):
+        if not (constrained or (guarded and self.kg_facts)):
             return None, []
-        with self._entities_cond:  # the KG callback runs in another group, so waiting here cannot deadlock
-            self._entities_cond.wait_for(lambda: (episode, step) in self.entities, KG_WAIT_S)
-            facts = self.entities.get((episode, step))
+        with self._kg_facts_cond:  # the KG callback runs in another group, so waiting here cannot deadlock
+            self._kg_facts_cond.wait_for(lambda: (episode, step) in self.kg_facts, KG_WAIT_S)
+            facts = self.kg_facts.get((episode, step))
         if facts is None:
             self.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
             return None, []
@@ -153,7 +153,7 @@ class PlannerNode(Node):
             self.policy.config.num_beams = self.params["num_beams"]
             self.policy.config.max_new_tokens = self.params["max_new_tokens"]
             self.policy.config.avoid_futile_repeat = self.params["avoid_futile_repeat"]
-            allowed, avoid = self._kg_facts(rset.episode, rset.step)
+            allowed, avoid = self._step_facts(rset.episode, rset.step)
             plan = self.policy.generate(list(rset.rationales), allowed, avoid)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
