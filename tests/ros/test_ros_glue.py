@@ -8,6 +8,7 @@ import pytest
 from deder_training.ros.graph import ros_env
 
 from deder_msgs_py.ros_glue import (
+    InferenceLane,
     LatestSlot,
     StepGate,
     device_name,
@@ -99,6 +100,58 @@ def test_handoff_executor_runs_callback_groups_in_parallel_and_reraises(monkeypa
         node.create_guard_condition(broken, MutuallyExclusiveCallbackGroup()).trigger()
         with pytest.raises(ValueError, match="callback failed"):
             _spin_until(executor, lambda: False, timeout_s=5.0)
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        shutdown_quietly(context)
+
+
+def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(monkeypatch) -> None:
+    """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
+    runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""
+    import rclpy
+
+    for key, value in ros_env(random.randint(101, 200)).items():
+        monkeypatch.setenv(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("lane_test", context=context, start_parameter_services=False)
+        executor = handoff_executor(3, context=context)
+        executor.add_node(node)
+        slot, served, threads = LatestSlot(), [], []
+        busy, release, running = threading.Event(), threading.Event(), threading.Lock()
+
+        def infer() -> None:
+            assert running.acquire(blocking=False), "two inferences at once"
+            try:
+                item = slot.take()
+                if item is None:
+                    return
+                threads.append(threading.current_thread().name)
+                if item == "slow":
+                    busy.set()
+                    assert release.wait(5.0)
+                served.append(item)
+            finally:
+                running.release()
+
+        lane = InferenceLane(node, infer, slot.pending)
+        slot.offer(0, 0, "first")
+        lane.kick()  # idle: served before kick() returns, on this thread
+        assert served == ["first"] and threads == [threading.current_thread().name] and lane.inline == 1
+
+        slot.offer(0, 1, "slow")
+        worker = threading.Thread(target=lane.kick, name="receipt")
+        worker.start()
+        assert busy.wait(5.0)
+        slot.offer(0, 2, "newer")
+        lane.kick()  # busy: handed to the executor
+        assert lane.dispatched == 1 and served == ["first"]
+        release.set()
+        worker.join(5.0)
+        _spin_until(executor, lambda: served == ["first", "slow", "newer"])
+        assert threads[-1] != threading.current_thread().name and threads[-1] != "receipt"  # an executor worker
         executor.shutdown()
         node.destroy_node()
     finally:

@@ -2,7 +2,7 @@
 ``/deder/plan_info`` (the tagged ``Plan`` with per-stage latencies) out.
 
 Same shape as ReasonerNode: the subscription validates and parks the newest input; Φ_P runs in its own
-callback group, so a set superseded before it was served is dropped as stale and counted.
+callback group (``ros_glue.InferenceLane``), so a set superseded before it was served is dropped as stale and counted.
 """
 
 from __future__ import annotations
@@ -87,9 +87,9 @@ class PlannerNode(Node):
         self.slot = LatestSlot()
         self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
         self.info_pub = self.create_publisher(String, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
-        self.wake = self.create_guard_condition(self.infer, MutuallyExclusiveCallbackGroup())
+        self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
         self.create_subscription(String, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+                                 callback_group=self.lane.receipt)
         # Constrained decoding needs the objects of the step's KG and the guard the plans to avoid, which
         # the KG node published before the reasoner even started on it; cached by (episode, step).
         self.kg_facts: OrderedDict[tuple[int, int], tuple[set[str], list[str]]] = OrderedDict()
@@ -124,7 +124,7 @@ class PlannerNode(Node):
         dropped = self.slot.offer(rset.episode, rset.step, rset)
         if dropped:
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
-        self.wake.trigger()
+        self.lane.kick()
 
     def _step_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str]]:
         """(entity set for constrained decoding or None, plans the guard avoids) of one step."""

@@ -1,8 +1,9 @@
 """ReasonerNode: Φ_R on each retrieved subgraph: ``/deder/kg`` in, ``/deder/rationales`` out.
 
-The subscription only validates and parks the newest KG in a slot; Φ_R runs in its own callback group,
-woken by a guard condition, so a slow generate never blocks receipt and an older KG that was still
-waiting when a newer one arrived is dropped as stale (and counted).
+The subscription (a reentrant group) validates and parks the newest KG in a slot; Φ_R runs in its own
+callback group (``ros_glue.InferenceLane``: entered directly when idle, else dispatched by the executor
+when it frees), so a slow generate never blocks receipt and an older KG that was still waiting when a
+newer one arrived is dropped as stale (and counted).
 """
 
 from __future__ import annotations
@@ -70,9 +71,9 @@ class ReasonerNode(Node):
         )
         self.slot = LatestSlot()
         self.pub = self.create_publisher(String, RATIONALES_TOPIC, ros_glue.qos_profile(RATIONALES_TOPIC))
-        self.wake = self.create_guard_condition(self.infer, MutuallyExclusiveCallbackGroup())
+        self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
         self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+                                 callback_group=self.lane.receipt)
         self.get_logger().info(f"ready: {identity}")
 
     def on_kg(self, msg: String) -> None:
@@ -88,7 +89,7 @@ class ReasonerNode(Node):
         dropped = self.slot.offer(kg.episode, kg.step, kg)
         if dropped:
             self.health.drop(dropped, f"kg episode {kg.episode} step {kg.step}")
-        self.wake.trigger()
+        self.lane.kick()
 
     def infer(self) -> None:
         """Φ_R on the newest parked KG, then publish its RationaleSet."""
