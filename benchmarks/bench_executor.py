@@ -1,12 +1,13 @@
 """Executor dispatch cost: a message through a chain of relay processes, per executor kind.
 
 Each relay process subscribes to ``/bench/hop<i>`` and republishes on ``/bench/hop<i+1>`` the way the
-DeDer model nodes do: the subscription parks the message and triggers a guard condition whose
-callback (in its own callback group) publishes. The client times publish -> receipt through the chain
+DeDer model nodes do: the subscription (a reentrant group) parks the message and kicks a
+``ros_glue.InferenceLane``, whose callback (in its own callback group) publishes. The client times publish -> receipt through the chain
 and each relay reports the CPU time it spent. Kinds:
 
 * ``stock``: rclpy's ``MultiThreadedExecutor`` (4 threads);
-* ``handoff``: ``deder_msgs_py.ros_glue.handoff_executor`` (4 threads), what the nodes spin on;
+* ``handoff``: ``deder_msgs_py.ros_glue.handoff_executor`` (4 threads, its leader/follower ``spin()``),
+  what the nodes spin on;
 * ``single``: rclpy's ``SingleThreadedExecutor`` (the floor; no inference beside receipt).
 
     python benchmarks/bench_executor.py --hops 3 --messages 200 --json out.json
@@ -27,28 +28,30 @@ import time
 RELAY = r"""
 import sys, time
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from std_msgs.msg import String
-from deder_msgs_py.ros_glue import handoff_executor
+from deder_msgs_py.ros_glue import InferenceLane, LatestSlot, handoff_executor
 
 kind, src, dst = sys.argv[1:4]
 rclpy.init()
 node = rclpy.create_node("relay_" + dst.strip("/").replace("/", "_"))
 pub = node.create_publisher(String, dst, 10)
-parked = []
+slot = LatestSlot()
+step = [0]
 
 def infer():
-    while parked:
-        pub.publish(String(data=parked.pop()))
+    data = slot.take()
+    if data is not None:
+        pub.publish(String(data=data))
 
-wake = node.create_guard_condition(infer, MutuallyExclusiveCallbackGroup())
+lane = InferenceLane(node, infer, slot.pending)
 
 def on_msg(msg):
-    parked.append(msg.data)
-    wake.trigger()
+    step[0] += 1
+    slot.offer(0, step[0], msg.data)
+    lane.kick()
 
-node.create_subscription(String, src, on_msg, 10, callback_group=MutuallyExclusiveCallbackGroup())
+node.create_subscription(String, src, on_msg, 10, callback_group=lane.receipt)
 executor = {"stock": lambda: MultiThreadedExecutor(num_threads=4), "handoff": lambda: handoff_executor(4),
             "single": SingleThreadedExecutor}[kind]()
 executor.add_node(node)

@@ -156,3 +156,63 @@ def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(monkeypatch) 
         node.destroy_node()
     finally:
         shutdown_quietly(context)
+
+
+def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and_reraises(monkeypatch) -> None:
+    """spin() (the leader/follower loop the nodes run): a blocked callback in one group does not stop
+    another group's; a callback runs on an executor thread, not a pool worker woken for it; an exception
+    in a callback ends spin() with that exception."""
+    import rclpy
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+    for key, value in ros_env(random.randint(101, 200)).items():
+        monkeypatch.setenv(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("leader_test", context=context, start_parameter_services=False)
+        executor = handoff_executor(3, context=context)
+        executor.add_node(node)
+        release, order, names, outcome = threading.Event(), [], [], []
+
+        def slow() -> None:
+            names.append(threading.current_thread().name)
+            order.append("slow start")
+            order.append("slow end" if release.wait(5.0) else "slow timed out")
+
+        def fast() -> None:
+            order.append("fast")
+            release.set()
+
+        def broken() -> None:
+            raise ValueError("callback failed")
+
+        slow_gc = node.create_guard_condition(slow, MutuallyExclusiveCallbackGroup())
+        fast_gc = node.create_guard_condition(fast, MutuallyExclusiveCallbackGroup())
+        broken_gc = node.create_guard_condition(broken, MutuallyExclusiveCallbackGroup())
+
+        def spin() -> None:
+            try:
+                executor.spin()
+                outcome.append("returned")
+            except ValueError as err:
+                outcome.append(str(err))
+
+        spinner = threading.Thread(target=spin, name="spinner")
+        spinner.start()
+        slow_gc.trigger()
+        deadline = time.monotonic() + 5.0
+        while "slow start" not in order and time.monotonic() < deadline:
+            time.sleep(0.01)
+        fast_gc.trigger()
+        while "slow end" not in order and "slow timed out" not in order and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert order == ["slow start", "fast", "slow end"]
+        assert names[0] == "spinner" or names[0].startswith("deder-executor-")
+        broken_gc.trigger()
+        spinner.join(5.0)
+        assert not spinner.is_alive() and outcome == ["callback failed"]
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        shutdown_quietly(context)

@@ -287,17 +287,23 @@ class NodeHealth:
 
 
 def handoff_executor(threads: int = 4, context: Any = None) -> Any:
-    """A ``MultiThreadedExecutor`` whose spin thread waits until each dispatched callback has started.
+    """A ``MultiThreadedExecutor`` that hands work between its threads without busy-looping.
 
-    Jazzy's MultiThreadedExecutor submits a ready callback to its thread pool and goes straight back to
-    ``wait_for_ready_callbacks``, which yields the same task again for as long as no worker has picked
-    it up (it is neither executing nor done): the spin thread busy-loops on the GIL the worker needs to
-    start (for up to the interpreter's 5 ms switch interval). ``benchmarks/bench_executor.py``, through
-    a chain of 3 relay processes: 1.92 ms per DDS leg and 2.96 ms of relay CPU per message with the stock
-    executor, 0.68 ms and 1.13 ms with this one (the single-threaded executor's own figures: 0.68 and
-    1.01). Waiting for the *start*, not the
-    end, keeps the executor multi-threaded: a long inference callback still runs beside the
-    subscriptions of its node, each group on its own worker.
+    ``spin()`` (what every node runs on) is a leader/follower loop: ``threads`` threads take turns
+    as the leader, the one thread waiting in ``wait_for_ready_callbacks``. A leader that gets a ready
+    callback passes the leader role on and runs the callback itself, so a received message is served by
+    the thread that woke for it, with no second thread to wake first; callbacks of different groups
+    still run in parallel, one per thread, and rclpy's callback-group rules are applied by the usual
+    ready-callback machinery. A callback's exception stops the loop and is re-raised by ``spin()``.
+
+    ``spin_once()`` dispatches to the thread pool and waits until the callback has *started*. Jazzy's
+    MultiThreadedExecutor instead goes straight back to ``wait_for_ready_callbacks``, which yields the
+    submitted, not-yet-started task again, so the spin thread busy-loops on the GIL the worker needs.
+
+    Measured: a guard condition re-triggering itself costs 64 µs per dispatch on rclpy's
+    SingleThreadedExecutor, 360 µs on the stock MultiThreadedExecutor, 284 µs dispatched to a pool
+    that is waited on, and 129 µs with the leader/follower loop. ``benchmarks/bench_executor.py``
+    (3 relay processes) gives the per-leg latency and relay CPU of each.
     """
     import threading
 
@@ -310,6 +316,41 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
     )
 
     class HandoffExecutor(MultiThreadedExecutor):
+        LEADER_POLL_S = 0.25  # how often a waiting leader checks that the loop is still wanted
+
+        def spin(self) -> None:
+            leader, stop, errors = threading.Lock(), threading.Event(), []
+
+            def lead() -> None:
+                while not stop.is_set() and self._context.ok() and not self._is_shutdown:
+                    with leader:  # one thread at a time waits for work
+                        if stop.is_set():
+                            return
+                        try:
+                            handler, _entity, _node = self.wait_for_ready_callbacks(self.LEADER_POLL_S)
+                        except (ExternalShutdownException, ShutdownException):
+                            stop.set()
+                            return
+                        except (TimeoutException, ConditionReachedException):
+                            continue
+                    handler()  # an rclpy Task: it applies the callback group and keeps any exception
+                    if handler.done() and handler.exception() is not None:
+                        errors.append(handler.exception())
+                        stop.set()
+
+            followers = [threading.Thread(target=lead, name=f"deder-executor-{i}", daemon=True)
+                         for i in range(1, threads)]
+            for thread in followers:
+                thread.start()
+            try:
+                lead()
+            finally:
+                stop.set()
+                for thread in followers:
+                    thread.join()
+            if errors:
+                raise errors[0]
+
         def _spin_once_impl(self, timeout_sec: Any = None, wait_condition: Callable[[], bool] = lambda: False) -> None:
             try:
                 handler, _entity, _node = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
