@@ -46,19 +46,24 @@ def observations(n_steps: int, seed: int) -> list[tuple[str, list[str]]]:
     return out
 
 
-def in_process(checkpoint: Path, episodes: list) -> list[float]:
-    """Per-step milliseconds of DederPolicy.act on the same observations."""
+STAGES = ("kg", "reasoner", "planner")
+
+
+def in_process(checkpoint: Path, episodes: list) -> tuple[list[float], dict[str, list[float]]]:
+    """Per-step milliseconds of DederPolicy.act on the same observations, in all and per stage."""
     from deder_training.ros.layout import load_policy
 
     policy = load_policy(checkpoint)
-    times = []
+    times, stages = [], {k: [] for k in STAGES}
     for task, obs_list in episodes:
         policy.reset(task)
         for obs in obs_list:
             start = time.perf_counter()
             policy.act(obs)
             times.append((time.perf_counter() - start) * 1000.0)
-    return times
+            for k in STAGES:
+                stages[k].append(policy.last_step.latency[k] * 1000.0)
+    return times, stages
 
 
 def stack_rss_mb(procs: dict) -> dict[str, float]:
@@ -81,7 +86,7 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
         client = StackClient("bench_client", domain_id=domain)
         try:
             client.wait_for_stack(120.0)
-            e2e, overhead, waits = [], [], []
+            e2e, overhead, waits, stages = [], [], [], {k: [] for k in STAGES}
             for task, obs_list in episodes:
                 ep = client.start_episode(task)
                 for step, obs in enumerate(obs_list):
@@ -91,6 +96,8 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
                     inside = sum(v for k, v in reply.latencies_ms.items() if not k.startswith("wait_"))
                     overhead.append(e2e[-1] - inside)  # everything but the time spent inside U/V, Φ_R, Φ_P
                     waits.append({k: v for k, v in reply.latencies_ms.items() if k.startswith("wait_")})
+                    for k in STAGES:
+                        stages[k].append(reply.latencies_ms.get(k, 0.0))
             rss = stack_rss_mb(up.procs)
             # Flood: one episode's observations (cycled) at ``flood_hz``, far faster than the stack plans;
             # kg_node folds the backlog into the graph and plans only the newest observation.
@@ -107,7 +114,8 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
             served = len([r for r in client.replies[before:] if r.episode == ep])
         finally:
             client.close()
-    return {"e2e_ms": e2e, "transport_ms": overhead, "waits_ms": waits, "rss_mb": rss, "flood_sent": sent,
+    return {"e2e_ms": e2e, "transport_ms": overhead, "waits_ms": waits, "stages_ms": stages, "rss_mb": rss,
+            "flood_sent": sent,
             "flood_served": served, "flood_s": elapsed}
 
 
@@ -191,14 +199,15 @@ def main() -> int:
     floor = rclpy_round_trip_ms()
     report_floor = {"round_trip_ms": floor}
     episodes = observations(args.steps, args.seed)
-    local = in_process(checkpoint, episodes)
-    report = {"in_process_ms": local, "rclpy_floor": report_floor}
+    local, local_stages = in_process(checkpoint, episodes)
+    report = {"in_process_ms": local, "in_process_stages_ms": local_stages, "rclpy_floor": report_floor}
     for label, single in (("three_processes", False), ("single_process", True)):
         report[label] = through_stack(checkpoint, episodes, single, args.flood_hz, args.flood_seconds)
     med = statistics.median
     print(f"steps: {len(local)} lockstep; flood {args.flood_hz:g} Hz for {args.flood_seconds:g} s; "
           f"torch threads 1 per process; load average {psutil.getloadavg()[0]:.1f} on {psutil.cpu_count()} CPUs")
-    print(f"in-process DederPolicy.act: median {med(local):.1f} ms, p99 {percentile(local, 99):.1f} ms")
+    print(f"in-process DederPolicy.act: median {med(local):.1f} ms, p99 {percentile(local, 99):.1f} ms; stages "
+          + ", ".join(f"{k} {med(local_stages[k]):.1f}" for k in STAGES) + " ms")
     if floor:
         print(f"rclpy floor: round trip to an echo process median {med(floor):.2f} ms, p99 "
               f"{percentile(floor, 99):.2f} ms (a step makes 4 one-way hops and 2 guard-condition dispatches)")
@@ -208,6 +217,8 @@ def main() -> int:
               f"transport+graph overhead (e2e - stage time): median {med(r['transport_ms']):.2f} ms, "
               f"p99 {percentile(r['transport_ms'], 99):.2f} ms; e2e - in-process median "
               f"{med(r['e2e_ms']) - med(local):+.1f} ms")
+        print(f"{'':16s} stages inside the nodes: " + ", ".join(f"{k} {med(r['stages_ms'][k]):.1f}" for k in STAGES)
+              + " ms")
         hops = {k: med([w.get(k, 0.0) for w in r["waits_ms"]]) for k in ("wait_reasoner", "wait_planner")}
         print(f"{'':16s} median hop waits: kg->reasoner {hops['wait_reasoner']:.2f} ms, "
               f"reasoner->planner {hops['wait_planner']:.2f} ms")
