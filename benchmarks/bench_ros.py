@@ -210,7 +210,7 @@ def main() -> int:
           + ", ".join(f"{k} {med(local_stages[k]):.1f}" for k in STAGES) + " ms")
     if floor:
         print(f"rclpy floor: round trip to an echo process median {med(floor):.2f} ms, p99 "
-              f"{percentile(floor, 99):.2f} ms (a step makes 4 one-way hops and 2 guard-condition dispatches)")
+              f"{percentile(floor, 99):.2f} ms (a step makes 4 one-way hops)")
     for label in ("three_processes", "single_process"):
         r = report[label]
         print(f"{label:16s} e2e: median {med(r['e2e_ms']):.1f} ms, p99 {percentile(r['e2e_ms'], 99):.1f} ms; "
