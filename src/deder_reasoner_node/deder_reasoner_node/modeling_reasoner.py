@@ -118,8 +118,14 @@ class ReasoningPolicy(nn.Module):
         if self.config.mode == "single_step":
             ids = self._ids([reasoner_input(t, g) for t, g in zip(tasks, subgraphs, strict=True)])
             if self.config.shared_graph:
-                z, mask = packed_encode(self.backbone, self._embed_padded(ids), [len(x) for x in ids], self.prefix, self.postfix)
-                return (self.psi(z, mask) if self.config.uses_psi else z), mask
+                lengths = [len(x) for x in ids]
+                z, mask = packed_encode(self.backbone, self._embed_padded(ids), lengths, self.prefix, self.postfix)
+                if not self.config.uses_psi:
+                    return z, mask
+                # The text positions [P, P + L) hold the same encoding in every slot; Ψ computes them once.
+                pos = torch.arange(z.shape[2], device=z.device)[None]
+                p, ends = self.config.prompt_length, torch.tensor(lengths, device=z.device)[:, None]
+                return self.psi(z, mask, (pos >= p) & (pos < p + ends)), mask
             token_lists = [row for row in ids for _ in range(m)]  # each slot gets its own copy of the text
         else:
             if previous is None:

@@ -5,6 +5,12 @@ same position in slots ≤ i, mirroring how the teacher answered query i after q
 self-attention *within* each slot (a learnable sigmoid gate on its output, as in gated attention
 units) that emphasises the tokens each rationale needs. Neither lets slot i see a later slot, so the
 whole of Ψ is causal in the slot index. Ψ_a (``plain``) is the unmasked cross-slot attention.
+
+With the packed encoder the graph text's encodings are the same in every slot. ``shared`` marks those
+positions and Ψ then computes what is the same for all slots only once, with the same result: across
+slots, identical inputs attend to identical values, so Ψ_c (and Ψ_a) there is just out(v(norm(z)));
+within a slot, the text rows' q/k/v and gate are the same in every slot, so only the attention itself
+and its output projection run per slot. For m = 7, P = 8 and 89 text tokens this skips 534 of 903 rows.
 """
 
 from __future__ import annotations
@@ -41,17 +47,32 @@ class _Attention(nn.Module):
         nn.init.normal_(self.qkv.weight, std=dim**-0.5)
         nn.init.normal_(self.out.weight, std=0.02)
 
-    def forward(self, x: torch.Tensor, allow: torch.Tensor | None) -> torch.Tensor:
-        """x: (N, S, d); allow: (N, S, S) bool (query row, key column) or None for full attention."""
-        n, s, d = x.shape
-        h = self.norm(x)
-        q, k, v = self.qkv(h).view(n, s, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
+    def forward(
+        self, x: torch.Tensor, allow: torch.Tensor | None, projected: tuple[torch.Tensor, torch.Tensor] | None = None
+    ) -> torch.Tensor:
+        """x: (N, S, d); allow: (N, S, S) bool (query row, key column) or None for full attention.
+
+        ``projected``: (qkv(norm(x)), gate(norm(x))) when the caller has them already (x is then unused).
+        """
+        qkv, gate = projected if projected is not None else self.project(x)
+        n, s, three_d = qkv.shape
+        d = three_d // 3
+        q, k, v = qkv.view(n, s, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
         mask = None if allow is None else allow[:, None]  # (N, 1, S, S), broadcast over heads
         o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # (N, H, S, d/H)
         o = self.out(o.transpose(1, 2).reshape(n, s, d))
-        if self.gate is not None:
-            o = torch.sigmoid(self.gate(h)) * o
-        return o
+        return o if gate is None else gate * o
+
+    def project(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(qkv(norm(x)), sigmoid(gate(norm(x))) or None): the per-token part of the layer."""
+        h = self.norm(x)
+        return self.qkv(h), (torch.sigmoid(self.gate(h)) if self.gate is not None else None)
+
+    def uniform(self, x: torch.Tensor) -> torch.Tensor:
+        """The output where every key a query may see equals the query's own input: out(v(norm(x)))."""
+        qkv, gate = self.project(x)
+        o = self.out(qkv[..., 2 * x.shape[-1] :])
+        return o if gate is None else gate * o
 
 
 class PromptedAttention(nn.Module):
@@ -65,8 +86,12 @@ class PromptedAttention(nn.Module):
         self.gated = _Attention(dim, heads, gated=True) if variant in ("causal_gated", "gated") else None
         self.plain = _Attention(dim, heads, gated=False) if variant == "plain" else None
 
-    def forward(self, z: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """z: (B, m, T, d) encoder outputs of the m prompted slots; mask: (B, m, T) bool valid tokens."""
+    def forward(self, z: torch.Tensor, mask: torch.Tensor, shared: torch.Tensor | None = None) -> torch.Tensor:
+        """z: (B, m, T, d) encoder outputs of the m prompted slots; mask: (B, m, T) bool valid tokens.
+
+        ``shared``: optional (B, T) bool, positions where z and mask are the same in every slot (the packed
+        encoder's text); the result is the same as without it, computed with fewer rows.
+        """
         if self.variant == "none":
             return z
         b, m, t, d = z.shape
@@ -75,7 +100,10 @@ class PromptedAttention(nn.Module):
             layer = self.causal if self.causal is not None else self.plain
             across = z.transpose(1, 2).reshape(b * t, m, d)  # (B*T, m, d): one slot sequence per position
             valid = mask.transpose(1, 2).reshape(b * t, m)
-            allow = valid[:, None, :].expand(b * t, m, m)
+            rows = None if shared is None else (~shared.reshape(b * t)).nonzero().squeeze(1)
+            if rows is not None:  # only positions that differ between slots need the attention
+                across, valid = across[rows], valid[rows]
+            allow = valid[:, None, :].expand(-1, m, m)
             if bool(valid.all()) and self.causal is None:
                 allow = None
             elif self.causal is not None:
@@ -84,6 +112,12 @@ class PromptedAttention(nn.Module):
                 # A query whose keys are all padding would give NaN; letting it see itself keeps it finite.
                 allow = allow | torch.eye(m, dtype=torch.bool, device=z.device)
             out = layer(across, allow)
+            if rows is not None:
+                full = z.new_empty(b * t, m, d)
+                full[rows] = out
+                same = shared.reshape(b * t).nonzero().squeeze(1)
+                full[same] = layer.uniform(z[:, 0].reshape(b * t, d)[same])[:, None, :]  # one row per position
+                out = full
             update = update + out.view(b, t, m, d).transpose(1, 2)
         if self.gated is not None:
             within = z.reshape(b * m, t, d)  # (B*m, T, d): one token sequence per slot
@@ -92,5 +126,19 @@ class PromptedAttention(nn.Module):
                 allow = None  # no padding (the usual single-step case): SDPA's unmasked fast path
             else:
                 allow = valid[:, None, :].expand(b * m, t, t) | torch.eye(t, dtype=torch.bool, device=z.device)
-            update = update + self.gated(within, allow).view(b, m, t, d)
+            projected = None if shared is None else self._shared_projection(z, shared)
+            update = update + self.gated(within, allow, projected).view(b, m, t, d)
         return z + self.alpha * update
+
+    def _shared_projection(self, z: torch.Tensor, shared: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Ψ_g's qkv and gate for every (slot, position), each shared position projected once -> (B*m, T, ·)."""
+        b, m, t, d = z.shape
+        own = (~shared)[:, None, :].expand(b, m, t)  # (B, m, T): positions projected per slot
+        qkv_own, gate_own = self.gated.project(z[own])
+        qkv_same, gate_same = self.gated.project(z[:, 0][shared])  # (n_shared, ·): once per position
+        qkv = z.new_empty(b, m, t, 3 * d)
+        gate = z.new_empty(b, m, t, d)
+        qkv[own], gate[own] = qkv_own, gate_own
+        qkv.transpose(1, 2)[shared] = qkv_same[:, None, :]  # (n_shared, m, 3d): the same row in every slot
+        gate.transpose(1, 2)[shared] = gate_same[:, None, :]
+        return qkv.view(b * m, t, 3 * d), gate.view(b * m, t, d)

@@ -61,3 +61,30 @@ def test_padding_gives_finite_outputs() -> None:
 def test_bad_head_count_is_rejected() -> None:
     with pytest.raises(ValueError, match="not divisible"):
         PromptedAttention(30, 4, "causal", 0.5)
+
+
+@pytest.mark.parametrize("variant", ["causal_gated", "causal", "gated", "plain"])
+def test_shared_positions_give_the_same_output_and_gradients(variant: str) -> None:
+    """Packed-encoder layout: text positions hold the same z in every slot; Ψ with ``shared`` computes
+    them once and must match the full computation on every valid position, values and gradients."""
+    torch.manual_seed(3)
+    psi = PromptedAttention(D, 4, variant, alpha=0.5)
+    for p in psi.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    t, lengths, prompt = 9, [5, 3], 2  # slot layout [θ_Pre (2); text (L_b); θ_Pos (2); padding]
+    z = torch.randn(B, M, t, D)
+    text = torch.randn(B, t, D)
+    pos = torch.arange(t)[None]
+    shared = (pos >= prompt) & (pos < prompt + torch.tensor(lengths)[:, None])  # (B, T)
+    z = torch.where(shared[:, None, :, None], text[:, None], z).requires_grad_(True)
+    mask = (pos < 2 * prompt + torch.tensor(lengths)[:, None])[:, None, :].expand(B, M, t)
+    full = psi(z, mask)
+    fast = psi(z, mask, shared)
+    torch.testing.assert_close(fast[mask], full[mask], rtol=1e-5, atol=1e-5)
+    weights = torch.randn_like(full) * mask[..., None]
+    (g_full,) = torch.autograd.grad((full * weights).sum(), z)
+    (g_fast,) = torch.autograd.grad((fast * weights).sum(), z)
+    # Shared rows are one variable in the model (gathered from one encoder row): compare summed over slots.
+    torch.testing.assert_close(g_fast.sum(1)[shared], g_full.sum(1)[shared], rtol=1e-4, atol=1e-4)
+    own = ~shared[:, None, :].expand(B, M, t) & mask
+    torch.testing.assert_close(g_fast[own], g_full[own], rtol=1e-4, atol=1e-4)
