@@ -62,157 +62,139 @@ def _spin_until(executor, condition, timeout_s: float = 10.0) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
-def test_handoff_executor_runs_callback_groups_in_parallel_and_reraises(monkeypatch) -> None:
-    """A callback blocked in one group does not stop another group's callback (so it stays a
+def _wait_until(condition, timeout_s: float = 5.0) -> None:
+    """Poll while another thread spins."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not reached"
+        time.sleep(0.01)
+
+
+@pytest.fixture
+def node_and_executor(monkeypatch):
+    """A node without parameter services on a private context and a 3-thread handoff_executor."""
+    import rclpy
+
+    for key, value in ros_env(random.randint(101, 200)).items():
+        monkeypatch.setenv(key, value)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("glue_test", context=context, start_parameter_services=False)
+        executor = handoff_executor(3, context=context)
+        executor.add_node(node)
+        yield node, executor
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        shutdown_quietly(context)
+
+
+class _Groups:
+    """Three guard conditions, each in its own group: ``slow`` holds its thread until ``fast`` has run,
+    ``broken`` raises. ``order`` records what ran; ``threads`` the thread ``slow`` ran on."""
+
+    def __init__(self, node) -> None:
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+        self.order, self.threads, self._release = [], [], threading.Event()
+        self.slow = node.create_guard_condition(self._slow, MutuallyExclusiveCallbackGroup())
+        self.fast = node.create_guard_condition(self._fast, MutuallyExclusiveCallbackGroup())
+        self.broken = node.create_guard_condition(self._broken, MutuallyExclusiveCallbackGroup())
+
+    def _slow(self) -> None:
+        self.threads.append(threading.current_thread().name)
+        self.order.append("slow start")
+        self.order.append("slow end" if self._release.wait(5.0) else "slow timed out")
+
+    def _fast(self) -> None:
+        self.order.append("fast")
+        self._release.set()
+
+    def _broken(self) -> None:
+        raise ValueError("callback failed")
+
+    def slow_finished(self) -> bool:
+        return "slow end" in self.order or "slow timed out" in self.order
+
+
+def test_handoff_executor_runs_callback_groups_in_parallel_and_reraises(node_and_executor) -> None:
+    """spin_once: a callback blocked in one group does not stop another group's callback (so it stays a
     multi-threaded executor), and an exception raised in a callback reaches the spinning thread."""
-    import rclpy
-    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    node, executor = node_and_executor
+    groups = _Groups(node)
+    groups.slow.trigger()
+    _spin_until(executor, lambda: "slow start" in groups.order)
+    groups.fast.trigger()
+    _spin_until(executor, groups.slow_finished)
+    assert groups.order == ["slow start", "fast", "slow end"]
 
-    for key, value in ros_env(random.randint(101, 200)).items():
-        monkeypatch.setenv(key, value)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node("handoff_test", context=context, start_parameter_services=False)
-        executor = handoff_executor(3, context=context)
-        executor.add_node(node)
-        release, order = threading.Event(), []
-
-        def slow() -> None:  # holds its worker until the other group's callback releases it
-            order.append("slow start")
-            order.append("slow end" if release.wait(5.0) else "slow timed out")
-
-        def fast() -> None:
-            order.append("fast")
-            release.set()
-
-        def broken() -> None:
-            raise ValueError("callback failed")
-
-        slow_gc = node.create_guard_condition(slow, MutuallyExclusiveCallbackGroup())
-        fast_gc = node.create_guard_condition(fast, MutuallyExclusiveCallbackGroup())
-        slow_gc.trigger()
-        _spin_until(executor, lambda: "slow start" in order)
-        fast_gc.trigger()
-        _spin_until(executor, lambda: "slow end" in order or "slow timed out" in order)
-        assert order == ["slow start", "fast", "slow end"]
-
-        node.create_guard_condition(broken, MutuallyExclusiveCallbackGroup()).trigger()
-        with pytest.raises(ValueError, match="callback failed"):
-            _spin_until(executor, lambda: False, timeout_s=5.0)
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        shutdown_quietly(context)
+    groups.broken.trigger()
+    with pytest.raises(ValueError, match="callback failed"):
+        _spin_until(executor, lambda: False, timeout_s=5.0)
 
 
-def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(monkeypatch) -> None:
-    """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
-    runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""
-    import rclpy
-
-    for key, value in ros_env(random.randint(101, 200)).items():
-        monkeypatch.setenv(key, value)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node("lane_test", context=context, start_parameter_services=False)
-        executor = handoff_executor(3, context=context)
-        executor.add_node(node)
-        slot, served, threads = LatestSlot(), [], []
-        busy, release, running = threading.Event(), threading.Event(), threading.Lock()
-
-        def infer() -> None:
-            assert running.acquire(blocking=False), "two inferences at once"
-            try:
-                item = slot.take()
-                if item is None:
-                    return
-                threads.append(threading.current_thread().name)
-                if item == "slow":
-                    busy.set()
-                    assert release.wait(5.0)
-                served.append(item)
-            finally:
-                running.release()
-
-        lane = InferenceLane(node, infer, slot.pending)
-        slot.offer(0, 0, "first")
-        lane.kick()  # idle: served before kick() returns, on this thread
-        assert served == ["first"] and threads == [threading.current_thread().name] and lane.inline == 1
-
-        slot.offer(0, 1, "slow")
-        worker = threading.Thread(target=lane.kick, name="receipt")
-        worker.start()
-        assert busy.wait(5.0)
-        slot.offer(0, 2, "newer")
-        lane.kick()  # busy: handed to the executor
-        assert lane.dispatched == 1 and served == ["first"]
-        release.set()
-        worker.join(5.0)
-        _spin_until(executor, lambda: served == ["first", "slow", "newer"])
-        assert threads[-1] != threading.current_thread().name and threads[-1] != "receipt"  # an executor worker
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        shutdown_quietly(context)
-
-
-def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and_reraises(monkeypatch) -> None:
+def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and_reraises(node_and_executor) -> None:
     """spin() (the leader/follower loop the nodes run): a blocked callback in one group does not stop
     another group's; a callback runs on an executor thread, not a pool worker woken for it; an exception
     in a callback ends spin() with that exception."""
-    import rclpy
-    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    node, executor = node_and_executor
+    groups, outcome = _Groups(node), []
 
-    for key, value in ros_env(random.randint(101, 200)).items():
-        monkeypatch.setenv(key, value)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node("leader_test", context=context, start_parameter_services=False)
-        executor = handoff_executor(3, context=context)
-        executor.add_node(node)
-        release, order, names, outcome = threading.Event(), [], [], []
+    def spin() -> None:
+        try:
+            executor.spin()
+            outcome.append("returned")
+        except ValueError as err:
+            outcome.append(str(err))
 
-        def slow() -> None:
-            names.append(threading.current_thread().name)
-            order.append("slow start")
-            order.append("slow end" if release.wait(5.0) else "slow timed out")
+    spinner = threading.Thread(target=spin, name="spinner")
+    spinner.start()
+    groups.slow.trigger()
+    _wait_until(lambda: "slow start" in groups.order)
+    groups.fast.trigger()
+    _wait_until(groups.slow_finished)
+    assert groups.order == ["slow start", "fast", "slow end"]
+    assert groups.threads[0] == "spinner" or groups.threads[0].startswith("deder-executor-")
+    groups.broken.trigger()
+    spinner.join(5.0)
+    assert not spinner.is_alive() and outcome == ["callback failed"]
 
-        def fast() -> None:
-            order.append("fast")
-            release.set()
 
-        def broken() -> None:
-            raise ValueError("callback failed")
+def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_executor) -> None:
+    """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
+    runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""
+    node, executor = node_and_executor
+    slot, served, threads = LatestSlot(), [], []
+    busy, release, running = threading.Event(), threading.Event(), threading.Lock()
 
-        slow_gc = node.create_guard_condition(slow, MutuallyExclusiveCallbackGroup())
-        fast_gc = node.create_guard_condition(fast, MutuallyExclusiveCallbackGroup())
-        broken_gc = node.create_guard_condition(broken, MutuallyExclusiveCallbackGroup())
+    def infer() -> None:
+        assert running.acquire(blocking=False), "two inferences at once"
+        try:
+            item = slot.take()
+            if item is None:
+                return
+            threads.append(threading.current_thread().name)
+            if item == "slow":
+                busy.set()
+                assert release.wait(5.0)
+            served.append(item)
+        finally:
+            running.release()
 
-        def spin() -> None:
-            try:
-                executor.spin()
-                outcome.append("returned")
-            except ValueError as err:
-                outcome.append(str(err))
+    lane = InferenceLane(node, infer, slot.pending)
+    slot.offer(0, 0, "first")
+    lane.kick()  # idle: served before kick() returns, on this thread
+    assert served == ["first"] and threads == [threading.current_thread().name] and lane.inline == 1
 
-        spinner = threading.Thread(target=spin, name="spinner")
-        spinner.start()
-        slow_gc.trigger()
-        deadline = time.monotonic() + 5.0
-        while "slow start" not in order and time.monotonic() < deadline:
-            time.sleep(0.01)
-        fast_gc.trigger()
-        while "slow end" not in order and "slow timed out" not in order and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert order == ["slow start", "fast", "slow end"]
-        assert names[0] == "spinner" or names[0].startswith("deder-executor-")
-        broken_gc.trigger()
-        spinner.join(5.0)
-        assert not spinner.is_alive() and outcome == ["callback failed"]
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        shutdown_quietly(context)
+    slot.offer(0, 1, "slow")
+    worker = threading.Thread(target=lane.kick, name="receipt")
+    worker.start()
+    assert busy.wait(5.0)
+    slot.offer(0, 2, "newer")
+    lane.kick()  # busy: handed to the executor
+    assert lane.dispatched == 1 and served == ["first"]
+    release.set()
+    worker.join(5.0)
+    _spin_until(executor, lambda: served == ["first", "slow", "newer"])
+    assert threads[-1] != threading.current_thread().name and threads[-1] != "receipt"  # an executor worker
