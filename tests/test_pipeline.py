@@ -47,3 +47,18 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
     run_pipeline(config, log=rerun.append)
     assert not any("running" in line for line in rerun)
     assert sum("skipping" in line for line in rerun) == 4 + 2 * 2 + 1
+
+
+def test_kg_stage_is_keyed_by_the_resolved_kg_config():
+    """Spelling a default out keeps the kg stage's fingerprint; changing a default-valued field redoes it."""
+    from deder_kg_node.graph import DEFAULT_PINNED
+
+    from deder_training.pipeline import build_stages
+
+    def kg_fingerprint(kg: dict) -> str:
+        stages = build_stages(PipelineConfig(out="unused", kg=kg))
+        return next(s.fingerprint()["config_sha256"] for s, _ in stages if s.name == "kg")
+
+    implicit = kg_fingerprint({"encoder": "minilm"})
+    assert kg_fingerprint({"encoder": "minilm", "pinned": list(DEFAULT_PINNED), "top_k": 32}) == implicit
+    assert kg_fingerprint({"encoder": "minilm", "pinned": ["Task", "At", "Holding", "Did", "Failed"]}) != implicit

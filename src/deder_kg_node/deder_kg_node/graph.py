@@ -24,6 +24,11 @@ Triple = tuple[str, str, str]
 AGENT = "Agent"
 ROOM = "Room"
 PROTECTED_RELATIONS = frozenset({"Task", "At", "Holding"})
+# Always retrieved (earlier first under top_k): the agent's goal, place and hand; the room's receptacle
+# listing (the only record of where the agent can still search: an unseen receptacle scores low against
+# the task, and with δ alone 37 % of the expert's GotoLocation targets were missing from g); and the
+# plan history (the "which plans have been executed" query needs all of it; merged repeats keep it short).
+DEFAULT_PINNED: tuple[str, ...] = ("Task", "At", "Holding", "Has", "Did", "Failed")
 
 
 @dataclass(frozen=True)
@@ -38,8 +43,9 @@ class KGConfig:
     """At most this many (type-level) triples are retrieved, so prompts stay short."""
     encoder: str = "minilm"
     """Relevance function S: ``minilm`` (all-MiniLM-L6-v2 cosine) or ``lexical`` (word-overlap cosine)."""
-    pinned: tuple[str, ...] = ("Task", "At", "Holding", "Did", "Failed")
-    """Relations always retrieved regardless of δ (earlier first under top_k): goal, place, hand, plan history."""
+    pinned: tuple[str, ...] = DEFAULT_PINNED
+    """Relations always retrieved regardless of δ (earlier first under top_k): goal, place, hand, the room's
+    receptacles, plan history."""
     level: str = "type"
     """``type``: instance numbers dropped and duplicates merged (``x2``); ``instance``: as stored."""
 

@@ -6,7 +6,7 @@ form (``alarm clock on desk``), which suits the sentence encoder better than Cam
 
 Determinism and size: at the type level, instance numbers are dropped and identical triples merge into
 one, rendered with a count (``Drawer Is Closed x5``; repeats of an experience triple count too). Pinned
-relations (the agent's task, place, hand and plan history) are always kept. Then the δ filter, then at
+relations (the agent's task, place and hand, the room's receptacles, the plan history) are always kept. Then the δ filter, then at
 most ``top_k`` triples by score (ties by insertion order, scores rounded to 1e-4 so float noise cannot reorder them),
 and the result is returned in a canonical order: task, agent state, world facts by first insertion,
 experience oldest first. The same graph and text always give the same list.
@@ -21,16 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from deder_kg_node.embeddings import Encoder, make_encoder
-from deder_kg_node.graph import EmbodiedKG, KGConfig, Triple
+from deder_kg_node.graph import DEFAULT_PINNED, EmbodiedKG, KGConfig, Triple
 from deder_kg_node.names import type_of
 
 EXPERIENCE_RELATIONS = frozenset({"Did", "Failed"})
 # δ per relevance function, chosen on the engine transcripts (docs/knowledge_graph.md): MiniLM cosines of
 # related short texts sit around 0.4-0.8 and unrelated ones 0.1-0.3; lexical overlap is 0 when unrelated.
 DEFAULT_DELTA = {"minilm": 0.35, "lexical": 0.15}
-# Always retrieved: the agent's goal, place and hand, and its plan history (the reasoning-policy's "which
-# plans have been executed" query needs all of it; merged repeats keep it short).
-DEFAULT_PINNED = ("Task", "At", "Holding", "Did", "Failed")
 _CAMEL_PART = re.compile(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|\d+")
 
 

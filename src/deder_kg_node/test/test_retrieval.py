@@ -67,7 +67,9 @@ def test_top_k_bounds_size_and_pinned_survive(minilm: SentenceEncoder) -> None:
     assert len(got) == 4
     assert got[0] == (AGENT, "Task", TASK) and (AGENT, "Holding", "Ladle") in got and (AGENT, "At", "SinkBasin") in got
     high = retrieve_subgraph(kg, OBS, TASK, 1.0, minilm)
-    assert {r for _, r, _ in high} == {"Task", "At", "Holding", "Did"}  # the whole plan history is kept
+    # The room's receptacle listing and the whole plan history are kept whatever their score.
+    assert {r for _, r, _ in high} == {"Task", "At", "Holding", "Has", "Did"}
+    assert ("Room", "Has", "Cabinet x3") in high
     assert [o for _, r, o in high if r == "Did"] == [
         "GotoLocation CounterTop", "PickupObject Ladle CounterTop", "GotoLocation Cabinet x2",
         "GotoLocation SinkBasin", "CleanObject Ladle SinkBasin",
