@@ -12,6 +12,7 @@ rationales end where the teacher's do and the planner decodes unconstrained, as 
 
     python benchmarks/bench_policy_latency.py --sizes tiny paper --steps 20 --json out.json
     python benchmarks/bench_policy_latency.py --sizes tiny --train-steps 150
+    python benchmarks/bench_policy_latency.py --trained runs/default --steps 100
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import os
 import random
 import statistics
 import time
+from pathlib import Path
 
 import torch
 from deder_msgs_py.prompts import format_subgraph
@@ -30,8 +32,14 @@ from deder_reasoner_node.synthetic_steps import OBJECTS, SOURCES, synthetic_reco
 from deder_training.deder_policy import subgraph_entities
 from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
 from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+from deder_training.pipeline import PipelineConfig
 from deder_training.tokenization import tokenizer_from_records
 from tqdm import tqdm
+
+
+# P as each size is trained: the tiny CPU default (`deder pipeline --prompt-length`, PipelineConfig) and
+# the paper's 20 for t5-small shapes.
+DEFAULT_PROMPT_LENGTH = {"tiny": PipelineConfig.prompt_length, "paper": 20}
 
 
 def _inputs(n: int, triples: int, seed: int) -> list[tuple[str, str]]:
@@ -51,11 +59,11 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
-def _models(size: str, seed: int, max_new_tokens: int, train_steps: int, shared_graph: bool):
+def _models(size: str, seed: int, max_new_tokens: int, train_steps: int, shared_graph: bool, prompt_length: int):
     """(single-step Φ_R, Iterative Φ_R, Φ_P): same initial weights, optionally fitted on synthetic rows."""
     records = synthetic_records(n_episodes=12, seed=seed)
     tokenizer = tokenizer_from_records(records)
-    cfg = ReasonerConfig(max_new_tokens=max_new_tokens, shared_graph=shared_graph)
+    cfg = ReasonerConfig(max_new_tokens=max_new_tokens, shared_graph=shared_graph, prompt_length=prompt_length)
     iter_cfg = ReasonerConfig(**{**cfg.to_dict(), "mode": "iterative"})
     if train_steps > 0:
         distill = DistillConfig(size=size, seed=seed, reasoner_steps=train_steps, planner_steps=train_steps,
@@ -70,9 +78,11 @@ def _models(size: str, seed: int, max_new_tokens: int, train_steps: int, shared_
 
 
 def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_new_tokens: int,
-               train_steps: int = 0, shared_graph: bool = True, dtype: str = "float32") -> dict:
+               train_steps: int = 0, shared_graph: bool = True, dtype: str = "float32",
+               prompt_length: int | None = None) -> dict:
     """Median / p99 per-step latency (s) of both variants for one size, measured interleaved."""
-    single, iterative, planner = _models(size, seed, max_new_tokens, train_steps, shared_graph)
+    prompt_length = prompt_length or DEFAULT_PROMPT_LENGTH[size]
+    single, iterative, planner = _models(size, seed, max_new_tokens, train_steps, shared_graph, prompt_length)
     # bfloat16 inference: on CPUs with AMX / AVX512-BF16 oneDNN runs the large matmuls far faster.
     for model in (single, iterative, planner):
         model.to(getattr(torch, dtype)).eval()
@@ -95,7 +105,8 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
                 parts[f"{name}_reasoner"].append(t1 - t0)
                 parts[f"{name}_cpu"].append(c2 - c0)  # CPU time: what the step costs without contention
     result = {"size": size, "steps": len(times["single_step"]), "max_new_tokens": max_new_tokens, "triples": triples,
-              "train_steps": train_steps, "shared_graph": shared_graph, "dtype": dtype}
+              "train_steps": train_steps, "shared_graph": shared_graph, "dtype": dtype,
+              "prompt_length": prompt_length}
     for name, values in {**times, **parts}.items():
         result[name] = {"median_s": statistics.median(values), "p99_s": _percentile(values, 0.99)}
     result["ratio_iterative_over_single"] = result["iterative"]["median_s"] / result["single_step"]["median_s"]
@@ -105,6 +116,37 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
         "planner": sum(p.numel() for p in planner.parameters()) / 1e6,
     }
     return result
+
+
+def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
+    """Per-step latency of a `deder pipeline` run's trained seed-0 policy on its own recorded KG steps.
+
+    Single-step only (the run trains no Iterative Φ_R). Rationales end where the trained model ends
+    them, and Φ_P decodes constrained to the step's objects, as ``deder eval --constrained`` does.
+    """
+    from deder_planner_node.modeling_planner import PlanningPolicy
+    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+    root = Path(run_dir)
+    reasoner = ReasoningPolicy.from_pretrained(root / "seed0" / "policy" / "reasoner")
+    planner = PlanningPolicy.from_pretrained(root / "seed0" / "policy" / "planner")
+    with open(root / "kg" / "records.jsonl") as handle:
+        records = [json.loads(line) for line in handle if line.strip()]
+    rows = random.Random(seed).sample(records, min(len(records), steps + warmup))
+    wall, cpu, phi_r = [], [], []
+    for i, row in enumerate(tqdm(rows, desc="trained", leave=False)):
+        c0, t0 = time.process_time(), time.perf_counter()
+        rationales = reasoner.generate(row["task"], row["subgraph"])
+        t1 = time.perf_counter()
+        planner.generate(rationales, subgraph_entities(row["subgraph"]))
+        if i >= warmup:
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+            phi_r.append(t1 - t0)
+    return {"run_dir": str(root), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
+            "single_step": {"median_s": statistics.median(wall), "p99_s": _percentile(wall, 0.99)},
+            "single_step_reasoner": {"median_s": statistics.median(phi_r), "p99_s": _percentile(phi_r, 0.99)},
+            "single_step_cpu": {"median_s": statistics.median(cpu), "p99_s": _percentile(cpu, 0.99)}}
 
 
 def main() -> None:
@@ -120,13 +162,27 @@ def main() -> None:
     parser.add_argument("--train-steps", type=int, default=0, help="fit on synthetic rows first (0: random weights)")
     parser.add_argument("--dtype", choices=["float32", "bfloat16"], default="float32", help="inference dtype")
     parser.add_argument("--no-shared-graph", action="store_true", help="per-slot text copies instead of the packed encoder")
+    parser.add_argument("--prompt-length", type=int, default=None,
+                        help="soft prompt length P (default: the size's trained default, tiny 8 as `deder pipeline`, paper 20)")
+    parser.add_argument("--trained", metavar="RUN_DIR",
+                        help="instead: the trained seed-0 policy of a `deder pipeline --out RUN_DIR` run on its recorded steps")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    if args.trained:
+        r = bench_trained(args.trained, args.steps, args.warmup, args.seed)
+        print(f"trained tiny policy of {r['run_dir']} (P = {r['prompt_length']}), {r['steps']} recorded steps: "
+              f"median {r['single_step']['median_s'] * 1e3:.1f} ms (p99 {r['single_step']['p99_s'] * 1e3:.1f}), "
+              f"Φ_R {r['single_step_reasoner']['median_s'] * 1e3:.1f} ms, CPU {r['single_step_cpu']['median_s'] * 1e3:.1f} ms")
+        if args.json:
+            with open(args.json, "w") as handle:
+                json.dump({"threads": args.threads, "load_avg_1min": os.getloadavg()[0], "trained": r}, handle, indent=2)
+        print(f"(torch threads {args.threads}; 1-min load average at the end {os.getloadavg()[0]:.1f})")
+        return
     results = [
         bench_size(s, args.steps, args.warmup, args.triples, args.seed, args.max_new_tokens, args.train_steps,
-                   not args.no_shared_graph, args.dtype)
+                   not args.no_shared_graph, args.dtype, args.prompt_length)
         for s in args.sizes
     ]
     print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13} {'CPU ms':>8}")
@@ -135,7 +191,7 @@ def main() -> None:
             print(f"{r['size']:6} {name:12} {r[name]['median_s'] * 1e3:10.1f} {r[name]['p99_s'] * 1e3:9.1f} "
                   f"{r[name + '_reasoner']['median_s'] * 1e3:13.1f} {r[name + '_cpu']['median_s'] * 1e3:8.1f}")
         print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x wall, "
-              f"{r['ratio_cpu']:.2f}x CPU")
+              f"{r['ratio_cpu']:.2f}x CPU (P = {r['prompt_length']}, {r['triples']} triples, {r['dtype']})")
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"threads": args.threads, "load_avg_1min": os.getloadavg()[0], "results": results}, handle, indent=2)

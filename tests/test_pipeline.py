@@ -61,4 +61,4 @@ def test_kg_stage_is_keyed_by_the_resolved_kg_config():
 
     implicit = kg_fingerprint({"encoder": "minilm"})
     assert kg_fingerprint({"encoder": "minilm", "pinned": list(DEFAULT_PINNED), "top_k": 32}) == implicit
-    assert kg_fingerprint({"encoder": "minilm", "pinned": ["Task", "At", "Holding", "Did", "Failed"]}) != implicit
+    assert kg_fingerprint({"encoder": "minilm", "pinned": [*DEFAULT_PINNED, "Has"]}) != implicit

@@ -24,11 +24,11 @@ Triple = tuple[str, str, str]
 AGENT = "Agent"
 ROOM = "Room"
 PROTECTED_RELATIONS = frozenset({"Task", "At", "Holding"})
-# Always retrieved (earlier first under top_k): the agent's goal, place and hand; the room's receptacle
-# listing (the only record of where the agent can still search: an unseen receptacle scores low against
-# the task, and with δ alone 37 % of the expert's GotoLocation targets were missing from g); and the
-# plan history (the "which plans have been executed" query needs all of it; merged repeats keep it short).
-DEFAULT_PINNED: tuple[str, ...] = ("Task", "At", "Holding", "Has", "Did", "Failed")
+# Always retrieved (earlier first under top_k): the agent's goal, place and hand, and its plan history
+# (the "which plans have been executed" query needs all of it; merged repeats keep it short). Pinning the
+# room's receptacle listing ("Has") too was measured and lowered SR at the default budget
+# (docs/knowledge_graph.md); KGConfig(pinned=...) turns it on.
+DEFAULT_PINNED: tuple[str, ...] = ("Task", "At", "Holding", "Did", "Failed")
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,8 @@ class KGConfig:
     encoder: str = "minilm"
     """Relevance function S: ``minilm`` (all-MiniLM-L6-v2 cosine) or ``lexical`` (word-overlap cosine)."""
     pinned: tuple[str, ...] = DEFAULT_PINNED
-    """Relations always retrieved regardless of δ (earlier first under top_k): goal, place, hand, the room's
-    receptacles, plan history."""
+    """Relations always retrieved regardless of δ (earlier first under top_k): goal, place, hand, plan
+    history (add "Has" for the room's receptacle listing)."""
     level: str = "type"
     """``type``: instance numbers dropped and duplicates merged (``x2``); ``instance``: as stored."""
 

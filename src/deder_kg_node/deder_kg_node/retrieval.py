@@ -6,7 +6,7 @@ form (``alarm clock on desk``), which suits the sentence encoder better than Cam
 
 Determinism and size: at the type level, instance numbers are dropped and identical triples merge into
 one, rendered with a count (``Drawer Is Closed x5``; repeats of an experience triple count too). Pinned
-relations (the agent's task, place and hand, the room's receptacles, the plan history) are always kept. Then the δ filter, then at
+relations (the agent's task, place, hand and plan history) are always kept. Then the δ filter, then at
 most ``top_k`` triples by score (ties by insertion order, scores rounded to 1e-4 so float noise cannot reorder them),
 and the result is returned in a canonical order: task, agent state, world facts by first insertion,
 experience oldest first. The same graph and text always give the same list.

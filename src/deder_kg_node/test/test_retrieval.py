@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from deder_kg_node.embeddings import LexicalEncoder, SentenceEncoder
-from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig
+from deder_kg_node.graph import AGENT, DEFAULT_PINNED, EmbodiedKG, KGConfig
 from deder_kg_node.retrieval import (
     candidates,
     natural_text,
@@ -67,13 +67,15 @@ def test_top_k_bounds_size_and_pinned_survive(minilm: SentenceEncoder) -> None:
     assert len(got) == 4
     assert got[0] == (AGENT, "Task", TASK) and (AGENT, "Holding", "Ladle") in got and (AGENT, "At", "SinkBasin") in got
     high = retrieve_subgraph(kg, OBS, TASK, 1.0, minilm)
-    # The room's receptacle listing and the whole plan history are kept whatever their score.
-    assert {r for _, r, _ in high} == {"Task", "At", "Holding", "Has", "Did"}
-    assert ("Room", "Has", "Cabinet x3") in high
+    assert {r for _, r, _ in high} == {"Task", "At", "Holding", "Did"}  # the whole plan history is kept
     assert [o for _, r, o in high if r == "Did"] == [
         "GotoLocation CounterTop", "PickupObject Ladle CounterTop", "GotoLocation Cabinet x2",
         "GotoLocation SinkBasin", "CleanObject Ladle SinkBasin",
     ]
+    # Pinning "Has" keeps the room's receptacle listing whatever its score.
+    with_room = retrieve_subgraph(kg, OBS, TASK, 1.0, minilm, pinned=(*DEFAULT_PINNED, "Has"))
+    assert {r for _, r, _ in with_room} == {"Task", "At", "Holding", "Did", "Has"}
+    assert ("Room", "Has", "Cabinet x3") in with_room
     only_state = retrieve_subgraph(kg, OBS, TASK, 1.0, minilm, pinned=("Task", "At", "Holding"))
     assert {r for _, r, _ in only_state} == {"Task", "At", "Holding"}
 

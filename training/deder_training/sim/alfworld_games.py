@@ -12,19 +12,11 @@ import re
 from collections import Counter
 from pathlib import Path
 
-from deder_training.sim.task import TASK_TYPES, Goal, ObjectSpec, Task
+from deder_training.sim.task import TASK_TYPES, Goal, ObjectSpec, Task, TaskRejected
 
 _FACT = re.compile(r"\((\w+) ([^\s()]+)(?: ([^\s()]+))?\)")
 _DECL = re.compile(r"^\s*(\S+) - (object|receptacle|location)\s*$", re.M)
 _TASK_TEXT = re.compile(r'"task": \[\s*\{\s*"rhs": "Your task is to: (.*?)"', re.S)
-
-
-class TaskRejected(ValueError):
-    """A task source this simulator does not support; ``reason`` says why."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
 
 
 def _section(problem: str, start: str, end: str | None) -> str:

@@ -81,4 +81,9 @@ class Task:
 
 
 class TaskRejected(ValueError):
-    """A task source cannot be turned into a ``Task``; ``str(exc)`` states the reason."""
+    """A task source (an ALFWorld game, an ALFRED trajectory) this simulator cannot turn into a ``Task``;
+    ``reason`` (also ``str(exc)``) says why."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
