@@ -38,8 +38,8 @@ from tqdm import tqdm
 
 
 # P as each size is trained: the tiny CPU default (`deder pipeline --prompt-length`, PipelineConfig) and
-# the paper's 20 for t5-small shapes.
-DEFAULT_PROMPT_LENGTH = {"tiny": PipelineConfig.prompt_length, "paper": 20}
+# ReasonerConfig's own default, the paper's 20, for t5-small shapes.
+DEFAULT_PROMPT_LENGTH = {"tiny": PipelineConfig.prompt_length, "paper": ReasonerConfig.prompt_length}
 
 
 def _inputs(n: int, triples: int, seed: int) -> list[tuple[str, str]]:
@@ -57,6 +57,11 @@ def _inputs(n: int, triples: int, seed: int) -> list[tuple[str, str]]:
 def _percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
+
+
+def _summary(values: list[float]) -> dict[str, float]:
+    """Median and p99 (s) of one series of step timings."""
+    return {"median_s": statistics.median(values), "p99_s": _percentile(values, 0.99)}
 
 
 def _models(size: str, seed: int, max_new_tokens: int, train_steps: int, shared_graph: bool, prompt_length: int):
@@ -108,7 +113,7 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
               "train_steps": train_steps, "shared_graph": shared_graph, "dtype": dtype,
               "prompt_length": prompt_length}
     for name, values in {**times, **parts}.items():
-        result[name] = {"median_s": statistics.median(values), "p99_s": _percentile(values, 0.99)}
+        result[name] = _summary(values)
     result["ratio_iterative_over_single"] = result["iterative"]["median_s"] / result["single_step"]["median_s"]
     result["ratio_cpu"] = result["iterative_cpu"]["median_s"] / result["single_step_cpu"]["median_s"]
     result["parameters_M"] = {
@@ -122,7 +127,8 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
     """Per-step latency of a `deder pipeline` run's trained seed-0 policy on its own recorded KG steps.
 
     Single-step only (the run trains no Iterative Φ_R). Rationales end where the trained model ends
-    them, and Φ_P decodes constrained to the step's objects, as ``deder eval --constrained`` does.
+    them, and Φ_P decodes constrained to the objects of the step's subgraph (``deder eval --constrained``
+    allows the whole KG's, a superset), as the untrained benchmark does.
     """
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
@@ -144,9 +150,7 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
             cpu.append(time.process_time() - c0)
             phi_r.append(t1 - t0)
     return {"run_dir": str(root), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
-            "single_step": {"median_s": statistics.median(wall), "p99_s": _percentile(wall, 0.99)},
-            "single_step_reasoner": {"median_s": statistics.median(phi_r), "p99_s": _percentile(phi_r, 0.99)},
-            "single_step_cpu": {"median_s": statistics.median(cpu), "p99_s": _percentile(cpu, 0.99)}}
+            "single_step": _summary(wall), "single_step_reasoner": _summary(phi_r), "single_step_cpu": _summary(cpu)}
 
 
 def main() -> None:
@@ -172,7 +176,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     if args.trained:
         r = bench_trained(args.trained, args.steps, args.warmup, args.seed)
-        print(f"trained tiny policy of {r['run_dir']} (P = {r['prompt_length']}), {r['steps']} recorded steps: "
+        print(f"trained policy of {r['run_dir']} (P = {r['prompt_length']}), {r['steps']} recorded steps: "
               f"median {r['single_step']['median_s'] * 1e3:.1f} ms (p99 {r['single_step']['p99_s'] * 1e3:.1f}), "
               f"Φ_R {r['single_step_reasoner']['median_s'] * 1e3:.1f} ms, CPU {r['single_step_cpu']['median_s'] * 1e3:.1f} ms")
         if args.json:

@@ -183,8 +183,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         (Stage("categories", {**data, "sizes": config.category_sizes}, (expert_jsonl,), cats), d["categories"]),
         (Stage("rationales", {"teacher": config.teacher}, (expert_jsonl,), rationales), d["rationales"]),
         # The resolved KGConfig, defaults included: a changed default (say, the pinned relations) redoes g.
-        (Stage("kg", {"kg": {**asdict(kg_config), "pinned": list(kg_config.pinned)}}, (expert_jsonl, rationales_jsonl), kg),
-         d["kg"]),
+        (Stage("kg", {"kg": asdict(kg_config)}, (expert_jsonl, rationales_jsonl), kg), d["kg"]),
     ]
     train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size,
              "lr": config.lr, "lr_schedule": config.lr_schedule}
