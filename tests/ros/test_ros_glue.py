@@ -161,6 +161,25 @@ def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and
     assert not spinner.is_alive() and outcome == ["callback failed"]
 
 
+def test_handoff_executor_spin_interrupted_while_its_threads_start_joins_them(node_and_executor, monkeypatch) -> None:
+    """A Ctrl-C that lands while spin() starts its follower threads still stops and joins the ones that
+    started: a thread left in rcl's wait at interpreter exit aborts the process (the kg_node SIGINT flake)."""
+    _node, executor = node_and_executor
+    start, started = threading.Thread.start, []
+
+    def start_then_interrupt(thread) -> None:
+        start(thread)
+        if thread.name.startswith("deder-executor-"):
+            started.append(thread)
+            if len(started) == 2:
+                raise KeyboardInterrupt  # as a SIGINT handled on the main thread inside start()
+
+    monkeypatch.setattr(threading.Thread, "start", start_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        executor.spin()
+    assert len(started) == 2 and not any(thread.is_alive() for thread in started)
+
+
 def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_executor) -> None:
     """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
     runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""

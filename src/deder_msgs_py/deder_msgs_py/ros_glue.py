@@ -338,16 +338,20 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
                         errors.append(handler.exception())
                         stop.set()
 
-            followers = [threading.Thread(target=lead, name=f"deder-executor-{i}", daemon=True)
-                         for i in range(1, threads)]
-            for thread in followers:
-                thread.start()
+            # The followers start inside the try, so a Ctrl-C that lands while they start still stops
+            # and joins them: a thread left inside rcl's wait when the interpreter exits aborts the
+            # process ("terminate called without an active exception").
+            followers: list[threading.Thread] = []
             try:
+                for i in range(1, threads):
+                    followers.append(threading.Thread(target=lead, name=f"deder-executor-{i}"))
+                    followers[-1].start()
                 lead()
             finally:
                 stop.set()
                 for thread in followers:
-                    thread.join()
+                    if thread.ident is not None:  # started (a Ctrl-C can land inside start())
+                        thread.join()
             if errors:
                 raise errors[0]
 
