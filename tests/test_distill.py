@@ -156,7 +156,7 @@ def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> N
     kg.observe(arrive, "GotoLocation Desk")
     assert kg.futile == {"GotoLocation Desk"}  # same text again: the plan changed nothing
     kg.observe("Nothing happens.", "PutObject Pen Desk")
-    assert kg.futile == {"PutObject Pen Desk"}
+    assert kg.futile == {"PutObject Pen Desk", "GotoLocation Desk"}  # both changed nothing at the desk
     kg.observe("You pick up the pen 1 from the desk 1.", "PickupObject Pen Desk")
     assert kg.futile == set()
 
@@ -171,6 +171,40 @@ def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> N
         assert planner.generate(rationales, None, {plain}) == plain
     finally:
         planner.config.avoid_futile_repeat = True
+
+
+def test_no_progress_guard_closes_cycles_back_to_an_earlier_situation() -> None:
+    """A plan issued earlier in the same situation (same observation, same held objects) is futile when
+    the episode comes back there: GotoLocation ArmChair grounded to armchair 1, 2, 1, ... is a cycle.
+    A plan that changed nothing keeps the situation it was issued in, so failures at one place add up
+    there and not at the next place that fails."""
+    from deder_kg_node.episode import EpisodeKG
+    from deder_kg_node.graph import KGConfig
+
+    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg.reset("put a laptop in armchair.")
+    one = "You arrive at loc 10. On the armchair 1, you see a pillow 1."
+    two = "You arrive at loc 5. On the armchair 2, you see a keychain 3."
+    kg.observe("You are in the middle of a room. Looking quickly around you, you see a armchair 1, a armchair 2.", None)
+    kg.observe(one, "GotoLocation ArmChair")
+    assert kg.futile == set()
+    kg.observe(two, "GotoLocation ArmChair")
+    assert kg.futile == set()  # armchair 2 is new
+    kg.observe(one, "GotoLocation ArmChair")
+    assert kg.futile == {"GotoLocation ArmChair"}  # back at armchair 1, where this plan led on to here
+    kg.observe("Nothing happens.", "OpenObject ArmChair")
+    assert kg.futile == {"GotoLocation ArmChair", "OpenObject ArmChair"}  # both tried at armchair 1
+    kg.observe("Nothing happens.", "CloseObject ArmChair")
+    assert kg.futile == {"GotoLocation ArmChair", "OpenObject ArmChair", "CloseObject ArmChair"}
+    kg.observe("You pick up the pillow 1 from the armchair 1.", "PickupObject Pillow ArmChair")
+    assert kg.futile == set()
+    kg.observe(two, "GotoLocation ArmChair")
+    assert kg.futile == set()  # armchair 2 again, but now holding the pillow: a new situation
+    kg.observe("Nothing happens.", "PutObject Pillow Sofa")
+    assert kg.futile == {"PutObject Pillow Sofa"}  # the failures at armchair 1 were another situation
+    kg.reset("put a laptop in armchair.")
+    kg.observe(one, None)
+    assert kg.futile == set()  # a new episode forgets the last one's situations
 
 
 def test_pretrained_weights_load_from_a_local_directory(rows, tmp_path) -> None:

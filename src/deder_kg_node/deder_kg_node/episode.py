@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from deder_msgs_py.prompts import format_subgraph
 
-from deder_kg_node.graph import EmbodiedKG, KGConfig, Triple
+from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig, Triple
 from deder_kg_node.names import type_of
 from deder_kg_node.parsing import parse_observation
 from deder_kg_node.retrieval import retrieve_with_config
@@ -21,30 +21,46 @@ class EpisodeKG:
         self.task = ""
         self.futile: set[str] = set()
         self._last_observation: str | None = None
+        self._situation: tuple | None = None  # (o_{t-1}, what the agent held then)
+        self._tried: dict[tuple, set[str]] = {}  # situation -> plans issued in it this episode
 
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
         self.kg.reset()
         self.task = task
         self.futile, self._last_observation = set(), None
+        self._situation, self._tried = None, {}
         set_task(self.kg, task)
 
     def observe(self, observation: str, last_action: str | None) -> list[Triple]:
         """Apply U(g_{t-1}, a_{t-1}, o_t) and return the retrieved subgraph g (deterministic order).
 
-        Also sets :attr:`futile`: ``{a_{t-1}}`` when a_{t-1} changed nothing (``Nothing happens.``, or
-        o_t repeats o_{t-1} word for word), else empty. In a deterministic world repeating such a plan
-        at once cannot change anything either; the planner's no-progress guard avoids it.
+        Also sets :attr:`futile`, the plans the planner's no-progress guard avoids now: a_{t-1} when it
+        changed nothing (``Nothing happens.``, or o_t repeats o_{t-1} word for word), and every plan
+        issued earlier in the episode in this same situation (o_t word for word, holding the same
+        objects in the same states; after a plan that changed nothing, the situation it was issued in):
+        the episode came back here after it, so issuing it again closes a cycle (``GotoLocation
+        ArmChair`` grounded to armchair 1, 2, 1, ... until the step cap).
         """
         events = parse_observation(observation)
         text = observation.strip()
         unchanged = text == self._last_observation or any(e.kind == "failed" for e in events)
-        self.futile = {last_action.strip()} if last_action and last_action.strip() and unchanged else set()
+        action = last_action.strip() if last_action else ""
+        if action and self._situation is not None:
+            self._tried.setdefault(self._situation, set()).add(action)
         self._last_observation = text
         apply_events(self.kg, last_action, events)
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph
+        if not unchanged or self._situation is None:  # "Nothing happens." names no situation: it is the last one
+            self._situation = (text, self._holding())
+        self.futile = ({action} if action and unchanged else set()) | self._tried.get(self._situation, set())
         return retrieve_with_config(self.kg, observation, self.task, self.config)
+
+    def _holding(self) -> frozenset[Triple]:
+        """What the agent holds and the held objects' own facts (states such as ``Apple Is Hot``)."""
+        held = set(self.kg.objects(AGENT, "Holding"))
+        return frozenset(t for t in self.kg.triples() if t[0] in held or (t[0] == AGENT and t[1] == "Holding"))
 
     def entities(self) -> set[str]:
         """Every entity name in the whole KG g_t (subjects and objects of all its triples): the objects

@@ -108,8 +108,9 @@ class KnowledgeGraph:
     # Every entity name of the full embodied KG (not only the retrieved subgraph): the objects a
     # constrained plan may name. Optional and additive: a payload without it still decodes (empty).
     entities: list[str] = field(default_factory=list)
-    # Plans that made no progress at the previous step (EpisodeKG.futile): the planner's no-progress
-    # guard does not repeat them at once. Optional and additive like ``entities``.
+    # Plans that made no progress (EpisodeKG.futile: a_{t-1} when it changed nothing, and the plans
+    # already issued in this same situation): the planner's no-progress guard skips them. Optional and
+    # additive like ``entities``.
     avoid: list[str] = field(default_factory=list)
     version: int = SCHEMA_VERSION
 

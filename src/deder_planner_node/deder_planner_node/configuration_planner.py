@@ -19,9 +19,9 @@ class PlannerConfig:
     max_plan_tokens: int = 16
     """Teacher-forcing cap of a plan's tokens during training."""
     avoid_futile_repeat: bool = True
-    """No-progress guard (not in the paper): when a_{t-1} changed nothing (``Nothing happens.`` or the
-    same observation again), a_t is the best beam hypothesis other than a_{t-1}. False: the paper's
-    plain beam-search argmax."""
+    """No-progress guard (not in the paper): a_t is the best beam hypothesis outside the plans the KG
+    stage reports futile (``EpisodeKG.futile``: a_{t-1} when it changed nothing, and every plan already
+    issued in the same situation this episode). False: the paper's plain beam-search argmax."""
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field, the expectation and the value given."""
