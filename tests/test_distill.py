@@ -173,6 +173,34 @@ def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> N
         planner.config.avoid_futile_repeat = True
 
 
+def test_no_progress_guard_ends_only_when_the_next_action_rationale_says_end(trained, rows, monkeypatch) -> None:
+    """With the guard on, a best hypothesis ``End`` gives way to the next one unless Φ_R's next-action
+    rationale is End; off, or with nothing else left, the best stands. The search is fixed so the
+    choice is the only thing under test."""
+    import deder_planner_node.modeling_planner as modeling
+    from deder_msgs_py.prompts import NEXT_ACTION_SLOT
+
+    _, planner, _ = trained
+    ids = {p: planner.tokenizer(p, add_special_tokens=False)["input_ids"] for p in ("End", "GotoLocation CounterTop")}
+    assert all(planner.tokenizer.decode(v, skip_special_tokens=True).strip() == p for p, v in ids.items())
+    monkeypatch.setattr(modeling, "ranked_beam_search", lambda *a, **k: [ids["End"], ids["GotoLocation CounterTop"]])
+
+    def with_action(action: str) -> list[str]:
+        rationales = list(rows[0]["rationales"])
+        rationales[NEXT_ACTION_SLOT] = action
+        return rationales
+
+    assert planner.generate(with_action("GotoLocation")) == "GotoLocation CounterTop"
+    assert planner.generate(with_action("")) == "GotoLocation CounterTop"
+    assert planner.generate(with_action("End")) == "End"
+    assert planner.generate(with_action("GotoLocation"), None, {"GotoLocation CounterTop"}) == "End"  # nothing else left
+    planner.config.avoid_futile_repeat = False
+    try:
+        assert planner.generate(with_action("GotoLocation")) == "End"
+    finally:
+        planner.config.avoid_futile_repeat = True
+
+
 def test_no_progress_guard_closes_cycles_back_to_an_earlier_situation() -> None:
     """A plan issued earlier in the same situation (same observation, same held objects) is futile when
     the episode comes back there: GotoLocation ArmChair grounded to armchair 1, 2, 1, ... is a cycle.

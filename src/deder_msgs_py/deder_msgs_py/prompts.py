@@ -25,6 +25,7 @@ QUERIES: tuple[str, ...] = (
     "What type of action should the next plan be?",
 )
 M_RATIONALES = len(QUERIES)
+NEXT_ACTION_SLOT = QUERIES.index("What type of action should the next plan be?")
 
 TRIPLE_SEP = "; "
 RATIONALE_SEP = " | "

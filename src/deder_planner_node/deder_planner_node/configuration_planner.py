@@ -21,7 +21,8 @@ class PlannerConfig:
     avoid_futile_repeat: bool = True
     """No-progress guard (not in the paper): a_t is the best beam hypothesis outside the plans the KG
     stage reports futile (``EpisodeKG.futile``: a_{t-1} when it changed nothing, and every plan already
-    issued in the same situation this episode). False: the paper's plain beam-search argmax."""
+    issued in the same situation this episode), and not ``End`` unless Φ_R's next-action rationale is
+    End. False: the paper's plain beam-search argmax."""
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field, the expectation and the value given."""

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from deder_msgs_py.prompts import planner_input
+from deder_msgs_py.prompts import NEXT_ACTION_SLOT, planner_input
 from deder_reasoner_node import checkpoint as ckpt
 from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
 from torch import nn
@@ -22,6 +22,14 @@ REQUIRED_FILES = (
     "policy_config.json", "config.json", "model.safetensors", "tokenizer.json",
     "tokenizer_config.json", "training_config.json", "data_hashes.json",
 )  # fmt: skip
+
+
+def _reasoned_end(rationales: Sequence[str]) -> bool:
+    """Whether Φ_R's next-action rationale says ``End`` (true when the set has no such slot)."""
+    if len(rationales) <= NEXT_ACTION_SLOT:
+        return True
+    words = rationales[NEXT_ACTION_SLOT].split()
+    return bool(words) and words[0].lower() == "end"
 
 
 class PlanningPolicy(nn.Module):
@@ -76,9 +84,13 @@ class PlanningPolicy(nn.Module):
     def generate(
         self, rationales: Sequence[str], allowed_objects: set[str] | None = None, avoid: Collection[str] = (),
     ) -> str:  # fmt: skip
-        """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names. ``avoid``
-        (plans that just made no progress) is skipped for the next-best hypothesis when the config's
-        ``avoid_futile_repeat`` is on and another hypothesis exists."""
+        """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names.
+
+        With the config's no-progress guard on (``avoid_futile_repeat``), the best hypothesis is
+        skipped for the next-best one that is allowed, if one exists, when it is in ``avoid`` (plans
+        that made no progress, ``EpisodeKG.futile``) or when it is ``End`` while Φ_R's next-action
+        rationale is not: ending early gives up the task.
+        """
         was_training = self.training
         self.eval()
         try:
@@ -89,8 +101,8 @@ class PlanningPolicy(nn.Module):
             )  # fmt: skip
             plans = (self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in ranked[:self.config.num_beams])
             best = next(plans)
-            if self.config.avoid_futile_repeat and avoid:
-                banned = {a.strip() for a in avoid}
+            if self.config.avoid_futile_repeat:
+                banned = {a.strip() for a in avoid} | ({"End"} if not _reasoned_end(rationales) else set())
                 if best in banned:
                     return next((p for p in plans if p not in banned), best)
             return best

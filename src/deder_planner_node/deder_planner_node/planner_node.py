@@ -45,7 +45,7 @@ def generation_parameters(policy: object) -> dict[str, ParamSpec]:
         # Off by default, as in DederPolicy; on, plans may only name the objects present in the KG.
         "constrained_decoding": ParamSpec(False, _bool, "restrict decoding to Table A.6 plans over the objects in the KG"),
         "avoid_futile_repeat": ParamSpec(policy.config.avoid_futile_repeat, _bool,
-                                         "no-progress guard: skip the plans KnowledgeGraph.avoid names (futile or closing a cycle)"),
+                                         "no-progress guard: skip KnowledgeGraph.avoid's plans, and End unless Φ_R's next action is End"),
     }
 
 

@@ -35,7 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
     p.add_argument("--guard", choices=("on", "off"),
                    help="Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a "
-                        "cycle); off is the paper's plain beam argmax (default: the checkpoint's setting, on)")
+                        "cycle, never End unless Φ_R's next-action rationale says so); off is the paper's "
+                        "plain beam argmax (default: the checkpoint's setting, on)")
     p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     p.set_defaults(func=run_eval)
