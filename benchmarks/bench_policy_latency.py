@@ -93,7 +93,7 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
         model.to(getattr(torch, dtype)).eval()
     inputs = _inputs(steps + warmup, triples, seed)
     times: dict[str, list[float]] = {"single_step": [], "iterative": []}
-    parts: dict[str, list[float]] = {f"{v}_{k}": [] for v in times for k in ("reasoner", "cpu")}
+    parts: dict[str, list[float]] = {f"{v}_{k}": [] for v in times for k in ("reasoner", "planner", "cpu")}
     for i in tqdm(range(len(inputs)), desc=f"{size}", leave=False):
         task, subgraph = inputs[i % len(inputs)]
         entities = subgraph_entities(subgraph) if train_steps == 0 else None
@@ -108,6 +108,7 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
             if i >= warmup:
                 times[name].append(t2 - t0)
                 parts[f"{name}_reasoner"].append(t1 - t0)
+                parts[f"{name}_planner"].append(t2 - t1)
                 parts[f"{name}_cpu"].append(c2 - c0)  # CPU time: what the step costs without contention
     result = {"size": size, "steps": len(times["single_step"]), "max_new_tokens": max_new_tokens, "triples": triples,
               "train_steps": train_steps, "shared_graph": shared_graph, "dtype": dtype,
@@ -189,11 +190,12 @@ def main() -> None:
                    not args.no_shared_graph, args.dtype, args.prompt_length)
         for s in args.sizes
     ]
-    print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13} {'CPU ms':>8}")
+    print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13} {'Φ_P':>7} {'CPU ms':>8}")
     for r in results:
         for name in ("single_step", "iterative"):
             print(f"{r['size']:6} {name:12} {r[name]['median_s'] * 1e3:10.1f} {r[name]['p99_s'] * 1e3:9.1f} "
-                  f"{r[name + '_reasoner']['median_s'] * 1e3:13.1f} {r[name + '_cpu']['median_s'] * 1e3:8.1f}")
+                  f"{r[name + '_reasoner']['median_s'] * 1e3:13.1f} {r[name + '_planner']['median_s'] * 1e3:7.1f} "
+                  f"{r[name + '_cpu']['median_s'] * 1e3:8.1f}")
         print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x wall, "
               f"{r['ratio_cpu']:.2f}x CPU (P = {r['prompt_length']}, {r['triples']} triples, {r['dtype']})")
     if args.json:
