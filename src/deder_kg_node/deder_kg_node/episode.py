@@ -21,7 +21,7 @@ class EpisodeKG:
         self.task = ""
         self.futile: set[str] = set()
         self._last_observation: str | None = None
-        self._situation: tuple | None = None  # (o_{t-1}, what the agent held then)
+        self._situation: tuple | None = None  # (o_t, what the agent holds): where a_t is issued
         self._tried: dict[tuple, set[str]] = {}  # situation -> plans issued in it this episode
 
     def reset(self, task: str) -> None:
