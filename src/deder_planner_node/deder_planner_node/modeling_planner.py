@@ -102,7 +102,9 @@ class PlanningPolicy(nn.Module):
             plans = (self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in ranked[:self.config.num_beams])
             best = next(plans)
             if self.config.avoid_futile_repeat:
-                banned = {a.strip() for a in avoid} | ({"End"} if not _reasoned_end(rationales) else set())
+                banned = {a.strip() for a in avoid}
+                if not _reasoned_end(rationales):
+                    banned.add("End")
                 if best in banned:
                     return next((p for p in plans if p not in banned), best)
             return best
