@@ -148,6 +148,11 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     episode = client.start_episode(tasks[1].description)
     client.publish_observation(AlfredEnv(tasks[1]).reset())
     assert client.wait_reply(episode, 0, 60.0).plan is not None
+    # Every inference was started by the lane, inline or via the executor; the counts reach /diagnostics.
+    client.wait_diagnostics(lambda d: all(int(d[n]["served"]) >= 2 for n in before), 15.0)
+    for name in before:
+        diag = client.diagnostics[name]
+        assert int(diag["lane_inline"]) + int(diag["lane_dispatched"]) >= int(diag["served"]) >= 2
     assert not stack[0].failed()
 
 

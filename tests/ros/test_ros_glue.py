@@ -217,3 +217,4 @@ def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_exec
     worker.join(5.0)
     _spin_until(executor, lambda: served == ["first", "slow", "newer"])
     assert threads[-1] != threading.current_thread().name and threads[-1] != "receipt"  # an executor worker
+    assert dict(lane.counts()) == {"lane_inline": "2", "lane_dispatched": "1"}

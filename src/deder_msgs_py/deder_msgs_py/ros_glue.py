@@ -130,6 +130,10 @@ class InferenceLane:
             if self._pending():  # parked while this ran; the executor may have skipped the busy group
                 self.guard.trigger()
 
+    def counts(self) -> list[tuple[str, str]]:
+        """How inferences were started so far, as /diagnostics key-value pairs (a NodeHealth source)."""
+        return [("lane_inline", str(self.inline)), ("lane_dispatched", str(self.dispatched))]
+
 
 def text_problem(text: Any, max_chars: int) -> str | None:
     """Why a plain-text payload (task, observation) is unusable, or None when it is fine."""
@@ -221,11 +225,16 @@ class NodeHealth:
         self.dropped = Counter()  # "stale" / "out_of_order" / node-specific kinds
         self.last_latency_ms = 0.0
         self.extra: dict[str, str] = {}  # node-specific values (episode, step, ...)
+        self._sources: list[Callable[[], list[tuple[str, str]]]] = []  # read at each report
         self._logged: set[str] = set()
         self._rejected_at_last_publish = 0
         self._lock = threading.Lock()  # callbacks of several groups count concurrently
         self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._timer = node.create_timer(period_s, self.publish, callback_group=callback_group)
+
+    def add_source(self, source: Callable[[], list[tuple[str, str]]]) -> None:
+        """Report the (key, value) pairs ``source()`` returns with every status, such as lane counts."""
+        self._sources.append(source)
 
     def reject(self, topic: str, reason: str) -> None:
         """Count a malformed payload; log each distinct reason once so a bad publisher cannot flood logs."""
@@ -259,6 +268,8 @@ class NodeHealth:
             values += [(f"dropped[{k}]", str(n)) for k, n in sorted(self.dropped.items())]
             values += [(f"rejected[{k}]", str(n)) for k, n in sorted(self.rejected.items())]
             values += sorted(self.extra.items())
+            for source in self._sources:
+                values += source()
             return NodeStatus(
                 node=self._node.get_name(), served=self.served_count, rejected=sum(self.rejected.values()),
                 dropped=sum(self.dropped.values()), last_latency_ms=self.last_latency_ms,

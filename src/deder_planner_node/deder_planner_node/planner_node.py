@@ -88,6 +88,7 @@ class PlannerNode(Node):
         self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
         self.info_pub = self.create_publisher(String, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
         self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
+        self.health.add_source(self.lane.counts)
         self.create_subscription(String, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
                                  callback_group=self.lane.receipt)
         # Constrained decoding needs the objects of the step's KG and the guard the plans to avoid, which

@@ -72,6 +72,7 @@ class ReasonerNode(Node):
         self.slot = LatestSlot()
         self.pub = self.create_publisher(String, RATIONALES_TOPIC, ros_glue.qos_profile(RATIONALES_TOPIC))
         self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
+        self.health.add_source(self.lane.counts)
         self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=self.lane.receipt)
         self.get_logger().info(f"ready: {identity}")
