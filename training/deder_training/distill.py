@@ -251,16 +251,26 @@ def reasoner_terms(
     return {"loss": l_rtn + policy.config.contrastive_weight * l_con, "l_rtn": l_rtn, "l_con": l_con}
 
 
-def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tokenizer=None) -> ReasoningPolicy:
-    """Algorithm 1, first loop: fit Φ_R (backbone and θ_Pre, θ_Pos, θ_Dec, Ψ) with L_Rtn + L_Con."""
-    _validate(records, config.reasoner.m)
-    tokenizer = tokenizer or tokenizer_from_records(records)
-    policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
+def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tokenizer=None,
+                           init: ReasoningPolicy | None = None) -> ReasoningPolicy:
+    """Algorithm 1, first loop: fit Φ_R (backbone and θ_Pre, θ_Pos, θ_Dec, Ψ) with L_Rtn + L_Con.
+
+    ``init``: continue from this trained Φ_R (its tokenizer and config; no copy pretraining), as an
+    aggregation round does (deder_training.dagger).
+    """
+    if init is not None:
+        _validate(records, init.config.m)
+        policy = init.train()
+    else:
+        _validate(records, config.reasoner.m)
+        tokenizer = tokenizer or tokenizer_from_records(records)
+        policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
     data = {"records_sha256": records_hash(records), "n_records": str(len(records))}
     n = len(records)
     run_dir = _run_dir(config, "reasoner")
     resuming = run_dir is not None and (run_dir / "checkpoints" / "last").exists()
-    if config.copy_pretrain_steps and not resuming and not getattr(policy.backbone, "deder_pretrained", False):
+    if (config.copy_pretrain_steps and init is None and not resuming
+            and not getattr(policy.backbone, "deder_pretrained", False)):
         from deder_msgs_py.prompts import reasoner_input
 
         from deder_training.pretrain import pretrain_copy
@@ -286,17 +296,23 @@ def generate_rationales(reasoner: ReasoningPolicy, records: Sequence[Record], ba
     return out
 
 
-def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, config: DistillConfig) -> PlanningPolicy:
+def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, config: DistillConfig,
+                          init: PlanningPolicy | None = None) -> PlanningPolicy:
     """Algorithm 1, second loop: fit Φ_P with L_Plan on rationales the trained Φ_R generates.
 
     Φ_R is frozen in this loop, so its rationales are generated once up front instead of per batch.
+    ``init``: continue from this trained Φ_P instead of a fresh one (an aggregation round).
     """
     _validate(records, reasoner.config.m)
     if config.planner_rationales == "generated":
         rationales = generate_rationales(reasoner, records, progress=config.progress)
     else:
         rationales = [list(r["rationales"]) for r in records]
-    policy = build_planning_policy(config.size, reasoner.tokenizer, config.planner, config.seed, config.pretrained_gpt2)
+    if init is not None:
+        policy = init.train()
+    else:
+        policy = build_planning_policy(config.size, reasoner.tokenizer, config.planner, config.seed,
+                                       config.pretrained_gpt2)
     data = {"records_sha256": records_hash(records), "n_records": str(len(records)), "rationales_sha256": records_hash([{"r": r} for r in rationales])}
     plans = [r["plan"] for r in records]
     n = len(records)

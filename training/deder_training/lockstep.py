@@ -20,14 +20,20 @@ def act_each(policies: Sequence[Any], observations: Sequence[str]) -> list[str]:
     return [p.act(o) for p, o in zip(policies, observations, strict=True)]
 
 
-def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int,
-                 act_batch: ActBatch = act_each) -> list[tuple[AlfredEnv, int]]:
+def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int, act_batch: ActBatch = act_each,
+                 envs: Sequence[AlfredEnv] | None = None) -> list[tuple[AlfredEnv, int]]:
     """Play ``(policy, task)`` episodes side by side; returns each episode's final env and error count.
+
+    ``envs``: the episodes' environments when the caller needs them while playing (one per episode, not
+    yet reset); by default they are made here.
 
     A batch that raises is retried one policy at a time so a single bad episode is counted as a policy
     error (its plan rejected by the simulator) without failing the others.
     """
-    envs = [AlfredEnv(task, max_steps=max_steps) for _, task in episodes]
+    if envs is None:
+        envs = [AlfredEnv(task, max_steps=max_steps) for _, task in episodes]
+    elif len(envs) != len(episodes):
+        raise ValueError(f"run_lockstep: {len(envs)} envs for {len(episodes)} episodes")
     observations = [env.reset() for env in envs]
     for (policy, task), _ in zip(episodes, envs, strict=True):
         policy.reset(task.description)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -28,7 +28,13 @@ class PipelineConfig:
     seed: int = 0
     """Seed of data generation and of training."""
     n_trajectories: int = 312
-    """Expert trajectories in D_exp (the paper: 312)."""
+    """Expert trajectories in D_exp (the paper: 312); with ``tasks="alfred:DIR"``, ALFRED trials (each
+    also played with ``human_per_task`` human descriptions)."""
+    tasks: str = "procgen"
+    """Task source of D_exp: procgen (the embedded default, no dataset) or alfred:DIR (real ALFRED trials
+    in json_2.1.0 layout, with their human task descriptions; deder_training.task_sources)."""
+    human_per_task: int = 1
+    """alfred: episodes per trial with a human annotation as the task text, beside the templated one."""
     category_sizes: dict = field(default_factory=lambda: {
         "train": 312, "seen": 528, "unseen_spatial": 1415, "unseen_environment": 58})
     """Tasks per evaluation category (the paper: 312 / 528 / 1415 / 58)."""
@@ -68,10 +74,29 @@ class PipelineConfig:
     both: eval/ holds the free-decoding results, eval/constrained/ the constrained ones."""
     threads: int = 2
     """torch CPU threads (more than the free cores slows small models down sharply)."""
+    dagger_rounds: int = 0
+    """On-policy rationale aggregation rounds after the first (Φ_R, Φ_P) (deder_training.dagger; our
+    extension, not in the paper): roll the student out, label its states with the expert and the
+    teacher, continue training on D_Rtn plus every round's rows."""
+    dagger_beta: float = 0.5
+    """Mixing schedule: round r executes the expert's plan with probability beta^r, else the student's."""
+    dagger_fresh_tasks: int = 0
+    """Fresh procedural tasks rolled out in each round beside D_exp's own tasks (new per round)."""
+    dagger_reasoner_steps: int = 300
+    """Φ_R optimizer steps of each round (continuing from the previous round's Φ_R)."""
+    dagger_planner_steps: int = 500
+    """Φ_P optimizer steps of each round (continuing from the previous round's Φ_P)."""
+    eval_rounds: bool = False
+    """Also evaluate every earlier round's policy (constrained decoding), under eval/rounds/round<r>/."""
 
     def __post_init__(self) -> None:
         if self.n_trajectories < 1:
             raise ValueError(f"PipelineConfig.n_trajectories must be >= 1, got {self.n_trajectories}")
+        from deder_training.task_sources import parse_task_source
+
+        parse_task_source(self.tasks)
+        if self.human_per_task < 0:
+            raise ValueError(f"PipelineConfig.human_per_task must be >= 0, got {self.human_per_task}")
         unknown = set(self.category_sizes) - {"train", "seen", "unseen_spatial", "unseen_environment"}
         if unknown:
             raise ValueError(f"PipelineConfig.category_sizes: unknown categories {sorted(unknown)}")
@@ -80,6 +105,11 @@ class PipelineConfig:
         if not self.train_seeds or len(set(self.train_seeds)) != len(self.train_seeds):
             raise ValueError(f"PipelineConfig.train_seeds must name distinct seeds, got {self.train_seeds}")
         KGConfig(**self.kg)  # validates the KG fields early
+        for name in ("dagger_rounds", "dagger_fresh_tasks", "dagger_reasoner_steps", "dagger_planner_steps"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"PipelineConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= float(self.dagger_beta) <= 1.0:
+            raise ValueError(f"PipelineConfig.dagger_beta must be in [0, 1], got {self.dagger_beta}")
 
 
 def read_jsonl(path: Path) -> list[dict]:
@@ -116,12 +146,24 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     root = Path(config.out)
     d = {name: root / name for name in ("expert", "categories", "rationales", "kg", "eval")}
     expert_jsonl = d["expert"] / "expert.jsonl"
+    expert_tasks = d["expert"] / "tasks.jsonl"
     rationales_jsonl = d["rationales"] / "rationales.jsonl"
     records_jsonl = d["kg"] / "records.jsonl"
     kg_config = KGConfig(**config.kg)
 
     def expert(out: Path) -> None:
-        expert_dataset.build_expert_dataset(out, n_trajectories=config.n_trajectories, seed=config.seed)
+        from deder_training.task_sources import alfred_tasks, parse_task_source
+
+        kind, where = parse_task_source(config.tasks)
+        tasks = None
+        if kind == "alfred":
+            tasks, counts = alfred_tasks(where, config.n_trajectories, seed=config.seed, max_steps=config.max_steps,
+                                         human_per_task=config.human_per_task)
+            print(f"[expert] ALFRED trials {counts}: {len(tasks)} episodes")
+            if not tasks:
+                raise ValueError(f"{where}: no ALFRED trial the expert solves ({counts})")
+        expert_dataset.build_expert_dataset(out, n_trajectories=len(tasks) if tasks else config.n_trajectories,
+                                            seed=config.seed, tasks=tasks)
 
     def cats(out: Path) -> None:
         categories.build_and_save(out, expert_jsonl, sizes=config.category_sizes, seed=config.seed)
@@ -145,30 +187,61 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                      lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
                                      reasoner=ReasonerConfig(prompt_length=config.prompt_length))
 
-    def reasoner(seed: int) -> Callable[[Path], None]:
-        def run(out: Path) -> None:
-            policy = distill.train_reasoning_policy(read_jsonl(records_jsonl), _distill_config(out, seed))
-            policy.save_pretrained(out / "final")
-        return run
+    def training_records(round_files: Sequence[Path]) -> list[dict]:
+        """D_Rtn plus the rows of the aggregation rounds so far."""
+        rows = read_jsonl(records_jsonl)
+        for path in round_files:
+            rows += read_jsonl(path)
+        return rows
 
-    def planner(seed: int) -> Callable[[Path], None]:
+    def reasoner(seed: int, round_files: Sequence[Path] = (), init: Path | None = None) -> Callable[[Path], None]:
         def run(out: Path) -> None:
             from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-            reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
-            policy = distill.train_planning_policy(read_jsonl(records_jsonl), reasoning, _distill_config(out, seed))
+            cfg = _distill_config(out, seed)
+            if init is not None:
+                cfg.reasoner_steps = config.dagger_reasoner_steps
+            start = ReasoningPolicy.from_pretrained(init) if init is not None else None
+            policy = distill.train_reasoning_policy(training_records(round_files), cfg, init=start)
             policy.save_pretrained(out / "final")
-            export_policy(out.parent, kg_config)
+        return run
+
+    def planner(seed: int, round_files: Sequence[Path] = (), init: Path | None = None) -> Callable[[Path], None]:
+        def run(out: Path) -> None:
+            from deder_planner_node.modeling_planner import PlanningPolicy
+            from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+            cfg = _distill_config(out, seed)
+            if init is not None:
+                cfg.planner_steps = config.dagger_planner_steps
+            reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
+            start = PlanningPolicy.from_pretrained(init) if init is not None else None
+            policy = distill.train_planning_policy(training_records(round_files), reasoning, cfg, init=start)
+            policy.save_pretrained(out / "final")
+        return run
+
+    def aggregate(seed: int, round_index: int, student: tuple[Path, Path]) -> Callable[[Path], None]:
+        def run(out: Path) -> None:
+            from deder_training import dagger
+
+            tasks = dagger.round_tasks(expert_tasks, config.dagger_fresh_tasks, config.seed, round_index)
+            factory = evaluation.checkpoint_factory(*student, kg_config, constrained=True)
+            dagger.build_round(out, factory, tasks, round_index, beta=config.dagger_beta, seed=seed,
+                               max_steps=config.max_steps, teacher=config.teacher)
         return run
 
     def evaluate(out: Path) -> None:
-        checkpoints = {s: (root / f"seed{s}" / "reasoner" / "final", root / f"seed{s}" / "planner" / "final")
-                       for s in config.train_seeds}
+        checkpoints = {s: policy_parts(root / f"seed{s}", config.dagger_rounds) for s in config.train_seeds}
         for constrained, where in (("off", out), ("on", out / "constrained")):
             if config.constrained in (constrained, "both"):
                 evaluation.evaluate_checkpoints(checkpoints, d["categories"], where, max_steps=config.max_steps,
                                                 kg_config=kg_config, limit=config.eval_limit,
                                                 constrained=constrained == "on")
+        for r in range(config.dagger_rounds if config.eval_rounds else 0):  # the earlier rounds' policies
+            earlier = {s: policy_parts(root / f"seed{s}", r) for s in config.train_seeds}
+            evaluation.evaluate_checkpoints(earlier, d["categories"], out / "rounds" / f"round{r}",
+                                            max_steps=config.max_steps, kg_config=kg_config,
+                                            limit=config.eval_limit, constrained=True)
         # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
         cats = {name: evaluation.spread_subset(tasks, config.eval_limit)
                 for name, tasks in categories.load_categories(d["categories"]).items()}
@@ -178,8 +251,10 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                            config={"policy": name})
 
     data = {"seed": config.seed}
+    source = {} if config.tasks == "procgen" else {"tasks": config.tasks, "human_per_task": config.human_per_task,
+                                                   "max_steps": config.max_steps}
     stages = [
-        (Stage("expert", {**data, "n": config.n_trajectories}, (), expert), d["expert"]),
+        (Stage("expert", {**data, "n": config.n_trajectories, **source}, (), expert), d["expert"]),
         (Stage("categories", {**data, "sizes": config.category_sizes}, (expert_jsonl,), cats), d["categories"]),
         (Stage("rationales", {"teacher": config.teacher}, (expert_jsonl,), rationales), d["rationales"]),
         # The resolved KGConfig, defaults included: a changed default (say, the pinned relations) redoes g.
@@ -189,6 +264,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
              "lr": config.lr, "lr_schedule": config.lr_schedule}
     plan_train = {**train, "planner_batch_size": distill.DistillConfig.planner_batch_size}
     finals = []
+    round_config = {"beta": config.dagger_beta, "fresh_tasks": config.dagger_fresh_tasks, "teacher": config.teacher,
+                    "max_steps": config.max_steps, "kg": asdict(kg_config)}
     for seed in config.train_seeds:
         run_dir = root / f"seed{seed}"
         stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps,
@@ -196,24 +273,46 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                              (records_jsonl,), reasoner(seed)), run_dir / "reasoner"))
         stages.append((Stage(f"planner (seed {seed})", {**plan_train, "seed": seed, "steps": config.planner_steps},
                              (records_jsonl, run_dir / "reasoner" / "final"), planner(seed)), run_dir / "planner"))
-        finals += [run_dir / "reasoner" / "final", run_dir / "planner" / "final"]
+        round_files: list[Path] = []
+        for r in range(1, config.dagger_rounds + 1):
+            student = policy_parts(run_dir, r - 1)
+            here = run_dir / f"round{r}"
+            stages.append((Stage(f"aggregate (seed {seed}, round {r})", {**round_config, "seed": seed, "round": r},
+                                 (expert_tasks, *student), aggregate(seed, r, student)), here / "aggregate"))
+            round_files = [*round_files, here / "aggregate" / "records.jsonl"]
+            stages.append((Stage(f"reasoner (seed {seed}, round {r})",
+                                 {**train, "seed": seed, "steps": config.dagger_reasoner_steps},
+                                 (records_jsonl, *round_files, student[0]),
+                                 reasoner(seed, round_files, student[0])), here / "reasoner"))
+            stages.append((Stage(f"planner (seed {seed}, round {r})",
+                                 {**plan_train, "seed": seed, "steps": config.dagger_planner_steps},
+                                 (records_jsonl, *round_files, here / "reasoner" / "final", student[1]),
+                                 planner(seed, round_files, student[1])), here / "planner"))
+        finals += policy_parts(run_dir, config.dagger_rounds)
     stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps,
-                                  "limit": config.eval_limit, "constrained": config.constrained},
+                                  "limit": config.eval_limit, "constrained": config.constrained,
+                                  "eval_rounds": config.eval_rounds},
                          (d["categories"], *finals), evaluate), d["eval"]))
     return stages
 
 
-def export_policy(run_dir: Path, kg_config: KGConfig) -> Path:
+def policy_parts(run_dir: Path, round_index: int) -> tuple[Path, Path]:
+    """(Φ_R, Φ_P) final checkpoints of one training seed after ``round_index`` aggregation rounds."""
+    base = run_dir if round_index == 0 else run_dir / f"round{round_index}"
+    return base / "reasoner" / "final", base / "planner" / "final"
+
+
+def export_policy(run_dir: Path, kg_config: KGConfig, round_index: int = 0) -> Path:
     """``run_dir/policy``: the DederPolicy layout ``deder up --checkpoint`` and ``deder eval`` load
-    (``kg_config.json`` + links to the final Φ_R and Φ_P checkpoints)."""
+    (``kg_config.json`` + links to the final Φ_R and Φ_P checkpoints of the last aggregation round)."""
     policy = run_dir / "policy"
     policy.mkdir(exist_ok=True)
     (policy / "kg_config.json").write_text(json.dumps(asdict(kg_config), indent=2, default=list))
-    for part in ("reasoner", "planner"):
+    for part, target in zip(("reasoner", "planner"), policy_parts(run_dir, round_index), strict=True):
         link = policy / part
         if link.is_symlink() or link.exists():
             link.unlink()
-        link.symlink_to(Path("..") / part / "final", target_is_directory=True)
+        link.symlink_to(Path("..") / target.relative_to(run_dir), target_is_directory=True)
     return policy
 
 
@@ -227,6 +326,9 @@ def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> 
     (root / "pipeline_config.json").write_text(json.dumps(asdict(config), indent=2, default=str))
     stages = build_stages(config)
     for stage, out in stages:
+        if stage.name == "eval":  # every seed's policy is trained: export it before evaluating
+            for seed in config.train_seeds:
+                export_policy(root / f"seed{seed}", KGConfig(**config.kg), config.dagger_rounds)
         run_stage(stage, out, log=log)
     log(f"results: {stages[-1][1] / 'results.json'} and sr_gc.png; serve the policy with "
         f"`deder up --checkpoint {root / f'seed{config.train_seeds[0]}' / 'policy'}`")

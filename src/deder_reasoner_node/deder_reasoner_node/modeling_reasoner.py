@@ -33,6 +33,28 @@ REQUIRED_FILES = (
 POOL_NAMES = ("prefix", "postfix", "decoder_prompt")
 
 
+#: The fixed cost of one more decoder call, in decoder positions (measured on the tiny size: a call of
+#: 8 rows costs about as much as 100 more positions in one call).
+GROUP_CALL_POSITIONS = 100
+
+
+def slot_length_groups(slot_lengths: Sequence[int], rows: int, prompt_length: int,
+                       call_positions: int = GROUP_CALL_POSITIONS) -> list[list[int]]:
+    """Partition the slots into decoder calls: slots sorted by target length, cut where it minimises
+    the decoder positions (``rows`` x (prompt + longest target of the call)) plus ``call_positions`` per
+    call. Exact over the m - 1 cut points (m = 7: 64 partitions)."""
+    order = sorted(range(len(slot_lengths)), key=lambda s: slot_lengths[s])
+    n = len(order)
+    best: list[tuple[float, list[list[int]]]] = [(0.0, [])]
+    for end in range(1, n + 1):  # best[end]: the cheapest partition of order[:end]
+        options = []
+        for begin in range(end):
+            cost = (end - begin) * rows * (prompt_length + slot_lengths[order[end - 1]]) + call_positions
+            options.append((best[begin][0] + cost, [*best[begin][1], order[begin:end]]))
+        best.append(min(options, key=lambda x: x[0]))
+    return best[n][1]
+
+
 class ReasoningPolicy(nn.Module):
     """Φ_R: (task, subgraph text) -> m rationales, one per RL-specific query."""
 
@@ -142,31 +164,54 @@ class ReasoningPolicy(nn.Module):
 
     # ---- decoder side -------------------------------------------------------------------------------
     def rationale_log_likelihood(
-        self, z_hat: torch.Tensor, mask: torch.Tensor, rationales: Sequence[Sequence[str]]
+        self, z_hat: torch.Tensor, mask: torch.Tensor, rationales: Sequence[Sequence[str]],
+        call_positions: int = GROUP_CALL_POSITIONS,
     ) -> torch.Tensor:
-        """log Φ_Dec(r_i | ẑ_i; θ_Dec(i)) for every step and slot, teacher-forced -> (B, m)."""
+        """log Φ_Dec(r_i | ẑ_i; θ_Dec(i)) for every step and slot, teacher-forced -> (B, m).
+
+        The slots' rationales differ a lot in length (a target is 3 tokens, a state 10-24), so the rows
+        are decoded in groups of slots of similar length (``slot_length_groups``) instead of all padded
+        to the longest: the same log-likelihoods (the decoder is causal and padding is ignored), with
+        about a third fewer decoder positions on D_Rtn. A huge ``call_positions`` gives one call.
+        """
         b, m, t, d = z_hat.shape
         flat = [r for rs in rationales for r in rs]
         if len(flat) != b * m:
             raise ValueError(f"expected {m} rationales per step, got {[len(rs) for rs in rationales]}")
-        eos, pad = self.tokenizer.eos_token_id, self.tokenizer.pad_token_id
         cap = self.config.max_target_tokens
+        eos = self.tokenizer.eos_token_id
         targets = [ids[: cap - 1] + [eos] for ids in self.tokenizer(flat, add_special_tokens=False)["input_ids"]]
+        slot_len = [max(len(targets[r * m + s]) for r in range(b)) for s in range(m)]
+        z_rows, mask_rows = z_hat.reshape(b * m, t, d), mask.reshape(b * m, t)
+        order, parts = [], []
+        for group in slot_length_groups(slot_len, b, self.config.prompt_length, call_positions):
+            rows = [r * m + s for r in range(b) for s in group]
+            order += rows
+            parts.append(self._teacher_forced(z_rows, mask_rows, [targets[i] for i in rows], rows))
+        ll = torch.cat(parts)
+        inverse = torch.empty(b * m, dtype=torch.long, device=ll.device)
+        inverse[torch.tensor(order, device=ll.device)] = torch.arange(b * m, device=ll.device)
+        return ll[inverse].view(b, m)
+
+    def _teacher_forced(self, z_rows: torch.Tensor, mask_rows: torch.Tensor, targets: list[list[int]],
+                        rows: list[int]) -> torch.Tensor:
+        """Sequence log-likelihood of ``targets`` (token ids ending in EOS) for flat rows ``rows`` of ẑ."""
+        m, device = self.config.m, z_rows.device
         longest = max(len(x) for x in targets)
-        labels = torch.full((b * m, longest), IGNORE_INDEX, dtype=torch.long, device=z_hat.device)
-        dec_in = torch.full((b * m, longest), pad, dtype=torch.long, device=z_hat.device)
+        labels = torch.full((len(rows), longest), IGNORE_INDEX, dtype=torch.long, device=device)
+        dec_in = torch.full((len(rows), longest), self.tokenizer.pad_token_id, dtype=torch.long, device=device)
         start = self.backbone.config.decoder_start_token_id
         for row, ids in enumerate(targets):
             labels[row, : len(ids)] = torch.tensor(ids)
             dec_in[row, : len(ids)] = torch.tensor([start] + ids[:-1])
-        slots = torch.arange(m, device=z_hat.device).repeat(b)
-        embeds = torch.cat([self.decoder_prompt[slots], self.backbone.get_input_embeddings()(dec_in)], dim=1)
+        index = torch.tensor(rows, device=device)
+        embeds = torch.cat([self.decoder_prompt[index % m], self.backbone.get_input_embeddings()(dec_in)], dim=1)
         hidden = self.backbone.decoder(
             inputs_embeds=embeds,
-            encoder_hidden_states=z_hat.reshape(b * m, t, d),
-            encoder_attention_mask=mask.reshape(b * m, t).long(),
-        ).last_hidden_state[:, self.config.prompt_length :]  # (B*m, L, d): drop the prompt positions
-        return sequence_log_likelihood(_lm_logits(self.backbone, hidden), labels).view(b, m)
+            encoder_hidden_states=z_rows[index],
+            encoder_attention_mask=mask_rows[index].long(),
+        ).last_hidden_state[:, self.config.prompt_length :]  # drop the prompt positions
+        return sequence_log_likelihood(_lm_logits(self.backbone, hidden), labels)
 
     def _decode(self, z_hat: torch.Tensor, mask: torch.Tensor, slots: list[int]) -> list[str]:
         """Greedy-decode rows of ẑ (N, T, d) with their slots' decoder prompts into strings."""

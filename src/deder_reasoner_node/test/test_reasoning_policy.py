@@ -76,3 +76,43 @@ def test_psi_ablations_are_switches_of_the_same_parameters(make_reasoner) -> Non
     assert names["none"] == set()
     assert names["causal"] | names["gated"] == names["causal_gated"]
     assert names["plain"] and not names["plain"] & names["causal_gated"]
+
+
+def test_slot_length_groups_cut_where_padding_costs_more_than_a_call() -> None:
+    from deder_reasoner_node.modeling_reasoner import slot_length_groups
+
+    lengths = [8, 11, 9, 5, 7, 3, 2]
+    assert slot_length_groups(lengths, rows=8, prompt_length=8, call_positions=10**9) == [[6, 5, 3, 4, 0, 2, 1]]
+    groups = slot_length_groups(lengths, rows=8, prompt_length=8, call_positions=0)
+    assert groups == [[6], [5], [3], [4], [0], [2], [1]]  # free calls: no padding at all
+    middle = slot_length_groups(lengths, rows=8, prompt_length=8)
+    assert sorted(s for g in middle for s in g) == list(range(7)) and 1 < len(middle) < 7
+
+
+def test_grouped_teacher_forcing_gives_the_one_call_losses_and_gradients(make_reasoner, records) -> None:
+    """The throughput change (slots decoded in length groups) keeps L_Rtn and its gradients: compared with
+    the one padded call, and with every rationale decoded alone (no padding at all)."""
+    policy = make_reasoner()
+    rows = records[:4]
+    texts = [r["rationales"] for r in rows]
+
+    def loss_and_grads(call_positions):
+        policy.zero_grad(set_to_none=True)
+        z_hat, mask = policy.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+        ll = policy.rationale_log_likelihood(z_hat, mask, texts, call_positions=call_positions)
+        rationale_loss(ll).backward()
+        return ll.detach(), {n: p.grad.clone() for n, p in policy.named_parameters() if p.grad is not None}
+
+    one_ll, one_grads = loss_and_grads(10**9)
+    grouped_ll, grouped_grads = loss_and_grads(0)  # every slot its own call: the most regrouping
+    torch.testing.assert_close(grouped_ll, one_ll, atol=1e-4, rtol=0)
+    assert one_grads.keys() == grouped_grads.keys()
+    for name, grad in one_grads.items():
+        torch.testing.assert_close(grouped_grads[name], grad, atol=1e-4, rtol=1e-4)
+    with torch.no_grad():  # each (step, slot) on its own
+        z_hat, mask = policy.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
+        for b in range(len(rows)):
+            for i in range(policy.config.m):
+                others = [[texts[b][i]] * policy.config.m]
+                alone = policy.rationale_log_likelihood(z_hat[b : b + 1], mask[b : b + 1], others)[0, i]
+                assert abs(float(alone) - float(one_ll[b, i])) < 1e-4

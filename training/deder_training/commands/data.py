@@ -27,6 +27,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         b.add_argument(f"--{name}", type=int, default=default, help=f"tasks in {name} (default {default})")
     b.add_argument("--source", choices=("procgen", "alfworld", "alfred"), default="procgen",
                    help="task source of D_exp: procedural (default), ALFWorld games or ALFRED trajectories")
+    b.add_argument("--tasks", metavar="alfred:DIR",
+                   help="real ALFRED trials from DIR (json_2.1.0 layout, e.g. ../shared/data/alfred/json_2.1.0/train): "
+                        "their initial states, kept where the expert wins, each also played with --human-per-task "
+                        "human descriptions; --n then counts trials")
+    b.add_argument("--human-per-task", type=int, default=1,
+                   help="with --tasks alfred: episodes per trial with a human description (default 1)")
     b.add_argument("--data", type=Path, help="shared data folder with alfworld/ and alfred/ (for --source)")
     b.add_argument("--split", help="split of --source (default valid_train for alfworld, train for alfred)")
     b.add_argument("--no-categories", action="store_true", help="build D_exp only")
@@ -39,14 +45,30 @@ def run_build(args: argparse.Namespace) -> int:
     from deder_training.expert_dataset import build_expert_dataset, expert_solves, real_tasks
 
     tasks = None
-    if args.source != "procgen":
+    if args.tasks:
+        from deder_training.task_sources import alfred_tasks, parse_task_source
+
+        try:
+            kind, where = parse_task_source(args.tasks)
+            if kind != "alfred":
+                raise ValueError(f"--tasks takes alfred:DIR, got {args.tasks!r} (procgen is the default)")
+            tasks, counts = alfred_tasks(where, args.n, seed=args.seed, max_steps=args.max_steps,
+                                         human_per_task=args.human_per_task)
+        except (ValueError, FileNotFoundError) as err:
+            print(f"deder data build: error: {err}")
+            return 2
+        print(f"alfred: {counts}; {len(tasks)} episodes (templated + human descriptions)")
+        if not tasks:
+            print("deder data build: error: no ALFRED trial the expert solves")
+            return 1
+    elif args.source != "procgen":
         if args.data is None:
             print(f"--source {args.source} needs --data (the folder holding alfworld/ and alfred/)")
             return 2
         pool = real_tasks(args.source, args.data, args.split)
         tasks = [t for t in pool if expert_solves(t, args.max_steps)][: args.n]
         print(f"{args.source}: {len(pool)} tasks loaded, {len(tasks)} expert-solvable kept")
-    jsonl = build_expert_dataset(args.out / "expert", n_trajectories=args.n, seed=args.seed,
+    jsonl = build_expert_dataset(args.out / "expert", n_trajectories=len(tasks) if tasks else args.n, seed=args.seed,
                                  max_steps=args.max_steps, tasks=tasks)
     manifest = json.loads((jsonl.parent / "manifest.json").read_text())
     print(f"D_exp: {manifest['trajectories']} trajectories, {manifest['transitions']} transitions, "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 DESCRIPTION = """\
 Run the whole DeDer pipeline, resumable stage by stage:
@@ -58,13 +59,47 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="evaluate Φ_P with decoding constrained to the plan grammar and the KG's objects, "
                         "without, or both (default: %(default)s)")
     p.add_argument("--threads", type=int, default=defaults.threads, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--tasks", default=defaults.tasks, metavar="procgen|alfred:DIR",
+                   help="task source of D_exp: procgen (default, no dataset) or alfred:DIR, real ALFRED trials "
+                        "(json_2.1.0 layout, e.g. ../shared/data/alfred/json_2.1.0/train) with their human "
+                        "descriptions; --trajectories then counts trials")
+    p.add_argument("--human-per-task", type=int, default=defaults.human_per_task,
+                   help="alfred: episodes per trial with a human annotation as the task text (default: %(default)s)")
+    g = p.add_argument_group("on-policy aggregation (DAgger; our extension, not in the paper)")
+    g.add_argument("--dagger-rounds", type=int, default=defaults.dagger_rounds,
+                   help="rounds of rolling the student out, labelling its states with the expert and the teacher, "
+                        "and training on; 0 = the paper's offline distillation (default: %(default)s)")
+    g.add_argument("--dagger-beta", type=float, default=defaults.dagger_beta,
+                   help="round r executes the expert's plan with probability beta^r (default: %(default)s)")
+    g.add_argument("--dagger-fresh-tasks", type=int, default=defaults.dagger_fresh_tasks,
+                   help="new procedural tasks per round beside D_exp's own (default: %(default)s)")
+    g.add_argument("--dagger-reasoner-steps", type=int, default=defaults.dagger_reasoner_steps,
+                   help="Φ_R steps per round (default: %(default)s)")
+    g.add_argument("--dagger-planner-steps", type=int, default=defaults.dagger_planner_steps,
+                   help="Φ_P steps per round (default: %(default)s)")
+    g.add_argument("--eval-rounds", action="store_true",
+                   help="also evaluate every earlier round's policy (constrained), under eval/rounds/")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from deder_training.pipeline import PipelineConfig, run_pipeline
 
-    config = PipelineConfig(
+    try:
+        config = _config(args, PipelineConfig)
+    except ValueError as err:
+        print(f"deder pipeline: error: {err}", file=sys.stderr)
+        return 2
+    try:
+        run_pipeline(config)
+    except (ValueError, FileNotFoundError) as err:  # bad data paths or contents: say which, no traceback
+        print(f"deder pipeline: error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class, imported lazily
+    return PipelineConfig(
         out=args.out, seed=args.seed, n_trajectories=args.trajectories,
         category_sizes={"train": args.train_size, "seen": args.seen_size,
                         "unseen_spatial": args.unseen_spatial_size,
@@ -76,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         kg={"encoder": args.kg_encoder}, threads=args.threads,
         prompt_length=args.prompt_length, batch_size=args.batch_size,
         lr=args.lr, lr_schedule=args.lr_schedule, constrained=args.constrained,
+        tasks=args.tasks, human_per_task=args.human_per_task, dagger_rounds=args.dagger_rounds,
+        dagger_beta=args.dagger_beta, dagger_fresh_tasks=args.dagger_fresh_tasks,
+        dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
+        eval_rounds=args.eval_rounds,
     )
-    run_pipeline(config)
-    return 0
