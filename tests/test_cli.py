@@ -8,3 +8,26 @@ def test_top_level_help_lists_commands():
     out = subprocess.run([sys.executable, "-m", "deder_training.cli", "--help"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "usage: deder" in out.stdout
+
+
+def test_pipeline_rejects_bad_values_with_one_line_and_no_traceback(tmp_path, capsys):
+    import torch
+
+    from deder_training.cli import main
+
+    cases = [(["--dagger-beta", "2"], "dagger_beta must be in [0, 1]"),
+             (["--dagger-rounds", "-1"], "dagger_rounds must be >= 0"),
+             (["--tasks", "alfred:"], "task source must be 'procgen' or 'alfred:DIR'"),
+             (["--device", "tpu"], "device must be")]
+    if not torch.cuda.is_available():
+        cases.append((["--device", "cuda"], "sees no CUDA device"))
+    for extra, message in cases:
+        assert main(["pipeline", "--out", str(tmp_path / "run"), *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert err.startswith("deder pipeline: error: ") and message in err and err.count("\n") == 1, err
+        assert not (tmp_path / "run").exists()
+    # A data folder that does not exist: the same one line from the real process, and exit 1.
+    out = subprocess.run([sys.executable, "-m", "deder_training.cli", "pipeline", "--out", str(tmp_path / "run"),
+                          "--tasks", f"alfred:{tmp_path / 'nowhere'}"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1 and "deder pipeline: error: ALFRED folder not found" in out.stderr
+    assert "Traceback" not in out.stderr

@@ -76,6 +76,9 @@ class DistillConfig:
     """Local directory of pretrained GPT-2 weights (else the HF cache for `paper`, else random)."""
     progress: bool = True
     """Show tqdm bars."""
+    device: str = "cpu"
+    """torch device of both loops (``cuda``, ``cuda:1``, ...); checkpoints are written the same either way
+    and the trained policies come back on the CPU, where the nodes and evaluation run them."""
     reasoner: ReasonerConfig = field(default_factory=ReasonerConfig)
     """Φ_R hyperparameters (prompt length, Ψ variant, mode, margin, ...)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -95,6 +98,7 @@ class DistillConfig:
             raise ValueError(f"DistillConfig.lr must be > 0, got {self.lr!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"DistillConfig.lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        resolve_device(self.device)
         if not 0.0 <= float(self.warmup_fraction) < 1.0:
             raise ValueError(f"DistillConfig.warmup_fraction must be in [0, 1), got {self.warmup_fraction!r}")
 
@@ -106,6 +110,19 @@ class DistillConfig:
         if self.lr_schedule == "cosine":
             scale *= 0.5 * (1.0 + math.cos(math.pi * min(step, steps) / max(1, steps)))
         return self.lr * scale
+
+
+def resolve_device(name: str) -> torch.device:
+    """``torch.device(name)``, with a clear error for a malformed name or a CUDA device that is absent."""
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device must be a torch device such as cpu or cuda, got {name!r}") from err
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r}: this torch build sees no CUDA device (torch.cuda.is_available() is False)")
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"device must be cpu or cuda[:N], got {name!r}")
+    return device
 
 
 def records_hash(records: Sequence[Record]) -> str:
@@ -193,6 +210,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
     if resumed is not None:
         policy = resumed.train()
         log.info("%s: resuming from step %d", desc, start)
+    policy.to(resolve_device(config.device))
     optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=config.lr)
     if state_dir is not None:
         ckpt.load_training_state(state_dir, optimizer)
@@ -213,7 +231,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
             metrics.append({"step": step + 1, **values})
         if (step + 1) % config.save_every == 0 or step + 1 == steps:
             _save(run_dir, policy, optimizer, step + 1, config, data, metrics)
-    return policy.eval(), metrics
+    return policy.cpu().eval(), metrics
 
 
 def reasoner_terms(
@@ -276,6 +294,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
         from deder_training.pretrain import pretrain_copy
 
         texts = [reasoner_input(r["task"], r["subgraph"]) for r in records]
+        policy.backbone.to(resolve_device(config.device))
         pretrain_copy(policy.backbone, policy.tokenizer, texts, config.copy_pretrain_steps, lr=config.lr,
                       seed=config.seed, max_input_tokens=config.reasoner.max_input_tokens, progress=config.progress)
 
@@ -305,7 +324,9 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     """
     _validate(records, reasoner.config.m)
     if config.planner_rationales == "generated":
+        reasoner.to(resolve_device(config.device))
         rationales = generate_rationales(reasoner, records, progress=config.progress)
+        reasoner.cpu()
     else:
         rationales = [list(r["rationales"]) for r in records]
     if init is not None:

@@ -74,6 +74,8 @@ class PipelineConfig:
     both: eval/ holds the free-decoding results, eval/constrained/ the constrained ones."""
     threads: int = 2
     """torch CPU threads (more than the free cores slows small models down sharply)."""
+    device: str = "cpu"
+    """torch device of the training loops (cuda when a GPU is at hand); evaluation runs on the CPU."""
     dagger_rounds: int = 0
     """On-policy rationale aggregation rounds after the first (Φ_R, Φ_P) (deder_training.dagger; our
     extension, not in the paper): roll the student out, label its states with the expert and the
@@ -105,6 +107,9 @@ class PipelineConfig:
         if not self.train_seeds or len(set(self.train_seeds)) != len(self.train_seeds):
             raise ValueError(f"PipelineConfig.train_seeds must name distinct seeds, got {self.train_seeds}")
         KGConfig(**self.kg)  # validates the KG fields early
+        from deder_training.distill import resolve_device
+
+        resolve_device(self.device)
         for name in ("dagger_rounds", "dagger_fresh_tasks", "dagger_reasoner_steps", "dagger_planner_steps"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"PipelineConfig.{name} must be >= 0, got {getattr(self, name)}")
@@ -185,6 +190,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                      planner_steps=config.planner_steps, batch_size=config.batch_size,
                                      copy_pretrain_steps=config.copy_pretrain_steps,
                                      lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
+                                     device=config.device,
                                      reasoner=ReasonerConfig(prompt_length=config.prompt_length))
 
     def training_records(round_files: Sequence[Path]) -> list[dict]:

@@ -76,7 +76,7 @@ def pretrain_copy(
             group["lr"] = lr * min(1.0, (step + 1) / warmup)
         batch = copy_batch([ids[i] for i in rng.sample(range(len(ids)), min(batch_size, len(ids)))], rng,
                            max_target, tokenizer.pad_token_id, tokenizer.eos_token_id, start_id)
-        loss = backbone(**batch).loss
+        loss = backbone(**{k: v.to(backbone.device) for k, v in batch.items()}).loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(backbone.parameters(), 1.0)

@@ -48,8 +48,8 @@ def write_json(path: Path, obj: Any) -> None:
 
 
 def save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
-    """Save tensors as safetensors (contiguous, detached copies; tied weights are stored once each)."""
-    save_file({k: v.detach().contiguous().clone() for k, v in tensors.items()}, str(path))
+    """Save tensors as safetensors (contiguous, detached CPU copies; tied weights are stored once each)."""
+    save_file({k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}, str(path))
 
 
 def write_manifest(directory: Path, kind: str) -> None:

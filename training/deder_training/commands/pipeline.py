@@ -59,6 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="evaluate Φ_P with decoding constrained to the plan grammar and the KG's objects, "
                         "without, or both (default: %(default)s)")
     p.add_argument("--threads", type=int, default=defaults.threads, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--device", default=defaults.device,
+                   help="torch device of the training loops: cpu or cuda[:N] (default: %(default)s)")
     p.add_argument("--tasks", default=defaults.tasks, metavar="procgen|alfred:DIR",
                    help="task source of D_exp: procgen (default, no dataset) or alfred:DIR, real ALFRED trials "
                         "(json_2.1.0 layout, e.g. ../shared/data/alfred/json_2.1.0/train) with their human "
@@ -114,5 +116,5 @@ def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class
         tasks=args.tasks, human_per_task=args.human_per_task, dagger_rounds=args.dagger_rounds,
         dagger_beta=args.dagger_beta, dagger_fresh_tasks=args.dagger_fresh_tasks,
         dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
-        eval_rounds=args.eval_rounds,
+        eval_rounds=args.eval_rounds, device=args.device,
     )
