@@ -1,0 +1,70 @@
+"""Rows per second of the Φ_R training loop (L_Rtn + L_Con, forward, backward and AdamW), tiny size.
+
+Compares the teacher-forced decoder with the slots in length groups (the default) against one padded
+call over every slot (the code before session 8); both compute the same losses. A row is one D_Rtn row
+the step supervises (anchor, positive or negative: L_Rtn covers all of them).
+
+Run: ``.venv/bin/python benchmarks/bench_distill_throughput.py [--records RUN/kg/records.jsonl]
+[--steps 20] [--threads 2]``. Without ``--records`` it uses synthetic steps (shorter texts than D_Rtn).
+Time it alone on the machine; the load average is printed beside the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import time
+
+import torch
+from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from deder_reasoner_node.modeling_reasoner import GROUP_CALL_POSITIONS
+
+from deder_training import distill
+from deder_training.model_sizes import build_reasoning_policy
+from deder_training.tokenization import tokenizer_from_records
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--records", help="a D_Rtn records.jsonl (e.g. runs/default/kg/records.jsonl)")
+    parser.add_argument("--steps", type=int, default=20, help="timed optimizer steps per variant (default 20)")
+    parser.add_argument("--warmup", type=int, default=3, help="untimed steps first (default 3)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument("--batch-size", type=int, default=8, help="anchors per step (default 8, the pipeline's)")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    if args.records:
+        with open(args.records) as f:
+            records = [json.loads(line) for line in f if line.strip()]
+    else:
+        from deder_reasoner_node.synthetic_steps import synthetic_records
+
+        records = synthetic_records(n_episodes=40, seed=0)
+    tokenizer = tokenizer_from_records(records)
+    print(f"{len(records)} rows; {args.threads} threads; load average {os.getloadavg()[0]:.2f}")
+    for name, call_positions in (("one padded call", 10**9), ("length groups", GROUP_CALL_POSITIONS)):
+        policy = build_reasoning_policy("tiny", tokenizer, ReasonerConfig(prompt_length=8), 0).train()
+        optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=1e-3)
+        original = policy.rationale_log_likelihood
+        policy.rationale_log_likelihood = lambda z, m, r, _f=original, _c=call_positions: _f(z, m, r, _c)
+        rows, elapsed = 0, 0.0
+        for step in range(args.warmup + args.steps):
+            rng = random.Random(step)
+            batch = rng.sample(range(len(records)), min(args.batch_size, len(records)))
+            triplets = distill.contrastive_triplets(records, batch, random.Random(step))
+            t0 = time.perf_counter()
+            terms = distill.reasoner_terms(policy, records, batch, rng)
+            optimizer.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            optimizer.step()
+            if step >= args.warmup:
+                elapsed += time.perf_counter() - t0
+                rows += len(set(batch) | {j for t in triplets for j in t[1:]})
+        print(f"{name:>16}: {1000 * elapsed / args.steps:7.1f} ms/step, {rows / elapsed:5.1f} rows/s "
+              f"(load average {os.getloadavg()[0]:.2f})")
+
+
+if __name__ == "__main__":
+    main()
