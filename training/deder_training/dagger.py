@@ -94,7 +94,9 @@ class LabellingEpisode:
             self.left_out["expert gives up"] += 1
         else:
             self.rows.append(row)
-        executed = label if self.rng.random() < self.beta and is_table_plan(label) else student_plan
+        # Only a label the student could learn is executed: an expert's End here would give the task up.
+        expert_turn = self.rng.random() < self.beta and is_table_plan(label) and label != "End"
+        executed = label if expert_turn else student_plan
         if executed != label:
             # The expert's belief must follow what was really done: its previous plan is the student's
             # (a malformed one changes nothing), a goto it expected no longer applies, and the student's

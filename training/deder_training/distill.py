@@ -303,6 +303,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
 
     policy, metrics = _loop(policy, config.reasoner_steps, config, run_dir, data, loss_fn, "Φ_R")
     policy.metrics = metrics
+    policy.provenance = (_config_json(config), data)  # what save_pretrained of the final policy records
     return policy
 
 
@@ -344,4 +345,5 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
 
     policy, metrics = _loop(policy, config.planner_steps, config, _run_dir(config, "planner"), data, loss_fn, "Φ_P")
     policy.metrics = metrics
+    policy.provenance = (_config_json(config), data)  # what save_pretrained of the final policy records
     return policy

@@ -209,7 +209,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                 cfg.reasoner_steps = config.dagger_reasoner_steps
             start = ReasoningPolicy.from_pretrained(init) if init is not None else None
             policy = distill.train_reasoning_policy(training_records(round_files), cfg, init=start)
-            policy.save_pretrained(out / "final")
+            policy.save_pretrained(out / "final", *policy.provenance)
         return run
 
     def planner(seed: int, round_files: Sequence[Path] = (), init: Path | None = None) -> Callable[[Path], None]:
@@ -223,7 +223,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
             reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
             start = PlanningPolicy.from_pretrained(init) if init is not None else None
             policy = distill.train_planning_policy(training_records(round_files), reasoning, cfg, init=start)
-            policy.save_pretrained(out / "final")
+            policy.save_pretrained(out / "final", *policy.provenance)
         return run
 
     def aggregate(seed: int, round_index: int, student: tuple[Path, Path]) -> Callable[[Path], None]:
