@@ -31,3 +31,13 @@ def test_pipeline_rejects_bad_values_with_one_line_and_no_traceback(tmp_path, ca
                           "--tasks", f"alfred:{tmp_path / 'nowhere'}"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 1 and "deder pipeline: error: ALFRED folder not found" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_eval_and_up_on_a_missing_path_end_in_one_error_line(tmp_path):
+    missing = str(tmp_path / "no_such_policy")
+    for argv, name in ((["eval", "--policy", missing], "eval"), (["up", "--checkpoint", missing], "up")):
+        out = subprocess.run([sys.executable, "-m", "deder_training.cli", *argv], capture_output=True, text=True,
+                             timeout=120, env={**__import__("os").environ, "DEDER_DEBUG": "0"})
+        assert out.returncode == 1, (argv, out.stderr)
+        assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "Traceback" not in out.stderr
+        assert out.stderr.startswith(f"deder {name}: error: ") and "no_such_policy" in out.stderr

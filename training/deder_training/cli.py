@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -24,14 +25,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions that report a user mistake (a bad value, a missing or corrupt file or checkpoint):
+    they end a command with one ``deder <cmd>: error: ...`` line instead of a traceback."""
+    from deder_reasoner_node.checkpoint import CheckpointError
+
+    return ValueError, OSError, CheckpointError
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``deder`` console script; returns the process exit code."""
+    """Entry point of the ``deder`` console script; returns the process exit code.
+
+    A user mistake ends in one error line and exit 1; ``DEDER_DEBUG=1`` shows the traceback instead.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except user_errors() as err:
+        if os.environ.get("DEDER_DEBUG") == "1":
+            raise
+        print(f"deder {args.command}: error: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

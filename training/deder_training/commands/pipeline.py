@@ -92,11 +92,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"deder pipeline: error: {err}", file=sys.stderr)
         return 2
-    try:
-        run_pipeline(config)
-    except (ValueError, FileNotFoundError) as err:  # bad data paths or contents: say which, no traceback
-        print(f"deder pipeline: error: {err}", file=sys.stderr)
-        return 1
+    run_pipeline(config)  # bad data paths or contents end in deder's one error line (cli.main)
     return 0
 
 
