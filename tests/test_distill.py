@@ -173,6 +173,35 @@ def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> N
         planner.config.avoid_futile_repeat = True
 
 
+def test_guard_falls_back_to_the_next_admissible_plan_when_every_beam_is_futile(trained, rows) -> None:
+    """A traced run repeated `GotoLocation SinkBasin` -> `Nothing happens.` 20 times because all three
+    beams were futile. The guard now rejects futile plans inside the constrained search, so the answer is
+    the best admissible plan outside them, never a futile one, as long as the grammar has one left."""
+    from deder_planner_node.beam_search import ranked_beam_search
+    from deder_planner_node.plan_grammar import build_trie
+
+    _, planner, _ = trained
+    rationales, objects = rows[0]["rationales"], {"CounterTop", "Apple", "Fridge"}
+    trie = build_trie(planner.tokenizer, objects)
+    decode = lambda ids: planner.tokenizer.decode(ids, skip_special_tokens=True).strip()  # noqa: E731
+    beams = planner.config.num_beams
+    top = [decode(x) for x in ranked_beam_search(planner.backbone, planner.prompt_ids(rationales),
+                                                 planner.tokenizer.eos_token_id, beams, 40, trie)[:beams]]
+    assert len(top) == beams
+    banned = set(top)
+    for _ in range(3):  # ban the answer again and again: each time a new admissible plan comes back
+        plan = planner.generate(rationales, objects, banned)
+        assert plan not in banned and plan != "End"
+        words = plan.split()
+        assert words[0] in PLAN_GRAMMAR and set(words[1:]) <= objects
+        banned.add(plan)
+    planner.config.avoid_futile_repeat = False
+    try:
+        assert planner.generate(rationales, objects, banned) == top[0]  # the guard off: the plain argmax
+    finally:
+        planner.config.avoid_futile_repeat = True
+
+
 def test_no_progress_guard_ends_only_when_the_next_action_rationale_says_end(trained, rows, monkeypatch) -> None:
     """With the guard on, a best hypothesis ``End`` gives way to the next one unless Φ_R's next-action
     rationale is End; off, or with nothing else left, the best stands. The search is fixed so the
@@ -183,7 +212,11 @@ def test_no_progress_guard_ends_only_when_the_next_action_rationale_says_end(tra
     _, planner, _ = trained
     ids = {p: planner.tokenizer(p, add_special_tokens=False)["input_ids"] for p in ("End", "GotoLocation CounterTop")}
     assert all(planner.tokenizer.decode(v, skip_special_tokens=True).strip() == p for p, v in ids.items())
-    monkeypatch.setattr(modeling, "ranked_beam_search", lambda *a, **k: [ids["End"], ids["GotoLocation CounterTop"]])
+
+    def search(model, prompt, eos, beams, budget, trie=None, reject=None):  # ranks End first, as a stub
+        return [x for x in (ids["End"], ids["GotoLocation CounterTop"]) if reject is None or not reject(x)]
+
+    monkeypatch.setattr(modeling, "ranked_beam_search", search)
 
     def with_action(action: str) -> list[str]:
         rationales = list(rows[0]["rationales"])

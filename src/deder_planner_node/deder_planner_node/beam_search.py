@@ -8,6 +8,8 @@ hypotheses have ended (``early_stopping=True``), which for 2–4 token plans is 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import torch
 from transformers import DynamicCache, GPT2LMHeadModel
 
@@ -46,8 +48,14 @@ def ranked_beam_search(
     num_beams: int,
     max_new_tokens: int,
     trie: PlanTrie | None = None,
+    reject: Callable[[Sequence[int]], bool] | None = None,
 ) -> list[list[int]]:
-    """The search's hypotheses, best first (the first is :func:`beam_search`'s answer)."""
+    """The search's hypotheses, best first (the first is :func:`beam_search`'s answer).
+
+    ``reject(ids)`` (optional) is asked of every beam before it may end: a rejected one cannot take
+    EOS (a beam with no other continuation drops out), so the search goes on to the best hypotheses it
+    accepts. The result is empty when the ``num_beams`` beams find none; a wider search may.
+    """
     device = model.device
     cache = DynamicCache()
     out = model(
@@ -60,6 +68,10 @@ def ranked_beam_search(
     for step in range(max_new_tokens):
         if trie is not None:
             logp = _mask_to_trie(logp, beams, trie)
+        if reject is not None:
+            for row, prefix in enumerate(beams):
+                if reject(prefix):
+                    logp[row, eos_id] = float("-inf")
         total = (scores[:, None] + logp).view(-1)  # (k*V,)
         top = total.topk(min(2 * num_beams, total.numel()))
         vocab = logp.shape[-1]
@@ -92,6 +104,7 @@ def ranked_beam_search(
         logp = out.logits[:, -1].float().log_softmax(-1)  # (k, V)
     if len(finished) < num_beams:
         # Budget spent: live beams compete with the finished ones, length-normalised, as generate() does.
-        finished.extend((s / max(1, len(b)), b) for s, b in zip(scores.tolist(), beams, strict=True))
+        finished.extend((s / max(1, len(b)), b) for s, b in zip(scores.tolist(), beams, strict=True)
+                        if reject is None or not reject(b))
     ranked = sorted(finished, key=lambda f: f[0], reverse=True)  # stable: ties keep finishing order
     return [list(ids) for _, ids in ranked]

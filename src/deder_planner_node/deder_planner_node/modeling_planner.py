@@ -24,6 +24,10 @@ REQUIRED_FILES = (
 )  # fmt: skip
 
 
+#: The widest search the no-progress guard tries before it gives up and returns the unguarded best.
+GUARD_MAX_BEAMS = 64
+
+
 def _reasoned_end(rationales: Sequence[str]) -> bool:
     """Whether Φ_R's next-action rationale says ``End`` (true when the set has no such slot)."""
     if len(rationales) <= NEXT_ACTION_SLOT:
@@ -86,28 +90,33 @@ class PlanningPolicy(nn.Module):
     ) -> str:  # fmt: skip
         """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names.
 
-        With the config's no-progress guard on (``avoid_futile_repeat``), the best hypothesis is
-        skipped for the next-best one that is allowed, if one exists, when it is in ``avoid`` (plans
-        that made no progress, ``EpisodeKG.futile``) or when it is ``End`` while Φ_R's next-action
-        rationale is not: ending early gives up the task.
+        With the config's no-progress guard on (``avoid_futile_repeat``), a hypothesis in ``avoid``
+        (plans that made no progress, ``EpisodeKG.futile``), or ``End`` while Φ_R's next-action
+        rationale is not (ending early gives up the task), is rejected inside the search: it takes no
+        beam slot, so the answer is the best plan outside them, with a trie the next-best admissible
+        one even when every first-ranked beam was banned (the search widens, up to GUARD_MAX_BEAMS
+        beams, until one is found). Only if no plan at all is left does the unguarded best come back.
         """
         was_training = self.training
         self.eval()
         try:
             trie = build_trie(self.tokenizer, allowed_objects) if allowed_objects is not None else None
-            ranked = ranked_beam_search(
+            search = lambda beams, reject=None: ranked_beam_search(  # noqa: E731
                 self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
-                self.config.num_beams, self.config.max_new_tokens, trie,
+                beams, self.config.max_new_tokens, trie, reject,
             )  # fmt: skip
-            plans = (self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in ranked[:self.config.num_beams])
-            best = next(plans)
+            decode = lambda ids: self.tokenizer.decode(ids, skip_special_tokens=True).strip()  # noqa: E731
             if self.config.avoid_futile_repeat:
                 banned = {a.strip() for a in avoid}
                 if not _reasoned_end(rationales):
                     banned.add("End")
-                if best in banned:
-                    return next((p for p in plans if p not in banned), best)
-            return best
+                beams = self.config.num_beams
+                while beams <= GUARD_MAX_BEAMS:  # wider until a plan outside the banned ones is found
+                    ranked = search(beams, lambda ids: decode(ids) in banned)
+                    if ranked:
+                        return decode(ranked[0])
+                    beams *= 4
+            return decode(search(self.config.num_beams)[0])
         finally:
             self.train(was_training)
 
