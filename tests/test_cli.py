@@ -41,3 +41,23 @@ def test_eval_and_up_on_a_missing_path_end_in_one_error_line(tmp_path):
         assert out.returncode == 1, (argv, out.stderr)
         assert out.stderr.strip().splitlines() == [out.stderr.strip()] and "Traceback" not in out.stderr
         assert out.stderr.startswith(f"deder {name}: error: ") and "no_such_policy" in out.stderr
+
+
+def test_pipeline_preset_long_sets_an_aggregation_round_and_explicit_flags_win():
+    import argparse
+
+    from deder_training.commands import pipeline as command
+    from deder_training.pipeline import PRESETS, PipelineConfig
+
+    parser = argparse.ArgumentParser()
+    command.register(parser.add_subparsers())
+    config = lambda *argv: command._config(parser.parse_args(["pipeline", *argv]), PipelineConfig)  # noqa: E731
+    default = config()
+    assert default == PipelineConfig() and default.dagger_rounds == 0 and default.constrained == "on"
+    long = config("--preset", "long")
+    assert long.dagger_rounds == PRESETS["long"]["dagger_rounds"] == 1
+    assert long.dagger_fresh_tasks == 312 and long.eval_rounds is True
+    assert long.reasoner_steps == default.reasoner_steps  # a preset changes only what it names
+    mixed = config("--preset", "long", "--dagger-rounds", "0", "--dagger-fresh-tasks", "5")
+    assert (mixed.dagger_rounds, mixed.dagger_fresh_tasks, mixed.eval_rounds) == (0, 5, True)
+    assert config("--dagger-rounds", "2").dagger_rounds == 2

@@ -17,7 +17,7 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
         out=str(tmp_path / "run"), n_trajectories=6,
         category_sizes={"train": 3, "seen": 3, "unseen_spatial": 3, "unseen_environment": 2},
         train_seeds=(0, 1), max_steps=4, reasoner_steps=2, planner_steps=2, batch_size=2, copy_pretrain_steps=2,
-        kg={"encoder": "lexical"}, threads=1,
+        kg={"encoder": "lexical"}, threads=1, constrained="both",
     )
     logs: list[str] = []
     eval_dir = run_pipeline(config, log=logs.append)
@@ -43,6 +43,7 @@ def test_pipeline_runs_end_to_end_and_resumes(tmp_path):
     assert sum(e.policy_errors for e in result.episodes) == 0
     # Every stage ran once; the rerun skips them all.
     assert sum("running" in line for line in logs) == 4 + 2 * 2 + 1
+    assert str(eval_dir / "constrained" / "results.json") in logs[-1]
     rerun: list[str] = []
     run_pipeline(config, log=rerun.append)
     assert not any("running" in line for line in rerun)

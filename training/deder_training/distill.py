@@ -307,12 +307,16 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
     return policy
 
 
-def generate_rationales(reasoner: ReasoningPolicy, records: Sequence[Record], batch_size: int = 16, progress: bool = True) -> list[list[str]]:
-    """Φ_R's own rationale set for every record (the planner's training input in Algorithm 1)."""
+def generate_rationales(reasoner: ReasoningPolicy, records: Sequence[Record], batch_size: int = 256,
+                        progress: bool = True) -> list[list[str]]:  # fmt: skip
+    """Φ_R's own rationale set for every record (the planner's training input in Algorithm 1), in the
+    records' order; each batch is decoded by ``generate_batch`` in chunks of similar input length."""
     out: list[list[str]] = []
-    for i in tqdm(range(0, len(records), batch_size), desc="Φ_R rationales", disable=not progress):
-        chunk = records[i : i + batch_size]
-        out.extend(reasoner.generate_batch([r["task"] for r in chunk], [r["subgraph"] for r in chunk]))
+    with tqdm(total=len(records), desc="Φ_R rationales", unit="row", disable=not progress) as bar:
+        for i in range(0, len(records), batch_size):
+            chunk = records[i : i + batch_size]
+            out.extend(reasoner.generate_batch([r["task"] for r in chunk], [r["subgraph"] for r in chunk]))
+            bar.update(len(chunk))
     return out
 
 

@@ -69,9 +69,10 @@ class PipelineConfig:
     """Peak learning rate of both loops."""
     lr_schedule: str = "cosine"
     """constant or cosine, after a linear warm-up over 5% of the steps (DistillConfig.lr_schedule)."""
-    constrained: str = "both"
-    """Evaluate Φ_P's decoding constrained to the plan grammar and the KG's objects (on), free (off), or
-    both: eval/ holds the free-decoding results, eval/constrained/ the constrained ones."""
+    constrained: str = "on"
+    """Evaluate Φ_P's decoding constrained to the plan grammar and the KG's objects (on, the default:
+    what the nodes serve), free (off), or both: eval/ holds the free-decoding results, eval/constrained/
+    the constrained ones (with "on" alone, eval/constrained/ too)."""
     threads: int = 2
     """torch CPU threads (more than the free cores slows small models down sharply)."""
     device: str = "cpu"
@@ -115,6 +116,15 @@ class PipelineConfig:
                 raise ValueError(f"PipelineConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= float(self.dagger_beta) <= 1.0:
             raise ValueError(f"PipelineConfig.dagger_beta must be in [0, 1], got {self.dagger_beta}")
+
+
+#: Named budgets of ``deder pipeline --preset``: PipelineConfig fields a preset sets (flags given on the
+#: command line still win). ``long``: the default, then one on-policy aggregation round over D_exp's
+#: tasks and as many fresh ones, every round evaluated (about 75 minutes on the 2-core CPU; docs/RESULTS.md).
+PRESETS: dict[str, dict] = {
+    "default": {},
+    "long": {"dagger_rounds": 1, "dagger_fresh_tasks": 312, "eval_rounds": True},
+}
 
 
 def read_jsonl(path: Path) -> list[dict]:
@@ -336,6 +346,7 @@ def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> 
             for seed in config.train_seeds:
                 export_policy(root / f"seed{seed}", KGConfig(**config.kg), config.dagger_rounds)
         run_stage(stage, out, log=log)
-    log(f"results: {stages[-1][1] / 'results.json'} and sr_gc.png; serve the policy with "
+    results = stages[-1][1] / ("constrained" if config.constrained != "off" else "")
+    log(f"results: {results / 'results.json'} and sr_gc.png; serve the policy with "
         f"`deder up --checkpoint {root / f'seed{config.train_seeds[0]}' / 'policy'}`")
     return stages[-1][1]

@@ -36,6 +36,9 @@ POOL_NAMES = ("prefix", "postfix", "decoder_prompt")
 #: The fixed cost of one more decoder call, in decoder positions (measured on the tiny size: a call of
 #: 8 rows costs about as much as 100 more positions in one call).
 GROUP_CALL_POSITIONS = 100
+#: Steps per batched decode in generate_batch: larger batches are cut into chunks of similar input
+#: length (measured on the tiny size, 2 threads: 32 sorted rows 43 rows/s, 16 unsorted 31).
+GENERATE_CHUNK = 32
 
 
 def slot_length_groups(slot_lengths: Sequence[int], rows: int, prompt_length: int,
@@ -222,7 +225,22 @@ class ReasoningPolicy(nn.Module):
 
     @torch.no_grad()
     def generate_batch(self, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
-        """m rationales for each of a batch of steps (single-step: one decode; iterative: m decodes)."""
+        """m rationales for each of a batch of steps (single-step: one decode; iterative: m decodes).
+
+        More than GENERATE_CHUNK steps are decoded in chunks of steps of similar input length (less
+        padding; each step's rationales are the same as decoded alone), returned in the order given.
+        """
+        if len(tasks) != len(subgraphs):
+            raise ValueError(f"generate_batch: {len(tasks)} tasks but {len(subgraphs)} subgraphs")
+        if len(tasks) > GENERATE_CHUNK:
+            lengths = [len(x) for x in self._ids([reasoner_input(t, g) for t, g in zip(tasks, subgraphs)])]
+            order = sorted(range(len(tasks)), key=lengths.__getitem__)
+            out: list[list[str]] = [[] for _ in tasks]
+            for start in range(0, len(order), GENERATE_CHUNK):
+                part = order[start : start + GENERATE_CHUNK]
+                for i, rationales in zip(part, self.generate_batch([tasks[i] for i in part], [subgraphs[i] for i in part])):
+                    out[i] = rationales
+            return out
         was_training, m = self.training, self.config.m
         self.eval()
         try:

@@ -71,6 +71,28 @@ def test_batched_generation_matches_one_step_at_a_time(make_reasoner, records) -
         torch.testing.assert_close(z_b[i, :, :n], z_1[0, :, :n], atol=1e-5, rtol=1e-4)
 
 
+def test_generation_past_the_chunk_size_sorts_by_length_and_keeps_the_order(make_reasoner, records, monkeypatch) -> None:
+    """Over GENERATE_CHUNK steps the batch is decoded in length-sorted chunks; every step still gets the
+    rationales it gets alone, in the order given."""
+    import deder_reasoner_node.modeling_reasoner as modeling
+
+    policy = make_reasoner(trained=True)
+    rows = [records[i % len(records)] for i in (9, 0, 5, 3, 9, 1, 7)]
+    whole = policy.generate_batch([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    calls: list[int] = []
+    inner = modeling.ReasoningPolicy.prompted_encodings
+
+    def counting(self, tasks, *args, **kwargs):
+        calls.append(len(tasks))
+        return inner(self, tasks, *args, **kwargs)
+
+    monkeypatch.setattr(modeling, "GENERATE_CHUNK", 3)
+    monkeypatch.setattr(modeling.ReasoningPolicy, "prompted_encodings", counting)
+    chunked = policy.generate_batch([r["task"] for r in rows], [r["subgraph"] for r in rows])
+    assert calls == [3, 3, 1]
+    assert chunked == whole == [policy.generate(r["task"], r["subgraph"]) for r in rows]
+
+
 def test_psi_ablations_are_switches_of_the_same_parameters(make_reasoner) -> None:
     names = {v: {n for n, _ in make_reasoner(psi=v).psi.named_parameters()} for v in ("causal_gated", "causal", "gated", "none", "plain")}
     assert names["none"] == set()

@@ -18,12 +18,17 @@ A rerun skips finished stages whose config and inputs are unchanged."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from deder_training.pipeline import PipelineConfig
+    from deder_training.pipeline import PRESETS, PipelineConfig
 
     defaults = PipelineConfig()
     p = sub.add_parser("pipeline", help="run the main job (expert data -> rationales -> Φ_R -> Φ_P -> eval)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=defaults.out, help="output root (default: %(default)s)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="default",
+                   help="named budget: default (about 30 minutes on a 2-core CPU) or long (the default plus "
+                        "one on-policy aggregation round over D_exp's tasks and 312 fresh ones, every round "
+                        "evaluated; about 75 minutes); flags given explicitly override the preset "
+                        "(default: %(default)s)")
     p.add_argument("--seed", type=int, default=defaults.seed, help="data and training seed (default: %(default)s)")
     p.add_argument("--trajectories", type=int, default=defaults.n_trajectories, help="expert trajectories (default: %(default)s)")
     p.add_argument("--train-size", type=int, default=defaults.category_sizes["train"], help="Train category size (default: %(default)s)")
@@ -68,19 +73,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--human-per-task", type=int, default=defaults.human_per_task,
                    help="alfred: episodes per trial with a human annotation as the task text (default: %(default)s)")
     g = p.add_argument_group("on-policy aggregation (DAgger; our extension, not in the paper)")
-    g.add_argument("--dagger-rounds", type=int, default=defaults.dagger_rounds,
+    g.add_argument("--dagger-rounds", type=int, default=None,
                    help="rounds of rolling the student out, labelling its states with the expert and the teacher, "
-                        "and training on; 0 = the paper's offline distillation (default: %(default)s)")
+                        f"and training on; 0 = the paper's offline distillation (default: {defaults.dagger_rounds}, "
+                        f"--preset long: {PRESETS['long']['dagger_rounds']})")
     g.add_argument("--dagger-beta", type=float, default=defaults.dagger_beta,
                    help="round r executes the expert's plan with probability beta^r (default: %(default)s)")
-    g.add_argument("--dagger-fresh-tasks", type=int, default=defaults.dagger_fresh_tasks,
-                   help="new procedural tasks per round beside D_exp's own (default: %(default)s)")
+    g.add_argument("--dagger-fresh-tasks", type=int, default=None,
+                   help=f"new procedural tasks per round beside D_exp's own (default: {defaults.dagger_fresh_tasks}, "
+                        f"--preset long: {PRESETS['long']['dagger_fresh_tasks']})")
     g.add_argument("--dagger-reasoner-steps", type=int, default=defaults.dagger_reasoner_steps,
                    help="Φ_R steps per round (default: %(default)s)")
     g.add_argument("--dagger-planner-steps", type=int, default=defaults.dagger_planner_steps,
                    help="Φ_P steps per round (default: %(default)s)")
-    g.add_argument("--eval-rounds", action="store_true",
-                   help="also evaluate every earlier round's policy (constrained), under eval/rounds/")
+    g.add_argument("--eval-rounds", action="store_true", default=None,
+                   help="also evaluate every earlier round's policy (constrained), under eval/rounds/ "
+                        "(on with --preset long)")
     p.set_defaults(func=run)
 
 
@@ -97,6 +105,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class, imported lazily
+    from deder_training.pipeline import PRESETS
+
+    defaults, preset = PipelineConfig(), PRESETS[args.preset]
+
+    def pick(name: str):  # an explicit flag, else the preset's value, else PipelineConfig's default
+        given = getattr(args, name)
+        return given if given is not None else preset.get(name, getattr(defaults, name))
+
     return PipelineConfig(
         out=args.out, seed=args.seed, n_trajectories=args.trajectories,
         category_sizes={"train": args.train_size, "seen": args.seen_size,
@@ -109,8 +125,8 @@ def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class
         kg={"encoder": args.kg_encoder}, threads=args.threads,
         prompt_length=args.prompt_length, batch_size=args.batch_size,
         lr=args.lr, lr_schedule=args.lr_schedule, constrained=args.constrained,
-        tasks=args.tasks, human_per_task=args.human_per_task, dagger_rounds=args.dagger_rounds,
-        dagger_beta=args.dagger_beta, dagger_fresh_tasks=args.dagger_fresh_tasks,
+        tasks=args.tasks, human_per_task=args.human_per_task, dagger_rounds=pick("dagger_rounds"),
+        dagger_beta=args.dagger_beta, dagger_fresh_tasks=pick("dagger_fresh_tasks"),
         dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
-        eval_rounds=args.eval_rounds, device=args.device,
+        eval_rounds=pick("eval_rounds"), device=args.device,
     )
