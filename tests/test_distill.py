@@ -73,6 +73,34 @@ def test_an_interrupted_run_resumes_to_the_same_weights(rows, tmp_path) -> None:
         train_reasoning_policy(rows[:-1], _config(output_dir=str(tmp_path / "b"), **steps))
 
 
+def test_a_corrupt_last_checkpoint_falls_back_to_the_newest_intact_one(rows, tmp_path, caplog) -> None:
+    """A damaged `last` (a truncated weights file) no longer fails every rerun: the run resumes from the
+    newest intact step, says so, and reaches the uninterrupted weights; scratch files of a killed save
+    are removed and never listed in a manifest."""
+    import logging
+
+    steps = dict(reasoner_steps=6, save_every=2)
+    straight = train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "a"), **steps))
+    train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), reasoner_steps=4, save_every=2))
+    ckpts = tmp_path / "b" / "reasoner" / "checkpoints"
+    weights = ckpts / "000004" / "pretrained_model" / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])  # a save cut short
+    (ckpts / "000004" / "pretrained_model" / ".tmp_killed_save").write_text("half")
+    with caplog.at_level(logging.WARNING, logger="deder_training.distill"):
+        resumed = train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), **steps))
+    assert "resuming from checkpoint 000002" in caplog.text and "000004" in caplog.text
+    for (name, a), (_, b) in zip(straight.state_dict().items(), resumed.state_dict().items(), strict=True):
+        torch.testing.assert_close(a, b, msg=name)
+    rewritten = ckpts / "000004" / "pretrained_model"
+    assert not (rewritten / ".tmp_killed_save").exists()
+    assert not any(".tmp" in name for name in json.loads((rewritten / "manifest.json").read_text())["files"])
+    for step in ("000002", "000004", "000006"):  # every save damaged: a clear error, not a traceback loop
+        target = ckpts / step / "training_state" / "training_state.json"
+        target.write_text("{broken")
+    with pytest.raises(CheckpointError, match="no checkpoint can be resumed from"):
+        train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), reasoner_steps=8, save_every=2))
+
+
 def test_bad_records_are_rejected(rows) -> None:
     broken = [dict(rows[0], rationales=["only one"])]
     with pytest.raises(ValueError, match="m=7"):
@@ -117,6 +145,29 @@ def test_deder_policy_over_the_embodied_kg(trained) -> None:
     assert "CounterTop" in policy.last_step.subgraph or "Countertop" in policy.last_step.subgraph.title()
     policy.act("You arrive at loc 3. On the countertop 1, you see a apple 1.")
     assert "Apple" in policy.last_step.subgraph
+
+
+def test_deder_policy_refuses_non_text_and_oversized_inputs(trained) -> None:
+    """None / bytes are a TypeError saying what was expected; a task or observation past the nodes' text
+    limit is a ValueError at once (a 1 MB task once cost 5.6 s and +300 MB per step); the batch path too."""
+    from deder_kg_node.graph import KGConfig
+    from deder_msgs_py.schemas import MAX_TEXT_CHARS
+
+    from deder_training.deder_batch import deder_act_batch
+
+    reasoner, planner, _ = trained
+    policy = DederPolicy(reasoner, planner, deder_kg_factory(KGConfig(encoder="lexical")))
+    for bad, kind, words in ((None, TypeError, "must be str, got NoneType"), (b"put a pen on desk", TypeError, "decode bytes"),
+                             ("x" * (MAX_TEXT_CHARS + 1), ValueError, "over the limit")):
+        with pytest.raises(kind, match=words):
+            policy.reset(bad)
+    policy.reset("put a pen on desk.")
+    for bad, kind in ((None, TypeError), (b"You arrive.", TypeError), ("You see " * 1000, ValueError)):
+        with pytest.raises(kind, match="observation"):
+            policy.act(bad)
+        with pytest.raises(kind, match="observation"):
+            deder_act_batch([policy], [bad])
+    assert policy.act("You are in the middle of a room. Looking quickly around you, you see a desk 1.").split()
 
 
 def test_constrained_entities_are_the_whole_kg_not_only_the_retrieved_subgraph() -> None:

@@ -31,3 +31,52 @@ def test_human_descriptions_replace_the_templated_goal():
     assert all(h.description in t.annotations for t, h in zip(tasks[:20], human) if h in changed)
     with pytest.raises(ValueError, match="description kind"):
         with_description(tasks[:1], "poetry")
+
+
+@needs_data
+def test_malformed_and_unbuildable_games_are_rejected_with_their_reason_and_the_rest_runs(tmp_path):
+    """One unreadable or malformed game (binary, wrong JSON types, null fields) or one whose world cannot be
+    built (an object starts in a receptacle the problem does not list) is rejected and counted; the rest of
+    the split is evaluated, on every path (the loader checks buildability, so lockstep never meets it)."""
+    import json
+    import re
+    import shutil
+
+    from deder_training.sim.alfworld_games import TaskRejected, load_game
+
+    def loads(game) -> bool:
+        try:
+            return bool(load_game(game))
+        except TaskRejected:
+            return False
+
+    games = [g for g in sorted(SPLIT.glob("*/*/game.tw-pddl"))[:20] if loads(g)][:6]
+    assert len(games) == 6
+    split = tmp_path / "split"
+    dirs = []
+    for i, game in enumerate(games):
+        target = split / f"task{i}" / "trial"
+        shutil.copytree(game.parent, target)
+        dirs.append(target)
+    (dirs[0] / "game.tw-pddl").write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe binary")
+    (dirs[1] / "traj_data.json").write_text("[1, 2, 3]")
+    game = json.loads((dirs[2] / "game.tw-pddl").read_text())
+    game["pddl_problem"] = None
+    (dirs[2] / "game.tw-pddl").write_text(json.dumps(game))
+    traj = json.loads((dirs[3] / "traj_data.json").read_text())
+    traj["turk_annotations"], traj["scene"], traj["plan"] = None, None, {"high_pddl": [None]}
+    (dirs[3] / "traj_data.json").write_text(json.dumps(traj))
+    game = json.loads((dirs[4] / "game.tw-pddl").read_text())
+    game["pddl_problem"], n = re.subn(r"\(inReceptacle (\S+) (\S+)\)", r"(inReceptacle \1 Ghost_bar_1)",
+                                      game["pddl_problem"], count=1)
+    assert n == 1
+    (dirs[4] / "game.tw-pddl").write_text(json.dumps(game))
+
+    tasks, rejected = load_split(split)
+    reasons = " | ".join(rejected)
+    assert sum(rejected.values()) == 5 and len(tasks) == 1, rejected
+    assert "cannot read" in reasons and "expected a JSON object" in reasons and "no pddl_problem text" in reasons
+    assert "malformed game fields" in reasons and "initial state cannot be built" in reasons and "Ghost_bar_1" in reasons
+    report = evaluate_games(make_policy_factory("expert"), split, tmp_path / "out", descriptions=("templated",))
+    assert report["config"]["n_games"] == 1 and sum(report["config"]["rejected"].values()) == 5
+    assert [r["sr_mean"] for r in report["results"].values()] == [100.0]

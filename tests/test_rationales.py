@@ -233,3 +233,30 @@ def test_cli_reads_a_yaml_config(tmp_path, capsys):
     with pytest.raises(SystemExit, match="unknown teacher config keys"):
         deder_main(["rationales", "build", "--expert", str(expert), "--out", str(tmp_path / "z"),
                     "--config", str(config)])
+
+
+def test_an_unusable_endpoint_trips_the_circuit_breaker_and_keeps_what_was_accepted(tmp_path):
+    """The real openai teacher against a port nobody listens on (connection refused): after K transitions
+    in a row fail, `deder rationales build` stops with one line naming the endpoint and the cause, exit 1,
+    instead of rejecting all of D_exp one retry cycle at a time; replies received before stay cached."""
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as sock:  # a port that was free a moment ago: nothing answers there
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    expert = write_rows(tmp_path / "dexp.jsonl", fixture_rows())
+    config = tmp_path / "teacher.yaml"
+    config.write_text("teacher:\n  max_retries: 1\n  backoff_s: 0\n  timeout_s: 2\n")
+    argv = [sys.executable, "-m", "deder_training.cli", "rationales", "build", "--expert", str(expert),
+            "--out", str(tmp_path / "rtn"), "--teacher", "openai", "--model", "m", "--config", str(config),
+            "--base-url", f"http://127.0.0.1:{port}/v1", "--max-consecutive-failures", "3", "--no-progress"]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=300,
+                         env={**__import__("os").environ, "DEDER_DEBUG": "0"})
+    assert out.returncode == 1, out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("deder rationales: error: teacher openai") and "Traceback" not in out.stderr
+    assert f"127.0.0.1:{port}" in last and "3 transitions in a row" in last and "ConnectionError" in last
+    assert len(fixture_rows()) > 3  # it stopped early, not after rejecting every transition
+    assert (tmp_path / "rtn" / "teacher_cache.sqlite").exists()

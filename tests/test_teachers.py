@@ -255,8 +255,13 @@ def test_misconfigured_teachers_fail_with_clear_errors(tmp_path, monkeypatch):
         _model_location(str(tmp_path / "missing.gguf"))
     with pytest.raises(FileNotFoundError, match="neither a .gguf file nor a model directory"):
         _model_location(str(tmp_path))
-    with pytest.raises(ValueError, match="needs teacher.model"):
+    monkeypatch.delenv("DEDER_TEACHER_MODEL", raising=False)
+    monkeypatch.delenv("OPENAI_MODEL", raising=False)
+    with pytest.raises(ValueError, match="needs a model name"):
         make_teacher({"kind": "openai", "base_url": "http://127.0.0.1:1/v1"})
+    monkeypatch.setenv("OPENAI_MODEL", "from-env")  # the environment names it when the config does not
+    assert make_teacher({"kind": "openai", "base_url": "http://127.0.0.1:1/v1"}).config.model == "from-env"
+    monkeypatch.delenv("OPENAI_MODEL")
     monkeypatch.delenv("DEDER_TEACHER_BASE_URL", raising=False)
     monkeypatch.delenv("OPENAI_BASE_URL", raising=False)
     with pytest.raises(ValueError, match="needs a base URL"):

@@ -79,3 +79,16 @@ def test_existing_bag_is_never_overwritten(bag: Path) -> None:
 def test_bad_period_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="period_s"):
         write_bag(tmp_path / "b", EPISODES, period_s=0)
+
+
+def test_the_play_report_says_when_a_bag_has_no_reference_plans() -> None:
+    from deder_training.ros.bag_play import StepReport, format_report
+
+    bare = [StepReport(0, s, f"obs {s}", "", "GotoLocation Desk", 12.0) for s in range(3)]
+    text = format_report(bare)
+    assert "records no reference plans" in text and "nothing to compare" in text and "0 match" not in text
+    assert text.splitlines()[1].split()[2] == "n/a"
+    mixed = [StepReport(0, 0, "o", "GotoLocation Desk", "GotoLocation Desk", 1.0),
+             StepReport(0, 1, "o", "PickupObject Pen Desk", "GotoLocation Bed", 1.0),
+             StepReport(0, 2, "o", "", None, None)]
+    assert format_report(mixed).splitlines()[-1] == "3 steps, 2 answered, 1 of 2 recorded plans matched"

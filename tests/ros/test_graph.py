@@ -216,6 +216,34 @@ def test_parameters_are_validated_at_run_time(stack) -> None:
     assert set_param("num_beams", 3).successful  # the checkpoint's own value: later tests are unaffected
 
 
+def test_a_default_qos_task_publisher_starts_an_episode_and_a_latched_one_starts_one_only(stack, tasks) -> None:
+    """rclpy's plain `create_publisher(String, '/deder/task', 10)` is volatile: kg_node now matches it and
+    serves its episode; the client's transient-local publisher reaches both of kg_node's task readers,
+    and its task still starts exactly one episode."""
+    from std_msgs.msg import String
+
+    from deder_training.ros.graph import wait_until
+    from deder_training.sim.env import AlfredEnv
+
+    _, client = stack
+    plain = client.node.create_publisher(String, "/deder/task", 10)
+    try:
+        wait_until(lambda: plain.get_subscription_count() > 0, 20.0, "kg_node matching a volatile task publisher")
+        env = AlfredEnv(tasks[0], max_steps=MAX_STEPS)
+        first = env.reset()
+        before = client.kg_episode()
+        plain.publish(String(data=tasks[0].description))
+        wait_until(lambda: client.kg_episode() == before + 1, 20.0, "the episode of the volatile task")
+        client.publish_observation(first)
+        reply = client.wait_reply(before + 1, 0, 60.0)
+        assert reply.plan
+    finally:
+        client.node.destroy_publisher(plain)
+    latched = client.start_episode(tasks[1].description)
+    client.publish_observation(AlfredEnv(tasks[1], max_steps=MAX_STEPS).reset())
+    assert client.wait_reply(latched, 0, 60.0).plan and client.kg_episode() == latched == before + 2
+
+
 def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     """Runs last in this module: it moves the reasoner's (episode, step) gate far ahead."""
     from std_msgs.msg import String
@@ -244,3 +272,4 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     pub.publish(String(data=encode(KnowledgeGraph(episode=999, step=9, **kg))))  # an older episode
     client.wait_diagnostics(lambda d: int(d["reasoner_node"]["dropped_stale"]) == stale + 1, 15.0)
     assert not [r for r in client.replies if (r.episode, r.step) in ((1000, 3), (999, 9))]  # never served
+

@@ -64,8 +64,10 @@ def test_single_process_stack_with_constrained_decoding(tiny_checkpoint: Path, t
     assert [r.stack_plan for r in reports] == expected
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path, sig: int) -> None:
+@pytest.mark.parametrize(("sig", "twice"), [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGTERM, True)])
+def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path, sig: int, twice: bool) -> None:
+    """One signal stops every node with exit 0; a second one during the shutdown (an impatient user, an
+    init system repeating SIGTERM) lets the stop finish, with no traceback."""
     argv = [sys.executable, "-m", "deder_training.cli", "up", "--checkpoint", str(tiny_checkpoint),
             "--log-dir", str(tmp_path)]
     proc = subprocess.Popen(argv, env=ros_env(random.randint(101, 232)), stdout=subprocess.PIPE,
@@ -79,13 +81,21 @@ def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path, 
             assert time.monotonic() < deadline and proc.poll() is None, "nodes never became ready"
             time.sleep(0.2)
         proc.send_signal(sig)
+        seen = ""
+        if twice:
+            while "deder up: stopping" not in seen:  # the shutdown has begun: signal again inside it
+                line = proc.stdout.readline()
+                assert line, seen
+                seen += line
+            proc.send_signal(sig)
         rest, _ = proc.communicate(timeout=60)
+        rest = seen + rest
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     assert proc.returncode == 0, rest
-    assert "stopped (kg_node=0, reasoner_node=0, planner_node=0)" in rest
+    assert "stopped (kg_node=0, reasoner_node=0, planner_node=0)" in rest and "Traceback" not in rest
 
 
 def test_bag_record_and_play_cli(tiny_checkpoint: Path, tmp_path: Path) -> None:
@@ -106,3 +116,20 @@ def test_bag_record_and_play_cli(tiny_checkpoint: Path, tmp_path: Path) -> None:
     rows = json.loads(report.read_text())
     assert rows and all(r["stack_plan"] is not None for r in rows)
     assert f"{len(rows)} steps, {len(rows)} answered" in play.stdout
+
+
+def test_no_empty_scratch_folder_is_left_per_run(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """A policy folder carries its kg_config.json: nothing is written, so no `deder-kg-*` folder stays; a
+    pipeline seed folder without one gets a scratch folder holding it (removed at exit)."""
+    import shutil
+    import tempfile
+
+    before = set(Path(tempfile.gettempdir()).glob("deder-kg-*"))
+    overrides = stack_overrides(tiny_checkpoint)
+    assert set(Path(tempfile.gettempdir()).glob("deder-kg-*")) == before
+    assert overrides["kg_node"]["checkpoint"] == str(tiny_checkpoint.resolve())
+    bare = tmp_path / "seed0"  # the layout of a pipeline seed folder: reasoner/final, planner/final
+    for part in ("reasoner", "planner"):
+        shutil.copytree(tiny_checkpoint / part, bare / part / "final")
+    scratch = Path(stack_overrides(bare)["kg_node"]["checkpoint"])
+    assert (scratch / "kg_config.json").is_file() and scratch.parent.name.startswith("deder-kg-")

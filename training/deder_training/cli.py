@@ -19,9 +19,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"deder {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    debug = dict(action="store_true", default=argparse.SUPPRESS,
+                 help="show the Python traceback of an error instead of one line (as DEDER_DEBUG=1)")
+    parser.add_argument("--debug", **debug)
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         module = importlib.import_module(f"{commands.__name__}.{info.name}")
         module.register(sub)
+    for command in sub.choices.values():  # `deder eval --debug ...` works as well as `deder --debug eval`
+        command.add_argument("--debug", **debug)
     return parser
 
 
@@ -30,13 +35,16 @@ def user_errors() -> tuple[type[BaseException], ...]:
     they end a command with one ``deder <cmd>: error: ...`` line instead of a traceback."""
     from deder_reasoner_node.checkpoint import CheckpointError
 
-    return ValueError, OSError, CheckpointError
+    from deder_training.rationales.construction import TeacherUnavailable
+
+    return ValueError, OSError, CheckpointError, TeacherUnavailable
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``deder`` console script; returns the process exit code.
 
-    A user mistake ends in one error line and exit 1; ``DEDER_DEBUG=1`` shows the traceback instead.
+    A user mistake ends in one error line and exit 1; ``--debug`` or ``DEDER_DEBUG=1`` shows the
+    traceback instead.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -46,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except user_errors() as err:
-        if os.environ.get("DEDER_DEBUG") == "1":
+        if getattr(args, "debug", False) or os.environ.get("DEDER_DEBUG") == "1":
             raise
         print(f"deder {args.command}: error: {err}", file=sys.stderr)
         return 1

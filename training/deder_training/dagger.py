@@ -200,7 +200,7 @@ def round_tasks(tasks_jsonl: Path, fresh: int, seed: int, round_index: int) -> l
 
 
 def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_index: int, beta: float = 0.5,
-                seed: int = 0, max_steps: int = 50, teacher: str = "oracle", progress: bool = True) -> Path:
+                seed: int = 0, max_steps: int = 50, teacher: str | dict = "oracle", progress: bool = True) -> Path:
     """One aggregation round on disk: ``dagger.jsonl`` (labelled rows), ``rationales/`` (the teacher's
     D_Rtn build over them) and ``records.jsonl`` (accepted rows with rationales and the student's KG,
     ready for distillation). Episode ids are offset by 1,000,000 per round so they never collide with
@@ -215,7 +215,7 @@ def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_ind
     config = {"round": round_index, "beta": beta, "mixing_probability": mixing_probability(beta, round_index),
               "seed": seed, "max_steps": max_steps, "teacher": teacher, "tasks": len(tasks)}
     labelled = write_round(out_dir, kept, summary, config)
-    rationales = build_rationale_dataset(labelled, out_dir / "rationales", teacher_config={"kind": teacher},
+    rationales = build_rationale_dataset(labelled, out_dir / "rationales", teacher_config={"kind": teacher} if isinstance(teacher, str) else dict(teacher),
                                          progress=progress)
     subgraphs = {(r["episode"], r["step"]): r["subgraph"] for r in kept}
     records = out_dir / "records.jsonl"

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from deder_training.deder_policy import (
     DederPolicy,
     StepRecord,
+    check_text,
     planning_stage,
     subgraph_stage,
 )
@@ -33,6 +34,8 @@ def _act_shared(policies: Sequence[DederPolicy], observations: Sequence[str]) ->
     for p in policies:
         if p._kg_fn is None:
             raise RuntimeError("DederPolicy.act() called before reset(task)")
+    for o in observations:
+        check_text("observation", o)
     t0 = time.perf_counter()
     stages = [subgraph_stage(p._kg_fn, p.task, p.last_plan, o) for p, o in zip(policies, observations, strict=True)]
     t1 = time.perf_counter()

@@ -16,6 +16,7 @@ from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, subgraph_entities
+from deder_msgs_py.schemas import MAX_TEXT_CHARS
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
@@ -79,6 +80,18 @@ def deder_kg_factory(config=None) -> KgFactory:
     return factory
 
 
+def check_text(name: str, value: object) -> str:
+    """``value`` when it is usable text: a TypeError for anything but ``str`` (None, bytes, ...), a
+    ValueError past MAX_TEXT_CHARS, the limit the ROS nodes apply to the same payloads (a 1 MB task
+    would otherwise cost seconds and hundreds of MB in every step)."""
+    if not isinstance(value, str):
+        raise TypeError(f"DederPolicy: the {name} must be str, got {type(value).__name__}"
+                        + (" (decode bytes first)" if isinstance(value, (bytes, bytearray)) else ""))
+    if len(value) > MAX_TEXT_CHARS:
+        raise ValueError(f"DederPolicy: the {name} has {len(value)} characters, over the limit of {MAX_TEXT_CHARS}")
+    return value
+
+
 @dataclass
 class StepRecord:
     """What one act() produced, with per-stage latencies in seconds (for /deder/plan_info and benches)."""
@@ -102,8 +115,8 @@ class DederPolicy:
         self._kg_fn: SubgraphFn | None = None
 
     def reset(self, task_description: str) -> None:
-        """Start an episode: a fresh KG, no previous plan."""
-        self.task = task_description
+        """Start an episode: a fresh KG, no previous plan (TypeError / ValueError: see check_text)."""
+        self.task = check_text("task description", task_description)
         self.last_plan = None
         self._kg_fn = self.kg_factory()
 
@@ -111,6 +124,7 @@ class DederPolicy:
         """U -> V -> Φ_R -> Φ_P for one observation; returns the plan string a_t."""
         if self._kg_fn is None:
             raise RuntimeError("DederPolicy.act() called before reset(task)")
+        check_text("observation", observation)
         t0 = time.perf_counter()
         kg = subgraph_stage(self._kg_fn, self.task, self.last_plan, observation)
         subgraph = kg.subgraph

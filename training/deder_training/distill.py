@@ -192,16 +192,39 @@ def _config_json(config: DistillConfig) -> dict[str, Any]:
 
 
 def _resume(run_dir: Path | None, loader, data: dict) -> tuple[Any, int, list, Path | None]:
-    """(policy, step, metrics, training_state dir) from checkpoints/last, or (None, 0, [], None)."""
-    last = None if run_dir is None else run_dir / "checkpoints" / "last"
-    if last is None or not last.exists():
+    """(policy, step, metrics, training_state dir) from the newest intact checkpoint, or (None, 0, [], None).
+
+    ``last`` first; when it is corrupt (a hash mismatch, a truncated file), the newest older step that
+    loads is used instead, with a warning naming both, so one damaged save never blocks every rerun.
+    """
+    if run_dir is None or not (run_dir / "checkpoints").is_dir():
         return None, 0, [], None
-    policy = loader(last / "pretrained_model")
-    stored = ckpt.read_json(last / "pretrained_model" / "data_hashes.json")
-    if stored != data:
-        raise ckpt.CheckpointError(f"{last}: trained on other data {stored}, now given {data}; use a new output_dir")
-    meta = ckpt.read_json(last / "training_state" / "training_state.json")
-    return policy, int(meta["step"]), list(meta.get("metrics", [])), last / "training_state"
+    root = run_dir / "checkpoints"
+    last = root / "last"
+    newest_first = sorted((d.resolve() for d in root.iterdir() if d.is_dir() and d.name.isdigit()),
+                          key=lambda d: int(d.name), reverse=True)
+    candidates = list(dict.fromkeys(([last.resolve()] if last.exists() else []) + newest_first))
+    if not candidates:
+        return None, 0, [], None
+    failures = []
+    for step_dir in candidates:
+        try:
+            policy = loader(step_dir / "pretrained_model")
+            meta = ckpt.read_json(step_dir / "training_state" / "training_state.json")
+            step = int(meta["step"])
+            ckpt.load_tensors(step_dir / "training_state" / "optimizer_state.safetensors")  # readable too
+        except (ckpt.CheckpointError, OSError, KeyError, TypeError, ValueError) as err:
+            failures.append(f"{step_dir.name}: {err}")
+            log.warning("checkpoint %s cannot be resumed from (%s); trying an older one", step_dir, err)
+            continue
+        stored = ckpt.read_json(step_dir / "pretrained_model" / "data_hashes.json")
+        if stored != data:
+            raise ckpt.CheckpointError(f"{step_dir}: trained on other data {stored}, now given {data}; use a new output_dir")
+        if failures:
+            log.warning("resuming from checkpoint %s: the newer ones are corrupt (%s)", step_dir.name, "; ".join(failures))
+        return policy, step, list(meta.get("metrics", [])), step_dir / "training_state"
+    raise ckpt.CheckpointError(f"{root}: no checkpoint can be resumed from ({'; '.join(failures)}); "
+                               "delete the folder to train from the start")
 
 
 def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data: dict, loss_fn, desc: str):
@@ -262,7 +285,7 @@ def reasoner_terms(
             log_lik[i], emb[i] = ll[k], e[k]
     # L_Rtn on every KG of the step (anchors, positives, negatives): they are encoded for L_Con anyway,
     # so this triples the supervised rows per step for the cost of the extra decoder passes.
-    l_rtn = rationale_loss(torch.stack(log_lik))
+    l_rtn = rationale_loss(torch.stack(log_lik), policy.config.rationale_weights)
     embeddings = torch.stack(emb)  # (R, m, d)
     pick = lambda k: embeddings[torch.tensor([where[t[k]] for t in triplets], dtype=torch.long)]  # noqa: E731
     l_con = contrastive_loss(pick(0), pick(1), pick(2), policy.config.contrastive_margin)

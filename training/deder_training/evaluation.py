@@ -46,8 +46,7 @@ def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None
     if (root / "kg_config.json").is_file():  # an exported policy: serve it with the KG it was trained on
         from deder_kg_node.graph import KGConfig
 
-        fields = json.loads((root / "kg_config.json").read_text())
-        kg_config = KGConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+        kg_config = KGConfig.from_json_file(root / "kg_config.json")
     return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config, constrained, guard)
 
 

@@ -48,6 +48,14 @@ class PipelineConfig:
     the step limit, so the full 2,313 tasks cost far more than the CPU default's 30-minute budget."""
     teacher: str = "oracle"
     """Teacher of the rationale dataset: oracle (simulator ground truth), local (SmolLM2) or openai."""
+    teacher_model: str = ""
+    """openai teacher: the served model name ("" = $DEDER_TEACHER_MODEL or $OPENAI_MODEL); local: a model
+    directory or .gguf file ("" = the SmolLM2 GGUF)."""
+    teacher_base_url: str = ""
+    """openai teacher: the endpoint root ("" = $DEDER_TEACHER_BASE_URL or $OPENAI_BASE_URL). The key is
+    read from $DEDER_TEACHER_API_KEY or $OPENAI_API_KEY only, so it is never written to a run folder."""
+    teacher_concurrency: int = 4
+    """openai teacher: requests in flight (a wave of this many transitions is annotated at once)."""
     size: str = "tiny"
     """Model size preset: tiny (CPU default) or paper (t5-small + gpt2 shapes)."""
     reasoner_steps: int = 700
@@ -67,14 +75,21 @@ class PipelineConfig:
     """Φ_R anchors per optimizer step (Φ_P takes DistillConfig.planner_batch_size rows)."""
     lr: float = 1e-3
     """Peak learning rate of both loops."""
+    rationale_weights: dict = field(default_factory=dict)
+    """Weights of single rationales in L_Rtn by query name (``{"state": 0.3}``; unnamed ones weigh 1; empty:
+    the paper's unweighted sum). Not in the paper."""
     lr_schedule: str = "cosine"
     """constant or cosine, after a linear warm-up over 5% of the steps (DistillConfig.lr_schedule)."""
     constrained: str = "on"
     """Evaluate Φ_P's decoding constrained to the plan grammar and the KG's objects (on, the default:
     what the nodes serve), free (off), or both: eval/ holds the free-decoding results, eval/constrained/
     the constrained ones (with "on" alone, eval/constrained/ too)."""
-    threads: int = 2
-    """torch CPU threads (more than the free cores slows small models down sharply)."""
+    threads: int | str = "auto"
+    """torch CPU threads, or ``auto``: the cores free when the job starts (deder_training.threads; more
+    threads than free cores slows small models down 5-20x)."""
+    checkpoint_every: int = 100
+    """Training checkpoints every this many optimizer steps (and at the end of each loop): what an
+    interrupted run loses at most. Not part of any stage's fingerprint (it changes no result)."""
     device: str = "cpu"
     """torch device of the training loops (cuda when a GPU is at hand); evaluation runs on the CPU."""
     dagger_rounds: int = 0
@@ -98,6 +113,28 @@ class PipelineConfig:
         from deder_training.task_sources import parse_task_source
 
         parse_task_source(self.tasks)
+        from deder_training.threads import resolve_threads
+
+        resolve_threads(self.threads)
+        for name in ("max_steps", "batch_size", "prompt_length", "checkpoint_every", "teacher_concurrency"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"PipelineConfig.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("eval_limit", "reasoner_steps", "planner_steps", "copy_pretrain_steps"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"PipelineConfig.{name} must be >= 0, got {getattr(self, name)}")
+        small = {k: v for k, v in self.category_sizes.items() if int(v) < 1}
+        if small:
+            raise ValueError(f"PipelineConfig.category_sizes must be >= 1, got {small}")
+        from deder_msgs_py.prompts import QUERY_NAMES
+
+        unknown_slots = sorted(set(self.rationale_weights) - set(QUERY_NAMES))
+        if unknown_slots:
+            raise ValueError(f"PipelineConfig.rationale_weights: unknown rationales {unknown_slots}; "
+                             f"known: {list(QUERY_NAMES)}")
+        if any(not isinstance(w, (int, float)) or w < 0 for w in self.rationale_weights.values()):
+            raise ValueError(f"PipelineConfig.rationale_weights must be numbers >= 0, got {self.rationale_weights}")
+        if not float(self.lr) > 0:
+            raise ValueError(f"PipelineConfig.lr must be > 0, got {self.lr}")
         if self.human_per_task < 0:
             raise ValueError(f"PipelineConfig.human_per_task must be >= 0, got {self.human_per_task}")
         unknown = set(self.category_sizes) - {"train", "seen", "unseen_spatial", "unseen_environment"}
@@ -108,6 +145,11 @@ class PipelineConfig:
         if not self.train_seeds or len(set(self.train_seeds)) != len(self.train_seeds):
             raise ValueError(f"PipelineConfig.train_seeds must name distinct seeds, got {self.train_seeds}")
         KGConfig(**self.kg)  # validates the KG fields early
+        if self.teacher == "openai":  # a missing model or URL is found now, not after D_exp is built
+            from deder_training.teachers.config import TeacherConfig
+
+            resolved = TeacherConfig.from_dict(teacher_config(self))
+            resolved.resolved_model(), resolved.resolved_base_url()
         from deder_training.distill import resolve_device
 
         resolve_device(self.device)
@@ -184,7 +226,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         categories.build_and_save(out, expert_jsonl, sizes=config.category_sizes, seed=config.seed)
 
     def rationales(out: Path) -> None:
-        build_rationale_dataset(expert_jsonl, out, teacher_config={"kind": config.teacher})
+        build_rationale_dataset(expert_jsonl, out, teacher_config=teacher_config(config),
+                                config={"wave": config.teacher_concurrency if config.teacher == "openai" else 1})
 
     def kg(out: Path) -> None:
         subgraphs = attach_subgraphs(read_jsonl(expert_jsonl), kg_config)
@@ -200,8 +243,9 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                      planner_steps=config.planner_steps, batch_size=config.batch_size,
                                      copy_pretrain_steps=config.copy_pretrain_steps,
                                      lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
-                                     device=config.device,
-                                     reasoner=ReasonerConfig(prompt_length=config.prompt_length))
+                                     device=config.device, save_every=config.checkpoint_every,
+                                     reasoner=ReasonerConfig(prompt_length=config.prompt_length,
+                                                             rationale_weights=slot_weights(config)))
 
     def training_records(round_files: Sequence[Path]) -> list[dict]:
         """D_Rtn plus the rows of the aggregation rounds so far."""
@@ -243,7 +287,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
             tasks = dagger.round_tasks(expert_tasks, config.dagger_fresh_tasks, config.seed, round_index)
             factory = evaluation.checkpoint_factory(*student, kg_config, constrained=True)
             dagger.build_round(out, factory, tasks, round_index, beta=config.dagger_beta, seed=seed,
-                               max_steps=config.max_steps, teacher=config.teacher)
+                               max_steps=config.max_steps, teacher=teacher_config(config))
         return run
 
     def evaluate(out: Path) -> None:
@@ -272,12 +316,14 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     stages = [
         (Stage("expert", {**data, "n": config.n_trajectories, **source}, (), expert), d["expert"]),
         (Stage("categories", {**data, "sizes": config.category_sizes}, (expert_jsonl,), cats), d["categories"]),
-        (Stage("rationales", {"teacher": config.teacher}, (expert_jsonl,), rationales), d["rationales"]),
+        (Stage("rationales", teacher_fingerprint(config), (expert_jsonl,), rationales), d["rationales"]),
         # The resolved KGConfig, defaults included: a changed default (say, the pinned relations) redoes g.
         (Stage("kg", {"kg": asdict(kg_config)}, (expert_jsonl, rationales_jsonl), kg), d["kg"]),
     ]
     train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size,
              "lr": config.lr, "lr_schedule": config.lr_schedule}
+    if config.rationale_weights:  # only when set, so the paper's unweighted runs keep their fingerprints
+        train["rationale_weights"] = slot_weights(config)
     plan_train = {**train, "planner_batch_size": distill.DistillConfig.planner_batch_size}
     finals = []
     round_config = {"beta": config.dagger_beta, "fresh_tasks": config.dagger_fresh_tasks, "teacher": config.teacher,
@@ -312,6 +358,36 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     return stages
 
 
+def slot_weights(config: PipelineConfig) -> tuple[float, ...] | None:
+    """PipelineConfig.rationale_weights in QUERIES order (None: unweighted, the paper's L_Rtn)."""
+    if not config.rationale_weights:
+        return None
+    from deder_msgs_py.prompts import QUERY_NAMES
+
+    return tuple(float(config.rationale_weights.get(name, 1.0)) for name in QUERY_NAMES)
+
+
+def teacher_config(config: PipelineConfig) -> dict:
+    """The TeacherConfig fields of the run's teacher (the key is left to the environment)."""
+    if config.teacher == "oracle":
+        return {"kind": "oracle"}
+    out = {"kind": config.teacher, "model": config.teacher_model}
+    if config.teacher == "openai":
+        out.update(base_url=config.teacher_base_url, concurrency=config.teacher_concurrency)
+    return out
+
+
+def teacher_fingerprint(config: PipelineConfig) -> dict:
+    """What makes the rationale stage's output: the teacher's kind and model (not its URL or key)."""
+    if config.teacher == "oracle":
+        return {"teacher": "oracle"}
+    from deder_training.teachers.config import TeacherConfig
+
+    resolved = TeacherConfig.from_dict(teacher_config(config))
+    model = resolved.resolved_model() if config.teacher == "openai" else resolved.model
+    return {"teacher": config.teacher, "model": model, "wave": config.teacher_concurrency}
+
+
 def policy_parts(run_dir: Path, round_index: int) -> tuple[Path, Path]:
     """(Φ_R, Φ_P) final checkpoints of one training seed after ``round_index`` aggregation rounds."""
     base = run_dir if round_index == 0 else run_dir / f"round{round_index}"
@@ -323,7 +399,7 @@ def export_policy(run_dir: Path, kg_config: KGConfig, round_index: int = 0) -> P
     (``kg_config.json`` + links to the final Φ_R and Φ_P checkpoints of the last aggregation round)."""
     policy = run_dir / "policy"
     policy.mkdir(exist_ok=True)
-    (policy / "kg_config.json").write_text(json.dumps(asdict(kg_config), indent=2, default=list))
+    (policy / "kg_config.json").write_text(json.dumps(kg_config.to_dict(), indent=2))
     for part, target in zip(("reasoner", "planner"), policy_parts(run_dir, round_index), strict=True):
         link = policy / part
         if link.is_symlink() or link.exists():
@@ -336,7 +412,11 @@ def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> 
     """Run (or resume) every stage; returns the evaluation folder."""
     import torch
 
-    torch.set_num_threads(config.threads)
+    from deder_training.threads import resolve_threads
+
+    threads = resolve_threads(config.threads)
+    torch.set_num_threads(threads)
+    log(f"torch threads: {threads}" + (" (auto: the cores free now)" if config.threads == "auto" else ""))
     root = Path(config.out)
     root.mkdir(parents=True, exist_ok=True)
     (root / "pipeline_config.json").write_text(json.dumps(asdict(config), indent=2, default=str))

@@ -11,9 +11,12 @@ longest ago (smallest ``seen``, then smallest ``seq``) is removed first; the age
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
 
 import networkx as nx
 
@@ -60,6 +63,42 @@ class KGConfig:
             raise ValueError(f"KGConfig.encoder must be 'minilm' or 'lexical', got {self.encoder!r}")
         if self.level not in ("type", "instance"):
             raise ValueError(f"KGConfig.level must be 'type' or 'instance', got {self.level!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (``kg_config.json`` of a policy directory)."""
+        data = asdict(self)
+        data["pinned"] = list(self.pinned)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "KGConfig") -> KGConfig:
+        """Inverse of to_dict; unknown fields and bad values are a ValueError that names ``source``."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: expected a JSON object of KGConfig fields, got {type(data).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown KGConfig fields {unknown}; known fields are {sorted(known)}")
+        values = dict(data)
+        if isinstance(values.get("pinned"), list):
+            values["pinned"] = tuple(values["pinned"])
+        try:
+            return cls(**values)
+        except (TypeError, ValueError) as err:  # a wrong type fails a comparison with TypeError
+            raise ValueError(f"{source}: invalid KGConfig ({err})") from err
+
+    @classmethod
+    def from_json_file(cls, path: str | Path) -> KGConfig:
+        """Read a ``kg_config.json``; a missing file is FileNotFoundError, bad JSON or fields a ValueError,
+        each naming the file."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing")
+        try:
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{path}: corrupt JSON ({err})") from err
+        return cls.from_dict(data, str(path))
 
 
 class EmbodiedKG:

@@ -12,11 +12,10 @@ older ones are stale: U still folds them into the graph, but only the newest is 
 from __future__ import annotations
 
 import hashlib
-import json
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -75,20 +74,10 @@ def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
         raise FileNotFoundError(f"checkpoint directory {checkpoint!r} does not exist")
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing; not a DederPolicy checkpoint")
+    config = KGConfig.from_json_file(path)
     text = path.read_text()
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: corrupt JSON ({err})") from err
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a JSON object of KGConfig fields")
-    known = {f.name for f in fields(KGConfig)}
-    if set(data) - known:
-        raise ValueError(f"{path}: unknown KGConfig fields {sorted(set(data) - known)}")
-    if "pinned" in data:
-        data["pinned"] = tuple(data["pinned"])
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    return KGConfig(**data), f"{Path(checkpoint).resolve()}@{digest}"
+    return config, f"{Path(checkpoint).resolve()}@{digest}"
 
 
 @dataclass
@@ -123,10 +112,15 @@ class KgNode(Node):
         self.plans: dict[int, str] = {}  # step -> plan of the current episode
         self.awaiting: tuple[int, float] | None = None  # (published step, publish time)
         self.pub = self.create_publisher(String, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
-        # The task subscription is created first so an executor that finds task and observation ready
-        # together serves the task first.
-        self.create_subscription(String, TASK_TOPIC, self.on_task, ros_glue.qos_profile(TASK_TOPIC),
-                                 callback_group=inference)
+        # The task subscriptions are created first so an executor that finds task and observation ready
+        # together serves the task first. Two of them: the transient-local one gets a latched task that
+        # was published before kg_node started; the volatile one matches a default-QoS publisher
+        # (`create_publisher(String, '/deder/task', 10)`), which a transient-local reader would not. A
+        # transient-local publisher reaches both: its sample is handled once (RecentSamples).
+        self._recent_tasks = ros_glue.RecentSamples()
+        task_qos = ros_glue.qos_profile(TASK_TOPIC)
+        for qos in (task_qos, ros_glue.volatile(task_qos)):
+            self.create_subscription(String, TASK_TOPIC, self.on_task_sample, qos, callback_group=inference)
         self.create_subscription(String, OBSERVATION_TOPIC, self.on_observation,
                                  ros_glue.qos_profile(OBSERVATION_TOPIC), callback_group=inference)
         self.create_subscription(String, PLAN_INFO_TOPIC, self.on_plan_info, ros_glue.qos_profile(PLAN_INFO_TOPIC),
@@ -138,6 +132,11 @@ class KgNode(Node):
         """The KG config in force: the checkpoint's, with V's runtime parameters applied."""
         return replace(self.base_config, delta=float(self.params["delta"]), top_k=self.params["top_k"],
                        encoder=self.params["encoder"])
+
+    def on_task_sample(self, msg: String, info: object) -> None:
+        """A task from either subscription; the second copy of one sample is ignored."""
+        if self._recent_tasks.first_time(msg.data if isinstance(msg.data, str) else repr(msg.data), info):
+            self.on_task(msg)
 
     def on_task(self, msg: String) -> None:
         """A new task starts a new episode: empty graph, step 0, no previous plan."""

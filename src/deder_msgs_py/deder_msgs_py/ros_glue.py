@@ -4,9 +4,10 @@ published on ``/diagnostics`` and the Jazzy entry-point shape. rclpy is imported
 
 from __future__ import annotations
 
+import re
 import sys
 import threading
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -32,6 +33,31 @@ def qos_profile(topic: str) -> Any:
         reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE,
     )
+
+
+def volatile(profile: Any) -> Any:
+    """``profile`` with VOLATILE durability: a reader that also matches default-QoS (volatile) writers."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    return QoSProfile(history=profile.history, depth=profile.depth, reliability=profile.reliability,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class RecentSamples:
+    """The last few samples seen, by (source timestamp, payload): one sample that reaches a node through
+    two subscriptions of the same topic (a transient-local and a volatile one) is handled once."""
+
+    def __init__(self, size: int = 16) -> None:
+        self._keys: deque = deque(maxlen=size)
+
+    def first_time(self, data: str, info: Any) -> bool:
+        """True the first time this sample is seen (the message info's ``source_timestamp`` + its text)."""
+        stamp = info.get("source_timestamp") if isinstance(info, dict) else getattr(info, "source_timestamp", None)
+        key = (stamp, data)
+        if stamp is not None and key in self._keys:
+            return False
+        self._keys.append(key)
+        return True
 
 
 class StepGate:
@@ -209,6 +235,12 @@ def declare_parameters(node: Any, specs: dict[str, ParamSpec], values: dict[str,
     return values
 
 
+def reason_kind(reason: str) -> str:
+    """The kind of a rejection reason: its numbers masked, so JSON errors that differ only in the position
+    they name (``line 1 column 5 (char 4)``) or sizes that differ only in the count are one kind."""
+    return re.sub(r"\d+", "#", reason)
+
+
 class NodeHealth:
     """Counts a node's traffic and publishes it as ``diagnostic_msgs/DiagnosticArray`` on /diagnostics.
 
@@ -237,8 +269,9 @@ class NodeHealth:
         self._sources.append(source)
 
     def reject(self, topic: str, reason: str) -> None:
-        """Count a malformed payload; log each distinct reason once so a bad publisher cannot flood logs."""
-        key = f"{topic}: {reason}"
+        """Count a malformed payload; log each kind of reason once (``reason_kind``) so a bad publisher
+        cannot flood the log, however many positions its broken JSON names."""
+        key = f"{topic}: {reason_kind(reason)}"
         with self._lock:
             self.rejected[topic] += 1
             first = key not in self._logged and len(self._logged) < MAX_LOGGED_REASONS

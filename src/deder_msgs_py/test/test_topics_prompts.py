@@ -1,4 +1,4 @@
-"""Topic table matches DESIGN.md; prompt formats are deterministic and shared."""
+"""Topic table matches docs/ros.md; prompt formats are deterministic and shared."""
 
 from __future__ import annotations
 
@@ -40,3 +40,19 @@ def test_prompt_formats() -> None:
     assert len(prompts.QUERIES) == len(prompts.QUERY_NAMES) == prompts.M_RATIONALES == 7
     it = prompts.iterative_reasoner_input("t", g, prompts.QUERIES[1], ["goal is x"])
     assert prompts.QUERIES[1] in it and "previous: goal is x" in it
+
+
+def test_the_topic_table_in_docs_ros_md_is_the_code_table() -> None:
+    import re
+    from pathlib import Path
+
+    from deder_msgs_py.topics import TOPICS
+
+    doc = Path(__file__).resolve().parents[3] / "docs" / "ros.md"
+    rows = re.findall(r"^\| `(/[\w/]+)` \| `([\w/]+)` \| [^|]+ \| (\d+), (reliable|best effort), "
+                      r"(transient-local|volatile) \|$", doc.read_text(), re.M)
+    documented = {name: (msg, int(depth), rel == "reliable", dur == "transient-local")
+                  for name, msg, depth, rel, dur in rows}
+    actual = {name: (spec.msg_type.replace("/msg/", "/"), spec.qos.depth, spec.qos.reliable, spec.qos.transient_local)
+              for name, spec in TOPICS.items()}
+    assert documented == actual

@@ -21,7 +21,7 @@ def generate_launch_description() -> LaunchDescription:
     """kg_node -> reasoner_node -> planner_node on one checkpoint."""
     ckpt = LaunchConfiguration("checkpoint")
     return LaunchDescription([
-        DeclareLaunchArgument("checkpoint", description="DederPolicy checkpoint directory (deder train output)"),
+        DeclareLaunchArgument("checkpoint", description="DederPolicy directory: the seed<N>/policy folder that `deder pipeline` writes"),
         Node(package="deder_kg_node", executable="kg_node", name="kg_node", output="screen",
              parameters=[_config("deder_kg_node", "kg_node"), {"checkpoint": ckpt}]),
         Node(package="deder_reasoner_node", executable="reasoner_node", name="reasoner_node", output="screen",

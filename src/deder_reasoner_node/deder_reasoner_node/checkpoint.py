@@ -52,8 +52,17 @@ def save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
     save_file({k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()}, str(path))
 
 
+def is_temporary(name: str) -> bool:
+    """A writer's scratch file (``.tmp*``, ``*.tmp``) that a killed save can leave behind."""
+    return name.startswith(".tmp") or name.endswith(".tmp") or ".tmp." in name
+
+
 def write_manifest(directory: Path, kind: str) -> None:
-    """Record the sha256 of every file in ``directory`` (written last, after all other files)."""
+    """Record the sha256 of every file in ``directory`` (written last, after all other files); scratch
+    files a killed earlier save left there are removed, never listed."""
+    for p in directory.iterdir():
+        if p.is_file() and is_temporary(p.name):
+            p.unlink()
     files = {
         p.name: sha256_file(p) for p in sorted(directory.iterdir()) if p.is_file() and p.name != MANIFEST
     }

@@ -43,6 +43,9 @@ class ReasonerConfig:
     """Margin ε of the triplet loss L_Con."""
     contrastive_weight: float = 0.1
     """Weight of L_Con against L_Rtn in the reasoning-policy objective."""
+    rationale_weights: tuple[float, ...] | None = None
+    """Per-rationale weights w_i of L_Rtn in QUERIES order (None: the paper's unweighted sum). Not in the
+    paper: a way to spend a small budget on the rationales the plan depends on."""
 
     def __post_init__(self) -> None:
         """Validate every field; errors name the field, the expectation and the value given."""
@@ -60,6 +63,12 @@ class ReasonerConfig:
             raise ValueError(f"ReasonerConfig.alpha must be in [0, 10], got {self.alpha!r}")
         if float(self.contrastive_margin) < 0.0:
             raise ValueError(f"ReasonerConfig.contrastive_margin must be >= 0, got {self.contrastive_margin!r}")
+        if self.rationale_weights is not None:
+            weights = self.rationale_weights
+            if (not isinstance(weights, (list, tuple)) or len(weights) != self.m
+                    or not all(isinstance(w, (int, float)) and not isinstance(w, bool) and w >= 0 for w in weights)):
+                raise ValueError(f"ReasonerConfig.rationale_weights must be None or {self.m} numbers >= 0, got {weights!r}")
+            self.rationale_weights = tuple(float(w) for w in weights)
         if float(self.contrastive_weight) < 0.0:
             raise ValueError(f"ReasonerConfig.contrastive_weight must be >= 0, got {self.contrastive_weight!r}")
 

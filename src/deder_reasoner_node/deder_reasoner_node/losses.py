@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 import torch.nn.functional as F
 
@@ -16,11 +18,17 @@ def sequence_log_likelihood(logits: torch.Tensor, labels: torch.Tensor) -> torch
     return (picked * valid).sum(-1)
 
 
-def rationale_loss(log_likelihood: torch.Tensor) -> torch.Tensor:
-    """L_Rtn = -E[Σ_i log Φ_R(r_i | g)] from per-rationale log-likelihoods (B, m)."""
+def rationale_loss(log_likelihood: torch.Tensor, weights: Sequence[float] | None = None) -> torch.Tensor:
+    """L_Rtn = -E[Σ_i w_i log Φ_R(r_i | g)] from per-rationale log-likelihoods (B, m); ``weights`` None is
+    the paper's unweighted sum (every w_i = 1)."""
     if log_likelihood.dim() != 2:
         raise ValueError(f"rationale_loss expects (batch, m) log-likelihoods, got shape {tuple(log_likelihood.shape)}")
-    return -log_likelihood.sum(dim=1).mean()
+    if weights is None:
+        return -log_likelihood.sum(dim=1).mean()
+    if len(weights) != log_likelihood.shape[1]:
+        raise ValueError(f"rationale_loss: {len(weights)} weights for {log_likelihood.shape[1]} rationales")
+    w = torch.tensor(list(weights), dtype=log_likelihood.dtype, device=log_likelihood.device)
+    return -(log_likelihood * w).sum(dim=1).mean()
 
 
 def slot_embeddings(z_hat: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

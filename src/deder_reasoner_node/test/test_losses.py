@@ -13,6 +13,24 @@ def test_rationale_loss_is_the_negative_summed_log_likelihood() -> None:
     assert rationale_loss(ll).item() == pytest.approx(5.0)
     with pytest.raises(ValueError, match="batch, m"):
         rationale_loss(torch.zeros(3))
+    # Weighted: -mean over rows of Σ_i w_i ll_i; all-ones weights are the paper's sum.
+    assert rationale_loss(ll, (1.0, 1.0)).item() == pytest.approx(5.0)
+    assert rationale_loss(ll, (1.0, 0.25)).item() == pytest.approx((1 + 0.5 + 3 + 1) / 2)
+    with pytest.raises(ValueError, match="2 rationales"):
+        rationale_loss(ll, (1.0,))
+
+
+def test_rationale_weights_are_validated_and_survive_the_json_round_trip() -> None:
+    from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+
+    config = ReasonerConfig(rationale_weights=[1, 0.3, 0.3, 1, 1, 1, 1])
+    assert config.rationale_weights == (1.0, 0.3, 0.3, 1.0, 1.0, 1.0, 1.0)
+    import json
+
+    assert ReasonerConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    for bad in ([1.0] * 3, [1, -1, 1, 1, 1, 1, 1], "heavy"):
+        with pytest.raises(ValueError, match="rationale_weights"):
+            ReasonerConfig(rationale_weights=bad)
 
 
 def test_triplets_follow_algorithm_1(records) -> None:

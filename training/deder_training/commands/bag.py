@@ -8,6 +8,8 @@ import json
 import sys
 from pathlib import Path
 
+from deder_training.arg_types import positive_int
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``bag record`` and ``bag play``."""
@@ -21,12 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rec.add_argument("--out", type=Path, required=True, help="bag directory to create (must not exist)")
     rec.add_argument("--policy", default="expert",
                      help="'expert' (rule-based, default) or a trained policy (DederPolicy dir or pipeline run)")
-    rec.add_argument("--tasks", type=int, default=5, help="number of tasks (default 5)")
+    rec.add_argument("--tasks", type=positive_int, default=5, help="number of tasks (default 5)")
     rec.add_argument("--seed", type=int, default=0, help="task-generation seed (default 0)")
     rec.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.task_io)")
     rec.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
     rec.add_argument("--category", default="seen", help="with --categories: which one (default seen)")
-    rec.add_argument("--max-steps", type=int, default=30, help="step limit per episode (default 30)")
+    rec.add_argument("--max-steps", type=positive_int, default=30, help="step limit per episode (default 30)")
     rec.add_argument("--period", type=float, default=0.5, help="seconds between recorded steps (default 0.5)")
     rec.set_defaults(func=run_record)
 

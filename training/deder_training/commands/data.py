@@ -10,6 +10,8 @@ import argparse
 import json
 from pathlib import Path
 
+from deder_training.arg_types import non_negative_int, positive_int
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``data build``."""
@@ -20,18 +22,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        description="Procedural tasks over the 120 ALFRED layouts (4 held out for Unseen "
                        "Environment), rolled out by the observation-only expert.")
     b.add_argument("--out", type=Path, required=True, help="output folder (expert/ and categories/ go inside)")
-    b.add_argument("--n", type=int, default=312, help="expert trajectories in D_exp (default 312, as the paper)")
+    b.add_argument("--n", type=positive_int, default=312, help="expert trajectories in D_exp (default 312, as the paper)")
     b.add_argument("--seed", type=int, default=0, help="seed of task generation and re-placement (default 0)")
-    b.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
+    b.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default 50)")
     for name, default in (("seen", 528), ("unseen-spatial", 1415), ("unseen-environment", 58)):
-        b.add_argument(f"--{name}", type=int, default=default, help=f"tasks in {name} (default {default})")
+        b.add_argument(f"--{name}", type=positive_int, default=default, help=f"tasks in {name} (default {default})")
     b.add_argument("--source", choices=("procgen", "alfworld", "alfred"), default="procgen",
                    help="task source of D_exp: procedural (default), ALFWorld games or ALFRED trajectories")
     b.add_argument("--tasks", metavar="alfred:DIR",
                    help="real ALFRED trials from DIR (json_2.1.0 layout, e.g. ../shared/data/alfred/json_2.1.0/train): "
                         "their initial states, kept where the expert wins, each also played with --human-per-task "
                         "human descriptions; --n then counts trials")
-    b.add_argument("--human-per-task", type=int, default=1,
+    b.add_argument("--human-per-task", type=non_negative_int, default=1,
                    help="with --tasks alfred: episodes per trial with a human description (default 1)")
     b.add_argument("--data", type=Path, help="shared data folder with alfworld/ and alfred/ (for --source)")
     b.add_argument("--split", help="split of --source (default valid_train for alfworld, train for alfred)")

@@ -13,6 +13,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from deder_training.arg_types import distinct, non_negative_int, positive_int
+
 _CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
 
 
@@ -25,10 +27,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="categories to evaluate (default all four)")
     p.add_argument("--categories", type=Path,
                    help="folder of saved categories (after `deder data build --out X`: X/categories)")
-    p.add_argument("--n", type=int, default=312, help="expert tasks when building categories on the fly")
-    p.add_argument("--size", type=int, help="tasks per category when building on the fly (default: the paper's)")
-    p.add_argument("--limit", type=int,
-                   help="evaluate N tasks of each category, spread evenly over it (as `deder pipeline --eval-limit`)")
+    p.add_argument("--n", type=positive_int, default=312, help="expert tasks when building categories on the fly")
+    p.add_argument("--size", type=positive_int, help="tasks per category when building on the fly (default: the paper's)")
+    p.add_argument("--limit", type=non_negative_int,
+                   help="evaluate N tasks of each category, spread evenly over it (0: all; as `deder pipeline "
+                        "--eval-limit`)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds (default 0 1 2)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of on-the-fly category building")
     p.add_argument("--constrained", action="store_true",
@@ -37,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a "
                         "cycle, never End unless Φ_R's next-action rationale says so); off is the paper's "
                         "plain beam argmax (default: the checkpoint's setting, on)")
-    p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default 50)")
+    p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     p.set_defaults(func=run_eval)
 
@@ -47,6 +50,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from deder_training.categories import build_and_save, load_categories
     from deder_training.evaluation import evaluate_categories, make_policy_factory, spread_subset
 
+    distinct(args.seeds, "--seeds")
     guard = None if args.guard is None else args.guard == "on"
     factory = make_policy_factory(args.policy, constrained=args.constrained, guard=guard)
     cat_dir = args.categories

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from deder_training.arg_types import distinct, positive_int
+
 DESCRIPTION = """\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
 with ALFWorld's 50-step cap, once with the templated ALFWorld goal and once with a human ALFRED
@@ -25,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
     p.add_argument("--guard", choices=("on", "off"),
                    help="Φ_P's no-progress guard; off is the paper's plain beam argmax (default: the checkpoint's, on)")
-    p.add_argument("--max-steps", type=int, default=50, help="episode step limit (default: ALFWorld's 50)")
+    p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default: ALFWorld's 50)")
     p.add_argument("--out", type=Path, default=Path("games_out"), help="output folder (default: %(default)s)")
     p.set_defaults(func=run)
 
@@ -35,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from deder_training.games_eval import evaluate_games
 
     if not args.split.is_dir():
-        raise SystemExit(f"deder games: {args.split} is not a folder of ALFWorld games")
+        raise ValueError(f"{args.split} is not a folder of ALFWorld games")
+    distinct(args.seeds, "--seeds")
     guard = None if args.guard is None else args.guard == "on"
     factory = make_policy_factory(args.policy, constrained=args.constrained, guard=guard)
     evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), args.max_steps,

@@ -17,6 +17,8 @@ import json
 import os
 from pathlib import Path
 
+from deder_training.arg_types import positive_int
+
 DEFAULT_TRANSCRIPTS = Path(
     os.environ.get("DEDER_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data")
 ) / "alfworld" / "transcripts" / "valid_seen.jsonl"
@@ -39,9 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     when.add_argument("--all-steps", action="store_true", help="show every step (Fig. A.3-style sequence)")
     show.add_argument("--encoder", choices=("minilm", "lexical"), default="minilm", help="relevance function S")
     show.add_argument("--delta", type=float, help="threshold δ (default: the encoder's, 0.35 minilm / 0.15 lexical)")
-    show.add_argument("--top-k", type=int, default=32, help="at most this many retrieved triples (default 32)")
+    show.add_argument("--top-k", type=positive_int, default=32, help="at most this many retrieved triples (default 32)")
     show.add_argument("--level", choices=("type", "instance"), default="type", help="triple level shown to models")
-    show.add_argument("--max-triples", type=int, default=512, help="KG size cap (default 512)")
+    show.add_argument("--max-triples", type=positive_int, default=512, help="KG size cap (default 512)")
     show.add_argument("--out", type=Path, default=Path("kg_show"), help="folder for PNGs (default ./kg_show)")
     show.add_argument("--no-png", action="store_true", help="print only, draw nothing")
     show.add_argument("--json", action="store_true", help="print one JSON object per shown step")

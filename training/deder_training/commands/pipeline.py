@@ -46,6 +46,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-steps", type=int, default=defaults.max_steps, help="step limit per episode (default: %(default)s)")
     p.add_argument("--teacher", choices=["oracle", "local", "openai"], default=defaults.teacher,
                    help="rationale teacher (default: %(default)s; oracle = simulator ground truth)")
+    p.add_argument("--teacher-model", default=defaults.teacher_model,
+                   help="openai: the served model name (default: $DEDER_TEACHER_MODEL or $OPENAI_MODEL); "
+                        "local: a model folder or .gguf file (default: the SmolLM2 GGUF)")
+    p.add_argument("--teacher-base-url", default=defaults.teacher_base_url,
+                   help="openai: endpoint root, e.g. http://127.0.0.1:8000/v1 (default: $DEDER_TEACHER_BASE_URL "
+                        "or $OPENAI_BASE_URL); the key comes from $DEDER_TEACHER_API_KEY or $OPENAI_API_KEY")
+    p.add_argument("--teacher-concurrency", type=int, default=defaults.teacher_concurrency,
+                   help="openai: requests in flight (default: %(default)s)")
     p.add_argument("--size", choices=["tiny", "paper"], default=defaults.size, help="model sizes (default: %(default)s)")
     p.add_argument("--reasoner-steps", type=int, default=defaults.reasoner_steps, help="Φ_R optimizer steps (default: %(default)s)")
     p.add_argument("--copy-pretrain-steps", type=int, default=defaults.copy_pretrain_steps,
@@ -58,12 +66,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch-size", type=int, default=defaults.batch_size,
                    help="Φ_R anchors per optimizer step (default: %(default)s)")
     p.add_argument("--lr", type=float, default=defaults.lr, help="peak learning rate of both loops (default: %(default)s)")
+    p.add_argument("--rationale-weight", nargs="+", default=[], metavar="NAME=W",
+                   help="weigh single rationales in L_Rtn, e.g. state=0.3 plan_history=0.3 (names: "
+                        "goal state plan_history subgoal return_to_go target next_action_type; default: "
+                        "all 1, the paper's sum)")
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=defaults.lr_schedule,
                    help="learning-rate schedule after a 5%% linear warm-up (default: %(default)s)")
     p.add_argument("--constrained", choices=["both", "on", "off"], default=defaults.constrained,
                    help="evaluate Φ_P with decoding constrained to the plan grammar and the KG's objects, "
                         "without, or both (default: %(default)s)")
-    p.add_argument("--threads", type=int, default=defaults.threads, help="torch CPU threads (default: %(default)s)")
+    p.add_argument("--threads", default=defaults.threads,
+                   help="torch CPU threads, or auto: the cores not busy when the run starts (default: %(default)s)")
+    p.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every,
+                   help="training checkpoint every N optimizer steps, what a killed run loses at most "
+                        "(default: %(default)s)")
     p.add_argument("--device", default=defaults.device,
                    help="torch device of the training loops: cpu or cuda[:N] (default: %(default)s)")
     p.add_argument("--tasks", default=defaults.tasks, metavar="procgen|alfred:DIR",
@@ -104,6 +120,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _weights(pairs: list[str]) -> dict[str, float]:
+    """``["state=0.3", ...]`` -> ``{"state": 0.3}``; a malformed pair is a ValueError naming it."""
+    out = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name:
+            raise ValueError(f"--rationale-weight expects NAME=W pairs, got {pair!r}")
+    return out
+
+
 def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class, imported lazily
     from deder_training.pipeline import PRESETS
 
@@ -119,14 +149,16 @@ def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class
                         "unseen_spatial": args.unseen_spatial_size,
                         "unseen_environment": args.unseen_environment_size},
         train_seeds=tuple(args.train_seeds), eval_limit=args.eval_limit,
-        max_steps=args.max_steps, teacher=args.teacher, size=args.size,
+        max_steps=args.max_steps, teacher=args.teacher, size=args.size, teacher_model=args.teacher_model,
+        teacher_base_url=args.teacher_base_url, teacher_concurrency=args.teacher_concurrency,
         reasoner_steps=args.reasoner_steps, planner_steps=args.planner_steps,
         copy_pretrain_steps=args.copy_pretrain_steps,
-        kg={"encoder": args.kg_encoder}, threads=args.threads,
+        kg={"encoder": args.kg_encoder}, threads=int(args.threads) if str(args.threads).isdigit() else args.threads,
         prompt_length=args.prompt_length, batch_size=args.batch_size,
         lr=args.lr, lr_schedule=args.lr_schedule, constrained=args.constrained,
+        rationale_weights=_weights(args.rationale_weight),
         tasks=args.tasks, human_per_task=args.human_per_task, dagger_rounds=pick("dagger_rounds"),
         dagger_beta=args.dagger_beta, dagger_fresh_tasks=pick("dagger_fresh_tasks"),
         dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
-        eval_rounds=pick("eval_rounds"), device=args.device,
+        eval_rounds=pick("eval_rounds"), device=args.device, checkpoint_every=args.checkpoint_every,
     )

@@ -52,7 +52,8 @@ def _run_build(args: argparse.Namespace) -> int:
         teacher["api_key"] = os.environ[args.api_key_env]
     for key, value in (("mode", args.mode), ("k", args.k), ("max_retries", args.max_retries),
                        ("critic", args.critic), ("critic_votes", args.critic_votes), ("limit", args.limit),
-                       ("encoder", args.encoder), ("seed", args.seed), ("wave", args.wave)):
+                       ("encoder", args.encoder), ("seed", args.seed), ("wave", args.wave),
+                       ("max_consecutive_failures", args.max_consecutive_failures)):
         if value is not None:
             rationales[key] = value
     try:
@@ -98,5 +99,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--wave", type=int, help="transitions annotated at once (with --concurrency)")
     build.add_argument("--limit", type=int, help="only the first N transitions")
     build.add_argument("--seed", type=int, help="seed of retry sampling")
+    build.add_argument("--max-consecutive-failures", type=int, metavar="K",
+                       help="stop with an error once K transitions in a row fail in the teacher (an unusable "
+                            "endpoint; replies received stay cached); 0: never (default 20)")
     build.add_argument("--no-progress", action="store_true", help="no progress bar")
     build.set_defaults(func=_run_build)

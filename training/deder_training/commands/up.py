@@ -49,7 +49,15 @@ def parse_sets(items: list[str]) -> dict[str, dict[str, object]]:
 
 
 def _interrupt(signum: int, frame: object) -> None:
+    """The first Ctrl-C / SIGTERM: from now on a repeat only waits for the stop (no traceback)."""
+    signal.signal(signal.SIGTERM, _already_stopping)
+    signal.signal(signal.SIGINT, _already_stopping)
     raise KeyboardInterrupt
+
+
+def _already_stopping(signum: int, frame: object) -> None:
+    """A second Ctrl-C / SIGTERM while the nodes are being stopped: let the stop finish (no traceback)."""
+    print("deder up: already stopping; waiting for the nodes to exit", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
     # SIGTERM (systemd, docker stop) takes the same clean path as Ctrl-C: the nodes live in their own
     # sessions and would otherwise outlive this process.
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     stack = Bringup(overrides=overrides, single_process=args.single_process, log_dir=args.log_dir).start()
     code = 0
     proc = None
@@ -92,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("deder up: stopping", flush=True)
     finally:
+        signal.signal(signal.SIGTERM, _already_stopping)
+        signal.signal(signal.SIGINT, _already_stopping)
         if proc is not None and proc.poll() is None:
             proc.terminate()
             proc.wait()

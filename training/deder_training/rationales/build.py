@@ -66,7 +66,7 @@ def build_rationale_dataset(
         config = RationaleConfig.from_dict(config)
     expert_jsonl, out_dir = Path(expert_jsonl), Path(out_dir)
     if not expert_jsonl.is_file():
-        raise FileNotFoundError(f"expert dataset not found: {expert_jsonl} (build it with `deder expert`)")
+        raise FileNotFoundError(f"expert dataset not found: {expert_jsonl} (build it with `deder data build --out DIR`: DIR/expert/expert.jsonl)")
     out_dir.mkdir(parents=True, exist_ok=True)
     cache = CallCache(Path(cache_dir or out_dir) / CACHE_FILE)
 

@@ -37,6 +37,10 @@ class RationaleConfig:
     exactly; more pays off with an openai teacher's concurrency)."""
     limit: int | None = None
     """Use only the first ``limit`` transitions of D_exp (None: all)."""
+    max_consecutive_failures: int = 20
+    """Circuit breaker: after this many transitions in a row end in a teacher error (its transport retries
+    spent each time), the endpoint is taken to be unusable and the build stops with an error naming it;
+    every reply already received stays in the call cache. 0 turns the breaker off."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -48,6 +52,8 @@ class RationaleConfig:
                 "need k >= 0, max_retries >= 0, critic_votes >= 1, wave >= 1; got "
                 f"{self.k}, {self.max_retries}, {self.critic_votes}, {self.wave}"
             )
+        if self.max_consecutive_failures < 0:
+            raise ValueError(f"max_consecutive_failures must be >= 0, got {self.max_consecutive_failures}")
         if self.limit is not None and self.limit < 0:
             raise ValueError(f"limit must be >= 0 or None, got {self.limit}")
         if self.retry_temperature < 0:

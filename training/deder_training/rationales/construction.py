@@ -56,6 +56,11 @@ def teacher_label(teacher: Teacher) -> str:
     return teacher.kind if teacher.kind == "oracle" or not model else f"{teacher.kind}:{model}"
 
 
+class TeacherUnavailable(RuntimeError):
+    """The circuit breaker tripped: so many transitions in a row failed in the teacher that the endpoint
+    is unusable; stopping beats rejecting the rest of D_exp one timeout at a time."""
+
+
 class RationaleBuilder:
     """Turns transitions into rationale sets one at a time; D_Rtn (the example pool) grows as it goes."""
 
@@ -67,6 +72,7 @@ class RationaleBuilder:
         self.retriever = retriever
         self.max_new_tokens = max_new_tokens
         self.counts = BuildCounts()
+        self.consecutive_failures = 0  # transitions in a row that ended in a teacher error (the breaker)
         # Few-shot (Table 2 ablation): one fixed example set for every transition, as in CoT prompting.
         self._fixed = list(SEED_EXAMPLES[: config.k])
 
@@ -136,6 +142,15 @@ class RationaleBuilder:
         return [self._record(row, outcome) for row, outcome in zip(rows, outcomes, strict=True)]
 
     def _record(self, row: dict[str, Any], outcome: Outcome) -> tuple[dict[str, Any], bool]:
+        failed = not outcome.accepted and outcome.reason.startswith("teacher error")
+        self.consecutive_failures = self.consecutive_failures + 1 if failed else 0
+        limit = self.config.max_consecutive_failures
+        if failed and limit and self.consecutive_failures >= limit:
+            raise TeacherUnavailable(
+                f"teacher {self.teacher.describe()} failed {self.consecutive_failures} transitions in a row, "
+                f"the last with: {outcome.reason.removeprefix('teacher error: ')}; {self.counts.accepted} accepted "
+                "so far (every reply received stays in the call cache, so a rerun does not ask again). Check "
+                "that the endpoint is up and serves the model, or raise --max-consecutive-failures")
         self.counts.transitions += 1
         self.counts.retries += outcome.retries
         out = {**row, "rationales": outcome.rationales, "teacher": teacher_label(self.teacher),

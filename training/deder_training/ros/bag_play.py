@@ -107,11 +107,17 @@ def format_report(reports: list[StepReport]) -> str:
     """A step-by-step table plus a one-line summary."""
     lines = [f"{'ep':>3} {'step':>4}  {'match':5}  {'recorded':32}  stack"]
     for r in reports:
-        mark = "yes" if r.matches else ("-" if r.stack_plan is None else "no")
-        lines.append(f"{r.episode:>3} {r.step:>4}  {mark:5}  {r.recorded_plan[:32]:32}  {r.stack_plan or '(none)'}")
+        mark = "n/a" if not r.recorded_plan else "yes" if r.matches else ("-" if r.stack_plan is None else "no")
+        recorded = r.recorded_plan or "(none recorded)"
+        lines.append(f"{r.episode:>3} {r.step:>4}  {mark:5}  {recorded[:32]:32}  {r.stack_plan or '(none)'}")
     answered = sum(r.stack_plan is not None for r in reports)
-    matched = sum(r.matches for r in reports)
-    lines.append(f"{len(reports)} steps, {answered} answered, {matched} match the recorded plan")
+    referenced = [r for r in reports if r.recorded_plan]
+    if not referenced:
+        lines.append(f"{len(reports)} steps, {answered} answered; the bag records no reference plans, so there "
+                     "is nothing to compare the stack's plans with")
+    else:
+        matched = sum(r.matches for r in referenced)
+        lines.append(f"{len(reports)} steps, {answered} answered, {matched} of {len(referenced)} recorded plans matched")
     return "\n".join(lines)
 
 

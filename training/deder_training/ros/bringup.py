@@ -7,8 +7,10 @@ SIGINT to every child (rclpy's own clean shutdown), escalating to SIGTERM and SI
 
 from __future__ import annotations
 
+import atexit
 import importlib.util
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -154,6 +156,15 @@ def stack_overrides(checkpoint: Path | str, scratch: Path | None = None) -> dict
     """Node parameters that point the three nodes at one trained policy (see ``layout.resolve``)."""
     from deder_training.ros.layout import node_overrides
 
-    if scratch is None:
-        scratch = Path(tempfile.mkdtemp(prefix="deder-kg-"))
-    return node_overrides(checkpoint, scratch)
+    if scratch is not None:
+        return node_overrides(checkpoint, scratch)
+    # A scratch folder only when kg_config.json has to be written; removed when this process exits.
+    scratch = Path(tempfile.mkdtemp(prefix="deder-kg-"))
+    try:
+        overrides = node_overrides(checkpoint, scratch)
+    finally:
+        if not any(scratch.iterdir()):
+            scratch.rmdir()
+    if scratch.exists():
+        atexit.register(shutil.rmtree, scratch, ignore_errors=True)
+    return overrides

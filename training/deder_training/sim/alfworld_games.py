@@ -53,19 +53,38 @@ def _unsolvable_detail(goal: Goal, specs: list[ObjectSpec]) -> str:
 
 
 def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
-    """Parse one ALFWorld game into a Task; raises TaskRejected(reason) for unsupported games."""
+    """Parse one ALFWorld game into a Task whose world can be built; raises TaskRejected(reason) for an
+    unsupported, unreadable or malformed game (binary bytes, wrong JSON types, null fields) and for one
+    whose initial state the simulator cannot build, so every evaluation path rejects the same games."""
     path = Path(game_path)
     try:
         game = json.loads(path.read_text(encoding="utf-8"))
         traj = json.loads((path.parent / "traj_data.json").read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as err:
+    except (OSError, ValueError) as err:  # ValueError: bad JSON and undecodable bytes alike
         raise TaskRejected(f"cannot read {path} or its traj_data.json: {err}") from err
-    if not isinstance(game, dict) or "pddl_problem" not in game:
-        raise TaskRejected(f"{path}: not a game.tw-pddl file (no pddl_problem)")
+    if not isinstance(game, dict) or not isinstance(game.get("pddl_problem"), str):
+        raise TaskRejected(f"{path}: not a game.tw-pddl file (no pddl_problem text)")
+    if not isinstance(traj, dict):
+        raise TaskRejected(f"{path.parent / 'traj_data.json'}: expected a JSON object, got {type(traj).__name__}")
+    try:
+        task = _parse_game(path, game, traj, allow_unsolvable)
+    except (AttributeError, TypeError, KeyError) as err:  # a field of the wrong type, or null
+        raise TaskRejected(f"malformed game fields ({type(err).__name__}: {err})") from err
+    from deder_training.sim.world import build_world  # noqa: PLC0415 - keeps the loader import light
+
+    try:
+        build_world(task)
+    except (ValueError, KeyError) as err:
+        raise TaskRejected(f"its initial state cannot be built: {err}") from err
+    return task
+
+
+def _parse_game(path: Path, game: dict, traj: dict, allow_unsolvable: bool) -> Task:
+    """load_game's parsing of a game and trajectory already read as JSON objects."""
     task_type = traj.get("task_type", "")
-    if task_type not in TASK_TYPES:
+    if not isinstance(task_type, str) or task_type not in TASK_TYPES:
         raise TaskRejected(f"task_type {task_type!r} is not one of the 7 ALFRED task types")
-    params = traj.get("pddl_params", {})
+    params = traj.get("pddl_params") or {}
     try:
         goal = Goal(task_type=task_type, object_target=params.get("object_target", ""),
                     parent_target=params.get("parent_target", "") or "",
@@ -123,8 +142,8 @@ def load_game(game_path: str | Path, allow_unsolvable: bool = False) -> Task:
                            + _unsolvable_detail(goal, specs))
     match = _TASK_TEXT.search(game.get("grammar", ""))
     description = match.group(1) if match else f"{task_type} {goal.object_target}"
-    scene = traj.get("scene", {})
-    anns = tuple(a.get("task_desc", "") for a in traj.get("turk_annotations", {}).get("anns", []))
+    scene = traj.get("scene") or {}
+    anns = tuple(str(a.get("task_desc") or "") for a in (traj.get("turk_annotations") or {}).get("anns") or [])
     return Task(
         task_id=traj.get("task_id", path.parent.name), source="alfworld",
         scene=f"FloorPlan{scene.get('scene_num', '')}" if scene.get("scene_num") is not None else "",

@@ -16,7 +16,8 @@ class TeacherConfig:
     kind: str = "oracle"
     """``oracle`` (simulator ground truth, not an LLM), ``local`` (transformers LM) or ``openai`` (HTTP)."""
     model: str = ""
-    """openai: the served model name. local: a model directory or ``.gguf`` file ("" = SmolLM2-135M GGUF)."""
+    """openai: the served model name ("" = $DEDER_TEACHER_MODEL or $OPENAI_MODEL). local: a model
+    directory or ``.gguf`` file ("" = SmolLM2-135M GGUF)."""
     base_url: str = ""
     """openai: the endpoint root, e.g. ``http://127.0.0.1:8000/v1``
     ("" = $DEDER_TEACHER_BASE_URL or $OPENAI_BASE_URL)."""
@@ -67,10 +68,17 @@ class TeacherConfig:
         """The endpoint root without a trailing slash, from config or environment."""
         url = self.base_url or os.environ.get("DEDER_TEACHER_BASE_URL") or os.environ.get("OPENAI_BASE_URL", "")
         if not url:
-            raise ValueError(
-                "openai teacher needs a base URL: set teacher.base_url, $DEDER_TEACHER_BASE_URL or $OPENAI_BASE_URL"
-            )
+            raise ValueError("openai teacher needs a base URL: set teacher.base_url (--base-url, or "
+                             "--teacher-base-url for the pipeline), $DEDER_TEACHER_BASE_URL or $OPENAI_BASE_URL")
         return url.rstrip("/")
+
+    def resolved_model(self) -> str:
+        """openai: the served model name from config or environment."""
+        model = self.model or os.environ.get("DEDER_TEACHER_MODEL") or os.environ.get("OPENAI_MODEL", "")
+        if not model:
+            raise ValueError("openai teacher needs a model name (the served one, see GET /v1/models): set "
+                             "teacher.model (--teacher-model), $DEDER_TEACHER_MODEL or $OPENAI_MODEL")
+        return model
 
     def resolved_api_key(self) -> str:
         """The API key from config or environment ("" when the server needs none)."""

@@ -31,9 +31,9 @@ class OpenAITeacher(Teacher):
     kind = "openai"
 
     def __init__(self, config: TeacherConfig, sleep=time.sleep) -> None:
-        if not config.model:
-            raise ValueError("openai teacher needs teacher.model (the served model name, see GET /v1/models)")
-        self.config = config
+        from dataclasses import replace  # noqa: PLC0415
+
+        self.config = config = replace(config, model=config.resolved_model())
         self.base_url = config.resolved_base_url()
         self._api_key = config.resolved_api_key()
         self.concurrency = config.concurrency
