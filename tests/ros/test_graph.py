@@ -244,6 +244,53 @@ def test_a_default_qos_task_publisher_starts_an_episode_and_a_latched_one_starts
     assert client.wait_reply(latched, 0, 60.0).plan and client.kg_episode() == latched == before + 2
 
 
+def test_a_late_plan_reader_never_gets_the_previous_episodes_plan(stack, tasks) -> None:
+    """/deder/plan is latched: a reader joining mid-episode gets the current plan, but one joining after
+    a new task and before its first plan gets nothing until that plan, and the reader that was there all
+    along misses none of them."""
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    from deder_msgs_py import ros_glue
+    from deder_training.ros.graph import wait_until
+    from deder_training.sim.env import AlfredEnv
+
+    _, client = stack
+    qos: QoSProfile = ros_glue.qos_profile("/deder/plan")
+    got: dict[str, list[str]] = {"early": [], "mid": [], "late": []}
+    subs = {name: None for name in got}
+
+    def reader(name: str):
+        return client.node.create_subscription(String, "/deder/plan", lambda m: got[name].append(m.data), qos)
+
+    try:
+        subs["early"] = reader("early")
+        wait_until(lambda: subs["early"].get_publisher_count() > 0, 20.0, "the early reader matching the planner")
+        first = client.start_episode(tasks[0].description)
+        client.publish_observation(AlfredEnv(tasks[0], max_steps=MAX_STEPS).reset())
+        plan_a = client.wait_reply(first, 0, 60.0).plan
+        # (the early reader may also hold the last plan of the module's previous test, from before A)
+        wait_until(lambda: got["early"][-1:] == [plan_a], 20.0, "the early reader getting episode A's plan")
+        early = len(got["early"])
+        subs["mid"] = reader("mid")  # mid-episode: the latched plan arrives at once
+        wait_until(lambda: got["mid"] == [plan_a], 20.0, "a mid-episode reader getting the current plan")
+
+        seen = int(client.diagnostics.get("planner_node", {}).get("tasks_seen", "0"))
+        second = client.start_episode(tasks[1].description)
+        client.wait_diagnostics(lambda d: int(d.get("planner_node", {}).get("tasks_seen", "0")) > seen, 20.0)
+        subs["late"] = reader("late")
+        wait_until(lambda: subs["late"].get_publisher_count() > 0, 20.0, "the late reader matching the planner")
+        client.publish_observation(AlfredEnv(tasks[1], max_steps=MAX_STEPS).reset())
+        plan_b = client.wait_reply(second, 0, 60.0).plan
+        wait_until(lambda: len(got["early"]) > early and got["late"], 20.0, "episode B's plan at both readers")
+        assert got["early"][early - 1:] == [plan_a, plan_b]
+        assert got["late"] == [plan_b]  # the plan of episode A was never offered to it
+    finally:
+        for sub in subs.values():
+            if sub is not None:
+                client.node.destroy_subscription(sub)
+
+
 def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     """Runs last in this module: it moves the reasoner's (episode, step) gate far ahead."""
     from std_msgs.msg import String
@@ -272,4 +319,5 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     pub.publish(String(data=encode(KnowledgeGraph(episode=999, step=9, **kg))))  # an older episode
     client.wait_diagnostics(lambda d: int(d["reasoner_node"]["dropped_stale"]) == stale + 1, 15.0)
     assert not [r for r in client.replies if (r.episode, r.step) in ((1000, 3), (999, 9))]  # never served
+
 

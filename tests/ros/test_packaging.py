@@ -61,3 +61,75 @@ def test_bringup_prefers_the_ament_share_directory(prefix: Path) -> None:
     env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == str(prefix / "share/deder_kg_node/config/kg_node.yaml"), out.stderr
+
+
+_LAUNCH = """
+import sys
+from launch import LaunchDescription, LaunchService
+from launch.actions import IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+
+service = LaunchService(argv=sys.argv[2:])
+service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+    PythonLaunchDescriptionSource(sys.argv[1]),
+    launch_arguments=[tuple(a.split(":=", 1)) for a in sys.argv[2:]])]))
+sys.exit(service.run())
+"""
+
+
+def _started(lines: list[str], executable: str) -> list[int]:
+    """The pids launch reports for ``executable`` ("[INFO] [kg_node-1]: process started with pid [123]")."""
+    return [int(line.rsplit("[", 1)[1].rstrip("]\n")) for line in lines
+            if f"[{executable}-" in line and "process started with pid" in line]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("respawn", [False, True])
+def test_stack_launch_file_under_real_launch(prefix: Path, tiny_checkpoint: Path, respawn: bool) -> None:
+    """Jazzy's ``launch``/``launch_ros`` (not on PyPI: runs where a ROS install provides them) on the stack
+    file: a killed node stops the other two, or with ``respawn:=true`` comes back while they keep running."""
+    pytest.importorskip("launch_ros", reason="launch_ros comes with a ROS install, not from PyPI")
+    import signal
+    import time
+
+    launch_file = prefix / "share/deder_planner_node/launch/deder_stack.launch.py"
+    env = ros_env(base=dict(os.environ, AMENT_PREFIX_PATH=os.pathsep.join(
+        [str(prefix), os.environ.get("AMENT_PREFIX_PATH", sys.prefix)])))
+    argv = [sys.executable, "-c", _LAUNCH, str(launch_file), f"checkpoint:={tiny_checkpoint}",
+            f"respawn:={str(respawn).lower()}"]
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    try:
+        def read_until(done, timeout_s: float) -> None:
+            deadline = time.monotonic() + timeout_s
+            while not done():
+                assert time.monotonic() < deadline, "".join(lines[-40:])
+                line = proc.stdout.readline()
+                assert line, "launch ended early:\n" + "".join(lines[-40:])
+                lines.append(line)
+
+        read_until(lambda: sum("ready" in line for line in lines) >= 3, 180)
+        victim = _started(lines, "reasoner_node")[0]
+        os.kill(victim, signal.SIGKILL)
+        if respawn:
+            read_until(lambda: len(_started(lines, "reasoner_node")) == 2
+                       and sum("ready" in line for line in lines) >= 4, 180)
+            assert proc.poll() is None
+            for executable in ("kg_node", "planner_node"):
+                os.kill(_started(lines, executable)[0], 0)  # still the first process: not restarted
+            proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+        lines += rest.splitlines(keepends=True)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = "".join(lines)
+    for executable in ("kg_node", "planner_node"):
+        pid = _started(lines, executable)[0]
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text().lower()
+    for executable in ("kg_node", "planner_node"):  # stopped by launch's SIGINT, cleanly (exit 0)
+        clean = [line for line in lines if f"[{executable}-" in line and "process has finished cleanly" in line]
+        assert clean, text[-3000:]
+    assert len(_started(lines, "reasoner_node")) == (2 if respawn else 1), text[-3000:]

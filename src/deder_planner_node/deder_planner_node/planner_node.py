@@ -21,10 +21,11 @@ from deder_msgs_py import ros_glue
 from deder_msgs_py.prompts import subgraph_entities
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
-from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
+from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC, TASK_TOPIC
 
 KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
 KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
+REMATCH_WAIT_S = 2.0  # at a new episode, how long the fresh /deder/plan publisher waits for known readers
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) and v else "expected a checkpoint directory",
@@ -86,6 +87,13 @@ class PlannerNode(Node):
         )
         self.slot = LatestSlot()
         self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+        self._plan_lock = threading.Lock()  # a plan is never published while its publisher is replaced
+        self._plan_latched = False  # /deder/plan's publisher holds a plan for late readers
+        self._recent_tasks = ros_glue.RecentSamples()
+        self._tasks_seen = 0
+        task_group = MutuallyExclusiveCallbackGroup()
+        for qos in (ros_glue.qos_profile(TASK_TOPIC), ros_glue.volatile(ros_glue.qos_profile(TASK_TOPIC))):
+            self.create_subscription(String, TASK_TOPIC, self.on_task_sample, qos, callback_group=task_group)
         self.info_pub = self.create_publisher(String, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
         self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
         self.health.add_source(self.lane.counts)
@@ -169,10 +177,39 @@ class PlannerNode(Node):
         except PayloadError as err:
             self.health.reject(RATIONALES_TOPIC, f"plan not encodable: {err.reason}")
             return
-        self.plan_pub.publish(String(data=plan))
+        with self._plan_lock:
+            self.plan_pub.publish(String(data=plan))
+            self._plan_latched = True
         self.info_pub.publish(String(data=text))
         self.health.served(latency_ms)
 
+    def on_task_sample(self, msg: String, info: object) -> None:
+        """A new task starts a new episode: /deder/plan stops offering the last episode's plan."""
+        if self._recent_tasks.first_time(msg.data, info):
+            self.clear_latched_plan()
+            self._tasks_seen += 1
+            self.health.extra["tasks_seen"] = str(self._tasks_seen)
+            self.health.publish()  # an immediate report: drivers can tell the old plan is withdrawn
+
+    def clear_latched_plan(self) -> None:
+        """/deder/plan is latched (transient-local, depth 1) so a late reader gets the current plan; after
+        a new task the old one must not reach a reader that joins before the first new plan. A publisher
+        keeps its history until destroyed, so the episode starts on a new one, which first waits (bounded)
+        until the readers matched to the old one have matched it, so none of them misses the new plan."""
+        with self._plan_lock:
+            if not self._plan_latched:
+                return
+            readers = self.plan_pub.get_subscription_count()
+            self.destroy_publisher(self.plan_pub)
+            self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+            self._plan_latched = False
+            deadline = time.monotonic() + REMATCH_WAIT_S
+            while self.plan_pub.get_subscription_count() < readers and time.monotonic() < deadline:
+                time.sleep(0.002)
+            matched = self.plan_pub.get_subscription_count()
+        if matched < readers:
+            self.get_logger().warning(f"/deder/plan: {matched} of {readers} readers matched the new episode's "
+                                      f"publisher within {REMATCH_WAIT_S} s; they may miss its first plan")
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run deder_planner_node planner_node`` / ``python -m deder_planner_node.planner_node``."""
