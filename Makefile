@@ -13,7 +13,7 @@ export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 OUT ?= runs/default
 
-.PHONY: setup pipeline test bench lint clean
+.PHONY: setup pipeline test bench clean
 
 setup: $(STAMP)
 

@@ -260,3 +260,33 @@ def test_an_unusable_endpoint_trips_the_circuit_breaker_and_keeps_what_was_accep
     assert f"127.0.0.1:{port}" in last and "3 transitions in a row" in last and "ConnectionError" in last
     assert len(fixture_rows()) > 3  # it stopped early, not after rejecting every transition
     assert (tmp_path / "rtn" / "teacher_cache.sqlite").exists()
+
+
+@pytest.mark.parametrize(("rejected_by", "names"), [
+    ({"teacher error": 5, "critic": 1}, "--base-url"),
+    ({"critic": 6}, "--critic rule"),
+    ({"invalid input": 6}, "deder data build"),
+])
+def test_an_empty_d_rtn_names_its_dominant_cause(rejected_by, names):
+    from deder_training.rationales.build import empty_dataset_message
+
+    message = empty_dataset_message({"transitions": 6, "rejected_by": rejected_by})
+    assert message.startswith("D_Rtn is empty: all 6 transitions rejected") and names in message
+    assert sum(hint in message for hint in ("--base-url", "--critic rule", "deder data build")) == 1
+
+
+def test_rationales_build_on_unreadable_input_fails_naming_the_input(tmp_path):
+    """Every D_exp line unreadable: exit 1 with one line saying the input is not a D_exp, files kept."""
+    import subprocess
+    import sys
+
+    expert = tmp_path / "dexp.jsonl"
+    expert.write_text('{"not": "a transition"}\n[1, 2]\n')
+    argv = [sys.executable, "-m", "deder_training.cli", "rationales", "build", "--expert", str(expert),
+            "--out", str(tmp_path / "rtn"), "--no-progress"]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 1, out.stdout + out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("deder rationales: error: D_Rtn is empty: all 2 transitions rejected"), out.stderr
+    assert "deder data build" in last and "Traceback" not in out.stderr
+    assert (tmp_path / "rtn" / "rejected.jsonl").read_text().count("invalid input") == 2

@@ -6,7 +6,6 @@ setup(
     name="deder_training",
     version="0.1.0",
     packages=find_packages(),
-    package_data={"deder_training": ["configs/*.yaml", "data/*"]},
     python_requires=">=3.10",
     entry_points={"console_scripts": ["deder = deder_training.cli:main"]},
 )

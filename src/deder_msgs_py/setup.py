@@ -1,7 +1,6 @@
 """ament_python package deder_msgs_py; also installs with pip (the version lives in package.xml only)."""
 
 import re
-from glob import glob
 from pathlib import Path
 
 from setuptools import find_packages, setup

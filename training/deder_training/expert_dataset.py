@@ -54,7 +54,7 @@ def code_version() -> str:
 
 def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
     """The ground-truth dict of one transition (read only by the oracle teacher)."""
-    w, cat, intent = env.state, default_catalog(), expert.last
+    w, intent = env.state, expert.last
     here = w.entities[w.at_receptacle].type if w.at_receptacle is not None else ""
     holding = w.entities[w.holding].type if w.holding is not None else ""
     g = task.goal

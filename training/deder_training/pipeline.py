@@ -198,7 +198,12 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     """The ordered stages of the main job and their output folders."""
     # Imported here: each stage's module is heavy (torch, transformers) and the CLI's --help must be fast.
     from deder_training import categories, distill, evaluation, expert_dataset
-    from deder_training.rationales.build import build_rationale_dataset
+    from deder_training.rationales.build import (
+        MANIFEST_FILE,
+        EmptyDataset,
+        build_rationale_dataset,
+        empty_dataset_message,
+    )
 
     root = Path(config.out)
     d = {name: root / name for name in ("expert", "categories", "rationales", "kg", "eval")}
@@ -226,8 +231,11 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         categories.build_and_save(out, expert_jsonl, sizes=config.category_sizes, seed=config.seed)
 
     def rationales(out: Path) -> None:
-        build_rationale_dataset(expert_jsonl, out, teacher_config=teacher_config(config),
-                                config={"wave": config.teacher_concurrency if config.teacher == "openai" else 1})
+        path = build_rationale_dataset(expert_jsonl, out, teacher_config=teacher_config(config),
+                                       config={"wave": config.teacher_concurrency if config.teacher == "openai" else 1})
+        summary = json.loads((path.parent / MANIFEST_FILE).read_text())["summary"]
+        if summary["transitions"] and not summary["accepted"]:  # nothing to distill: stop here, unfinished
+            raise EmptyDataset(empty_dataset_message(summary))
 
     def kg(out: Path) -> None:
         subgraphs = attach_subgraphs(read_jsonl(expert_jsonl), kg_config)

@@ -36,7 +36,13 @@ def _load_yaml(path: str | None) -> dict:
 
 
 def _run_build(args: argparse.Namespace) -> int:
-    from deder_training.rationales.build import MANIFEST_FILE, build_rationale_dataset, format_summary
+    from deder_training.rationales.build import (
+        MANIFEST_FILE,
+        EmptyDataset,
+        build_rationale_dataset,
+        empty_dataset_message,
+        format_summary,
+    )
 
     data = _load_yaml(args.config)
     teacher = dict(data.get("teacher") or {})
@@ -64,8 +70,11 @@ def _run_build(args: argparse.Namespace) -> int:
     path = build_rationale_dataset(args.expert, args.out, teacher_config, config, cache_dir=args.cache_dir,
                                    progress=not args.no_progress)
     manifest = json.loads((path.parent / MANIFEST_FILE).read_text())
-    print(format_summary(manifest["summary"], manifest["teacher"]["description"]))
+    summary = manifest["summary"]
+    print(format_summary(summary, manifest["teacher"]["description"]))
     print(f"D_Rtn: {path}")
+    if summary["transitions"] and not summary["accepted"]:
+        raise EmptyDataset(empty_dataset_message(summary))  # the files stay, for rejected.jsonl's reasons
     return 0
 
 

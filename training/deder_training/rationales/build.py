@@ -100,9 +100,11 @@ def build_rationale_dataset(
             else:
                 out, ok = next(done)
                 (accepted_out if ok else rejected_out).write(out)
-        bar.update(len(pending))
+        # The postfix waits for update()'s refresh (at most every 0.1 s): refreshing on every row wrote
+        # tens of thousands of bar lines into a pipeline's log with the fast oracle teacher.
         bar.set_postfix(acc=builder.counts.accepted, rej=builder.counts.rejected,
-                        calls=cached.stats.calls, hits=cached.stats.cache_hits)
+                        calls=cached.stats.calls, hits=cached.stats.cache_hits, refresh=False)
+        bar.update(len(pending))
         pending.clear()
 
     try:
@@ -151,10 +153,27 @@ def build_rationale_dataset(
     cache.close()
     log.info("D_Rtn: %s", json.dumps(summary, sort_keys=True))
     if summary["transitions"] and not summary["accepted"]:
-        # A weak LLM judging itself (SmolLM2 says "No" to everything) leaves nothing to distill.
-        log.warning("D_Rtn is empty: all %d transitions rejected (%s); try critic 'rule' or mode 'few-shot'",
-                    summary["transitions"], summary["rejected_by"])
+        log.warning("%s", empty_dataset_message(summary))
     return rationales_path
+
+
+class EmptyDataset(ValueError):
+    """D_Rtn came out empty: nothing to distill (the files stay, rejected.jsonl says why per row)."""
+
+
+def empty_dataset_message(summary: dict[str, Any]) -> str:
+    """Why D_Rtn came out empty, and what to change, from the dominant rejection reason of ``summary``."""
+    rejected_by = summary.get("rejected_by") or {}
+    cause = max(rejected_by, key=rejected_by.get) if rejected_by else None
+    head = f"D_Rtn is empty: all {summary['transitions']} transitions rejected ({rejected_by})"
+    if cause == "teacher error":
+        return (f"{head}: the teacher failed on every call; check that the endpoint answers and serves the "
+                "model (--base-url, --model, --timeout) and see rejected.jsonl for its errors")
+    if cause == "invalid input":
+        return f"{head}: the input is not a D_exp JSONL from `deder data build` (see rejected.jsonl)"
+    # A weak LLM judging itself (SmolLM2 says "No" to everything) leaves nothing to distill.
+    return (f"{head}: the critic refused every rationale set; try --critic rule, --mode few-shot, more "
+            "--max-retries or a stronger teacher")
 
 
 def format_summary(summary: dict[str, Any], teacher: str) -> str:

@@ -19,7 +19,6 @@ REFERENCE_PLAN_TOPIC = "/deder/reference_plan"  # the recording policy's plan, k
 REFERENCE_PLAN_QOS_AS = "/deder/plan_info"  # a stream of plans: reliable, depth 10
 BAG_VERSION = 9
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-_ZERO = QosTime(sec=0, nsec=0)
 # rosbag2 writes "infinite" durations as its max-int sentinel; 0/0 reads back as "default" in Jazzy.
 _INFINITE = QosTime(sec=9223372036, nsec=854775807)
 

@@ -77,8 +77,3 @@ def goal_conditions(world: World, goal: Goal) -> tuple[int, int]:
         raise ValueError(f"unknown task type {task!r}")
     return met, total
 
-
-def goal_satisfied(world: World, goal: Goal) -> bool:
-    """Success (SR): every goal condition holds."""
-    met, total = goal_conditions(world, goal)
-    return met == total
