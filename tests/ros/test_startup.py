@@ -75,3 +75,31 @@ def test_kg_node_starts_on_a_config_without_delta_and_stops_on_sigint(domain_env
             proc.kill()
             proc.wait()
     assert proc.returncode == 0
+
+
+@pytest.mark.parametrize("node", ["reasoner_node", "planner_node"])
+def test_a_loaded_node_stops_within_2_s_of_sigint_right_after_ready(
+        node: str, tiny_checkpoint: Path, domain_env: dict) -> None:
+    """A node with torch and its model loaded exits 0 well inside launch's SIGTERM escalation (5 s), also
+    when the SIGINT comes the moment it says "ready", and prints nothing from a half-built executor."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", NODE_MODULES[node], "--ros-args", "-p",
+                             f"checkpoint:={tiny_checkpoint / node.removesuffix('_node')}"],
+                            env=domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert "ready" in line, line
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and took < 2.0, (took, rest)
+    assert "Traceback" not in rest and "Exception ignored" not in rest, rest

@@ -5,6 +5,7 @@ published on ``/diagnostics`` and the Jazzy entry-point shape. rclpy is imported
 from __future__ import annotations
 
 import re
+import os
 import sys
 import threading
 from collections import Counter, deque
@@ -434,11 +435,12 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: list[str] | None = N
     nodes: list[Any] = []
     code = 0
     try:
+        # The executor first: a node logs "ready" at the end of its constructor, and a Ctrl-C that
+        # follows at once must find the executor whole, not half built (rclpy then warns from __del__).
+        executor = handoff_executor(threads)
         for factory in factories:
             nodes.append(factory())
-        executor = handoff_executor(threads)
-        for node in nodes:
-            executor.add_node(node)
+            executor.add_node(nodes[-1])
         executor.spin()
     except StartupError as err:
         rclpy.logging.get_logger("deder").fatal(f"cannot start: {err}")
@@ -468,6 +470,12 @@ def shutdown_quietly(context: Any) -> None:
 
 
 def exit_with(code: int) -> None:
-    """Flush and exit; a separate helper so console_scripts mains stay one line."""
+    """Flush and exit now; a separate helper so console_scripts mains stay one line.
+
+    By the time this runs the nodes are destroyed and rclpy is shut down; what is left is the
+    interpreter's teardown of torch and transformers, over a second on a busy 2-core machine, which
+    pushed a stack's stop past launch's SIGTERM escalation. ``os._exit`` skips it.
+    """
     sys.stdout.flush()
-    sys.exit(code)
+    sys.stderr.flush()
+    os._exit(code)
