@@ -127,8 +127,65 @@ class PromptedAttention(nn.Module):
             else:
                 allow = valid[:, None, :].expand(b * m, t, t) | torch.eye(t, dtype=torch.bool, device=z.device)
             projected = None if shared is None else self._shared_projection(z, shared)
-            update = update + self.gated(within, allow, projected).view(b, m, t, d)
+            prompt = None if shared is None else self._prompt_positions(mask, shared)
+            if prompt is not None:
+                update = update + self._gated_factored(projected, shared, prompt, b, m)
+            else:
+                update = update + self.gated(within, allow, projected).view(b, m, t, d)
         return z + self.alpha * update
+
+    @staticmethod
+    def _prompt_positions(mask: torch.Tensor, shared: torch.Tensor) -> torch.Tensor | None:
+        """(B, n) positions of each row's per-slot (prompt) tokens, when every row has the same n of them
+        and the slots share one valid mask (the packed encoder's layout), else None."""
+        if not bool((mask == mask[:, :1]).all()):
+            return None
+        own = mask[:, 0] & ~shared  # (B, T)
+        counts = own.sum(1)
+        if not bool((counts == counts[0]).all()) or int(counts[0]) == 0:
+            return None
+        return own.nonzero()[:, 1].view(own.shape[0], -1)
+
+    def _gated_factored(self, projected: tuple[torch.Tensor, torch.Tensor], shared: torch.Tensor,
+                        prompt: torch.Tensor, b: int, m: int) -> torch.Tensor:
+        """Ψ_g where the text positions are the same in every slot -> (B, m, T, d), equal to the plain
+        layer on every valid position.
+
+        A text query's keys are the shared text (the same scores in every slot) plus its slot's few
+        prompt tokens. So the text-to-text attention runs once per step, not m times, and is merged with
+        each slot's text-to-prompt part through their log-sum-exps (softmax over a union of key sets);
+        the prompt queries, which differ per slot, attend to both key sets directly. Padding queries get
+        finite values that nothing reads (the decoder and the slot embeddings mask them).
+        """
+        layer = self.gated
+        qkv, gate = projected  # (B*m, T, 3d), (B*m, T, d)
+        t, three_d = qkv.shape[1], qkv.shape[2]
+        d, h = three_d // 3, layer.heads
+        q, k, v = qkv.view(b, m, t, 3, h, d // h).permute(3, 0, 1, 4, 2, 5)  # each (B, m, H, T, dh)
+        scale = (d // h) ** -0.5
+        blocked = torch.finfo(qkv.dtype).min
+        not_text = ~shared[:, None, None, :]  # (B, 1, 1, T): keys a text-key score may not use
+        q0, k0, v0 = q[:, 0], k[:, 0], v[:, 0]  # the text rows of slot 0 stand for every slot: (B, H, T, dh)
+        n = prompt.shape[1]
+        at = prompt[:, None, None, :, None].expand(b, m, h, n, d // h)
+        kp, vp, qp = k.gather(3, at), v.gather(3, at), q.gather(3, at)  # (B, m, H, n, dh)
+        # Text queries: text keys once per step, prompt keys per slot, merged by log-sum-exp.
+        s_tt = (q0 @ k0.transpose(-1, -2) * scale).masked_fill(not_text, blocked)  # (B, H, T, T)
+        lse_tt = torch.logsumexp(s_tt, -1)  # (B, H, T)
+        o_tt = torch.softmax(s_tt, -1) @ v0  # (B, H, T, dh)
+        s_tp = q0[:, None] @ kp.transpose(-1, -2) * scale  # (B, m, H, T, n)
+        lse_tp = torch.logsumexp(s_tp, -1)  # (B, m, H, T)
+        o_tp = torch.softmax(s_tp, -1) @ vp  # (B, m, H, T, dh)
+        lse = torch.logaddexp(lse_tt[:, None], lse_tp)
+        o = (lse_tt[:, None] - lse).exp()[..., None] * o_tt[:, None] + (lse_tp - lse).exp()[..., None] * o_tp
+        # Prompt queries: each slot's own, over the text keys and its prompt keys.
+        s_pt = (qp @ k0[:, None].transpose(-1, -2) * scale).masked_fill(not_text[:, None], blocked)  # (B, m, H, n, T)
+        s_pp = qp @ kp.transpose(-1, -2) * scale  # (B, m, H, n, n)
+        w = torch.softmax(torch.cat([s_pt, s_pp], -1), -1)
+        o_p = w[..., :t] @ v0[:, None] + w[..., t:] @ vp  # (B, m, H, n, dh)
+        o = o.scatter(3, at, o_p)  # (B, m, H, T, dh)
+        out = layer.out(o.permute(0, 1, 3, 2, 4).reshape(b * m, t, d))
+        return (gate * out).view(b, m, t, d)
 
     def _shared_projection(self, z: torch.Tensor, shared: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Ψ_g's qkv and gate for every (slot, position), each shared position projected once -> (B*m, T, ·)."""
