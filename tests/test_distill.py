@@ -357,6 +357,44 @@ def test_length_chunked_losses_equal_one_padded_batch(rows, mode) -> None:
         assert torch.allclose(whole[key], chunked[key], rtol=1e-4, atol=1e-4), (key, whole[key], chunked[key])
 
 
+
+def test_packed_psi_gives_the_losses_and_gradients_of_per_slot_psi(rows, monkeypatch) -> None:
+    """Ψ on the packed layout (text rows projected once, text-to-text attention once per step) is a
+    throughput change only: the same L_Rtn, L_Con and parameter gradients on a fixed batch as Ψ run
+    slot by slot on the same encodings."""
+    import random
+
+    from deder_reasoner_node.prompt_attention import PromptedAttention
+
+    from deder_training.distill import reasoner_terms
+    from deder_training.model_sizes import build_reasoning_policy
+    from deder_training.tokenization import tokenizer_from_records
+
+    policy = build_reasoning_policy("tiny", tokenizer_from_records(rows), ReasonerConfig(prompt_length=4))
+    policy.eval().double()  # no dropout, and float64 so the two orders of summation agree closely
+    batch = list(range(0, len(rows), max(1, len(rows) // 8)))[:8]
+
+    def terms_and_grads() -> tuple[dict, dict]:
+        policy.zero_grad()
+        terms = reasoner_terms(policy, rows, batch, random.Random(3))
+        terms["loss"].backward()
+        return terms, {n: p.grad.clone() for n, p in policy.named_parameters() if p.grad is not None}
+
+    calls = []
+    original = PromptedAttention.__dict__["_prompt_positions"].__func__
+    monkeypatch.setattr(PromptedAttention, "_prompt_positions",
+                        staticmethod(lambda mask, shared: calls.append(1) or original(mask, shared)))
+    packed, packed_grads = terms_and_grads()
+    assert calls  # the packed path ran
+    monkeypatch.setattr(PromptedAttention, "_prompt_positions", staticmethod(lambda mask, shared: None))
+    per_slot, per_slot_grads = terms_and_grads()
+    for key in ("l_rtn", "l_con"):
+        assert torch.allclose(packed[key], per_slot[key], rtol=1e-4, atol=1e-4), (key, packed[key], per_slot[key])
+    assert packed_grads.keys() == per_slot_grads.keys() and any(n.startswith("psi.") for n in packed_grads)
+    for name, grad in packed_grads.items():
+        ref = per_slot_grads[name]
+        assert float((grad - ref).norm()) <= 1e-9 * float(ref.norm()) + 1e-12, (name, float((grad - ref).norm()))
+
 def test_lr_schedule_warms_up_then_decays() -> None:
     cosine = DistillConfig(lr=1e-3, lr_schedule="cosine", warmup_fraction=0.1)
     lrs = [cosine.lr_at(s, 100) for s in range(100)]

@@ -82,7 +82,8 @@ def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Te
     gq, gk = group[:, :, None], group[:, None, :]
     allowed = (gk != -2) & ((gk == -1) | (gk == gq))  # text sees text; slot i sees text + slot i
     allowed = allowed | torch.eye(group.shape[1], dtype=torch.bool, device=group.device)  # padding: itself
-    return bias + torch.where(allowed, 0.0, torch.finfo(bias.dtype).min).to(bias.dtype)[:, None]
+    return bias + torch.zeros(allowed.shape, dtype=bias.dtype, device=bias.device).masked_fill(
+        ~allowed, torch.finfo(bias.dtype).min)[:, None]  # any float dtype (a Python-scalar where() is float32)
 
 
 def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device) -> dict[str, torch.Tensor]:

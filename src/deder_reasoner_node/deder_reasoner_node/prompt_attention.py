@@ -90,19 +90,19 @@ class PromptedAttention(nn.Module):
         """z: (B, m, T, d) encoder outputs of the m prompted slots; mask: (B, m, T) bool valid tokens.
 
         ``shared``: optional (B, T) bool, positions where z and mask are the same in every slot (the packed
-        encoder's text); the result is the same as without it, computed with fewer rows.
+        encoder's text); the result is the same on every valid position, computed with less work.
         """
         if self.variant == "none":
             return z
+        prompt = None if shared is None else self._prompt_positions(mask, shared)
+        if prompt is not None:
+            return z + self.alpha * self._packed_update(z, shared, prompt)
         b, m, t, d = z.shape
         update = torch.zeros_like(z)
         if self.causal is not None or self.plain is not None:
             layer = self.causal if self.causal is not None else self.plain
             across = z.transpose(1, 2).reshape(b * t, m, d)  # (B*T, m, d): one slot sequence per position
             valid = mask.transpose(1, 2).reshape(b * t, m)
-            rows = None if shared is None else (~shared.reshape(b * t)).nonzero().squeeze(1)
-            if rows is not None:  # only positions that differ between slots need the attention
-                across, valid = across[rows], valid[rows]
             allow = valid[:, None, :].expand(-1, m, m)
             if bool(valid.all()) and self.causal is None:
                 allow = None
@@ -111,14 +111,7 @@ class PromptedAttention(nn.Module):
             if allow is not None:
                 # A query whose keys are all padding would give NaN; letting it see itself keeps it finite.
                 allow = allow | torch.eye(m, dtype=torch.bool, device=z.device)
-            out = layer(across, allow)
-            if rows is not None:
-                full = z.new_empty(b * t, m, d)
-                full[rows] = out
-                same = shared.reshape(b * t).nonzero().squeeze(1)
-                full[same] = layer.uniform(z[:, 0].reshape(b * t, d)[same])[:, None, :]  # one row per position
-                out = full
-            update = update + out.view(b, t, m, d).transpose(1, 2)
+            update = update + layer(across, allow).view(b, t, m, d).transpose(1, 2)
         if self.gated is not None:
             within = z.reshape(b * m, t, d)  # (B*m, T, d): one token sequence per slot
             valid = mask.reshape(b * m, t)
@@ -126,12 +119,7 @@ class PromptedAttention(nn.Module):
                 allow = None  # no padding (the usual single-step case): SDPA's unmasked fast path
             else:
                 allow = valid[:, None, :].expand(b * m, t, t) | torch.eye(t, dtype=torch.bool, device=z.device)
-            projected = None if shared is None else self._shared_projection(z, shared)
-            prompt = None if shared is None else self._prompt_positions(mask, shared)
-            if prompt is not None:
-                update = update + self._gated_factored(projected, shared, prompt, b, m)
-            else:
-                update = update + self.gated(within, allow, projected).view(b, m, t, d)
+            update = update + self.gated(within, allow).view(b, m, t, d)
         return z + self.alpha * update
 
     @staticmethod
@@ -146,56 +134,60 @@ class PromptedAttention(nn.Module):
             return None
         return own.nonzero()[:, 1].view(own.shape[0], -1)
 
-    def _gated_factored(self, projected: tuple[torch.Tensor, torch.Tensor], shared: torch.Tensor,
-                        prompt: torch.Tensor, b: int, m: int) -> torch.Tensor:
-        """Ψ_g where the text positions are the same in every slot -> (B, m, T, d), equal to the plain
-        layer on every valid position.
+    def _packed_update(self, z: torch.Tensor, shared: torch.Tensor, prompt: torch.Tensor) -> torch.Tensor:
+        """Ψ_c(z) + Ψ_g(z) -> (B, m, T, d) when the text rows are the same in every slot: each text row
+        is projected once, and only the n prompt tokens of each slot are projected per slot."""
+        b, m, t, d = z.shape
+        n = prompt.shape[1]
+        at = prompt[:, None, :, None].expand(b, m, n, d)
+        z0, zp = z[:, 0], z.gather(2, at)  # the text rows (B, T, d); each slot's prompt rows (B, m, n, d)
+        text: torch.Tensor | None = None  # (B, m, T, d), or (B, 1, T, d) when the same in every slot
+        own = torch.zeros_like(zp)  # (B, m, n, d): the update of the prompt rows
+        layer = self.causal if self.causal is not None else self.plain
+        if layer is not None:
+            # Across slots, identical inputs attend to identical values: out(v(norm(z))) at text rows.
+            text = layer.uniform(z0)[:, None]
+            causal = torch.ones(1, m, m, dtype=torch.bool, device=z.device).tril() if self.causal is not None else None
+            across = layer(zp.transpose(1, 2).reshape(b * n, m, d), causal)  # every prompt row is valid
+            own = own + across.view(b, n, m, d).transpose(1, 2)
+        if self.gated is not None:
+            gated_text, gated_own = self._gated_packed(z0, zp, shared, prompt)
+            text = gated_text if text is None else text + gated_text
+            own = own + gated_own
+        return text.expand(b, m, t, d).scatter(2, at, own)
 
-        A text query's keys are the shared text (the same scores in every slot) plus its slot's few
-        prompt tokens. So the text-to-text attention runs once per step, not m times, and is merged with
-        each slot's text-to-prompt part through their log-sum-exps (softmax over a union of key sets);
-        the prompt queries, which differ per slot, attend to both key sets directly. Padding queries get
+    def _gated_packed(self, z0: torch.Tensor, zp: torch.Tensor, shared: torch.Tensor,
+                      prompt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Ψ_g on the packed layout -> (update at every position as a text row (B, m, T, d), update of the
+        prompt rows (B, m, n, d)); equal to the plain layer on every valid position.
+
+        A text query's keys are the shared text (the same scores in every slot) plus its slot's n prompt
+        tokens. So the text-to-text attention runs once per step, not m times, and is merged with each
+        slot's text-to-prompt part through their log-sum-exps (a softmax over the union of two key sets);
+        the prompt queries, which differ per slot, attend to both key sets directly. Padding rows get
         finite values that nothing reads (the decoder and the slot embeddings mask them).
         """
         layer = self.gated
-        qkv, gate = projected  # (B*m, T, 3d), (B*m, T, d)
-        t, three_d = qkv.shape[1], qkv.shape[2]
-        d, h = three_d // 3, layer.heads
-        q, k, v = qkv.view(b, m, t, 3, h, d // h).permute(3, 0, 1, 4, 2, 5)  # each (B, m, H, T, dh)
+        b, m, n, d = zp.shape
+        t, h = z0.shape[1], layer.heads
+        qkv0, gate0 = layer.project(z0)  # (B, T, 3d), (B, T, d)
+        qkvp, gatep = layer.project(zp)  # (B, m, n, 3d), (B, m, n, d)
+        q0, k0, v0 = qkv0.view(b, t, 3, h, d // h).permute(2, 0, 3, 1, 4)  # each (B, H, T, dh)
+        qp, kp, vp = qkvp.view(b, m, n, 3, h, d // h).permute(3, 0, 1, 4, 2, 5)  # each (B, m, H, n, dh)
         scale = (d // h) ** -0.5
-        blocked = torch.finfo(qkv.dtype).min
+        blocked = torch.finfo(z0.dtype).min
         not_text = ~shared[:, None, None, :]  # (B, 1, 1, T): keys a text-key score may not use
-        q0, k0, v0 = q[:, 0], k[:, 0], v[:, 0]  # the text rows of slot 0 stand for every slot: (B, H, T, dh)
-        n = prompt.shape[1]
-        at = prompt[:, None, None, :, None].expand(b, m, h, n, d // h)
-        kp, vp, qp = k.gather(3, at), v.gather(3, at), q.gather(3, at)  # (B, m, H, n, dh)
-        # Text queries: text keys once per step, prompt keys per slot, merged by log-sum-exp.
         s_tt = (q0 @ k0.transpose(-1, -2) * scale).masked_fill(not_text, blocked)  # (B, H, T, T)
-        lse_tt = torch.logsumexp(s_tt, -1)  # (B, H, T)
-        o_tt = torch.softmax(s_tt, -1) @ v0  # (B, H, T, dh)
+        lse_tt = torch.logsumexp(s_tt, -1)[:, None]  # (B, 1, H, T)
+        o_tt = (torch.softmax(s_tt, -1) @ v0)[:, None]  # (B, 1, H, T, dh)
         s_tp = q0[:, None] @ kp.transpose(-1, -2) * scale  # (B, m, H, T, n)
         lse_tp = torch.logsumexp(s_tp, -1)  # (B, m, H, T)
         o_tp = torch.softmax(s_tp, -1) @ vp  # (B, m, H, T, dh)
-        lse = torch.logaddexp(lse_tt[:, None], lse_tp)
-        o = (lse_tt[:, None] - lse).exp()[..., None] * o_tt[:, None] + (lse_tp - lse).exp()[..., None] * o_tp
-        # Prompt queries: each slot's own, over the text keys and its prompt keys.
+        lse = torch.logaddexp(lse_tt, lse_tp)
+        o = (lse_tt - lse).exp()[..., None] * o_tt + (lse_tp - lse).exp()[..., None] * o_tp
         s_pt = (qp @ k0[:, None].transpose(-1, -2) * scale).masked_fill(not_text[:, None], blocked)  # (B, m, H, n, T)
-        s_pp = qp @ kp.transpose(-1, -2) * scale  # (B, m, H, n, n)
-        w = torch.softmax(torch.cat([s_pt, s_pp], -1), -1)
+        w = torch.softmax(torch.cat([s_pt, qp @ kp.transpose(-1, -2) * scale], -1), -1)  # (B, m, H, n, T + n)
         o_p = w[..., :t] @ v0[:, None] + w[..., t:] @ vp  # (B, m, H, n, dh)
-        o = o.scatter(3, at, o_p)  # (B, m, H, T, dh)
-        out = layer.out(o.permute(0, 1, 3, 2, 4).reshape(b * m, t, d))
-        return (gate * out).view(b, m, t, d)
-
-    def _shared_projection(self, z: torch.Tensor, shared: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Ψ_g's qkv and gate for every (slot, position), each shared position projected once -> (B*m, T, ·)."""
-        b, m, t, d = z.shape
-        own = (~shared)[:, None, :].expand(b, m, t)  # (B, m, T): positions projected per slot
-        qkv_own, gate_own = self.gated.project(z[own])
-        qkv_same, gate_same = self.gated.project(z[:, 0][shared])  # (n_shared, ·): once per position
-        qkv = z.new_empty(b, m, t, 3 * d)
-        gate = z.new_empty(b, m, t, d)
-        qkv[own], gate[own] = qkv_own, gate_own
-        qkv.transpose(1, 2)[shared] = qkv_same[:, None, :]  # (n_shared, m, 3d): the same row in every slot
-        gate.transpose(1, 2)[shared] = gate_same[:, None, :]
-        return qkv.view(b * m, t, 3 * d), gate.view(b * m, t, d)
+        text = layer.out(o.permute(0, 1, 3, 2, 4).reshape(b, m, t, d)) * gate0[:, None]
+        own = layer.out(o_p.permute(0, 1, 3, 2, 4).reshape(b, m, n, d)) * gatep
+        return text, own
