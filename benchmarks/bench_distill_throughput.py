@@ -1,8 +1,11 @@
 """Rows per second of the Φ_R training loop (L_Rtn + L_Con, forward, backward and AdamW), tiny size.
 
-Compares the teacher-forced decoder with the slots in length groups (the default) against one padded
-call over every slot (the code before session 8); both compute the same losses. A row is one D_Rtn row
-the step supervises (anchor, positive or negative: L_Rtn covers all of them).
+Compares, all with the same losses: the teacher-forced decoder with the slots in length groups (the
+default) against one padded call over every slot (the code before session 8), and Ψ on the packed
+layout (the default: each text row projected once, text-to-text attention once per step) against Ψ run
+slot by slot. A row is one D_Rtn row the step supervises (anchor, positive or negative: L_Rtn covers
+all of them). ``--psi-module FILE`` adds a variant with another ``PromptedAttention`` (e.g. an older
+``prompt_attention.py`` from git) for before/after figures.
 
 Run: ``.venv/bin/python benchmarks/bench_distill_throughput.py [--records RUN/kg/records.jsonl]
 [--steps 20] [--threads 2]``. Without ``--records`` it uses synthetic steps (shorter texts than D_Rtn).
@@ -12,6 +15,7 @@ Time it alone on the machine; the load average is printed beside the figures.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import random
@@ -33,6 +37,7 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=3, help="untimed steps first (default 3)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     parser.add_argument("--batch-size", type=int, default=8, help="anchors per step (default 8, the pipeline's)")
+    parser.add_argument("--psi-module", help="a prompt_attention.py whose PromptedAttention is timed as well")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     if args.records:
@@ -44,8 +49,19 @@ def main() -> None:
         records = synthetic_records(n_episodes=40, seed=0)
     tokenizer = tokenizer_from_records(records)
     print(f"{len(records)} rows; {args.threads} threads; load average {os.getloadavg()[0]:.2f}")
-    for name, call_positions in (("one padded call", 10**9), ("length groups", GROUP_CALL_POSITIONS)):
+    variants = [("one padded call, per-slot Ψ", 10**9, "per-slot"), ("length groups, per-slot Ψ", GROUP_CALL_POSITIONS,
+                "per-slot"), ("length groups, packed Ψ", GROUP_CALL_POSITIONS, "packed")]
+    if args.psi_module:
+        variants.append((f"length groups, Ψ of {os.path.basename(args.psi_module)}", GROUP_CALL_POSITIONS, args.psi_module))
+    for name, call_positions, psi in variants:
         policy = build_reasoning_policy("tiny", tokenizer, ReasonerConfig(prompt_length=8), 0).train()
+        if psi == "per-slot":  # the general path: no packed-layout shortcut
+            policy.psi._prompt_positions = lambda mask, shared: None
+        elif psi != "packed":
+            spec = importlib.util.spec_from_file_location("other_prompt_attention", psi)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            policy.psi.__class__ = module.PromptedAttention  # same parameters, other forward
         optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=1e-3)
         original = policy.rationale_log_likelihood
         policy.rationale_log_likelihood = lambda z, m, r, _f=original, _c=call_positions: _f(z, m, r, _c)
@@ -62,7 +78,7 @@ def main() -> None:
             if step >= args.warmup:
                 elapsed += time.perf_counter() - t0
                 rows += len(set(batch) | {j for t in triplets for j in t[1:]})
-        print(f"{name:>16}: {1000 * elapsed / args.steps:7.1f} ms/step, {rows / elapsed:5.1f} rows/s "
+        print(f"{name:>40}: {1000 * elapsed / args.steps:7.1f} ms/step, {rows / elapsed:5.1f} rows/s "
               f"(load average {os.getloadavg()[0]:.2f})")
 
 

@@ -133,3 +133,21 @@ def test_no_empty_scratch_folder_is_left_per_run(tiny_checkpoint: Path, tmp_path
         shutil.copytree(tiny_checkpoint / part, bare / part / "final")
     scratch = Path(stack_overrides(bare)["kg_node"]["checkpoint"])
     assert (scratch / "kg_config.json").is_file() and scratch.parent.name.startswith("deder-kg-")
+
+
+def test_a_pipeline_output_folder_resolves_to_its_first_seeds_policy(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """`deder up --checkpoint runs/default` (the docs' first example) takes the exported seed<N>/policy
+    of the lowest seed; a folder with none of the layouts is named in the error."""
+    import shutil
+
+    from deder_training.ros.layout import resolve
+
+    run = tmp_path / "runs" / "default"
+    for seed in (2, 0):
+        shutil.copytree(tiny_checkpoint, run / f"seed{seed}" / "policy")
+    (run / "seed1").mkdir()  # a seed still training: no exported policy yet
+    found = resolve(run)
+    assert found.kg_dir == run.resolve() / "seed0" / "policy"
+    assert found.reasoner_dir == run.resolve() / "seed0" / "policy" / "reasoner"
+    with pytest.raises(FileNotFoundError, match="pipeline output folder"):
+        resolve(tmp_path)

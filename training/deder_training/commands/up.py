@@ -16,11 +16,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "up", help="start the three DeDer nodes (Ctrl-C stops them); --sim evaluates tasks closed-loop",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Example: deder up --checkpoint runs/default/policy --sim --tasks 10\n"
+        epilog="Example: deder up --checkpoint runs/default --sim --tasks 10  (make pipeline's output)\n"
                "ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE are taken from the environment.",
     )
     p.add_argument("--checkpoint", type=Path, required=True,
-                   help="DederPolicy checkpoint directory (its reasoner/ and planner/ feed the nodes)")
+                   help="a DederPolicy directory (kg_config.json, reasoner/, planner/) or a `deder pipeline` output "
+                        "folder (its seed<N>/policy)")
     p.add_argument("--single-process", action="store_true",
                    help="run the three nodes in one process (one torch runtime: less resident memory)")
     p.add_argument("--log-dir", type=Path, help="write each node's log here (default: a temporary directory)")

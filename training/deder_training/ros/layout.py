@@ -1,9 +1,11 @@
 """Where the stack's three parts come from on disk, for ``deder up``, ``deder bag`` and the tests.
 
-Two layouts are accepted:
+Three layouts are accepted:
   * a DederPolicy directory: ``kg_config.json`` (KGConfig fields), ``reasoner/``, ``planner/``;
-  * a ``deder pipeline`` run: ``reasoner/final``, ``planner/final``, and the KG config the reasoner
-    stage was trained with (``reasoner/stage.json`` -> ``config.kg``).
+  * a ``deder pipeline`` output folder (``--out``): the DederPolicy it exported for its first training
+    seed, ``seed<N>/policy``;
+  * one seed of a ``deder pipeline`` run: ``reasoner/final``, ``planner/final``, and the KG config the
+    reasoner stage was trained with (``reasoner/stage.json`` -> ``config.kg``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ def resolve(path: Path | str) -> StackCheckpoint:
         FileNotFoundError: neither layout is there (the message lists what was looked for).
     """
     root = Path(path).resolve()
+    exported = sorted((int(p.parent.name[4:]), p) for p in root.glob("seed*/policy")
+                      if p.parent.name[4:].isdigit() and (p / KG_CONFIG_FILE).is_file())
+    if exported and not (root / KG_CONFIG_FILE).is_file():
+        root = exported[0][1]  # a pipeline output folder: its first seed's exported policy
     if (root / KG_CONFIG_FILE).is_file() and (root / "reasoner").is_dir():
         kg = json.loads((root / KG_CONFIG_FILE).read_text())
         return StackCheckpoint(kg, root / "reasoner", root / "planner", root)
@@ -43,8 +49,8 @@ def resolve(path: Path | str) -> StackCheckpoint:
             kg = json.loads(stage.read_text()).get("config", {}).get("kg", {}) or {}
         return StackCheckpoint(kg, root / "reasoner" / "final", root / "planner" / "final", None)
     raise FileNotFoundError(
-        f"{root}: not a DederPolicy directory ({KG_CONFIG_FILE} + reasoner/ + planner/) "
-        "nor a pipeline run (reasoner/final + planner/final)"
+        f"{root}: not a DederPolicy directory ({KG_CONFIG_FILE} + reasoner/ + planner/), a pipeline output "
+        "folder (seed<N>/policy) nor one seed of a pipeline run (reasoner/final + planner/final)"
     )
 
 
