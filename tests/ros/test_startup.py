@@ -77,7 +77,7 @@ def test_kg_node_starts_on_a_config_without_delta_and_stops_on_sigint(domain_env
     assert proc.returncode == 0
 
 
-@pytest.mark.parametrize("node", ["reasoner_node", "planner_node"])
+@pytest.mark.parametrize("node", ["kg_node", "reasoner_node", "planner_node"])
 def test_a_loaded_node_stops_within_2_s_of_sigint_right_after_ready(
         node: str, tiny_checkpoint: Path, domain_env: dict) -> None:
     """A node with torch and its model loaded exits 0 well inside launch's SIGTERM escalation (5 s), also
@@ -88,7 +88,7 @@ def test_a_loaded_node_stops_within_2_s_of_sigint_right_after_ready(
     import time
 
     proc = subprocess.Popen([sys.executable, "-m", NODE_MODULES[node], "--ros-args", "-p",
-                             f"checkpoint:={tiny_checkpoint / node.removesuffix('_node')}"],
+                             f"checkpoint:={tiny_checkpoint if node == 'kg_node' else tiny_checkpoint / node[:-5]}"],
                             env=domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = proc.stdout.readline()
