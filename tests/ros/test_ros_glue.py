@@ -180,6 +180,40 @@ def test_handoff_executor_spin_interrupted_while_its_threads_start_joins_them(no
     assert len(started) == 2 and not any(thread.is_alive() for thread in started)
 
 
+
+def test_handoff_executor_spin_ends_cleanly_when_the_context_dies_inside_a_wait(node_and_executor, monkeypatch) -> None:
+    """rclpy's SIGINT handler shuts the context down on its own thread; a leader that passed its ok()
+    check then gets RCLError creating the wait's timer. spin() must return (it made kg_node exit 1 with
+    a traceback in CI), while the same error on a live context still propagates."""
+    import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
+
+    node, executor = node_and_executor
+    calls = []
+
+    def dies(*_args, **_kwargs):
+        calls.append(1)
+        executor._context.try_shutdown()  # what the signal handler does, between ok() and the wait
+        raise RCLError("failed to create timer: the given context is not valid")
+
+    monkeypatch.setattr(executor, "wait_for_ready_callbacks", dies)
+    executor.spin()  # returns; no exception
+    assert calls and not executor._context.ok()
+    assert rclpy.ok(context=executor._context) is False
+
+
+def test_handoff_executor_spin_still_raises_rcl_errors_on_a_live_context(node_and_executor, monkeypatch) -> None:
+    from rclpy._rclpy_pybind11 import RCLError
+
+    _node, executor = node_and_executor
+
+    def broken(*_args, **_kwargs):
+        raise RCLError("something else")
+
+    monkeypatch.setattr(executor, "wait_for_ready_callbacks", broken)
+    with pytest.raises(RCLError, match="something else"):
+        executor.spin()
+
 def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_executor) -> None:
     """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
     runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""

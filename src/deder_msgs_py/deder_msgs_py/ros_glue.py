@@ -359,6 +359,7 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
         ShutdownException,
         TimeoutException,
     )
+    from rclpy._rclpy_pybind11 import RCLError
 
     class HandoffExecutor(MultiThreadedExecutor):
         LEADER_POLL_S = 0.25  # how often a waiting leader checks that the loop is still wanted
@@ -378,6 +379,15 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
                             return
                         except (TimeoutException, ConditionReachedException):
                             continue
+                        except RCLError as err:
+                            # A SIGINT shuts the context down on rclpy's signal thread; a leader between
+                            # its ok() check and the wait then fails to create the wait's timer. That is
+                            # the shutdown, not an error (it made a node exit 1 with a traceback). On a
+                            # live context it is one, re-raised by spin() whichever thread met it.
+                            if self._context.ok():
+                                errors.append(err)
+                            stop.set()
+                            return
                     handler()  # an rclpy Task: it applies the callback group and keeps any exception
                     if handler.done() and handler.exception() is not None:
                         errors.append(handler.exception())
