@@ -113,14 +113,8 @@ class KgNode(Node):
         self.awaiting: tuple[int, float] | None = None  # (published step, publish time)
         self.pub = self.create_publisher(String, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
         # The task subscriptions are created first so an executor that finds task and observation ready
-        # together serves the task first. Two of them: the transient-local one gets a latched task that
-        # was published before kg_node started; the volatile one matches a default-QoS publisher
-        # (`create_publisher(String, '/deder/task', 10)`), which a transient-local reader would not. A
-        # transient-local publisher reaches both: its sample is handled once (RecentSamples).
-        self._recent_tasks = ros_glue.RecentSamples()
-        task_qos = ros_glue.qos_profile(TASK_TOPIC)
-        for qos in (task_qos, ros_glue.volatile(task_qos)):
-            self.create_subscription(String, TASK_TOPIC, self.on_task_sample, qos, callback_group=inference)
+        # together serves the task first.
+        ros_glue.subscribe_tasks(self, self.on_task, inference)
         self.create_subscription(String, OBSERVATION_TOPIC, self.on_observation,
                                  ros_glue.qos_profile(OBSERVATION_TOPIC), callback_group=inference)
         self.create_subscription(String, PLAN_INFO_TOPIC, self.on_plan_info, ros_glue.qos_profile(PLAN_INFO_TOPIC),
@@ -132,11 +126,6 @@ class KgNode(Node):
         """The KG config in force: the checkpoint's, with V's runtime parameters applied."""
         return replace(self.base_config, delta=float(self.params["delta"]), top_k=self.params["top_k"],
                        encoder=self.params["encoder"])
-
-    def on_task_sample(self, msg: String, info: object) -> None:
-        """A task from either subscription; the second copy of one sample is ignored."""
-        if self._recent_tasks.first_time(msg.data if isinstance(msg.data, str) else repr(msg.data), info):
-            self.on_task(msg)
 
     def on_task(self, msg: String) -> None:
         """A new task starts a new episode: empty graph, step 0, no previous plan."""

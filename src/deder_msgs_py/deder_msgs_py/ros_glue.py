@@ -4,8 +4,8 @@ published on ``/diagnostics`` and the Jazzy entry-point shape. rclpy is imported
 
 from __future__ import annotations
 
-import re
 import os
+import re
 import sys
 import threading
 from collections import Counter, deque
@@ -60,6 +60,29 @@ class RecentSamples:
         self._keys.append(key)
         return True
 
+
+
+def subscribe_tasks(node: Any, callback: Callable[[Any], None], group: Any) -> None:
+    """Read ``/deder/task`` with both durabilities and hand each sample to ``callback`` once.
+
+    The transient-local reader gets a latched task published before the node started; the volatile one
+    matches a default-QoS publisher (``create_publisher(String, '/deder/task', 10)``), which a
+    transient-local reader would not. A transient-local publisher reaches both readers; RecentSamples
+    drops the second copy.
+    """
+    from std_msgs.msg import String
+
+    from deder_msgs_py.topics import TASK_TOPIC
+
+    recent = RecentSamples()
+
+    def on_sample(msg: Any, info: Any) -> None:
+        if recent.first_time(msg.data, info):
+            callback(msg)
+
+    qos = qos_profile(TASK_TOPIC)
+    for profile in (qos, volatile(qos)):
+        node.create_subscription(String, TASK_TOPIC, on_sample, profile, callback_group=group)
 
 class StepGate:
     """Admits (episode, step) tags that move forward; anything older is stale or out of order.

@@ -21,7 +21,7 @@ from deder_msgs_py import ros_glue
 from deder_msgs_py.prompts import subgraph_entities
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
-from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC, TASK_TOPIC
+from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 
 KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
 KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
@@ -89,11 +89,8 @@ class PlannerNode(Node):
         self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
         self._plan_lock = threading.Lock()  # a plan is never published while its publisher is replaced
         self._plan_latched = False  # /deder/plan's publisher holds a plan for late readers
-        self._recent_tasks = ros_glue.RecentSamples()
         self._tasks_seen = 0
-        task_group = MutuallyExclusiveCallbackGroup()
-        for qos in (ros_glue.qos_profile(TASK_TOPIC), ros_glue.volatile(ros_glue.qos_profile(TASK_TOPIC))):
-            self.create_subscription(String, TASK_TOPIC, self.on_task_sample, qos, callback_group=task_group)
+        ros_glue.subscribe_tasks(self, self.on_task, MutuallyExclusiveCallbackGroup())
         self.info_pub = self.create_publisher(String, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
         self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
         self.health.add_source(self.lane.counts)
@@ -183,13 +180,12 @@ class PlannerNode(Node):
         self.info_pub.publish(String(data=text))
         self.health.served(latency_ms)
 
-    def on_task_sample(self, msg: String, info: object) -> None:
+    def on_task(self, msg: String) -> None:
         """A new task starts a new episode: /deder/plan stops offering the last episode's plan."""
-        if self._recent_tasks.first_time(msg.data, info):
-            self.clear_latched_plan()
-            self._tasks_seen += 1
-            self.health.extra["tasks_seen"] = str(self._tasks_seen)
-            self.health.publish()  # an immediate report: drivers can tell the old plan is withdrawn
+        self.clear_latched_plan()
+        self._tasks_seen += 1
+        self.health.extra["tasks_seen"] = str(self._tasks_seen)
+        self.health.publish()  # an immediate report: drivers can tell the old plan is withdrawn
 
     def clear_latched_plan(self) -> None:
         """/deder/plan is latched (transient-local, depth 1) so a late reader gets the current plan; after
@@ -210,6 +206,7 @@ class PlannerNode(Node):
         if matched < readers:
             self.get_logger().warning(f"/deder/plan: {matched} of {readers} readers matched the new episode's "
                                       f"publisher within {REMATCH_WAIT_S} s; they may miss its first plan")
+
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run deder_planner_node planner_node`` / ``python -m deder_planner_node.planner_node``."""
