@@ -27,6 +27,7 @@ from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_em
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 from tqdm.auto import tqdm
 
+from deder_training import workers
 from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
 from deder_training.tokenization import tokenizer_from_records
 
@@ -79,6 +80,11 @@ class DistillConfig:
     device: str = "cpu"
     """torch device of both loops (``cuda``, ``cuda:1``, ...); checkpoints are written the same either way
     and the trained policies come back on the CPU, where the nodes and evaluation run them."""
+    grad_accum: int = 1
+    """Parts each worker cuts its share of the global batch into, one backward each (gradient
+    accumulation: less memory per pass, the same update). The global batch stays ``batch_size``."""
+    mixed_precision: str = "no"
+    """no, bf16 (GPU or CPU) or fp16 (GPU, with loss scaling): torch autocast of the forward passes."""
     reasoner: ReasonerConfig = field(default_factory=ReasonerConfig)
     """Φ_R hyperparameters (prompt length, Ψ variant, mode, margin, ...)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -86,7 +92,7 @@ class DistillConfig:
 
     def __post_init__(self) -> None:
         """Validate; errors name the field, the expectation and the value given."""
-        for name in ("batch_size", "planner_batch_size", "save_every", "log_every"):
+        for name in ("batch_size", "planner_batch_size", "save_every", "log_every", "grad_accum"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"DistillConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         for name in ("reasoner_steps", "planner_steps", "copy_pretrain_steps"):
@@ -99,6 +105,7 @@ class DistillConfig:
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"DistillConfig.lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         resolve_device(self.device)
+        workers.check_precision(self.mixed_precision, self.device)
         if not 0.0 <= float(self.warmup_fraction) < 1.0:
             raise ValueError(f"DistillConfig.warmup_fraction must be in [0, 1), got {self.warmup_fraction!r}")
 
@@ -228,67 +235,116 @@ def _resume(run_dir: Path | None, loader, data: dict) -> tuple[Any, int, list, P
 
 
 def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data: dict, loss_fn, desc: str):
-    """The shared optimisation loop: resume, AdamW, clip, log, checkpoint."""
+    """The shared optimisation loop: resume, AdamW, clip, log, checkpoint.
+
+    ``loss_fn(policy, rng, part, parts)`` returns part ``part`` of ``parts``' share of the step's loss
+    terms (the shares add up to the whole batch's terms). With data-parallel workers
+    (deder_training.workers) each takes its ``grad_accum`` parts, the gradients are summed over the
+    workers and only the main process writes checkpoints; one process with ``grad_accum`` 1 computes
+    the whole batch in one part.
+    """
+    team = workers.current(config.device)
     resumed, start, metrics, state_dir = _resume(run_dir, type(policy).from_pretrained, data)
     if resumed is not None:
         policy = resumed.train()
-        log.info("%s: resuming from step %d", desc, start)
-    policy.to(resolve_device(config.device))
+        if team.main:
+            log.info("%s: resuming from step %d", desc, start)
+    device = team.device(str(resolve_device(config.device)))
+    policy.to(device)
+    team.broadcast_parameters(policy)
     optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=config.lr)
     if state_dir is not None:
         ckpt.load_training_state(state_dir, optimizer)
+    scaler = torch.amp.GradScaler(device.type, enabled=config.mixed_precision == "fp16")
+    parts = team.world * config.grad_accum
+    trainable = [p for p in policy.parameters() if p.requires_grad]
     policy.train()
-    bar = tqdm(range(start, steps), initial=start, total=steps, desc=desc, disable=not config.progress)
+    bar = tqdm(range(start, steps), initial=start, total=steps, desc=desc, disable=not (config.progress and team.main))
     for step in bar:
-        rng = random.Random(config.seed * 1_000_003 + step)
         for group in optimizer.param_groups:
             group["lr"] = config.lr_at(step, steps)
-        terms = loss_fn(policy, rng)
         optimizer.zero_grad(set_to_none=True)
-        terms["loss"].backward()
+        totals: dict[str, float] = {}
+        for part in team.my_parts(config.grad_accum):
+            rng = random.Random(config.seed * 1_000_003 + step)  # every part draws the same global batch
+            with workers.autocast(config.mixed_precision, device):
+                terms = loss_fn(policy, rng, part, parts)
+            if terms["loss"].requires_grad:  # a part may hold no row of a small batch
+                scaler.scale(terms["loss"]).backward()
+            for k, v in terms.items():
+                totals[k] = totals.get(k, 0.0) + float(v.detach())
+        team.sum_gradients(trainable)
+        values = team.sum_values(totals)
+        scaler.unscale_(optimizer)
         torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip)
-        optimizer.step()
-        values = {k: float(v.detach()) for k, v in terms.items()}
-        bar.set_postfix({k: f"{v:.3f}" for k, v in values.items()})
+        scaler.step(optimizer)
+        scaler.update()
+        bar.set_postfix({k: f"{v:.3f}" for k, v in values.items()}, refresh=False)
         if step == 0 or (step + 1) % config.log_every == 0:
             metrics.append({"step": step + 1, **values})
-        if (step + 1) % config.save_every == 0 or step + 1 == steps:
+        if team.main and ((step + 1) % config.save_every == 0 or step + 1 == steps):
             _save(run_dir, policy, optimizer, step + 1, config, data, metrics)
     return policy.cpu().eval(), metrics
 
 
 def reasoner_terms(
     policy: ReasoningPolicy, records: Sequence[Record], batch: Sequence[int], rng: random.Random,
-    chunk_rows: int | None = 8,
+    chunk_rows: int | None = 8, part: int = 0, parts: int = 1,
 ) -> dict[str, torch.Tensor]:  # fmt: skip
     """L_Rtn on all KGs of the step and L_Con on its Algorithm-1 triplets, from one encoder pass per row.
 
     The rows (anchors, positives, negatives) are encoded in chunks of ``chunk_rows`` rows of similar
     subgraph length, so a short graph is not padded to the longest of the step: the same losses as one
     padded batch (padding is masked out), at about two thirds of the arithmetic. None: one batch.
+
+    ``part`` of ``parts`` (data-parallel workers, gradient accumulation): the triplets are dealt out
+    round-robin, each row's L_Rtn is counted by one part (the first whose triplets use it), and the terms
+    come back as this part's share of the whole step's means, so the parts' terms add up to ``parts=1``'s.
     """
     triplets = contrastive_triplets(records, batch, rng)
-    rows = list(dict.fromkeys([*batch, *(j for t in triplets for j in t[1:])]))
+    all_rows = list(dict.fromkeys([*batch, *(j for t in triplets for j in t[1:])]))
+    owner = {r: 0 for r in all_rows}
+    if parts > 1:
+        owner = {}
+        for k, t in enumerate(triplets):
+            for r in t:
+                owner.setdefault(r, k % parts)
+        for k, r in enumerate(r for r in all_rows if r not in owner):
+            owner[r] = k % parts
+    my_triplets = triplets[part::parts]
+    rows = list(dict.fromkeys([*(r for r in all_rows if owner[r] == part), *(j for t in my_triplets for j in t)]))
+    if not rows:
+        zero = torch.zeros((), device=next(policy.parameters()).device)
+        return {"loss": zero, "l_rtn": zero, "l_con": zero}
     where = {r: i for i, r in enumerate(rows)}
     size = len(rows) if chunk_rows is None else max(1, chunk_rows)
     by_length = sorted(range(len(rows)), key=lambda i: len(records[rows[i]]["subgraph"]))
-    log_lik, emb = [None] * len(rows), [None] * len(rows)
+    log_lik, emb = {}, [None] * len(rows)
     for start in range(0, len(rows), size):
-        part = by_length[start : start + size]
-        sel = [records[rows[i]] for i in part]
+        part_rows = by_length[start : start + size]
+        sel = [records[rows[i]] for i in part_rows]
         z_hat, mask = policy.prompted_encodings(
             [r["task"] for r in sel], [r["subgraph"] for r in sel], [r["rationales"] for r in sel]
         )  # (n, m, T, d)
-        ll = policy.rationale_log_likelihood(z_hat, mask, [r["rationales"] for r in sel])  # (n, m)
+        mine = [k for k, i in enumerate(part_rows) if owner[rows[i]] == part]
+        if mine:  # L_Rtn of the rows this part counts (the others are here for L_Con only)
+            pick = torch.tensor(mine, dtype=torch.long) if len(mine) < len(part_rows) else slice(None)
+            ll = policy.rationale_log_likelihood(z_hat[pick], mask[pick], [sel[k]["rationales"] for k in mine])
+            for j, k in enumerate(mine):
+                log_lik[part_rows[k]] = ll[j]
         e = slot_embeddings(z_hat, mask)  # (n, m, d)
-        for k, i in enumerate(part):
-            log_lik[i], emb[i] = ll[k], e[k]
+        for k, i in enumerate(part_rows):
+            emb[i] = e[k]
     # L_Rtn on every KG of the step (anchors, positives, negatives): they are encoded for L_Con anyway,
     # so this triples the supervised rows per step for the cost of the extra decoder passes.
-    l_rtn = rationale_loss(torch.stack(log_lik), policy.config.rationale_weights)
+    counted = [log_lik[i] for i in sorted(log_lik)]
+    l_rtn = (rationale_loss(torch.stack(counted), policy.config.rationale_weights) * (len(counted) / len(all_rows))
+             if counted else torch.zeros((), device=emb[0].device))
     embeddings = torch.stack(emb)  # (R, m, d)
-    pick = lambda k: embeddings[torch.tensor([where[t[k]] for t in triplets], dtype=torch.long)]  # noqa: E731
+    pick = lambda k: embeddings[torch.tensor([where[t[k]] for t in my_triplets], dtype=torch.long)]  # noqa: E731
     l_con = contrastive_loss(pick(0), pick(1), pick(2), policy.config.contrastive_margin)
+    if triplets:
+        l_con = l_con * (len(my_triplets) / len(triplets))
     return {"loss": l_rtn + policy.config.contrastive_weight * l_con, "l_rtn": l_rtn, "l_con": l_con}
 
 
@@ -317,12 +373,16 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
         from deder_training.pretrain import pretrain_copy
 
         texts = [reasoner_input(r["task"], r["subgraph"]) for r in records]
-        policy.backbone.to(resolve_device(config.device))
+        team = workers.current(config.device)
+        policy.backbone.to(team.device(str(resolve_device(config.device))))
         pretrain_copy(policy.backbone, policy.tokenizer, texts, config.copy_pretrain_steps, lr=config.lr,
-                      seed=config.seed, max_input_tokens=config.reasoner.max_input_tokens, progress=config.progress)
+                      seed=config.seed, max_input_tokens=config.reasoner.max_input_tokens,
+                      progress=config.progress and team.main, team=team, grad_accum=config.grad_accum,
+                      precision=config.mixed_precision)
 
-    def loss_fn(p: ReasoningPolicy, rng: random.Random) -> dict[str, torch.Tensor]:
-        return reasoner_terms(p, records, rng.sample(range(n), min(config.batch_size, n)), rng)
+    def loss_fn(p: ReasoningPolicy, rng: random.Random, part: int, parts: int) -> dict[str, torch.Tensor]:
+        batch = rng.sample(range(n), min(config.batch_size, n))
+        return reasoner_terms(p, records, batch, rng, part=part, parts=parts)
 
     policy, metrics = _loop(policy, config.reasoner_steps, config, run_dir, data, loss_fn, "Φ_R")
     policy.metrics = metrics
@@ -333,14 +393,19 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
 def generate_rationales(reasoner: ReasoningPolicy, records: Sequence[Record], batch_size: int = 256,
                         progress: bool = True) -> list[list[str]]:  # fmt: skip
     """Φ_R's own rationale set for every record (the planner's training input in Algorithm 1), in the
-    records' order; each batch is decoded by ``generate_batch`` in chunks of similar input length."""
-    out: list[list[str]] = []
-    with tqdm(total=len(records), desc="Φ_R rationales", unit="row", disable=not progress) as bar:
-        for i in range(0, len(records), batch_size):
+    records' order; each batch is decoded by ``generate_batch`` in chunks of similar input length. With
+    data-parallel workers each decodes every ``world``-th batch and all get the whole list (each batch is
+    decoded exactly as one process would)."""
+    team = workers.current()
+    starts = list(range(0, len(records), batch_size))[team.rank :: team.world]  # data-parallel: blocks dealt out
+    mine: dict[int, list[list[str]]] = {}
+    with tqdm(total=len(records), desc="Φ_R rationales", unit="row", disable=not (progress and team.main)) as bar:
+        for i in starts:
             chunk = records[i : i + batch_size]
-            out.extend(reasoner.generate_batch([r["task"] for r in chunk], [r["subgraph"] for r in chunk]))
-            bar.update(len(chunk))
-    return out
+            mine[i] = reasoner.generate_batch([r["task"] for r in chunk], [r["subgraph"] for r in chunk])
+            bar.update(len(chunk) * team.world)
+    blocks = team.gather_objects(mine)
+    return [rationales for i in sorted(blocks) for rationales in blocks[i]]
 
 
 def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, config: DistillConfig,
@@ -352,7 +417,7 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     """
     _validate(records, reasoner.config.m)
     if config.planner_rationales == "generated":
-        reasoner.to(resolve_device(config.device))
+        reasoner.to(workers.current(config.device).device(str(resolve_device(config.device))))
         rationales = generate_rationales(reasoner, records, progress=config.progress)
         reasoner.cpu()
     else:
@@ -366,9 +431,13 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     plans = [r["plan"] for r in records]
     n = len(records)
 
-    def loss_fn(p: PlanningPolicy, rng: random.Random) -> dict[str, torch.Tensor]:
+    def loss_fn(p: PlanningPolicy, rng: random.Random, part: int, parts: int) -> dict[str, torch.Tensor]:
         batch = rng.sample(range(n), min(config.planner_batch_size, n))
-        return {"loss": p.plan_loss([rationales[b] for b in batch], [plans[b] for b in batch])}
+        mine = workers.split(batch, parts)[part]
+        if not mine:
+            return {"loss": torch.zeros(())}
+        loss = p.plan_loss([rationales[b] for b in mine], [plans[b] for b in mine])
+        return {"loss": loss * (len(mine) / len(batch))}  # this part's share of the batch mean
 
     policy, metrics = _loop(policy, config.planner_steps, config, _run_dir(config, "planner"), data, loss_fn, "Φ_P")
     policy.metrics = metrics

@@ -147,6 +147,47 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return (statistics.fmean(values), statistics.pstdev(values)) if values else (0.0, 0.0)
 
 
+def play_jobs(policy_factory: PolicyFactory, jobs: Sequence[tuple[Task, int]], max_steps: int) -> list[EpisodeResult]:
+    """Play ``(task, seed)`` jobs, in order: in lockstep (one batched model call per step) when the
+    factory has ``act_batch``, else one after the other."""
+    act_batch = getattr(policy_factory, "act_batch", None)
+    if act_batch is None:
+        return [run_episode(policy_factory(task, seed), task, seed, max_steps) for task, seed in jobs]
+    played = run_lockstep([(policy_factory(t, s), t) for t, s in jobs], max_steps, act_batch)
+    out = []
+    for (task, seed), (env, errors) in zip(jobs, played, strict=True):
+        met, total = env.goal_conditions()
+        out.append(EpisodeResult(task.task_id, task.task_type, seed, env.won, met / total if total else 0.0,
+                                 env.steps, errors))
+    return out
+
+
+def job_units(tasks: Sequence[Task], seeds: Sequence[int], batch_size: int = 64) -> list[list[tuple[Task, int]]]:
+    """Every ``(task, seed)`` job of an evaluation, seed-major, cut into the units of ``batch_size`` that
+    are played together (the lockstep batches): what workers and shards share out."""
+    jobs = [(task, seed) for seed in seeds for task in tasks]
+    return [jobs[i : i + batch_size] for i in range(0, len(jobs), batch_size)]
+
+
+def summarize(episodes: Sequence[EpisodeResult], seeds: Sequence[int], n_tasks: int) -> EvalResult:
+    """SR and GC (mean ± std over seeds), overall and per task type, of the played episodes."""
+
+    def rates(eps: list[EpisodeResult]) -> tuple[list[float], list[float]]:
+        sr = [100 * statistics.fmean([e.won for e in eps if e.seed == s] or [0]) for s in seeds]
+        gc = [100 * statistics.fmean([e.gc for e in eps if e.seed == s] or [0]) for s in seeds]
+        return sr, gc
+
+    sr, gc = rates(list(episodes))
+    per_type = {}
+    for t in TASK_TYPES:
+        eps = [e for e in episodes if e.task_type == t]
+        if eps:
+            t_sr, t_gc = rates(eps)
+            per_type[t] = {"sr_mean": _mean_std(t_sr)[0], "sr_std": _mean_std(t_sr)[1], "gc_mean": _mean_std(t_gc)[0],
+                           "gc_std": _mean_std(t_gc)[1], "n_tasks": len(eps) // len(seeds)}
+    return EvalResult(*_mean_std(sr), *_mean_std(gc), per_type, list(seeds), n_tasks, list(episodes))
+
+
 def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequence[int] = (0, 1, 2),
              max_steps: int = 50, desc: str = "eval", batch_size: int = 64) -> EvalResult:
     """Run ``policy_factory(task, seed)`` on every task for every seed.
@@ -156,63 +197,66 @@ def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequen
     """
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
-    jobs = [(task, seed) for seed in seeds for task in tasks]
-    act_batch = getattr(policy_factory, "act_batch", None)
+    units = job_units(tasks, seeds, batch_size)
     episodes = []
-    with tqdm(total=len(jobs), desc=desc, unit="ep") as bar:
-        if act_batch is None:
-            for task, seed in jobs:
-                episodes.append(run_episode(policy_factory(task, seed), task, seed, max_steps))
-                bar.update()
-        else:
-            for start in range(0, len(jobs), batch_size):
-                chunk = jobs[start:start + batch_size]
-                played = run_lockstep([(policy_factory(t, s), t) for t, s in chunk], max_steps, act_batch)
-                for (task, seed), (env, errors) in zip(chunk, played, strict=True):
-                    met, total = env.goal_conditions()
-                    episodes.append(EpisodeResult(task.task_id, task.task_type, seed, env.won,
-                                                  met / total if total else 0.0, env.steps, errors))
-                bar.update(len(chunk))
-
-    def rates(eps: list[EpisodeResult]) -> tuple[list[float], list[float]]:
-        sr = [100 * statistics.fmean([e.won for e in eps if e.seed == s] or [0]) for s in seeds]
-        gc = [100 * statistics.fmean([e.gc for e in eps if e.seed == s] or [0]) for s in seeds]
-        return sr, gc
-
-    sr, gc = rates(episodes)
-    per_type = {}
-    for t in TASK_TYPES:
-        eps = [e for e in episodes if e.task_type == t]
-        if eps:
-            t_sr, t_gc = rates(eps)
-            per_type[t] = {"sr_mean": _mean_std(t_sr)[0], "sr_std": _mean_std(t_sr)[1], "gc_mean": _mean_std(t_gc)[0],
-                           "gc_std": _mean_std(t_gc)[1], "n_tasks": len(eps) // len(seeds)}
-    return EvalResult(*_mean_std(sr), *_mean_std(gc), per_type, list(seeds), len(tasks), episodes)
+    with tqdm(total=sum(map(len, units)), desc=desc, unit="ep") as bar:
+        for unit in units:
+            episodes.extend(play_jobs(policy_factory, unit, max_steps))
+            bar.update(len(unit))
+    return summarize(episodes, seeds, len(tasks))
 
 
-def evaluate_categories(policy_factory: PolicyFactory, categories: dict[str, list[Task]], out_dir: str | Path,
-                        seeds: Sequence[int] = (0, 1, 2), max_steps: int = 50, config: dict | None = None) -> dict:
-    """Evaluate every category; print a table, write ``results.json`` and ``sr_gc.png`` into ``out_dir``."""
-    from deder_training.plots import plot_categories
+def category_hash(tasks: Sequence[Task]) -> str:
+    """sha256 of a category's tasks (the data identity written beside its results)."""
     from deder_training.task_io import task_to_dict
+
+    payload = json.dumps([task_to_dict(t) for t in tasks], sort_keys=True).encode()
+    return hashlib.sha256(payload).hexdigest()
+
+
+def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[str, list[Task]],
+                        out_dir: str | Path, seeds: Sequence[int] = (0, 1, 2), max_steps: int = 50,
+                        config: dict | None = None, workers: int = 1, shard: tuple[int, int] | None = None,
+                        builder: Callable[[], PolicyFactory] | None = None) -> dict:
+    """Evaluate every category; print a table, write ``results.json`` and ``sr_gc.png`` into ``out_dir``.
+
+    ``workers`` > 1 plays the lockstep units in that many processes, each building its policy with
+    ``builder`` (a picklable callable); ``shard=(k, n)`` plays only the k-th of n shares of the units and
+    writes ``shard-k-of-n.json`` instead, for ``deder eval merge`` (deder_training.eval_shards). Either
+    way the results are those of one process, in the same order.
+    """
+    from deder_training import eval_shards
+
+    if not seeds:
+        raise ValueError("evaluate: expected at least one seed, got none")
+    report_config = {**(config or {}), "seeds": list(seeds), "max_steps": max_steps}
+    hashes = {name: category_hash(tasks) for name, tasks in categories.items()}
+    plan = eval_shards.EvalPlan(report_config, hashes, {n: len(t) for n, t in categories.items()},
+                                {name: job_units(tasks, seeds) for name, tasks in categories.items()})
+    played = eval_shards.play(plan, policy_factory, max_steps, workers=workers, shard=shard, builder=builder)
+    if shard is not None:
+        return eval_shards.write_shard(plan, played, shard, out_dir)
+    return write_report(plan.config, hashes, {name: summarize(eps, seeds, plan.n_tasks[name])
+                                              for name, eps in plan.episodes(played).items()}, out_dir)
+
+
+def write_report(config: dict, hashes: dict[str, str], results: dict[str, EvalResult], out_dir: str | Path) -> dict:
+    """Print the SR/GC table of ``results`` and write ``results.json`` and ``sr_gc.png`` into ``out_dir``."""
+    from deder_training.plots import plot_categories
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results, hashes = {}, {}
-    for name, tasks in categories.items():
-        res = evaluate(policy_factory, tasks, seeds, max_steps, desc=name)
-        results[name] = res.summary()
-        payload = json.dumps([task_to_dict(t) for t in tasks], sort_keys=True).encode()
-        hashes[name] = hashlib.sha256(payload).hexdigest()
+    summaries = {}
+    for name, res in results.items():
+        summaries[name] = res.summary()
         print(f"{name:>20}: SR {res.sr_mean:5.1f} ± {res.sr_std:4.1f}   GC {res.gc_mean:5.1f} ± {res.gc_std:4.1f}"
-              f"   ({res.n_tasks} tasks x {len(seeds)} seeds)")
+              f"   ({res.n_tasks} tasks x {len(res.seeds)} seeds)")
         for ttype, v in res.per_type.items():
             print(f"{'':>22}{ttype:<34} SR {v['sr_mean']:5.1f} ± {v['sr_std']:4.1f}   GC {v['gc_mean']:5.1f}"
                   f" ± {v['gc_std']:4.1f}   ({v['n_tasks']})")
-    report = {"config": {**(config or {}), "seeds": list(seeds), "max_steps": max_steps},
-              "data_sha256": hashes, "results": results}
+    report = {"config": config, "data_sha256": hashes, "results": summaries}
     (out / "results.json").write_text(json.dumps(report, indent=2) + "\n")
-    plot_categories(results, out / "sr_gc.png", title=str((config or {}).get("policy", "")))
+    plot_categories(summaries, out / "sr_gc.png", title=str(config.get("policy", "")))
     return report
 
 

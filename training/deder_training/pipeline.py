@@ -106,6 +106,11 @@ class PipelineConfig:
     """Φ_P optimizer steps of each round (continuing from the previous round's Φ_P)."""
     eval_rounds: bool = False
     """Also evaluate every earlier round's policy (constrained decoding), under eval/rounds/round<r>/."""
+    grad_accum: int = 1
+    """Gradient accumulation: parts each training worker cuts its share of a batch into (same update, less
+    memory per pass; deder_training.workers). Not part of any fingerprint (it changes no result)."""
+    mixed_precision: str = "no"
+    """Autocast of the training loops: no, bf16, or fp16 (CUDA only)."""
 
     def __post_init__(self) -> None:
         if self.n_trajectories < 1:
@@ -116,7 +121,8 @@ class PipelineConfig:
         from deder_training.threads import resolve_threads
 
         resolve_threads(self.threads)
-        for name in ("max_steps", "batch_size", "prompt_length", "checkpoint_every", "teacher_concurrency"):
+        for name in ("max_steps", "batch_size", "prompt_length", "checkpoint_every", "teacher_concurrency",
+                     "grad_accum"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"PipelineConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("eval_limit", "reasoner_steps", "planner_steps", "copy_pretrain_steps"):
@@ -153,6 +159,9 @@ class PipelineConfig:
         from deder_training.distill import resolve_device
 
         resolve_device(self.device)
+        from deder_training.workers import check_precision
+
+        check_precision(self.mixed_precision, self.device)
         for name in ("dagger_rounds", "dagger_fresh_tasks", "dagger_reasoner_steps", "dagger_planner_steps"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"PipelineConfig.{name} must be >= 0, got {getattr(self, name)}")
@@ -197,7 +206,7 @@ def attach_subgraphs(expert_rows: Iterable[dict], kg_config: KGConfig, progress:
 def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
     """The ordered stages of the main job and their output folders."""
     # Imported here: each stage's module is heavy (torch, transformers) and the CLI's --help must be fast.
-    from deder_training import categories, distill, evaluation, expert_dataset
+    from deder_training import categories, distill, evaluation, expert_dataset, workers
     from deder_training.rationales.build import (
         MANIFEST_FILE,
         EmptyDataset,
@@ -252,6 +261,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                      copy_pretrain_steps=config.copy_pretrain_steps,
                                      lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
                                      device=config.device, save_every=config.checkpoint_every,
+                                     grad_accum=config.grad_accum, mixed_precision=config.mixed_precision,
                                      reasoner=ReasonerConfig(prompt_length=config.prompt_length,
                                                              rationale_weights=slot_weights(config)))
 
@@ -271,7 +281,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                 cfg.reasoner_steps = config.dagger_reasoner_steps
             start = ReasoningPolicy.from_pretrained(init) if init is not None else None
             policy = distill.train_reasoning_policy(training_records(round_files), cfg, init=start)
-            policy.save_pretrained(out / "final", *policy.provenance)
+            if workers.current(config.device).main:
+                policy.save_pretrained(out / "final", *policy.provenance)
         return run
 
     def planner(seed: int, round_files: Sequence[Path] = (), init: Path | None = None) -> Callable[[Path], None]:
@@ -285,7 +296,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
             reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
             start = PlanningPolicy.from_pretrained(init) if init is not None else None
             policy = distill.train_planning_policy(training_records(round_files), reasoning, cfg, init=start)
-            policy.save_pretrained(out / "final", *policy.provenance)
+            if workers.current(config.device).main:
+                policy.save_pretrained(out / "final", *policy.provenance)
         return run
 
     def aggregate(seed: int, round_index: int, student: tuple[Path, Path]) -> Callable[[Path], None]:
@@ -332,6 +344,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
              "lr": config.lr, "lr_schedule": config.lr_schedule}
     if config.rationale_weights:  # only when set, so the paper's unweighted runs keep their fingerprints
         train["rationale_weights"] = slot_weights(config)
+    if config.mixed_precision != "no":  # likewise; workers and grad_accum change no result, so no fingerprint
+        train["mixed_precision"] = config.mixed_precision
     plan_train = {**train, "planner_batch_size": distill.DistillConfig.planner_batch_size}
     finals = []
     round_config = {"beta": config.dagger_beta, "fresh_tasks": config.dagger_fresh_tasks, "teacher": config.teacher,
@@ -340,9 +354,10 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         run_dir = root / f"seed{seed}"
         stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps,
                                                          "copy_pretrain_steps": config.copy_pretrain_steps},
-                             (records_jsonl,), reasoner(seed)), run_dir / "reasoner"))
+                             (records_jsonl,), reasoner(seed), parallel=True), run_dir / "reasoner"))
         stages.append((Stage(f"planner (seed {seed})", {**plan_train, "seed": seed, "steps": config.planner_steps},
-                             (records_jsonl, run_dir / "reasoner" / "final"), planner(seed)), run_dir / "planner"))
+                             (records_jsonl, run_dir / "reasoner" / "final"), planner(seed), parallel=True),
+                       run_dir / "planner"))
         round_files: list[Path] = []
         for r in range(1, config.dagger_rounds + 1):
             student = policy_parts(run_dir, r - 1)
@@ -353,11 +368,11 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
             stages.append((Stage(f"reasoner (seed {seed}, round {r})",
                                  {**train, "seed": seed, "steps": config.dagger_reasoner_steps},
                                  (records_jsonl, *round_files, student[0]),
-                                 reasoner(seed, round_files, student[0])), here / "reasoner"))
+                                 reasoner(seed, round_files, student[0]), parallel=True), here / "reasoner"))
             stages.append((Stage(f"planner (seed {seed}, round {r})",
                                  {**plan_train, "seed": seed, "steps": config.dagger_planner_steps},
                                  (records_jsonl, *round_files, here / "reasoner" / "final", student[1]),
-                                 planner(seed, round_files, student[1])), here / "planner"))
+                                 planner(seed, round_files, student[1]), parallel=True), here / "planner"))
         finals += policy_parts(run_dir, config.dagger_rounds)
     stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps,
                                   "limit": config.eval_limit, "constrained": config.constrained,
@@ -417,24 +432,49 @@ def export_policy(run_dir: Path, kg_config: KGConfig, round_index: int = 0) -> P
 
 
 def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> Path:
-    """Run (or resume) every stage; returns the evaluation folder."""
+    """Run (or resume) every stage; returns the evaluation folder.
+
+    Under ``torchrun`` / ``accelerate launch`` (deder_training.workers) every worker trains Φ_R and Φ_P
+    data-parallel; the data stages, the aggregation rollouts, the export and the evaluation run on the
+    main process while the others wait, and the other workers stop after the last training stage.
+    """
     import torch
 
+    from deder_training import workers
     from deder_training.threads import resolve_threads
 
+    team = workers.current(config.device)
     threads = resolve_threads(config.threads)
+    if config.threads == "auto" and team.local_world > 1:  # the free cores shared by this machine's workers
+        threads = max(1, threads // team.local_world)
     torch.set_num_threads(threads)
-    log(f"torch threads: {threads}" + (" (auto: the cores free now)" if config.threads == "auto" else ""))
+    say = log if team.main else (lambda _msg: None)
+    say(f"torch threads: {threads}" + (" (auto: the cores free now)" if config.threads == "auto" else "")
+        + (f"; {team.world} data-parallel workers" if team.world > 1 else ""))
     root = Path(config.out)
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "pipeline_config.json").write_text(json.dumps(asdict(config), indent=2, default=str))
     stages = build_stages(config)
-    for stage, out in stages:
-        if stage.name == "eval":  # every seed's policy is trained: export it before evaluating
+    if team.main:
+        root.mkdir(parents=True, exist_ok=True)
+        (root / "pipeline_config.json").write_text(json.dumps(asdict(config), indent=2, default=str))
+    last_parallel = max((i for i, (stage, _) in enumerate(stages) if stage.parallel), default=-1)
+    for i, (stage, out) in enumerate(stages):
+        together = team.world > 1 and i <= last_parallel  # the other workers are still there
+        if not team.main and not together:
+            break  # what is left (export, evaluation) is the main process's
+        if stage.name == "eval" and team.main:  # every seed's policy is trained: export it before evaluating
             for seed in config.train_seeds:
                 export_policy(root / f"seed{seed}", KGConfig(**config.kg), config.dagger_rounds)
-        run_stage(stage, out, log=log)
+        if stage.parallel and together:
+            run_stage(stage, out, log=say, team=team)
+        else:
+            if team.main:
+                run_stage(stage, out, log=say)
+            if together:
+                team.barrier()
+    workers.finish()
+    if not team.main:
+        return stages[-1][1]
     results = stages[-1][1] / ("constrained" if config.constrained != "off" else "")
-    log(f"results: {results / 'results.json'} and sr_gc.png; serve the policy with "
+    say(f"results: {results / 'results.json'} and sr_gc.png; serve the policy with "
         f"`deder up --checkpoint {root / f'seed{config.train_seeds[0]}' / 'policy'}`")
     return stages[-1][1]

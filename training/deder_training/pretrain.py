@@ -17,10 +17,13 @@ import random
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from tqdm.auto import tqdm
 from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 
 from deder_reasoner_node.losses import IGNORE_INDEX
+
+from deder_training.workers import Workers, autocast
 
 
 def copy_example(ids: Sequence[int], rng: random.Random, max_target: int) -> tuple[list[int], list[int]]:
@@ -54,19 +57,27 @@ def copy_batch(
 def pretrain_copy(
     backbone: T5ForConditionalGeneration, tokenizer: PreTrainedTokenizerFast, texts: Sequence[str],
     steps: int, batch_size: int = 32, lr: float = 1e-3, seed: int = 0, max_input_tokens: int = 192,
-    max_target: int = 24, progress: bool = True,
+    max_target: int = 24, progress: bool = True, team: Workers | None = None, grad_accum: int = 1,
+    precision: str = "no",
 ) -> list[float]:  # fmt: skip
     """Train ``backbone`` in place to copy windows of ``texts``; returns the loss of every step.
 
-    Deterministic for a given seed: the batches come from ``Random(seed)``.
+    Deterministic for a given seed: the batches come from ``Random(seed)``. With data-parallel workers
+    (``team``) or ``grad_accum`` > 1 every part computes its rows' share of the batch's token-mean loss
+    (summed cross-entropy over the batch's target-token count) and the gradients are summed, so the
+    update is the one-process one.
     """
     if steps <= 0 or not texts:
         return []
+    team = team or Workers()
     ids = [x[:max_input_tokens] or [tokenizer.unk_token_id] for x in tokenizer(list(texts), add_special_tokens=False)["input_ids"]]
     rng = random.Random(seed)
+    team.broadcast_parameters(backbone)
     optimizer = torch.optim.AdamW(backbone.parameters(), lr=lr)
+    scaler = torch.amp.GradScaler(backbone.device.type, enabled=precision == "fp16")
     warmup = max(1, steps // 20)
     start_id = backbone.config.decoder_start_token_id
+    parts = team.world * grad_accum
     losses: list[float] = []
     was_training = backbone.training
     backbone.train()
@@ -76,12 +87,35 @@ def pretrain_copy(
             group["lr"] = lr * min(1.0, (step + 1) / warmup)
         batch = copy_batch([ids[i] for i in rng.sample(range(len(ids)), min(batch_size, len(ids)))], rng,
                            max_target, tokenizer.pad_token_id, tokenizer.eos_token_id, start_id)
-        loss = backbone(**{k: v.to(backbone.device) for k, v in batch.items()}).loss
+        batch = {k: v.to(backbone.device) for k, v in batch.items()}
         optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        total = 0.0
+        for part in team.my_parts(grad_accum):
+            with autocast(precision, backbone.device):
+                loss = backbone(**batch).loss if parts == 1 else _part_loss(backbone, batch, part, parts)
+            if loss.requires_grad:
+                scaler.scale(loss).backward()
+            total += float(loss.detach())
+        team.sum_gradients(list(backbone.parameters()))
+        scaler.unscale_(optimizer)
         torch.nn.utils.clip_grad_norm_(backbone.parameters(), 1.0)
-        optimizer.step()
-        losses.append(float(loss.detach()))
-        bar.set_postfix(loss=f"{losses[-1]:.3f}")
+        scaler.step(optimizer)
+        scaler.update()
+        losses.append(team.sum_values({"loss": total})["loss"])
+        bar.set_postfix(loss=f"{losses[-1]:.3f}", refresh=False)
     backbone.train(was_training)
     return losses
+
+
+def _part_loss(backbone: T5ForConditionalGeneration, batch: dict[str, torch.Tensor], part: int,
+               parts: int) -> torch.Tensor:  # fmt: skip
+    """Rows ``part::parts`` of ``batch``: their summed token cross-entropy over the whole batch's count."""
+    rows = torch.arange(batch["labels"].shape[0], device=batch["labels"].device)[part::parts]
+    if rows.numel() == 0:
+        return torch.zeros((), device=batch["labels"].device)
+    logits = backbone(**{k: v[rows] for k, v in batch.items() if k != "labels"}).logits
+    if logits.dtype in (torch.float16, torch.bfloat16):  # autocast: the loss in float32, as T5's own
+        logits = logits.float()
+    summed = F.cross_entropy(logits.flatten(0, 1), batch["labels"][rows].flatten(),
+                             ignore_index=IGNORE_INDEX, reduction="sum")
+    return summed / (batch["labels"] != IGNORE_INDEX).sum()

@@ -52,6 +52,8 @@ class Stage:
     config: dict
     inputs: tuple[Path, ...]
     run: Callable[[Path], None]
+    parallel: bool = False
+    """Run by every data-parallel worker (the training loops); the others run on the main process alone."""
 
     def fingerprint(self) -> dict:
         return {
@@ -74,33 +76,45 @@ def _fingerprint_in(path: Path):
         return None
 
 
-def run_stage(stage: Stage, out_dir: Path, log: Callable[[str], None] = print) -> bool:
-    """Run ``stage`` unless already done; returns True when it ran. The marker is written last."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if is_done(stage, out_dir):
+def run_stage(stage: Stage, out_dir: Path, log: Callable[[str], None] = print, team=None) -> bool:
+    """Run ``stage`` unless already done; returns True when it ran. The marker is written last.
+
+    ``team`` (deder_training.workers.Workers, several processes): every worker runs a parallel stage
+    between barriers, the main process alone clears the folder and writes the markers.
+    """
+    main = team is None or team.main
+    sync = team.barrier if team is not None else (lambda: None)
+    done = is_done(stage, out_dir)
+    sync()  # nobody changes the folder before every worker has read whether it is done
+    if done:
         log(f"[{stage.name}] done already, skipping ({out_dir})")
         return False
     fingerprint = stage.fingerprint()
-    recorded = [_fingerprint_in(out_dir / name) for name in (MARKER, STARTED)]
-    if any(r is not None and r != fingerprint for r in recorded):
-        # Another config or input made what is here: resuming from its checkpoints would mix the two.
-        log(f"[{stage.name}] config or inputs changed: clearing {out_dir}")
-        shutil.rmtree(out_dir)
-        out_dir.mkdir(parents=True)
-    (out_dir / MARKER).unlink(missing_ok=True)
-    (out_dir / STARTED).write_text(json.dumps({"fingerprint": fingerprint}, sort_keys=True, default=str))
-    log(f"[{stage.name}] running -> {out_dir}")
+    if main:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        recorded = [_fingerprint_in(out_dir / name) for name in (MARKER, STARTED)]
+        if any(r is not None and r != fingerprint for r in recorded):
+            # Another config or input made what is here: resuming from its checkpoints would mix the two.
+            log(f"[{stage.name}] config or inputs changed: clearing {out_dir}")
+            shutil.rmtree(out_dir)
+            out_dir.mkdir(parents=True)
+        (out_dir / MARKER).unlink(missing_ok=True)
+        (out_dir / STARTED).write_text(json.dumps({"fingerprint": fingerprint}, sort_keys=True, default=str))
+        log(f"[{stage.name}] running -> {out_dir}")
+    sync()
     start = time.perf_counter()
     stage.run(out_dir)
     elapsed = time.perf_counter() - start
-    record = {
-        "stage": stage.name,
-        "config": stage.config,
-        "fingerprint": stage.fingerprint(),
-        "outputs_sha256": sha256_tree(out_dir),
-        "seconds": round(elapsed, 2),
-    }
-    (out_dir / MARKER).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
-    (out_dir / STARTED).unlink(missing_ok=True)
-    log(f"[{stage.name}] finished in {elapsed:.1f} s")
+    sync()  # every worker's part is finished (and the main process's files written) before the marker
+    if main:
+        record = {
+            "stage": stage.name,
+            "config": stage.config,
+            "fingerprint": stage.fingerprint(),
+            "outputs_sha256": sha256_tree(out_dir),
+            "seconds": round(elapsed, 2),
+        }
+        (out_dir / MARKER).write_text(json.dumps(record, indent=2, sort_keys=True, default=str))
+        (out_dir / STARTED).unlink(missing_ok=True)
+        log(f"[{stage.name}] finished in {elapsed:.1f} s")
     return True

@@ -154,7 +154,7 @@ class PromptedAttention(nn.Module):
             gated_text, gated_own = self._gated_packed(z0, zp, shared, prompt)
             text = gated_text if text is None else text + gated_text
             own = own + gated_own
-        return text.expand(b, m, t, d).scatter(2, at, own)
+        return text.expand(b, m, t, d).scatter(2, at, own.to(text.dtype))  # one dtype under autocast
 
     def _gated_packed(self, z0: torch.Tensor, zp: torch.Tensor, shared: torch.Tensor,
                       prompt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -175,7 +175,7 @@ class PromptedAttention(nn.Module):
         q0, k0, v0 = qkv0.view(b, t, 3, h, d // h).permute(2, 0, 3, 1, 4)  # each (B, H, T, dh)
         qp, kp, vp = qkvp.view(b, m, n, 3, h, d // h).permute(3, 0, 1, 4, 2, 5)  # each (B, m, H, n, dh)
         scale = (d // h) ** -0.5
-        blocked = torch.finfo(z0.dtype).min
+        blocked = torch.finfo(q0.dtype).min  # q0.dtype: bf16 under autocast
         not_text = ~shared[:, None, None, :]  # (B, 1, 1, T): keys a text-key score may not use
         s_tt = (q0 @ k0.transpose(-1, -2) * scale).masked_fill(not_text, blocked)  # (B, H, T, T)
         lse_tt = torch.logsumexp(s_tt, -1)[:, None]  # (B, 1, H, T)

@@ -5,11 +5,16 @@ registered name, or a checkpoint folder holding ``reasoner/`` and ``planner/`` (
 policy). Categories come from ``--categories DIR`` (written by ``deder data build``) or are built on the
 fly (``--n`` expert tasks, then the other categories at ``--size`` tasks each). Writes
 ``<out>/results.json`` (config, data hashes, SR/GC overall and per task type) and ``<out>/sr_gc.png``.
+
+``--workers N`` plays the episodes in N processes; ``--shard K/N`` plays the K-th of N shares and writes
+``<out>/shard-K-of-N.json``, and ``deder eval merge --out DIR SHARDS...`` combines the N shards (from a
+Slurm array, a Kubernetes job, ...) into the results.json one process writes (docs/cluster.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import tempfile
 from pathlib import Path
 
@@ -22,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``eval``."""
     p = subparsers.add_parser("eval", help="evaluate a policy: SR/GC per category over seeds",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", required=True, help="expert | random | <checkpoint dir>")
+    p.add_argument("--policy", help="expert | random | <checkpoint dir> (required unless `merge`)")
     p.add_argument("--category", nargs="+", choices=_CATEGORIES, default=list(_CATEGORIES),
                    help="categories to evaluate (default all four)")
     p.add_argument("--categories", type=Path,
@@ -42,7 +47,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "plain beam argmax (default: the checkpoint's setting, on)")
     p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
+    add_scale_out_flags(p)
     p.set_defaults(func=run_eval)
+    sub = p.add_subparsers(dest="eval_command", metavar="merge")
+    merge = sub.add_parser("merge", help="combine the shard files of one evaluation into results.json",
+                           description="Combine the shard-K-of-N.json files of `deder eval --shard K/N` (or "
+                                       "`deder games --shard K/N`) into the results.json and sr_gc.png that one "
+                                       "process would have written; every shard 0..N-1 must be there once.")
+    merge.add_argument("shards", nargs="+", type=Path, help="shard files, or folders holding shard-*-of-*.json")
+    merge.add_argument("--out", type=Path, required=True, help="folder for results.json and sr_gc.png")
+    merge.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show the Python traceback of an error instead of one line (as DEDER_DEBUG=1)")
+    merge.set_defaults(func=run_merge)
+
+
+def add_scale_out_flags(p: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--shard`` (deder eval and deder games)."""
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="processes playing episodes at once, each with its own copy of the policy; the results "
+                        "are those of one process (default: %(default)s)")
+    p.add_argument("--shard", metavar="K/N",
+                   help="play only the K-th of N equal shares of the episodes (0 <= K < N) and write "
+                        "<out>/shard-K-of-N.json; combine the N shards with `deder eval merge`")
+
+
+def scale_out(args: argparse.Namespace, builder) -> dict:
+    """The evaluate_categories keywords of ``--workers`` / ``--shard`` (``builder`` builds the policy)."""
+    from deder_training.eval_shards import parse_shard
+
+    shard = parse_shard(args.shard) if args.shard else None
+    return {"workers": args.workers, "shard": shard, "builder": builder}
+
+
+def run_merge(args: argparse.Namespace) -> int:
+    from deder_training.eval_shards import merge
+
+    merge(args.shards, args.out)
+    print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
+    return 0
 
 
 def run_eval(args: argparse.Namespace) -> int:
@@ -50,9 +92,13 @@ def run_eval(args: argparse.Namespace) -> int:
     from deder_training.categories import build_and_save, load_categories
     from deder_training.evaluation import evaluate_categories, make_policy_factory, spread_subset
 
+    if not args.policy:
+        raise ValueError("--policy is required (expert | random | <checkpoint dir>)")
     distinct(args.seeds, "--seeds")
     guard = None if args.guard is None else args.guard == "on"
-    factory = make_policy_factory(args.policy, constrained=args.constrained, guard=guard)
+    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard)
+    scale = scale_out(args, builder)  # a malformed --shard fails here, before any work
+    factory = builder()  # and a bad checkpoint here (workers build their own copies)
     cat_dir = args.categories
     if cat_dir is None:
         from deder_training.expert_dataset import build_expert_dataset
@@ -68,6 +114,8 @@ def run_eval(args: argparse.Namespace) -> int:
         cats = {k: spread_subset(v, args.limit) for k, v in cats.items()}
     config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained,
               "guard": args.guard or "checkpoint"}
-    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config)
-    print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
+    evaluate_categories(factory if args.workers == 1 else None, cats, args.out, seeds=args.seeds,
+                        max_steps=args.max_steps, config=config, **scale)
+    if not args.shard:
+        print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
     return 0

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import functools
 from pathlib import Path
 
 from deder_training.arg_types import distinct, positive_int
+from deder_training.commands.eval import add_scale_out_flags, scale_out
 
 DESCRIPTION = """\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
@@ -29,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="Φ_P's no-progress guard; off is the paper's plain beam argmax (default: the checkpoint's, on)")
     p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default: ALFWorld's 50)")
     p.add_argument("--out", type=Path, default=Path("games_out"), help="output folder (default: %(default)s)")
+    add_scale_out_flags(p)
     p.set_defaults(func=run)
 
 
@@ -40,7 +43,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"{args.split} is not a folder of ALFWorld games")
     distinct(args.seeds, "--seeds")
     guard = None if args.guard is None else args.guard == "on"
-    factory = make_policy_factory(args.policy, constrained=args.constrained, guard=guard)
-    evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), args.max_steps,
-                   {"policy": args.policy, "constrained": args.constrained, "guard": args.guard or "checkpoint"})
+    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard)
+    scale = scale_out(args, builder)
+    factory = builder()  # a bad policy fails here, before any game is loaded
+    evaluate_games(factory if args.workers == 1 else None, args.split, args.out, tuple(args.descriptions),
+                   tuple(args.seeds), args.max_steps,
+                   {"policy": args.policy, "constrained": args.constrained, "guard": args.guard or "checkpoint"},
+                   **scale)
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 DESCRIPTION = """\
@@ -82,6 +83,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: %(default)s)")
     p.add_argument("--device", default=defaults.device,
                    help="torch device of the training loops: cpu or cuda[:N] (default: %(default)s)")
+    g = p.add_argument_group("scaling out (docs/cluster.md): run under `torchrun --nproc_per_node N -m "
+                             "deder_training.cli pipeline ...` or `accelerate launch -m deder_training.cli "
+                             "pipeline ...` to train with N data-parallel workers")
+    g.add_argument("--grad-accum", type=int, default=defaults.grad_accum,
+                   help="gradient accumulation: parts each worker cuts its share of a batch into, one backward "
+                        "each (the same update with less memory; default: %(default)s)")
+    g.add_argument("--mixed-precision", choices=["no", "bf16", "fp16"], default=_launcher_precision(),
+                   help="autocast of the training loops; fp16 needs --device cuda (default: accelerate launch's "
+                        "--mixed_precision, else no)")
     p.add_argument("--tasks", default=defaults.tasks, metavar="procgen|alfred:DIR",
                    help="task source of D_exp: procgen (default, no dataset) or alfred:DIR, real ALFRED trials "
                         "(json_2.1.0 layout, e.g. ../shared/data/alfred/json_2.1.0/train) with their human "
@@ -118,6 +128,12 @@ def run(args: argparse.Namespace) -> int:
         return 2
     run_pipeline(config)  # bad data paths or contents end in deder's one error line (cli.main)
     return 0
+
+
+def _launcher_precision() -> str:
+    """``accelerate launch --mixed_precision X`` exports ACCELERATE_MIXED_PRECISION=X; else no."""
+    value = os.environ.get("ACCELERATE_MIXED_PRECISION", "no").lower()
+    return value if value in ("no", "bf16", "fp16") else "no"
 
 
 def _weights(pairs: list[str]) -> dict[str, float]:
@@ -161,4 +177,5 @@ def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class
         dagger_beta=args.dagger_beta, dagger_fresh_tasks=pick("dagger_fresh_tasks"),
         dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
         eval_rounds=pick("eval_rounds"), device=args.device, checkpoint_every=args.checkpoint_every,
+        grad_accum=args.grad_accum, mixed_precision=args.mixed_precision,
     )
