@@ -175,8 +175,16 @@ def test_deder_pipeline_under_torchrun_then_resumed_by_one_process(tmp_path) -> 
     for stage in ("reasoner", "planner", "round1/reasoner", "round1/planner"):
         assert (run / stage / "stage.json").is_file() and (run / stage / "final" / "model.safetensors").is_file()
         assert (run / stage / Path(stage).name / "checkpoints" / "last").resolve().name == "000002"
-    assert (tmp_path / "run" / "eval" / "constrained" / "results.json").is_file()
+    results = tmp_path / "run" / "eval" / "constrained" / "results.json"
+    reference = results.read_bytes()
     one = subprocess.run([sys.executable, "-m", "deder_training.cli", *flags], env=env, capture_output=True, text=True,
                          timeout=600)
     assert one.returncode == 0, one.stderr[-3000:]
     assert "running" not in one.stdout and one.stdout.count("done already, skipping") == 4 + 2 + 3 + 1
+    # The evaluation again with two processes playing the episodes (not part of the fingerprint, so the
+    # stage is redone by hand): the same results.json.
+    (tmp_path / "run" / "eval" / "stage.json").unlink()
+    again = subprocess.run([sys.executable, "-m", "deder_training.cli", *flags, "--eval-workers", "2"], env=env,
+                           capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "[eval] running" in again.stdout and results.read_bytes() == reference

@@ -55,16 +55,7 @@ def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, co
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
     restricts Φ_P's decoding to the plan grammar and the objects in the KG; ``guard`` turns Φ_P's
     no-progress guard on or off (None: the checkpoint's ``avoid_futile_repeat``)."""
-    from deder_planner_node.modeling_planner import PlanningPolicy
-    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
-    from deder_training.deder_batch import DederFactory
-    from deder_training.deder_policy import deder_kg_factory
-
-    reasoner = ReasoningPolicy.from_pretrained(reasoner_dir)
-    planner = PlanningPolicy.from_pretrained(planner_dir)
-    if guard is not None:
-        planner.config.avoid_futile_repeat = guard
-    return DederFactory({0: (reasoner, planner)}, deder_kg_factory(kg_config), constrained=constrained)
+    return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard)
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -267,26 +258,41 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
     return [tasks[i * len(tasks) // limit] for i in range(limit)]
 
 
-def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
-                         out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0,
-                         constrained: bool = False) -> dict:
-    """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
-
-    SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
-    evaluates at most that many tasks per category, spread evenly over it; ``constrained`` restricts
-    Φ_P's decoding to the plan grammar and the objects in the KG.
-    """
+def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
+                        constrained: bool = False, guard: bool | None = None) -> PolicyFactory:  # fmt: skip
+    """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
+    evaluation seed plays); ``guard`` as in ``checkpoint_factory``."""
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-    from deder_training.categories import load_categories
     from deder_training.deder_batch import DederFactory
     from deder_training.deder_policy import deder_kg_factory
 
     models = {seed: (ReasoningPolicy.from_pretrained(r), PlanningPolicy.from_pretrained(p))
               for seed, (r, p) in checkpoints.items()}
-    factory = DederFactory(models, deder_kg_factory(kg_config), constrained=constrained)
+    if guard is not None:
+        for _, planner in models.values():
+            planner.config.avoid_futile_repeat = guard
+    return DederFactory(models, deder_kg_factory(kg_config), constrained=constrained)
+
+
+def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
+                         out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0,
+                         constrained: bool = False, workers: int = 1) -> dict:
+    """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
+
+    SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
+    evaluates at most that many tasks per category, spread evenly over it; ``constrained`` restricts
+    Φ_P's decoding to the plan grammar and the objects in the KG; ``workers`` processes play the episodes
+    (the same results as one).
+    """
+    import functools
+
+    from deder_training.categories import load_categories
+
+    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained)
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
               "categories": str(categories_dir), "limit_per_category": limit, "constrained": constrained}
     categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
-    return evaluate_categories(factory, categories, out_dir, sorted(checkpoints), max_steps, config)
+    return evaluate_categories(builder() if workers == 1 else None, categories, out_dir, sorted(checkpoints),
+                               max_steps, config, workers=workers, builder=builder)

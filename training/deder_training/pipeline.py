@@ -106,6 +106,9 @@ class PipelineConfig:
     """Φ_P optimizer steps of each round (continuing from the previous round's Φ_P)."""
     eval_rounds: bool = False
     """Also evaluate every earlier round's policy (constrained decoding), under eval/rounds/round<r>/."""
+    eval_workers: int = 1
+    """Processes playing the evaluation's episodes (deder_training.eval_shards; the results of one
+    process). Not part of the eval stage's fingerprint."""
     grad_accum: int = 1
     """Gradient accumulation: parts each training worker cuts its share of a batch into (same update, less
     memory per pass; deder_training.workers). Not part of any fingerprint (it changes no result)."""
@@ -122,7 +125,7 @@ class PipelineConfig:
 
         resolve_threads(self.threads)
         for name in ("max_steps", "batch_size", "prompt_length", "checkpoint_every", "teacher_concurrency",
-                     "grad_accum"):
+                     "grad_accum", "eval_workers"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"PipelineConfig.{name} must be >= 1, got {getattr(self, name)}")
         for name in ("eval_limit", "reasoner_steps", "planner_steps", "copy_pretrain_steps"):
@@ -316,12 +319,12 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
             if config.constrained in (constrained, "both"):
                 evaluation.evaluate_checkpoints(checkpoints, d["categories"], where, max_steps=config.max_steps,
                                                 kg_config=kg_config, limit=config.eval_limit,
-                                                constrained=constrained == "on")
+                                                constrained=constrained == "on", workers=config.eval_workers)
         for r in range(config.dagger_rounds if config.eval_rounds else 0):  # the earlier rounds' policies
             earlier = {s: policy_parts(root / f"seed{s}", r) for s in config.train_seeds}
             evaluation.evaluate_checkpoints(earlier, d["categories"], out / "rounds" / f"round{r}",
                                             max_steps=config.max_steps, kg_config=kg_config,
-                                            limit=config.eval_limit, constrained=True)
+                                            limit=config.eval_limit, constrained=True, workers=config.eval_workers)
         # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
         cats = {name: evaluation.spread_subset(tasks, config.eval_limit)
                 for name, tasks in categories.load_categories(d["categories"]).items()}

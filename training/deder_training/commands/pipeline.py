@@ -86,6 +86,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("scaling out (docs/cluster.md): run under `torchrun --nproc_per_node N -m "
                              "deder_training.cli pipeline ...` or `accelerate launch -m deder_training.cli "
                              "pipeline ...` to train with N data-parallel workers")
+    g.add_argument("--eval-workers", type=int, default=defaults.eval_workers,
+                   help="processes playing the evaluation's episodes, with the results of one (default: %(default)s)")
     g.add_argument("--grad-accum", type=int, default=defaults.grad_accum,
                    help="gradient accumulation: parts each worker cuts its share of a batch into, one backward "
                         "each (the same update with less memory; default: %(default)s)")
@@ -177,5 +179,5 @@ def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class
         dagger_beta=args.dagger_beta, dagger_fresh_tasks=pick("dagger_fresh_tasks"),
         dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
         eval_rounds=pick("eval_rounds"), device=args.device, checkpoint_every=args.checkpoint_every,
-        grad_accum=args.grad_accum, mixed_precision=args.mixed_precision,
+        grad_accum=args.grad_accum, mixed_precision=args.mixed_precision, eval_workers=args.eval_workers,
     )
