@@ -20,6 +20,7 @@ import random
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from deder_msgs_py.hashing import sha256_file
 from tqdm import tqdm
 
 from deder_training.expert_dataset import HOLDOUT_SCENES, expert_solves, solvable_tasks
@@ -27,7 +28,7 @@ from deder_training.sim.procgen import (LAMP_SURFACES, LAMPS, describe_goal, fea
                                         task_rng, template_count)
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import ObjectSpec, Task
-from deder_training.task_io import read_tasks, sha256_file, write_tasks
+from deder_training.task_io import read_tasks, write_tasks
 
 CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
 DEFAULT_SIZES = {"train": 312, "seen": 528, "unseen_spatial": 1415, "unseen_environment": 58}

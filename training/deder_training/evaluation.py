@@ -43,10 +43,10 @@ def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None
                                     "with config.json); train one with `deder pipeline`")
         dirs[part] = found[0]
     kg_config = None
-    if (root / "kg_config.json").is_file():  # an exported policy: serve it with the KG it was trained on
-        from deder_kg_node.graph import KGConfig
+    from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 
-        kg_config = KGConfig.from_json_file(root / "kg_config.json")
+    if (root / KG_CONFIG_FILE).is_file():  # an exported policy: serve it with the KG it was trained on
+        kg_config = KGConfig.from_json_file(root / KG_CONFIG_FILE)
     return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config, constrained, guard)
 
 

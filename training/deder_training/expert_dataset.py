@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from deder_kg_node.names import location_relation
+from deder_msgs_py.hashing import sha256_file
 from tqdm import tqdm
 
 from deder_training import __version__
@@ -26,7 +27,7 @@ from deder_training.sim.env import AlfredEnv
 from deder_training.sim.procgen import generate_tasks
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import Task
-from deder_training.task_io import sha256_file, write_tasks
+from deder_training.task_io import write_tasks
 
 # ALFRED's valid_unseen scenes (one per room type): never in D_exp, they form Unseen Environment.
 HOLDOUT_SCENES: tuple[str, ...] = ("FloorPlan10", "FloorPlan219", "FloorPlan308", "FloorPlan424")

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from deder_kg_node.episode import EpisodeKG
-from deder_kg_node.graph import KGConfig
+from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from tqdm.auto import tqdm
 
 from deder_training.stages import Stage, run_stage
@@ -425,7 +425,7 @@ def export_policy(run_dir: Path, kg_config: KGConfig, round_index: int = 0) -> P
     (``kg_config.json`` + links to the final Φ_R and Φ_P checkpoints of the last aggregation round)."""
     policy = run_dir / "policy"
     policy.mkdir(exist_ok=True)
-    (policy / "kg_config.json").write_text(json.dumps(kg_config.to_dict(), indent=2))
+    (policy / KG_CONFIG_FILE).write_text(json.dumps(kg_config.to_dict(), indent=2))
     for part, target in zip(("reasoner", "planner"), policy_parts(run_dir, round_index), strict=True):
         link = policy / part
         if link.is_symlink() or link.exists():

@@ -12,19 +12,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from deder_msgs_py.hashing import sha256_file
+
 MARKER = "stage.json"
 #: Written when a stage starts: an interrupted run with the same fingerprint resumes in place, one with
 #: another fingerprint (a changed config or input) starts over in an emptied folder.
 STARTED = "stage.started.json"
-
-
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def sha256_tree(path: Path) -> str:

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict, fields
 from pathlib import Path
+
+from deder_msgs_py.hashing import sha256_file
 
 from deder_training.sim.task import Goal, ObjectSpec, Task
 
@@ -76,10 +77,3 @@ def read_tasks(path: Path) -> list[Task]:
     return tasks
 
 
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with Path(path).open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()

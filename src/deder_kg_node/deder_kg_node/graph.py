@@ -34,6 +34,11 @@ PROTECTED_RELATIONS = frozenset({"Task", "At", "Holding"})
 DEFAULT_PINNED: tuple[str, ...] = ("Task", "At", "Holding", "Did", "Failed")
 
 
+#: The KGConfig file of a DederPolicy directory (beside ``reasoner/`` and ``planner/``): written by the
+#: pipeline's export, read by kg_node, evaluation and ``deder up``.
+KG_CONFIG_FILE = "kg_config.json"
+
+
 @dataclass(frozen=True)
 class KGConfig:
     """Knowledge-graph settings shared by the in-process policy and KgNode (one source, same behaviour)."""

@@ -24,14 +24,12 @@ from std_msgs.msg import String
 
 from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode import EpisodeKG
-from deder_kg_node.graph import KGConfig
+from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from deder_kg_node.retrieval import DEFAULT_DELTA
 from deder_msgs_py import ros_glue
 from deder_msgs_py.ros_glue import ParamSpec, StartupError
 from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, decode, encode
 from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
-
-KG_CONFIG_FILE = "kg_config.json"  # inside a DederPolicy checkpoint directory
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",

@@ -63,7 +63,7 @@ def load_planner(params: dict) -> tuple[object, str]:
     import torch
 
     from deder_planner_node.modeling_planner import PlanningPolicy
-    from deder_reasoner_node.checkpoint import sha256_file
+    from deder_msgs_py.hashing import sha256_file
 
     torch.set_num_threads(params["torch_threads"])
     policy = PlanningPolicy.from_pretrained(params["checkpoint"]).to(params["device"])

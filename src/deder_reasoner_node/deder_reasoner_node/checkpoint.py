@@ -16,12 +16,12 @@ Nothing is ever unpickled: tensors come from safetensors, everything else from J
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
 import torch
+from deder_msgs_py.hashing import sha256_file
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
@@ -31,15 +31,6 @@ FORMAT_VERSION = 1
 
 class CheckpointError(RuntimeError):
     """A checkpoint directory that is missing a file, corrupt, or does not match its config."""
-
-
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def write_json(path: Path, obj: Any) -> None:

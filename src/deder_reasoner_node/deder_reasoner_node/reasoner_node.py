@@ -46,7 +46,7 @@ def load_reasoner(params: dict) -> tuple[object, str]:
     """
     import torch
 
-    from deder_reasoner_node.checkpoint import sha256_file
+    from deder_msgs_py.hashing import sha256_file
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
     torch.set_num_threads(params["torch_threads"])

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.hashing import sha256_file
 from deder_msgs_py.prompts import QUERIES, QUERY_NAMES
 from tqdm import tqdm
 
@@ -16,7 +17,7 @@ from deder_training import __version__
 from deder_training.rationales.config import RationaleConfig
 from deder_training.rationales.construction import RationaleBuilder, teacher_label
 from deder_training.rationales.critic import make_critic
-from deder_training.rationales.dataset_io import JsonlWriter, read_expert_rows, sha256_file, write_json
+from deder_training.rationales.dataset_io import JsonlWriter, read_expert_rows, write_json
 from deder_training.rationales.retriever import ExampleRetriever
 from deder_training.rationales.seed_examples import SEED_EXAMPLES, seed_examples_sha256
 from deder_training.teachers import CachedTeacher, CallCache, Teacher, TeacherConfig, make_teacher

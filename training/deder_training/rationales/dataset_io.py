@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Iterator
@@ -54,15 +53,6 @@ def read_expert_rows(path: str | Path, need_oracle: bool) -> Iterator[tuple[int,
                 continue
             reason = validate_row(row, need_oracle)
             yield (number, None, f"line {number}: {reason}") if reason else (number, row, "")
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 class JsonlWriter:

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-KG_CONFIG_FILE = "kg_config.json"  # the name KgNode reads inside its checkpoint directory
+from deder_kg_node.graph import KG_CONFIG_FILE
 
 
 @dataclass(frozen=True)
