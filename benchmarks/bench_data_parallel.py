@@ -25,11 +25,11 @@ def worker(args: argparse.Namespace) -> None:
     from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 
     from deder_training import distill, workers
+    from deder_training.pipeline import read_jsonl
 
     torch.set_num_threads(args.threads_each)
     if args.records:
-        with open(args.records) as f:
-            records = [json.loads(line) for line in f if line.strip()]
+        records = read_jsonl(args.records)
     else:
         from deder_reasoner_node.synthetic_steps import synthetic_records
 
@@ -70,8 +70,9 @@ def main() -> None:
     rows = []
     for n in args.workers:
         each = max(1, args.threads // n)
-        script = [os.path.abspath(__file__), *(["--records", args.records] if args.records else []), "--steps", str(args.steps), "--warmup",
-                  str(args.warmup), "--batch-size", str(args.batch_size), "--threads-each", str(each)]
+        records = ["--records", args.records] if args.records else []
+        script = [os.path.abspath(__file__), *records, "--steps", str(args.steps), "--warmup", str(args.warmup),
+                  "--batch-size", str(args.batch_size), "--threads-each", str(each)]
         launcher = [sys.executable] if n == 1 else [sys.executable, "-m", "torch.distributed.run", "--standalone",
                                                     f"--nproc_per_node={n}"]
         env = {**os.environ, "OMP_NUM_THREADS": str(each), "HF_HUB_OFFLINE": "1"}

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import os
 import random
 import time
@@ -27,6 +26,7 @@ from deder_reasoner_node.modeling_reasoner import GROUP_CALL_POSITIONS
 
 from deder_training import distill
 from deder_training.model_sizes import build_reasoning_policy
+from deder_training.pipeline import read_jsonl
 from deder_training.tokenization import tokenizer_from_records
 
 
@@ -41,8 +41,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     if args.records:
-        with open(args.records) as f:
-            records = [json.loads(line) for line in f if line.strip()]
+        records = read_jsonl(args.records)
     else:
         from deder_reasoner_node.synthetic_steps import synthetic_records
 

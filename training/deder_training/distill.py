@@ -132,6 +132,11 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
+def _worker_device(config: DistillConfig, team: workers.Workers | None = None) -> torch.device:
+    """This worker's device for ``config.device`` (GPU ``local_rank`` with several CUDA workers)."""
+    return (team or workers.current(config.device)).device(str(resolve_device(config.device)))
+
+
 def records_hash(records: Sequence[Record]) -> str:
     """sha256 of the rows as canonical JSON: the data identity stored in every checkpoint."""
     digest = hashlib.sha256()
@@ -249,7 +254,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
         policy = resumed.train()
         if team.main:
             log.info("%s: resuming from step %d", desc, start)
-    device = team.device(str(resolve_device(config.device)))
+    device = _worker_device(config, team)
     policy.to(device)
     team.broadcast_parameters(policy)
     optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=config.lr)
@@ -273,12 +278,8 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
                 scaler.scale(terms["loss"]).backward()
             for k, v in terms.items():
                 totals[k] = totals.get(k, 0.0) + float(v.detach())
-        team.sum_gradients(trainable)
+        workers.optimizer_step(team, optimizer, scaler, trainable, config.grad_clip)
         values = team.sum_values(totals)
-        scaler.unscale_(optimizer)
-        torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip)
-        scaler.step(optimizer)
-        scaler.update()
         bar.set_postfix({k: f"{v:.3f}" for k, v in values.items()}, refresh=False)
         if step == 0 or (step + 1) % config.log_every == 0:
             metrics.append({"step": step + 1, **values})
@@ -374,7 +375,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
 
         texts = [reasoner_input(r["task"], r["subgraph"]) for r in records]
         team = workers.current(config.device)
-        policy.backbone.to(team.device(str(resolve_device(config.device))))
+        policy.backbone.to(_worker_device(config, team))
         pretrain_copy(policy.backbone, policy.tokenizer, texts, config.copy_pretrain_steps, lr=config.lr,
                       seed=config.seed, max_input_tokens=config.reasoner.max_input_tokens,
                       progress=config.progress and team.main, team=team, grad_accum=config.grad_accum,
@@ -417,7 +418,7 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     """
     _validate(records, reasoner.config.m)
     if config.planner_rationales == "generated":
-        reasoner.to(workers.current(config.device).device(str(resolve_device(config.device))))
+        reasoner.to(_worker_device(config))
         rationales = generate_rationales(reasoner, records, progress=config.progress)
         reasoner.cpu()
     else:

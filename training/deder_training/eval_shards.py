@@ -138,13 +138,16 @@ def merge(paths: Sequence[str | Path], out_dir: str | Path) -> dict:
             raise ValueError(f"{p}: no such shard file or folder")
         files.extend(sorted(p.glob("shard-*-of-*.json")) if p.is_dir() else [p])
     if not files:
-        raise ValueError(f"no shard files in {[str(p) for p in paths]} (deder eval --shard K/N writes shard-K-of-N.json)")
+        raise ValueError(f"no shard files in {[str(p) for p in paths]} "
+                         "(deder eval --shard K/N writes shard-K-of-N.json)")
     shards: dict[int, dict] = {}
     for path in files:
         try:
             data = json.loads(path.read_text())
             k, n = data["shard"]
-            identity, units = data["plan"], data["units"]
+            identity = data["plan"]
+            if not isinstance(data["units"], dict):
+                raise TypeError("units is not a mapping")
         except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
             raise ValueError(f"{path}: not a deder eval shard file ({type(err).__name__}: {err})") from err
         if data.get("format") != SHARD_FORMAT:

@@ -23,7 +23,7 @@ from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 
 from deder_reasoner_node.losses import IGNORE_INDEX
 
-from deder_training.workers import Workers, autocast
+from deder_training.workers import Workers, autocast, optimizer_step
 
 
 def copy_example(ids: Sequence[int], rng: random.Random, max_target: int) -> tuple[list[int], list[int]]:
@@ -96,11 +96,7 @@ def pretrain_copy(
             if loss.requires_grad:
                 scaler.scale(loss).backward()
             total += float(loss.detach())
-        team.sum_gradients(list(backbone.parameters()))
-        scaler.unscale_(optimizer)
-        torch.nn.utils.clip_grad_norm_(backbone.parameters(), 1.0)
-        scaler.step(optimizer)
-        scaler.update()
+        optimizer_step(team, optimizer, scaler, backbone.parameters(), 1.0)
         losses.append(team.sum_values({"loss": total})["loss"])
         bar.set_postfix(loss=f"{losses[-1]:.3f}", refresh=False)
     backbone.train(was_training)

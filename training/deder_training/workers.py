@@ -122,6 +122,18 @@ def current(device: str = "cpu") -> Workers:
     return _CURRENT
 
 
+def optimizer_step(team: Workers, optimizer: torch.optim.Optimizer, scaler: torch.amp.GradScaler,
+                   parameters: Sequence[torch.nn.Parameter], grad_clip: float) -> None:
+    """The end of a step whose parts have been backpropagated: gradients summed over the workers,
+    unscaled (fp16), clipped to ``grad_clip``, one optimizer step."""
+    params = list(parameters)
+    team.sum_gradients(params)
+    scaler.unscale_(optimizer)
+    torch.nn.utils.clip_grad_norm_(params, grad_clip)
+    scaler.step(optimizer)
+    scaler.update()
+
+
 def finish() -> None:
     """Leave the process group (a no-op with one process); ``current`` joins again if called later."""
     global _CURRENT

@@ -61,7 +61,6 @@ class RecentSamples:
         return True
 
 
-
 def subscribe_tasks(node: Any, callback: Callable[[Any], None], group: Any) -> None:
     """Read ``/deder/task`` with both durabilities and hand each sample to ``callback`` once.
 
@@ -83,6 +82,7 @@ def subscribe_tasks(node: Any, callback: Callable[[Any], None], group: Any) -> N
     qos = qos_profile(TASK_TOPIC)
     for profile in (qos, volatile(qos)):
         node.create_subscription(String, TASK_TOPIC, on_sample, profile, callback_group=group)
+
 
 class StepGate:
     """Admits (episode, step) tags that move forward; anything older is stale or out of order.

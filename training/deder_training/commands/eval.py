@@ -71,12 +71,18 @@ def add_scale_out_flags(p: argparse.ArgumentParser) -> None:
                         "<out>/shard-K-of-N.json; combine the N shards with `deder eval merge`")
 
 
-def scale_out(args: argparse.Namespace, builder) -> dict:
-    """The evaluate_categories keywords of ``--workers`` / ``--shard`` (``builder`` builds the policy)."""
+def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
+    """``--policy`` / ``--constrained`` / ``--guard`` / ``--workers`` / ``--shard`` (deder eval and deder
+    games): the policy factory for this process (None when workers build their own) and the
+    evaluate_categories keywords. A malformed --shard or a bad checkpoint fails here, before any work."""
     from deder_training.eval_shards import parse_shard
+    from deder_training.evaluation import make_policy_factory
 
     shard = parse_shard(args.shard) if args.shard else None
-    return {"workers": args.workers, "shard": shard, "builder": builder}
+    guard = None if args.guard is None else args.guard == "on"
+    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard)
+    factory = builder()  # loaded here even with workers, so that a bad policy fails at once
+    return (factory if args.workers == 1 else None), {"workers": args.workers, "shard": shard, "builder": builder}
 
 
 def run_merge(args: argparse.Namespace) -> int:
@@ -90,15 +96,12 @@ def run_merge(args: argparse.Namespace) -> int:
 def run_eval(args: argparse.Namespace) -> int:
     """Load or build the categories, evaluate, write results.json and sr_gc.png."""
     from deder_training.categories import build_and_save, load_categories
-    from deder_training.evaluation import evaluate_categories, make_policy_factory, spread_subset
+    from deder_training.evaluation import evaluate_categories, spread_subset
 
     if not args.policy:
         raise ValueError("--policy is required (expert | random | <checkpoint dir>)")
     distinct(args.seeds, "--seeds")
-    guard = None if args.guard is None else args.guard == "on"
-    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard)
-    scale = scale_out(args, builder)  # a malformed --shard fails here, before any work
-    factory = builder()  # and a bad checkpoint here (workers build their own copies)
+    factory, scale = policy_and_scale_out(args)
     cat_dir = args.categories
     if cat_dir is None:
         from deder_training.expert_dataset import build_expert_dataset
@@ -114,8 +117,7 @@ def run_eval(args: argparse.Namespace) -> int:
         cats = {k: spread_subset(v, args.limit) for k, v in cats.items()}
     config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained,
               "guard": args.guard or "checkpoint"}
-    evaluate_categories(factory if args.workers == 1 else None, cats, args.out, seeds=args.seeds,
-                        max_steps=args.max_steps, config=config, **scale)
+    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config, **scale)
     if not args.shard:
         print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
     return 0

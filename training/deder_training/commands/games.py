@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import functools
 from pathlib import Path
 
 from deder_training.arg_types import distinct, positive_int
-from deder_training.commands.eval import add_scale_out_flags, scale_out
+from deder_training.commands.eval import add_scale_out_flags, policy_and_scale_out
 
 DESCRIPTION = """\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
@@ -36,18 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deder_training.evaluation import make_policy_factory
     from deder_training.games_eval import evaluate_games
 
     if not args.split.is_dir():
         raise ValueError(f"{args.split} is not a folder of ALFWorld games")
     distinct(args.seeds, "--seeds")
-    guard = None if args.guard is None else args.guard == "on"
-    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard)
-    scale = scale_out(args, builder)
-    factory = builder()  # a bad policy fails here, before any game is loaded
-    evaluate_games(factory if args.workers == 1 else None, args.split, args.out, tuple(args.descriptions),
-                   tuple(args.seeds), args.max_steps,
+    factory, scale = policy_and_scale_out(args)  # a bad policy fails here, before any game is loaded
+    evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), args.max_steps,
                    {"policy": args.policy, "constrained": args.constrained, "guard": args.guard or "checkpoint"},
                    **scale)
     return 0
