@@ -5,6 +5,10 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+INTERFACES := $(VENV)/.interfaces
+IFACE_SRC := src/deder_interfaces
+IFACE_BUILD := build/deder_interfaces
+PREFIX := $(abspath $(VENV))
 PKGS := src/deder_msgs_py src/deder_kg_node src/deder_reasoner_node src/deder_planner_node training
 # Discovery never leaves this machine; each run picks its own domain unless one is given.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
@@ -15,7 +19,7 @@ OUT ?= runs/default
 
 .PHONY: setup pipeline test bench clean
 
-setup: $(STAMP)
+setup: $(STAMP) $(INTERFACES)
 
 $(STAMP): requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setup.py)
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +28,21 @@ $(STAMP): requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setu
 	$(BIN)/pip install --quiet --no-deps -r requirements-nodeps.txt
 	$(BIN)/pip install --quiet --no-deps $(foreach p,$(PKGS),-e $(p))
 	touch $(STAMP)
+
+# deder_interfaces (typed messages, services, the task action) is an ament_cmake package: built with the
+# PyPI ROS toolchain and Debian's cmake + gcc, installed into the venv's prefix, where the ROS wheels
+# already look for libraries (<venv>/lib) and Python finds the generated package (site-packages).
+$(INTERFACES): $(STAMP) $(IFACE_SRC)/CMakeLists.txt $(IFACE_SRC)/package.xml $(wildcard $(IFACE_SRC)/*/*.msg $(IFACE_SRC)/*/*.srv $(IFACE_SRC)/*/*.action)
+	rm -rf $(IFACE_BUILD)
+	AMENT_PREFIX_PATH=$(PREFIX) CMAKE_PREFIX_PATH=$(PREFIX) PATH=$(PREFIX)/bin:$$PATH \
+	  cmake -S $(IFACE_SRC) -B $(IFACE_BUILD) -DCMAKE_INSTALL_PREFIX=$(PREFIX) -DBUILD_TESTING=OFF \
+	  -DPython3_EXECUTABLE=$(PREFIX)/bin/python -DCMAKE_BUILD_TYPE=Release --log-level=WARNING > $(IFACE_BUILD).log 2>&1 \
+	  || { tail -30 $(IFACE_BUILD).log; exit 1; }
+	AMENT_PREFIX_PATH=$(PREFIX) PATH=$(PREFIX)/bin:$$PATH cmake --build $(IFACE_BUILD) -j 2 >> $(IFACE_BUILD).log 2>&1 \
+	  || { tail -30 $(IFACE_BUILD).log; exit 1; }
+	cmake --install $(IFACE_BUILD) >> $(IFACE_BUILD).log 2>&1 || { tail -30 $(IFACE_BUILD).log; exit 1; }
+	$(BIN)/python -c "from deder_interfaces.msg import KnowledgeGraph; from deder_interfaces.action import RunTask"
+	touch $@
 
 pipeline: setup
 	$(BIN)/deder pipeline --out $(OUT)
@@ -35,4 +54,4 @@ bench: setup
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs build .pytest_cache

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from deder_msgs_py.schemas import PayloadError
+
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
@@ -102,23 +104,55 @@ def test_closed_loop_sr_matches_in_process_evaluation(stack, tasks, reference) -
     assert [(e.won, e.gc, e.steps) for e in ros.episodes] == [(e.won, e.gc, e.steps) for e in local.episodes]
 
 
-def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> None:
-    from std_msgs.msg import String
+def _bad_typed_messages(rng: random.Random) -> dict[str, list]:
+    """Typed messages that ROS delivers but the schemas refuse: per topic, one of each kind of fault."""
+    from deder_interfaces.msg import KnowledgeGraph, PlanInfo, RationaleSet, StageLatency, Triple
 
-    from deder_msgs_py import ros_glue
     from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, RATIONALES_TOPIC
 
+    def noise(n: int) -> str:
+        return "".join(chr(rng.randint(1, 0x2FF)) for _ in range(n))
+
+    nan = float("nan")
+    twice = [StageLatency(stage="kg", ms=1.0), StageLatency(stage="kg", ms=2.0)]
+    return {
+        KG_TOPIC: [KnowledgeGraph(episode=0, step=0, task=""),  # Φ_R needs the task
+                   KnowledgeGraph(episode=2**60, step=0, task="t"),  # beyond 2**53
+                   KnowledgeGraph(episode=0, step=0, task="t", latency_ms=nan),
+                   KnowledgeGraph(episode=0, step=0, task="t" * 5000),
+                   KnowledgeGraph(episode=0, step=0, task="t", triples=[Triple(subject="s" * 600, relation="r", object="o")])]
+        + [KnowledgeGraph(episode=0, step=0, task=noise(5000))],
+        RATIONALES_TOPIC: [RationaleSet(episode=0, step=0, task="t"),  # no rationales
+                           RationaleSet(episode=0, step=2**60, task="t", rationales=["r"]),
+                           RationaleSet(episode=0, step=0, task="t", rationales=["r"], upstream_latencies=twice),
+                           RationaleSet(episode=0, step=0, task="t", rationales=["r"], latency_ms=-1.0)]
+        + [RationaleSet(episode=0, step=0, task="t", rationales=[noise(5000)])],
+        PLAN_INFO_TOPIC: [PlanInfo(episode=0, step=0, plan="x" * 5000),
+                          PlanInfo(episode=2**60, step=0, plan="End"),
+                          PlanInfo(episode=0, step=0, plan="End", latencies=twice)],
+    }
+
+
+def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> None:
+    """Typed messages carry well-formed fields by construction; what they cannot rule out (texts over the
+    limits, NaN or negative latencies, counts past 2**53, a stage named twice, an empty task or rationale
+    set) is refused by the schemas' checks, counted per topic, and the stack keeps serving."""
+    from deder_msgs_py import ros_glue, typed
+    from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, RATIONALES_TOPIC
+    from std_msgs.msg import String
+
     _, client = stack
-    pubs = {t: client.node.create_publisher(String, t, ros_glue.qos_profile(t))
+    bad = _bad_typed_messages(random.Random(0))
+    pubs = {t: client.node.create_publisher(type(bad[t][0]), t, ros_glue.qos_profile(t))
             for t in (KG_TOPIC, RATIONALES_TOPIC, PLAN_INFO_TOPIC)}
     from deder_training.ros.graph import wait_until
 
     wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0, "node subscriptions")
     client.task_pub.publish(String(data="   "))  # empty task
     client.obs_pub.publish(String(data=""))  # empty observation
-    pubs[PLAN_INFO_TOPIC].publish(String(data="{not json"))
-    pubs[KG_TOPIC].publish(String(data='{"kind":"kg","version":99,"episode":0,"step":0}'))
-    pubs[RATIONALES_TOPIC].publish(String(data='{"kind":"rationales","version":1,"episode":-1,"step":0}'))
+    pubs[PLAN_INFO_TOPIC].publish(bad[PLAN_INFO_TOPIC][0])
+    pubs[KG_TOPIC].publish(bad[KG_TOPIC][1])
+    pubs[RATIONALES_TOPIC].publish(bad[RATIONALES_TOPIC][1])
 
     def counted(diag: dict) -> bool:
         kg, rs, pl = (diag.get(n, {}) for n in ("kg_node", "reasoner_node", "planner_node"))
@@ -133,16 +167,13 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     episode = client.start_episode(tasks[0].description)
     client.publish_observation(AlfredEnv(tasks[0]).reset())
     assert client.wait_reply(episode, 0, 60.0).plan is not None
-    # A burst of garbage on every JSON input (DDS may coalesce some of it: depth 1), then still serving.
-    rng = random.Random(0)
-    junk = ["[]", "null", "1e999", '{"kind":"kg","version":1,"episode":"0","step":0}',
-            '{"kind":"kg","version":1,"episode":0,"step":0,"triples":[["a","b"]]}',
-            '{"kind":"rationales","version":1,"episode":0,"step":0,"rationales":[7]}',
-            '{"kind":"plan","version":1,"episode":0,"step":0,"plan":"x","extra":1}', "\u0000" * 3, "{" * 5000]
-    junk += ["".join(chr(rng.randint(1, 0x2FF)) for _ in range(rng.randint(1, 200))) for _ in range(20)]
-    for text in junk:
-        for pub in pubs.values():
-            pub.publish(String(data=text))
+    # Every kind of fault on every typed input (DDS may coalesce some of them: depth 1), then still serving.
+    for topic, messages in bad.items():
+        for index, msg in enumerate(messages):
+            if index > 0 or topic == PLAN_INFO_TOPIC:  # the first KG / set is refused by the node, not the schema
+                with pytest.raises(PayloadError):
+                    typed.from_msg(msg)
+            pubs[topic].publish(msg)
     before = {n: int(client.diagnostics[n]["rejected"]) for n in ("reasoner_node", "planner_node")}
     client.wait_diagnostics(lambda d: all(int(d[n]["rejected"]) > before[n] for n in before), 15.0)
     episode = client.start_episode(tasks[1].description)
@@ -293,14 +324,15 @@ def test_a_late_plan_reader_never_gets_the_previous_episodes_plan(stack, tasks) 
 
 def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     """Runs last in this module: it moves the reasoner's (episode, step) gate far ahead."""
-    from std_msgs.msg import String
+    from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 
     from deder_msgs_py import ros_glue
-    from deder_msgs_py.schemas import KnowledgeGraph, encode
+    from deder_msgs_py.schemas import KnowledgeGraph
     from deder_msgs_py.topics import KG_TOPIC
+    from deder_msgs_py.typed import to_msg
 
     _, client = stack
-    pub = client.node.create_publisher(String, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
+    pub = client.node.create_publisher(KnowledgeGraphMsg, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
     from deder_training.ros.graph import wait_until
 
     wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "reasoner subscription")
@@ -310,13 +342,13 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
         return int(client.diagnostics["reasoner_node"][key])
 
     # One at a time: /deder/kg keeps depth 1, so a burst could be coalesced by DDS before the node sees it.
-    pub.publish(String(data=encode(KnowledgeGraph(episode=1000, step=5, **kg))))
+    pub.publish(to_msg(KnowledgeGraph(episode=1000, step=5, **kg)))
     client.wait_reply(1000, 5, 30.0)  # served end to end: the planner answered it
     late = count("dropped_out_of_order")
-    pub.publish(String(data=encode(KnowledgeGraph(episode=1000, step=3, **kg))))  # out of order
+    pub.publish(to_msg(KnowledgeGraph(episode=1000, step=3, **kg)))  # out of order
     client.wait_diagnostics(lambda d: int(d["reasoner_node"]["dropped_out_of_order"]) == late + 1, 15.0)
     stale = count("dropped_stale")
-    pub.publish(String(data=encode(KnowledgeGraph(episode=999, step=9, **kg))))  # an older episode
+    pub.publish(to_msg(KnowledgeGraph(episode=999, step=9, **kg)))  # an older episode
     client.wait_diagnostics(lambda d: int(d["reasoner_node"]["dropped_stale"]) == stale + 1, 15.0)
     assert not [r for r in client.replies if (r.episode, r.step) in ((1000, 3), (999, 9))]  # never served
 

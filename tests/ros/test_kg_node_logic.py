@@ -10,7 +10,10 @@ import pytest
 import rclpy
 from std_msgs.msg import String
 
-from deder_msgs_py.schemas import Plan, decode, encode
+from deder_interfaces.msg import PlanInfo
+
+from deder_msgs_py.schemas import Plan
+from deder_msgs_py.typed import from_msg, to_msg
 
 TASK = "put a apple in fridge."
 OBS0 = "You are in the middle of a room. Looking quickly around you, you see a fridge 1, and a countertop 1.\n\n" \
@@ -27,7 +30,7 @@ def node(tmp_path: Path):
     rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tmp_path}", "-p", "plan_timeout_s:=0.2"])
     kg = KgNode()
     kg.sent = []
-    kg.pub.publish = lambda msg: kg.sent.append(decode("kg", msg.data))  # capture instead of DDS
+    kg.pub.publish = lambda msg: kg.sent.append(from_msg(msg, "kg"))  # capture instead of DDS
     try:
         yield kg
     finally:
@@ -36,7 +39,7 @@ def node(tmp_path: Path):
 
 
 def plan(node, episode: int, step: int, text: str) -> None:
-    node.on_plan_info(String(data=encode(Plan(episode=episode, step=step, plan=text))))
+    node.on_plan_info(to_msg(Plan(episode=episode, step=step, plan=text)))
 
 
 def test_observation_before_the_task_waits_for_it(node) -> None:
@@ -80,7 +83,7 @@ def test_plans_of_an_old_episode_and_bad_payloads_are_counted(node) -> None:
     node.on_task(String(data=TASK))
     node.on_task(String(data=TASK))  # same text: still a new episode
     plan(node, 0, 0, "End")
-    node.on_plan_info(String(data="{}"))
+    node.on_plan_info(PlanInfo(episode=0, step=0, plan="x" * 5000))  # over the text limit
     node.on_observation(String(data=""))
     assert node.episode == 1
     assert node.health.dropped["stale"] == 1

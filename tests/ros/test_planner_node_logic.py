@@ -6,9 +6,8 @@ import time
 from pathlib import Path
 
 import rclpy
-from std_msgs.msg import String
-
-from deder_msgs_py.schemas import KnowledgeGraph, encode
+from deder_msgs_py.schemas import KnowledgeGraph
+from deder_msgs_py.typed import to_msg
 
 
 def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_checkpoint: Path) -> None:
@@ -25,7 +24,7 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
         assert time.monotonic() - started < KG_WAIT_S / 2
         kg = KnowledgeGraph(episode=0, step=1, triples=[("Pen", "On", "Desk")], task="put a pen on desk.",
                             entities=["Desk", "Pen", "Shelf"], avoid=["GotoLocation Desk"])
-        node.on_kg(String(data=encode(kg)))
+        node.on_kg(to_msg(kg))
         assert node._step_facts(0, 1) == (None, ["GotoLocation Desk"])  # unconstrained: no entity set
         node.params["constrained_decoding"] = True
         assert node._step_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"])

@@ -1,7 +1,8 @@
 """KgNode: keeps the embodied knowledge graph, applies U on each observation and publishes V's subgraph.
 
-Topics: ``/deder/task`` and ``/deder/observation`` in, ``/deder/plan_info`` in (a_{t-1}, tagged with its
-(episode, step) so it is matched to the right step), ``/deder/kg`` out, ``/diagnostics`` out.
+Topics: ``/deder/task`` and ``/deder/observation`` in (``std_msgs/String``), ``/deder/plan_info`` in
+(``deder_interfaces/PlanInfo``: a_{t-1}, tagged with its (episode, step) so it is matched to the right step),
+``/deder/kg`` out (``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out.
 
 Ordering rules (why): U(g_{t-1}, a_{t-1}, o_t) needs the plan of the previous step, and the plan and the
 next observation come from different publishers, so o_t may arrive first. Observation t therefore
@@ -26,10 +27,13 @@ from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from deder_kg_node.retrieval import DEFAULT_DELTA
-from deder_msgs_py import ros_glue
+from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
+from deder_interfaces.msg import PlanInfo as PlanInfoMsg
+from deder_interfaces.srv import StartEpisode
+from deder_msgs_py import ros_glue, typed
 from deder_msgs_py.ros_glue import ParamSpec, StartupError
-from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, decode, encode
-from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
+from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError
+from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, START_EPISODE_SERVICE, TASK_TOPIC
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",
@@ -78,6 +82,9 @@ def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
     return config, f"{Path(checkpoint).resolve()}@{digest}"
 
 
+ECHO_WINDOW_S = 5.0  # an announced task that has not come back by then never will
+
+
 @dataclass
 class _Observation:
     episode: int
@@ -109,15 +116,18 @@ class KgNode(Node):
         self.queue: deque[_Observation] = deque()
         self.plans: dict[int, str] = {}  # step -> plan of the current episode
         self.awaiting: tuple[int, float] | None = None  # (published step, publish time)
-        self.pub = self.create_publisher(String, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
+        self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
+        self.task_pub = self.create_publisher(String, TASK_TOPIC, ros_glue.qos_profile(TASK_TOPIC))
+        self._echoes: deque[tuple[str, float]] = deque()  # (task, when) announced, not yet seen coming back
         # The task subscriptions are created first so an executor that finds task and observation ready
         # together serves the task first.
         ros_glue.subscribe_tasks(self, self.on_task, inference)
         self.create_subscription(String, OBSERVATION_TOPIC, self.on_observation,
                                  ros_glue.qos_profile(OBSERVATION_TOPIC), callback_group=inference)
-        self.create_subscription(String, PLAN_INFO_TOPIC, self.on_plan_info, ros_glue.qos_profile(PLAN_INFO_TOPIC),
+        self.create_subscription(PlanInfoMsg, PLAN_INFO_TOPIC, self.on_plan_info, ros_glue.qos_profile(PLAN_INFO_TOPIC),
                                  callback_group=inference)
         self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
+        self.create_service(StartEpisode, START_EPISODE_SERVICE, self.on_start_episode, callback_group=inference)
         self.get_logger().info(f"ready: {identity}, {self.config()}")
 
     def config(self) -> KGConfig:
@@ -126,13 +136,41 @@ class KgNode(Node):
                        encoder=self.params["encoder"])
 
     def on_task(self, msg: String) -> None:
-        """A new task starts a new episode: empty graph, step 0, no previous plan."""
-        problem = ros_glue.text_problem(msg.data, MAX_TEXT_CHARS)
-        if problem:
-            self.health.reject(TASK_TOPIC, problem)
+        """A task on /deder/task starts a new episode (unless it is this node's own echo, below)."""
+        now = time.monotonic()
+        while self._echoes and now - self._echoes[0][1] > ECHO_WINDOW_S:
+            self._echoes.popleft()
+        if self._echoes and self._echoes[0][0] == msg.data:
+            self._echoes.popleft()
             return
+        self.begin_episode(msg.data, TASK_TOPIC)
+
+    def announce_task(self, task: str) -> None:
+        """Publish a task that started an episode here (service, action) on /deder/task, so the rest of
+        the graph (the planner withdraws its latched plan, recorders log it) sees every episode start
+        the same way; the copy that comes back to this node's own task subscription is skipped."""
+        self._echoes.append((task, time.monotonic()))
+        self.task_pub.publish(String(data=task))
+
+    def on_start_episode(self, request: StartEpisode.Request, response: StartEpisode.Response) -> StartEpisode.Response:
+        """``/deder/start_episode``: start an episode and answer with its number once it has begun."""
+        problem = self.begin_episode(request.task, START_EPISODE_SERVICE)
+        response.accepted = problem is None
+        response.episode = max(self.episode, 0)
+        response.message = problem or ""
+        if problem is None:
+            self.announce_task(request.task)
+        return response
+
+    def begin_episode(self, task: str, source: str) -> str | None:
+        """A new task starts a new episode: empty graph, step 0, no previous plan. Returns why the task
+        was refused (counted as a rejection on ``source``), or None."""
+        problem = ros_glue.text_problem(task, MAX_TEXT_CHARS)
+        if problem:
+            self.health.reject(source, problem)
+            return problem
         self.episode += 1
-        self.task = msg.data
+        self.task = task
         self.graph = EpisodeKG(self.config())
         self.graph.reset(self.task)
         self.next_step = 0
@@ -149,6 +187,7 @@ class KgNode(Node):
         self.health.extra["episode"] = str(self.episode)
         self.health.publish()  # an immediate report tells drivers the episode has started
         self.pump()
+        return None
 
     def on_observation(self, msg: String) -> None:
         """Number the observation within the episode and queue it for U and V."""
@@ -168,10 +207,10 @@ class KgNode(Node):
             self.next_step += 1
         self.queue.append(_Observation(self.episode, step, text, stamp))
 
-    def on_plan_info(self, msg: String) -> None:
+    def on_plan_info(self, msg: PlanInfoMsg) -> None:
         """Remember a_t of the current episode; it is the previous action of step t+1."""
         try:
-            plan = decode("plan", msg.data)
+            plan = typed.from_msg(msg, "plan")
         except PayloadError as err:
             self.health.reject(PLAN_INFO_TOPIC, err.reason)
             return
@@ -214,11 +253,11 @@ class KgNode(Node):
                 entities=sorted(self.graph.entities()), avoid=sorted(self.graph.futile),
             )
             try:
-                text = encode(payload)
+                out = typed.to_msg(payload)
             except PayloadError as err:  # e.g. an observation naming an object longer than a triple allows
                 self.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
                 continue
-            self.pub.publish(String(data=text))
+            self.pub.publish(out)
             self.awaiting = (obs.step, time.monotonic())
             self.health.served(latency_ms)
             self.health.extra["step"] = str(obs.step)

@@ -133,11 +133,14 @@ class RationaleSet:
     stamp: float = 0.0  # stamp of the originating observation, carried end to end
     latency_ms: float = 0.0  # Φ_R time
     latencies_ms: dict[str, float] = field(default_factory=dict)  # upstream stages (``kg``)
+    # The query each rationale answers (prompts.QUERY_NAMES), in order. Optional and additive: a payload
+    # without it still decodes (empty = not said).
+    queries: list[str] = field(default_factory=list)
     version: int = SCHEMA_VERSION
 
     CHECKS: ClassVar[dict[str, Any]] = {
         "episode": _count, "step": _count, "rationales": _texts, "task": _text,
-        "stamp": _seconds, "latency_ms": _seconds, "latencies_ms": _latencies,
+        "stamp": _seconds, "latency_ms": _seconds, "latencies_ms": _latencies, "queries": _texts,
     }
 
 

@@ -10,6 +10,12 @@ from dataclasses import dataclass
 
 STRING_TYPE = "std_msgs/msg/String"
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+KG_TYPE = "deder_interfaces/msg/KnowledgeGraph"
+RATIONALES_TYPE = "deder_interfaces/msg/RationaleSet"
+PLAN_INFO_TYPE = "deder_interfaces/msg/PlanInfo"
+START_EPISODE_TYPE = "deder_interfaces/srv/StartEpisode"
+REPORT_OUTCOME_TYPE = "deder_interfaces/srv/ReportOutcome"
+RUN_TASK_TYPE = "deder_interfaces/action/RunTask"
 
 
 @dataclass(frozen=True)
@@ -35,7 +41,8 @@ class TopicSpec:
     name: str
     msg_type: str
     payload: str
-    """``text`` for plain strings, else the schema kind carried as JSON (``kg``, ``rationales``, ``plan``)."""
+    """``text`` for plain strings, else the schema kind (``kg``, ``rationales``, ``plan``): a typed
+    ``deder_interfaces`` message today, JSON in a ``std_msgs/String`` in bags of schema version 1."""
     qos: QosSpec
 
 
@@ -47,10 +54,10 @@ LATEST = QosSpec(depth=1, reliable=True)
 
 TASK = TopicSpec("/deder/task", STRING_TYPE, "text", LATCHED)
 OBSERVATION = TopicSpec("/deder/observation", STRING_TYPE, "text", STREAM_10)
-KG = TopicSpec("/deder/kg", STRING_TYPE, "kg", LATEST)
-RATIONALES = TopicSpec("/deder/rationales", STRING_TYPE, "rationales", LATEST)
+KG = TopicSpec("/deder/kg", KG_TYPE, "kg", LATEST)
+RATIONALES = TopicSpec("/deder/rationales", RATIONALES_TYPE, "rationales", LATEST)
 PLAN = TopicSpec("/deder/plan", STRING_TYPE, "text", LATCHED)
-PLAN_INFO = TopicSpec("/deder/plan_info", STRING_TYPE, "plan", STREAM_10)
+PLAN_INFO = TopicSpec("/deder/plan_info", PLAN_INFO_TYPE, "plan", STREAM_10)
 DIAGNOSTICS = TopicSpec("/diagnostics", DIAGNOSTICS_TYPE, "diagnostics", QosSpec(depth=10))
 
 TOPICS: dict[str, TopicSpec] = {t.name: t for t in (TASK, OBSERVATION, KG, RATIONALES, PLAN, PLAN_INFO, DIAGNOSTICS)}
@@ -62,6 +69,11 @@ RATIONALES_TOPIC = RATIONALES.name
 PLAN_TOPIC = PLAN.name
 PLAN_INFO_TOPIC = PLAN_INFO.name
 DIAGNOSTICS_TOPIC = DIAGNOSTICS.name
+
+# Services and the action, served by kg_node (the owner of the episode counter).
+START_EPISODE_SERVICE = "/deder/start_episode"
+REPORT_OUTCOME_SERVICE = "/deder/report_outcome"
+RUN_TASK_ACTION = "/deder/run_task"
 
 
 def topic_spec(name: str) -> TopicSpec:

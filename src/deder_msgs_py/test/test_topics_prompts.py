@@ -8,19 +8,19 @@ from deder_msgs_py import prompts, topics
 
 
 @pytest.mark.parametrize(
-    ("name", "depth", "latched", "payload"),
+    ("name", "msg_type", "depth", "latched", "payload"),
     [
-        ("/deder/task", 1, True, "text"),
-        ("/deder/observation", 10, False, "text"),
-        ("/deder/kg", 1, False, "kg"),
-        ("/deder/rationales", 1, False, "rationales"),
-        ("/deder/plan", 1, True, "text"),
-        ("/deder/plan_info", 10, False, "plan"),
+        ("/deder/task", "std_msgs/msg/String", 1, True, "text"),
+        ("/deder/observation", "std_msgs/msg/String", 10, False, "text"),
+        ("/deder/kg", "deder_interfaces/msg/KnowledgeGraph", 1, False, "kg"),
+        ("/deder/rationales", "deder_interfaces/msg/RationaleSet", 1, False, "rationales"),
+        ("/deder/plan", "std_msgs/msg/String", 1, True, "text"),
+        ("/deder/plan_info", "deder_interfaces/msg/PlanInfo", 10, False, "plan"),
     ],
 )
-def test_topic_table_matches_design(name: str, depth: int, latched: bool, payload: str) -> None:
+def test_topic_table_matches_design(name: str, msg_type: str, depth: int, latched: bool, payload: str) -> None:
     spec = topics.topic_spec(name)
-    assert spec.msg_type == "std_msgs/msg/String" and spec.payload == payload
+    assert spec.msg_type == msg_type and spec.payload == payload
     assert (spec.qos.depth, spec.qos.reliable, spec.qos.transient_local) == (depth, True, latched)
 
 

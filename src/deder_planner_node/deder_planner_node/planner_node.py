@@ -15,12 +15,15 @@ from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
+from deder_interfaces.msg import PlanInfo as PlanInfoMsg
+from deder_interfaces.msg import RationaleSet as RationaleSetMsg
 from std_msgs.msg import String
 
-from deder_msgs_py import ros_glue
+from deder_msgs_py import ros_glue, typed
 from deder_msgs_py.prompts import subgraph_entities
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
-from deder_msgs_py.schemas import Plan, PayloadError, decode, encode
+from deder_msgs_py.schemas import Plan, PayloadError
 from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 
 KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
@@ -91,24 +94,24 @@ class PlannerNode(Node):
         self._plan_latched = False  # /deder/plan's publisher holds a plan for late readers
         self._tasks_seen = 0
         ros_glue.subscribe_tasks(self, self.on_task, MutuallyExclusiveCallbackGroup())
-        self.info_pub = self.create_publisher(String, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+        self.info_pub = self.create_publisher(PlanInfoMsg, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
         self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
         self.health.add_source(self.lane.counts)
-        self.create_subscription(String, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
+        self.create_subscription(RationaleSetMsg, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
                                  callback_group=self.lane.receipt)
         # Constrained decoding needs the objects of the step's KG and the guard the plans to avoid, which
         # the KG node published before the reasoner even started on it; cached by (episode, step).
         self.kg_facts: OrderedDict[tuple[int, int], tuple[set[str], list[str]]] = OrderedDict()
         self._kg_facts_cond = threading.Condition()
-        self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
+        self.create_subscription(KnowledgeGraphMsg, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"ready: {identity}")
 
-    def on_kg(self, msg: String) -> None:
+    def on_kg(self, msg: KnowledgeGraphMsg) -> None:
         """Remember the entity names a step's plan may use: the whole KG's (``entities``), or, from a
         publisher that does not send them, the subjects and objects of the retrieved triples."""
         try:
-            kg = decode("kg", msg.data)
+            kg = typed.from_msg(msg, "kg")
         except PayloadError:
             return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
         with self._kg_facts_cond:
@@ -117,10 +120,10 @@ class PlannerNode(Node):
                 self.kg_facts.popitem(last=False)
             self._kg_facts_cond.notify_all()
 
-    def on_rationales(self, msg: String) -> None:
+    def on_rationales(self, msg: RationaleSetMsg) -> None:
         """Validate a RationaleSet and park it for inference."""
         try:
-            rset = decode("rationales", msg.data)
+            rset = typed.from_msg(msg, "rationales")
         except PayloadError as err:
             self.health.reject(RATIONALES_TOPIC, err.reason)
             return
@@ -170,14 +173,14 @@ class PlannerNode(Node):
         info = Plan(episode=rset.episode, step=rset.step, plan=plan, rationales=list(rset.rationales),
                     stamp=rset.stamp, latencies_ms=latencies)
         try:
-            text = encode(info)
+            info_msg = typed.to_msg(info)
         except PayloadError as err:
             self.health.reject(RATIONALES_TOPIC, f"plan not encodable: {err.reason}")
             return
         with self._plan_lock:
             self.plan_pub.publish(String(data=plan))
             self._plan_latched = True
-        self.info_pub.publish(String(data=text))
+        self.info_pub.publish(info_msg)
         self.health.served(latency_ms)
 
     def on_task(self, msg: String) -> None:

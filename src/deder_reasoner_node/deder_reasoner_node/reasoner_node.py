@@ -14,12 +14,13 @@ from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from std_msgs.msg import String
+from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
+from deder_interfaces.msg import RationaleSet as RationaleSetMsg
 
-from deder_msgs_py import ros_glue
-from deder_msgs_py.prompts import format_subgraph
+from deder_msgs_py import ros_glue, typed
+from deder_msgs_py.prompts import QUERY_NAMES, format_subgraph
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
-from deder_msgs_py.schemas import PayloadError, RationaleSet, decode, encode
+from deder_msgs_py.schemas import PayloadError, RationaleSet
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 
 PARAMETERS = {
@@ -70,17 +71,17 @@ class ReasonerNode(Node):
             self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
         )
         self.slot = LatestSlot()
-        self.pub = self.create_publisher(String, RATIONALES_TOPIC, ros_glue.qos_profile(RATIONALES_TOPIC))
+        self.pub = self.create_publisher(RationaleSetMsg, RATIONALES_TOPIC, ros_glue.qos_profile(RATIONALES_TOPIC))
         self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
         self.health.add_source(self.lane.counts)
-        self.create_subscription(String, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
+        self.create_subscription(KnowledgeGraphMsg, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=self.lane.receipt)
         self.get_logger().info(f"ready: {identity}")
 
-    def on_kg(self, msg: String) -> None:
-        """Validate a KG payload and park it for inference."""
+    def on_kg(self, msg: KnowledgeGraphMsg) -> None:
+        """Validate a KG message and park it for inference."""
         try:
-            kg = decode("kg", msg.data)
+            kg = typed.from_msg(msg, "kg")
         except PayloadError as err:
             self.health.reject(KG_TOPIC, err.reason)
             return
@@ -110,13 +111,14 @@ class ReasonerNode(Node):
         out = RationaleSet(
             episode=kg.episode, step=kg.step, rationales=list(rationales), task=kg.task, stamp=kg.stamp,
             latency_ms=latency_ms, latencies_ms={"kg": kg.latency_ms, "wait_reasoner": waited_ms},
+            queries=list(QUERY_NAMES[:len(rationales)]) if len(rationales) <= len(QUERY_NAMES) else [],
         )
         try:
-            text = encode(out)
+            msg = typed.to_msg(out)
         except PayloadError as err:
             self.health.reject(KG_TOPIC, f"rationales not encodable: {err.reason}")
             return
-        self.pub.publish(String(data=text))
+        self.pub.publish(msg)
         self.health.served(latency_ms)
 
 

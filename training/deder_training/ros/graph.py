@@ -12,14 +12,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from deder_msgs_py import ros_glue
-from deder_msgs_py.schemas import PayloadError, decode
+from deder_msgs_py import ros_glue, typed
+from deder_msgs_py.schemas import PayloadError
 from deder_msgs_py.topics import (
     DIAGNOSTICS_TOPIC,
     KG_TOPIC,
     OBSERVATION_TOPIC,
     PLAN_INFO_TOPIC,
     RATIONALES_TOPIC,
+    START_EPISODE_SERVICE,
     TASK_TOPIC,
 )
 
@@ -69,10 +70,13 @@ class StackClient:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from diagnostic_msgs.msg import DiagnosticArray
+        from deder_interfaces.msg import PlanInfo
+        from deder_interfaces.srv import StartEpisode
         from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import String
 
         self._String = String
+        self._StartEpisode = StartEpisode
         self.context = rclpy.Context()
         # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt for the calling program.
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
@@ -84,7 +88,8 @@ class StackClient:
         self.bad_replies = 0
         self._cond = threading.Condition()
         self.plan_sub = self.node.create_subscription(
-            String, PLAN_INFO_TOPIC, self._on_plan, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+            PlanInfo, PLAN_INFO_TOPIC, self._on_plan, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+        self.start_client = self.node.create_client(StartEpisode, START_EPISODE_SERVICE)
         self.diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -99,7 +104,7 @@ class StackClient:
 
     def _on_plan(self, msg: Any) -> None:
         try:
-            plan = decode("plan", msg.data)
+            plan = typed.from_msg(msg, "plan")
         except PayloadError:
             self.bad_replies += 1
             return
@@ -125,6 +130,7 @@ class StackClient:
                    timeout_s, f"a subscriber on {TASK_TOPIC} and {OBSERVATION_TOPIC} (is kg_node running?)")
         wait_until(lambda: self.plan_sub.get_publisher_count() > 0, timeout_s,
                    f"a publisher on {PLAN_INFO_TOPIC} (is planner_node running?)")
+        wait_until(self.start_client.service_is_ready, timeout_s, f"the {START_EPISODE_SERVICE} service (kg_node)")
         # /deder/kg has two readers: the reasoner, and the planner (entities for constrained decoding).
         for topic, readers in ((KG_TOPIC, 2), (RATIONALES_TOPIC, 1)):
             wait_until(lambda t=topic, n=readers: self.node.count_publishers(t) > 0 and self.node.count_subscribers(t) >= n,
@@ -141,17 +147,26 @@ class StackClient:
             return int(self.diagnostics.get("kg_node", {}).get("episode", "-1"))
 
     def start_episode(self, task: str, timeout_s: float = 10.0) -> int:
-        """Publish a task and wait until kg_node has started its episode; returns the episode number.
+        """Start an episode through kg_node's ``/deder/start_episode`` service; returns its number.
 
-        Waiting here (on kg_node's immediate /diagnostics report) keeps the first observation from
-        overtaking the task: they travel on different topics, and DDS orders only within one topic.
+        kg_node answers once the episode has begun, so an observation published after the reply
+        belongs to it (a task and an observation on two topics could otherwise arrive in either order).
+
+        Raises:
+            GraphTimeout: no answer in ``timeout_s``.
+            ValueError: kg_node refused the task (its reason).
         """
-        before = self.kg_episode()
-        self.task_pub.publish(self._String(data=task))
-        with self._cond:  # an RLock: kg_episode may take it again
-            if not self._cond.wait_for(lambda: self.kg_episode() > before, timeout_s):
-                raise GraphTimeout(f"kg_node did not start a new episode within {timeout_s:.1f} s")
-            return self.kg_episode()
+        wait_until(self.start_client.service_is_ready, timeout_s, f"the {START_EPISODE_SERVICE} service")
+        future = self.start_client.call_async(self._StartEpisode.Request(task=task))
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout_s):
+            self.start_client.remove_pending_request(future)
+            raise GraphTimeout(f"kg_node did not start a new episode within {timeout_s:.1f} s")
+        response = future.result()
+        if not response.accepted:
+            raise ValueError(f"kg_node refused the task: {response.message}")
+        return int(response.episode)
 
     def publish_task(self, task: str) -> None:
         """Publish a task without waiting (timed replay)."""
