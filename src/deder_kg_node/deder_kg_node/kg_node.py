@@ -12,8 +12,10 @@ older ones are stale: U still folds them into the graph, but only the newest is 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import sys
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, replace
@@ -27,13 +29,21 @@ from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from deder_kg_node.retrieval import DEFAULT_DELTA
+from deder_kg_node.task_action import TaskActionServer
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
-from deder_interfaces.srv import StartEpisode
+from deder_interfaces.srv import ReportOutcome, StartEpisode
 from deder_msgs_py import ros_glue, typed
 from deder_msgs_py.ros_glue import ParamSpec, StartupError
 from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError
-from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, START_EPISODE_SERVICE, TASK_TOPIC
+from deder_msgs_py.topics import (
+    KG_TOPIC,
+    OBSERVATION_TOPIC,
+    PLAN_INFO_TOPIC,
+    REPORT_OUTCOME_SERVICE,
+    START_EPISODE_SERVICE,
+    TASK_TOPIC,
+)
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",
@@ -42,7 +52,19 @@ PARAMETERS = {
     "plan_timeout_s": ParamSpec(10.0, ros_glue.positive_float, "how long observation t waits for plan t-1"),
     "max_pending": ParamSpec(64, ros_glue.positive_int, "observations queued before the oldest are dropped"),
     "diagnostics_period_s": ParamSpec(1.0, ros_glue.positive_float, "period of /diagnostics reports"),
+    "max_episode_steps": ParamSpec(50, ros_glue.positive_int, "plans a /deder/run_task goal issues at most when it sets no max_steps"),
+    "outcome_grace_s": ParamSpec(2.0, ros_glue.positive_float,
+                                 "after End or the last allowed plan, how long a /deder/run_task goal waits for /deder/report_outcome"),
 }
+
+
+def locked(method):
+    """Run a callback under the node's lock: graph state is also touched by the action's goal threads."""
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        with self.lock:
+            return method(self, *args, **kwargs)
+    return run
 
 
 def _cosine(value: object) -> str | None:
@@ -105,13 +127,15 @@ class KgNode(Node):
             make_encoder(self.params["encoder"])  # load E(.) now: a missing MiniLM fails start-up, not step 0
         except (OSError, ValueError, TypeError, RuntimeError) as err:
             raise StartupError(f"KG configuration from checkpoint {self.params['checkpoint']!r}: {err}") from err
-        inference = MutuallyExclusiveCallbackGroup()  # all graph state is touched only from this group
+        inference = MutuallyExclusiveCallbackGroup()  # the topic and service callbacks that touch graph state
+        self.lock = threading.RLock()  # ... and the action's goal callbacks, which run in their own group
         self.health = ros_glue.NodeHealth(
             self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
         )
         self.episode = -1
         self.task = ""
         self.graph: EpisodeKG | None = None
+        self.ended = False  # the episode was ended (outcome reported, action goal finished or cancelled)
         self.next_step = 0
         self.queue: deque[_Observation] = deque()
         self.plans: dict[int, str] = {}  # step -> plan of the current episode
@@ -128,6 +152,8 @@ class KgNode(Node):
                                  callback_group=inference)
         self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
         self.create_service(StartEpisode, START_EPISODE_SERVICE, self.on_start_episode, callback_group=inference)
+        self.create_service(ReportOutcome, REPORT_OUTCOME_SERVICE, self.on_report_outcome, callback_group=inference)
+        self.tasks = TaskActionServer(self)
         self.get_logger().info(f"ready: {identity}, {self.config()}")
 
     def config(self) -> KGConfig:
@@ -135,6 +161,7 @@ class KgNode(Node):
         return replace(self.base_config, delta=float(self.params["delta"]), top_k=self.params["top_k"],
                        encoder=self.params["encoder"])
 
+    @locked
     def on_task(self, msg: String) -> None:
         """A task on /deder/task starts a new episode (unless it is this node's own echo, below)."""
         now = time.monotonic()
@@ -152,6 +179,7 @@ class KgNode(Node):
         self._echoes.append((task, time.monotonic()))
         self.task_pub.publish(String(data=task))
 
+    @locked
     def on_start_episode(self, request: StartEpisode.Request, response: StartEpisode.Response) -> StartEpisode.Response:
         """``/deder/start_episode``: start an episode and answer with its number once it has begun."""
         problem = self.begin_episode(request.task, START_EPISODE_SERVICE)
@@ -171,6 +199,7 @@ class KgNode(Node):
             return problem
         self.episode += 1
         self.task = task
+        self.ended = False
         self.graph = EpisodeKG(self.config())
         self.graph.reset(self.task)
         self.next_step = 0
@@ -186,14 +215,45 @@ class KgNode(Node):
             self._enqueue(obs.text, obs.stamp)
         self.health.extra["episode"] = str(self.episode)
         self.health.publish()  # an immediate report tells drivers the episode has started
+        if hasattr(self, "tasks"):
+            self.tasks.wake()  # a running goal of the previous episode is superseded
         self.pump()
         return None
 
+    @locked
+    def on_report_outcome(self, request: ReportOutcome.Request,
+                          response: ReportOutcome.Response) -> ReportOutcome.Response:
+        """``/deder/report_outcome``: the caller says how the current episode ended; that ends it."""
+        if self.episode < 0 or request.episode != self.episode:
+            response.accepted = False
+            response.message = f"episode {request.episode} is not the current episode ({self.episode})"
+            return response
+        self.health.extra["last_outcome"] = f"episode {self.episode}: {'success' if request.success else 'failure'}"
+        self.tasks.on_outcome(self.episode, bool(request.success))
+        self.end_episode("reported")
+        response.accepted = True
+        return response
+
+    def end_episode(self, why: str) -> None:
+        """No more observations for the current episode: queued ones are dropped, later ones refused."""
+        if self.ended:
+            return
+        self.ended = True
+        for obs in self.queue:
+            self.health.drop("episode_ended", f"episode {obs.episode} step {obs.step} ({why})")
+        self.queue.clear()
+        self.awaiting = None
+        self.health.extra["episode_ended"] = why
+
+    @locked
     def on_observation(self, msg: String) -> None:
         """Number the observation within the episode and queue it for U and V."""
         problem = ros_glue.text_problem(msg.data, MAX_TEXT_CHARS)
         if problem:
             self.health.reject(OBSERVATION_TOPIC, problem)
+            return
+        if self.ended:
+            self.health.drop("episode_ended", f"an observation after episode {self.episode} ended")
             return
         self._enqueue(msg.data, time.time())
         self.pump()
@@ -207,6 +267,7 @@ class KgNode(Node):
             self.next_step += 1
         self.queue.append(_Observation(self.episode, step, text, stamp))
 
+    @locked
     def on_plan_info(self, msg: PlanInfoMsg) -> None:
         """Remember a_t of the current episode; it is the previous action of step t+1."""
         try:
@@ -218,8 +279,10 @@ class KgNode(Node):
             self.health.drop("stale", f"plan of episode {plan.episode}")
             return
         self.plans[plan.step] = plan.plan
+        self.tasks.on_plan(plan)
         self.pump()
 
+    @locked
     def check_timeout(self) -> None:
         """Give up waiting for a plan that never came (planner down or dropped the step)."""
         if self.awaiting and time.monotonic() - self.awaiting[1] > self.params["plan_timeout_s"]:
