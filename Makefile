@@ -33,6 +33,8 @@ $(STAMP): requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setu
 # PyPI ROS toolchain and Debian's cmake + gcc, installed into the venv's prefix, where the ROS wheels
 # already look for libraries (<venv>/lib) and Python finds the generated package (site-packages).
 $(INTERFACES): $(STAMP) $(IFACE_SRC)/CMakeLists.txt $(IFACE_SRC)/package.xml $(wildcard $(IFACE_SRC)/*/*.msg $(IFACE_SRC)/*/*.srv $(IFACE_SRC)/*/*.action)
+	@command -v cmake >/dev/null && command -v g++ >/dev/null || \
+	  { echo "make setup: building deder_interfaces needs cmake and a C++ compiler (Debian: apt-get install cmake g++)"; exit 1; }
 	rm -rf $(IFACE_BUILD)
 	AMENT_PREFIX_PATH=$(PREFIX) CMAKE_PREFIX_PATH=$(PREFIX) PATH=$(PREFIX)/bin:$$PATH \
 	  cmake -S $(IFACE_SRC) -B $(IFACE_BUILD) -DCMAKE_INSTALL_PREFIX=$(PREFIX) -DBUILD_TESTING=OFF \

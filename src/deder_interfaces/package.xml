@@ -5,8 +5,8 @@
   <version>0.1.0</version>
   <description>Typed messages, services and the task action of the DeDer planning stack: KnowledgeGraph,
     RationaleSet, PlanInfo, StartEpisode, ReportOutcome and RunTask.</description>
-  <maintainer email="deder@example.org">DeDer maintainers</maintainer>
-  <license>Apache-2.0</license>
+  <maintainer email="maintainers@deder-ros.invalid">DeDer on ROS 2 maintainers</maintainer>
+  <license>MIT</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
