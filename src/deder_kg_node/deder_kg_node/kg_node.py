@@ -4,10 +4,11 @@ Topics: ``/deder/task`` and ``/deder/observation`` in (``std_msgs/String``), ``/
 (``deder_interfaces/PlanInfo``: a_{t-1}, tagged with its (episode, step) so it is matched to the right step),
 ``/deder/kg`` out (``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out.
 
-Ordering rules (why): U(g_{t-1}, a_{t-1}, o_t) needs the plan of the previous step, and the plan and the
-next observation come from different publishers, so o_t may arrive first. Observation t therefore
-waits for the plan of step t-1 (up to ``plan_timeout_s``). When several observations are queued, the
-older ones are stale: U still folds them into the graph, but only the newest is retrieved and published.
+Ordering rules (``sequencer.StepSequencer``, plain logic): observation t waits for the plan of step t-1
+(up to ``plan_timeout_s``), since U(g_{t-1}, a_{t-1}, o_t) needs it and the two come from different
+publishers. When several observations are queued, the older ones are stale: U still folds them into
+the graph, but only the newest is retrieved and published. The episode services and the ``/deder/run_task``
+action (``task_action``) start and end episodes beside ``/deder/task``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -29,6 +30,7 @@ from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from deder_kg_node.retrieval import DEFAULT_DELTA
+from deder_kg_node.sequencer import Drop, StepSequencer
 from deder_kg_node.task_action import TaskActionServer
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
@@ -107,14 +109,6 @@ def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
 ECHO_WINDOW_S = 5.0  # an announced task that has not come back by then never will
 
 
-@dataclass
-class _Observation:
-    episode: int
-    step: int
-    text: str
-    stamp: float
-
-
 class KgNode(Node):
     """The embodied KG of one episode at a time: U on every observation, V's subgraph per served step."""
 
@@ -132,14 +126,9 @@ class KgNode(Node):
         self.health = ros_glue.NodeHealth(
             self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
         )
-        self.episode = -1
         self.task = ""
         self.graph: EpisodeKG | None = None
-        self.ended = False  # the episode was ended (outcome reported, action goal finished or cancelled)
-        self.next_step = 0
-        self.queue: deque[_Observation] = deque()
-        self.plans: dict[int, str] = {}  # step -> plan of the current episode
-        self.awaiting: tuple[int, float] | None = None  # (published step, publish time)
+        self.steps = StepSequencer(self.params)  # episode and step numbering, a_{t-1} before o_t
         self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
         self.task_pub = self.create_publisher(String, TASK_TOPIC, ros_glue.qos_profile(TASK_TOPIC))
         self._echoes: deque[tuple[str, float]] = deque()  # (task, when) announced, not yet seen coming back
@@ -155,6 +144,11 @@ class KgNode(Node):
         self.create_service(ReportOutcome, REPORT_OUTCOME_SERVICE, self.on_report_outcome, callback_group=inference)
         self.tasks = TaskActionServer(self)
         self.get_logger().info(f"ready: {identity}, {self.config()}")
+
+    @property
+    def episode(self) -> int:
+        """The current episode (-1 before the first task)."""
+        return self.steps.episode
 
     def config(self) -> KGConfig:
         """The KG config in force: the checkpoint's, with V's runtime parameters applied."""
@@ -197,26 +191,13 @@ class KgNode(Node):
         if problem:
             self.health.reject(source, problem)
             return problem
-        self.episode += 1
         self.task = task
-        self.ended = False
         self.graph = EpisodeKG(self.config())
         self.graph.reset(self.task)
-        self.next_step = 0
-        self.plans.clear()
-        self.awaiting = None
-        # Observations that came before any task belong to this first episode; later leftovers are stale.
-        leftovers = [o for o in self.queue if o.episode < 0]
-        for old in self.queue:
-            if old.episode >= 0:
-                self.health.drop("stale", f"episode {old.episode} step {old.step}")
-        self.queue.clear()
-        for obs in leftovers:
-            self._enqueue(obs.text, obs.stamp)
+        self._count(self.steps.begin())
         self.health.extra["episode"] = str(self.episode)
         self.health.publish()  # an immediate report tells drivers the episode has started
-        if hasattr(self, "tasks"):
-            self.tasks.wake()  # a running goal of the previous episode is superseded
+        self.tasks.wake()  # a running goal of the previous episode is superseded
         self.pump()
         return None
 
@@ -236,13 +217,7 @@ class KgNode(Node):
 
     def end_episode(self, why: str) -> None:
         """No more observations for the current episode: queued ones are dropped, later ones refused."""
-        if self.ended:
-            return
-        self.ended = True
-        for obs in self.queue:
-            self.health.drop("episode_ended", f"episode {obs.episode} step {obs.step} ({why})")
-        self.queue.clear()
-        self.awaiting = None
+        self._count(self.steps.end(why))
         self.health.extra["episode_ended"] = why
 
     @locked
@@ -252,20 +227,8 @@ class KgNode(Node):
         if problem:
             self.health.reject(OBSERVATION_TOPIC, problem)
             return
-        if self.ended:
-            self.health.drop("episode_ended", f"an observation after episode {self.episode} ended")
-            return
-        self._enqueue(msg.data, time.time())
+        self._count(self.steps.add_observation(msg.data, time.time()))
         self.pump()
-
-    def _enqueue(self, text: str, stamp: float) -> None:
-        if len(self.queue) >= self.params["max_pending"]:
-            old = self.queue.popleft()
-            self.health.drop("overflow", f"episode {old.episode} step {old.step}")
-        step = self.next_step if self.episode >= 0 else -1
-        if self.episode >= 0:
-            self.next_step += 1
-        self.queue.append(_Observation(self.episode, step, text, stamp))
 
     @locked
     def on_plan_info(self, msg: PlanInfoMsg) -> None:
@@ -275,29 +238,28 @@ class KgNode(Node):
         except PayloadError as err:
             self.health.reject(PLAN_INFO_TOPIC, err.reason)
             return
-        if plan.episode != self.episode:
-            self.health.drop("stale", f"plan of episode {plan.episode}")
-            return
-        self.plans[plan.step] = plan.plan
-        self.tasks.on_plan(plan)
-        self.pump()
+        drops = self.steps.add_plan(plan.episode, plan.step, plan.plan)
+        self._count(drops)
+        if not drops:
+            self.tasks.on_plan(plan)
+            self.pump()
 
     @locked
     def check_timeout(self) -> None:
         """Give up waiting for a plan that never came (planner down or dropped the step)."""
-        if self.awaiting and time.monotonic() - self.awaiting[1] > self.params["plan_timeout_s"]:
-            self.health.drop("plan_timeout", f"step {self.awaiting[0]}")
-            self.awaiting = None
+        drops = self.steps.check_timeout()
+        if drops:
+            self._count(drops)
             self.pump()
+
+    def _count(self, drops: list[Drop]) -> None:
+        for drop in drops:
+            self.health.drop(drop.kind, drop.detail)
 
     def pump(self) -> None:
         """Serve queued observations in order while the previous step's plan is known."""
-        while self.queue and self.queue[0].episode >= 0:
-            if self.awaiting and self.awaiting[0] not in self.plans:
-                return  # o_t must see a_{t-1}
-            obs = self.queue.popleft()
-            last_action = self.plans.get(obs.step - 1) if obs.step > 0 else None
-            self.awaiting = None
+        while (ready := self.steps.next_ready()) is not None:
+            obs, last_action = ready
             started = time.perf_counter()
             # EpisodeKG is the one U-then-V implementation shared with the in-process policy and training.
             self.graph.config = self.config()  # δ / top_k set at run time apply from this step on
@@ -306,7 +268,7 @@ class KgNode(Node):
             except Exception as err:  # noqa: BLE001 - no single observation may take the node down
                 self.health.reject(OBSERVATION_TOPIC, f"U/V failed: {type(err).__name__}: {err}")
                 continue
-            if self.queue:  # a newer observation is waiting: this one is folded in, only the newest is published
+            if self.steps.newer_waiting():  # folded into the graph; only the newest is published
                 self.health.drop("stale", f"episode {obs.episode} step {obs.step}")
                 continue
             latency_ms = (time.perf_counter() - started) * 1000.0
@@ -321,7 +283,7 @@ class KgNode(Node):
                 self.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
                 continue
             self.pub.publish(out)
-            self.awaiting = (obs.step, time.monotonic())
+            self.steps.published(obs.step)
             self.health.served(latency_ms)
             self.health.extra["step"] = str(obs.step)
 
