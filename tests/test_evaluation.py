@@ -35,6 +35,11 @@ def test_expert_sr_100_and_random_near_0_in_every_category(cats, tmp_path):
     assert set(report["results"]["train"]["per_type"]) <= {t.task_type for t in categories["train"]}
     png = (tmp_path / "random" / "sr_gc.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    # episodes.jsonl: every episode once, with the plans it issued (the expert's all end in a win).
+    lines = [json.loads(x) for x in (tmp_path / "expert" / "episodes.jsonl").read_text().splitlines()]
+    assert len(lines) == 2 * sum(len(tasks) for tasks in categories.values())
+    assert {x["category"] for x in lines} == set(categories)
+    assert all(x["won"] and len(x["plans"]) == x["steps"] > 0 for x in lines)
 
 
 def test_mean_std_over_seeds_and_per_type(cats):

@@ -85,6 +85,7 @@ class EpisodeResult:
     gc: float
     steps: int
     policy_errors: int = 0  # act() calls that raised (each sent as a rejected plan)
+    plans: list[str] = field(default_factory=list)  # the plans issued, in order (episodes.jsonl)
 
 
 @dataclass
@@ -115,7 +116,7 @@ def run_episode(policy, task: Task, seed: int, max_steps: int) -> EpisodeResult:
     observation = env.reset()
     policy.reset(task.description)
     wants = getattr(policy, "wants_admissible", False)
-    result, errors = None, 0
+    result, errors, plans = None, 0, []
     while True:
         try:
             plan = policy.act(observation, admissible=env.admissible_plans()) if wants else policy.act(observation)
@@ -126,12 +127,13 @@ def run_episode(policy, task: Task, seed: int, max_steps: int) -> EpisodeResult:
             errors += 1
             plan = f"<policy error: {type(exc).__name__}>"
         result = env.step(plan)
+        plans.append(plan)
         observation = result.observation
         if result.done:
             break
     met, total = result.goal_conditions
     return EpisodeResult(task.task_id, task.task_type, seed, result.won, met / total if total else 0.0, env.steps,
-                         errors)
+                         errors, plans)
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -144,12 +146,14 @@ def play_jobs(policy_factory: PolicyFactory, jobs: Sequence[tuple[Task, int]], m
     act_batch = getattr(policy_factory, "act_batch", None)
     if act_batch is None:
         return [run_episode(policy_factory(task, seed), task, seed, max_steps) for task, seed in jobs]
-    played = run_lockstep([(policy_factory(t, s), t) for t, s in jobs], max_steps, act_batch)
+    plans: list[list[str]] = [[] for _ in jobs]
+    played = run_lockstep([(policy_factory(t, s), t) for t, s in jobs], max_steps, act_batch,
+                          on_step=lambda i, plan, _result: plans[i].append(plan))
     out = []
-    for (task, seed), (env, errors) in zip(jobs, played, strict=True):
+    for (task, seed), (env, errors), issued in zip(jobs, played, plans, strict=True):
         met, total = env.goal_conditions()
         out.append(EpisodeResult(task.task_id, task.task_type, seed, env.won, met / total if total else 0.0,
-                                 env.steps, errors))
+                                 env.steps, errors, issued))
     return out
 
 
@@ -232,7 +236,8 @@ def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[s
 
 
 def write_report(config: dict, hashes: dict[str, str], results: dict[str, EvalResult], out_dir: str | Path) -> dict:
-    """Print the SR/GC table of ``results`` and write ``results.json`` and ``sr_gc.png`` into ``out_dir``."""
+    """Print the SR/GC table of ``results``; write ``results.json``, ``sr_gc.png`` and ``episodes.jsonl``
+    (one line per episode: category, task, seed, outcome, the plans issued) into ``out_dir``."""
     from deder_training.plots import plot_categories
 
     out = Path(out_dir)
@@ -247,6 +252,10 @@ def write_report(config: dict, hashes: dict[str, str], results: dict[str, EvalRe
                   f" ± {v['gc_std']:4.1f}   ({v['n_tasks']})")
     report = {"config": config, "data_sha256": hashes, "results": summaries}
     (out / "results.json").write_text(json.dumps(report, indent=2) + "\n")
+    with open(out / "episodes.jsonl", "w") as lines:
+        for name, res in results.items():
+            for episode in res.episodes:
+                lines.write(json.dumps({"category": name, **asdict(episode)}) + "\n")
     plot_categories(summaries, out / "sr_gc.png", title=str(config.get("policy", "")))
     return report
 

@@ -21,11 +21,13 @@ def act_each(policies: Sequence[Any], observations: Sequence[str]) -> list[str]:
 
 
 def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int, act_batch: ActBatch = act_each,
-                 envs: Sequence[AlfredEnv] | None = None) -> list[tuple[AlfredEnv, int]]:
+                 envs: Sequence[AlfredEnv] | None = None,
+                 on_step: Callable[[int, str, Any], None] | None = None) -> list[tuple[AlfredEnv, int]]:
     """Play ``(policy, task)`` episodes side by side; returns each episode's final env and error count.
 
     ``envs``: the episodes' environments when the caller needs them while playing (one per episode, not
-    yet reset); by default they are made here.
+    yet reset); by default they are made here. ``on_step(index, plan, step_result)`` is called after each
+    plan an episode's simulator executed.
 
     A batch that raises is retried one policy at a time so a single bad episode is counted as a policy
     error (its plan rejected by the simulator) without failing the others.
@@ -58,6 +60,8 @@ def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int, act_batch
         still = []
         for i, plan in zip(active, plans, strict=True):
             result = envs[i].step(plan)
+            if on_step is not None:
+                on_step(i, plan, result)
             observations[i] = result.observation
             if not result.done:
                 still.append(i)
