@@ -512,3 +512,166 @@ def exit_with(code: int) -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
+
+
+# Managed (lifecycle) nodes: reasoner_node and planner_node are ``rclpy.lifecycle.Node``s. configure
+# loads and validates the checkpoint, activate subscribes and serves; see docs/ros.md.
+
+def lifecycle_state(node: Any) -> str:
+    """The label of a lifecycle node's current state (``unconfigured``, ``configuring``, ``active``, ...).
+
+    Jazzy's rclpy has no public getter; the state machine it wraps is the one the services report.
+    """
+    return node._state_machine.current_state[1]
+
+
+def declare_once(node: Any, specs: dict[str, ParamSpec], values: dict[str, Any]) -> dict[str, Any]:
+    """Declare parameters inside a lifecycle transition and validate them: each one is declared the first
+    time only (a configure after a cleanup, or after a failed configure, finds it declared and keeps its
+    current value), the validating on-set callbacks are registered once, then every value is checked.
+
+    Raises:
+        StartupError: a value fails its check (the parameter stays declared, so it can be set and the
+            transition retried).
+    """
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+
+    known: dict[str, ParamSpec] | None = getattr(node, "_deder_once_specs", None)
+    if known is None:
+        known = node._deder_once_specs = {}
+
+        def on_set(params: list[Any]) -> Any:
+            for param in params:
+                spec = known.get(param.name)
+                error = spec.check(param.value) if spec else None
+                if error:
+                    return SetParametersResult(successful=False, reason=f"{param.name}: {error}")
+            return SetParametersResult(successful=True)
+
+        def after_set(params: list[Any]) -> None:
+            values.update({p.name: p.value for p in params if p.name in known})
+
+        node.add_on_set_parameters_callback(on_set)
+        node.add_post_set_parameters_callback(after_set)
+    for name, spec in specs.items():
+        if node.has_parameter(name):
+            values[name] = node.get_parameter(name).value
+        else:
+            descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+            values[name] = node.declare_parameter(name, spec.default, descriptor).value
+        known[name] = spec
+    for name, spec in specs.items():
+        error = spec.check(values[name])
+        if error:
+            raise StartupError(f"parameter {name!r}: {error}")
+    return values
+
+
+def report_lifecycle(node: Any, health: NodeHealth, error: Callable[[], str]) -> None:
+    """Add the lifecycle state (and why the last configure failed, if it did) to ``node``'s /diagnostics.
+
+    Every report carries ``("state", <label>)`` and, after a failed configure, ``("configure_error",
+    <reason>)``. Outside ``active`` the status message names the state instead of "serving", and a failed
+    configure is reported at ERROR level, so a manager watching /diagnostics sees why a node is not up.
+    """
+    health.add_source(lambda: [("state", lifecycle_state(node))]
+                      + ([("configure_error", error())] if error() else []))
+    health._pub = _LifecycleStatusPublisher(health._pub, node, error)  # NodeHealth builds, this relabels
+
+
+class _LifecycleStatusPublisher:
+    """Stands in for NodeHealth's /diagnostics publisher: the message and level follow the lifecycle state."""
+
+    def __init__(self, publisher: Any, node: Any, error: Callable[[], str]) -> None:
+        self._publisher, self._node, self._error = publisher, node, error
+
+    def publish(self, array: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        state, reason = lifecycle_state(self._node), self._error()
+        if state != "active":
+            for status in array.status:
+                if reason:
+                    status.level, status.message = DiagnosticStatus.ERROR, f"{state}: configure failed: {reason}"
+                else:
+                    status.message = f"{state}: not serving"
+        self._publisher.publish(array)
+
+
+def autostart(node: Any) -> None:
+    """Take ``node`` through configure and activate in place (its ``autostart`` parameter is true), so
+    ``ros2 run`` / ``python -m`` serves on its own as an unmanaged node would.
+
+    Raises:
+        StartupError: a transition failed; the message is the node's reason (``node.configure_error``),
+            which ``run_nodes`` logs as ``cannot start: ...`` before the process exits 1.
+    """
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    node._deder_autostarting = True  # the node leaves the one log line to run_nodes
+    try:
+        for name, trigger in (("configure", node.trigger_configure), ("activate", node.trigger_activate)):
+            if trigger() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError(getattr(node, "configure_error", "") or f"{name} failed")
+    finally:
+        node._deder_autostarting = False
+
+
+def transition_failed(node: Any, transition: str, err: BaseException) -> Any:
+    """Record and log (one line) why ``transition`` failed; returns ``TransitionCallbackReturn.FAILURE``.
+
+    The node stays in its previous primary state and keeps running, so a manager can see the failure
+    (ChangeState answers ``success: false``; /diagnostics carries the reason). Under :func:`autostart`
+    nothing is logged here: the StartupError it raises is the one line.
+    """
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    node.configure_error = str(err) if isinstance(err, StartupError) else f"{type(err).__name__}: {err}"
+    if not getattr(node, "_deder_autostarting", False):
+        node.get_logger().error(f"{transition} failed: {node.configure_error}")
+    node.health.publish()  # an immediate report: a manager reads the reason without waiting a period
+    return TransitionCallbackReturn.FAILURE
+
+
+def subscriptions_since(node: Any, before: set[Any]) -> list[Any]:
+    """The subscriptions ``node`` created since ``before = set(node.subscriptions)`` was taken."""
+    return [sub for sub in node.subscriptions if sub not in before]
+
+
+def drain_lane(lane: InferenceLane, take: Callable[[], Any], timeout_s: float = 30.0) -> bool:
+    """Stop serving: drop the parked input (``take``) and wait until an inference in flight has ended.
+
+    Called after the receiving subscriptions are gone (deactivate), so nothing new is parked; holds the
+    lane's group for an instant once it is free, which is when no inference runs. Returns False when an
+    inference was still running after ``timeout_s`` (the caller logs it; its result is not published,
+    the lifecycle publishers being off by then).
+    """
+    import time
+
+    take()
+    deadline = time.monotonic() + timeout_s
+    while not lane.group.beginning_execution(lane.guard):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)  # polls the group's state, bounded by timeout_s
+    lane.group.ending_execution(lane.guard)
+    take()  # a kick that raced the subscription's destruction
+    return True
+
+
+def boolean(value: Any) -> str | None:
+    """Validator: a bool."""
+    return None if isinstance(value, bool) else f"expected a bool, got {value!r}"
+
+
+def log_transition(node: Any, text: str) -> None:
+    """Log a transition's info line, except under :func:`autostart`, whose output stays that of an
+    unmanaged node (its first line is "ready: ...")."""
+    if not getattr(node, "_deder_autostarting", False):
+        node.get_logger().info(text)
+
+
+# One checkpoint load at a time per process: transformers' lazy imports are not thread-safe, and two
+# configures run in parallel when a manager drives the nodes of one process (``deder up
+# --single-process``) at once ("cannot import name 'GPT2Config' from 'transformers'" otherwise).
+CHECKPOINT_LOAD_LOCK = threading.Lock()

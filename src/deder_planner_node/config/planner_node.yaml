@@ -1,10 +1,11 @@
 # PlannerNode parameters (ros2 run deder_planner_node planner_node --ros-args --params-file <this>).
 planner_node:
   ros__parameters:
-    checkpoint: ""              # PlanningPolicy save_pretrained dir (required; the node exits 1 without it)
+    checkpoint: ""              # PlanningPolicy save_pretrained dir (required; configure fails without it)
     device: "cpu"               # cpu | cuda | cuda:<n>
     torch_threads: 1            # intra-op CPU threads for torch
     diagnostics_period_s: 1.0   # period of /diagnostics reports
+    autostart: true             # configure + activate at start-up; false: a lifecycle manager does (deder up, the launch files)
     # Decoding defaults to the checkpoint's own config (what the in-process policy uses); override here.
     # num_beams: 3              # beam size of the plan decoder (paper: 3)
     # max_new_tokens: 40        # most tokens of one plan string (paper: 40)

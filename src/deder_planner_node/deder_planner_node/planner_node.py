@@ -1,6 +1,10 @@
 """PlannerNode: Φ_P on each rationale set: ``/deder/rationales`` in, ``/deder/plan`` (the plan string) and
 ``/deder/plan_info`` (the tagged ``Plan`` with per-stage latencies) out.
 
+A managed (lifecycle) node like ReasonerNode: configure loads and verifies the checkpoint, activate
+subscribes (rationales, KG facts, tasks) and serves, deactivate stops serving and withdraws the latched
+plan, cleanup drops the model; ``autostart`` (default true) runs configure and activate at start-up.
+
 Same shape as ReasonerNode: the subscription validates and parks the newest input; Φ_P runs in its own
 callback group (``ros_glue.InferenceLane``), so a set superseded before it was served is dropped as stale and counted.
 """
@@ -14,7 +18,7 @@ from collections import OrderedDict
 from pathlib import Path
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
 from deder_interfaces.msg import RationaleSet as RationaleSetMsg
@@ -30,12 +34,14 @@ KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ
 KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
 REMATCH_WAIT_S = 2.0  # at a new episode, how long the fresh /deder/plan publisher waits for known readers
 
-PARAMETERS = {
-    "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) and v else "expected a checkpoint directory",
+PARAMETERS = {  # declared at construction; the checkpoint itself is checked by configure
+    "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a checkpoint directory",
                             "PlanningPolicy save_pretrained directory", read_only=True),
     "device": ParamSpec("cpu", ros_glue.device_name, "torch device", read_only=True),
     "torch_threads": ParamSpec(1, ros_glue.positive_int, "intra-op CPU threads for torch", read_only=True),
     "diagnostics_period_s": ParamSpec(1.0, ros_glue.positive_float, "period of /diagnostics reports"),
+    "autostart": ParamSpec(True, ros_glue.boolean, "configure and activate at start-up (false: wait for a lifecycle manager)",
+                           read_only=True),
 }
 
 
@@ -47,20 +53,17 @@ def generation_parameters(policy: object) -> dict[str, ParamSpec]:
         "max_new_tokens": ParamSpec(policy.config.max_new_tokens, ros_glue.positive_int,
                                     "most tokens of one plan string (default: the checkpoint's)"),
         # Off by default, as in DederPolicy; on, plans may only name the objects present in the KG.
-        "constrained_decoding": ParamSpec(False, _bool, "restrict decoding to Table A.6 plans over the objects in the KG"),
-        "avoid_futile_repeat": ParamSpec(policy.config.avoid_futile_repeat, _bool,
+        "constrained_decoding": ParamSpec(False, ros_glue.boolean, "restrict decoding to Table A.6 plans over the objects in the KG"),
+        "avoid_futile_repeat": ParamSpec(policy.config.avoid_futile_repeat, ros_glue.boolean,
                                          "no-progress guard: skip KnowledgeGraph.avoid's plans, and End unless Φ_R's next action is End"),
     }
-
-
-def _bool(value: object) -> str | None:
-    return None if isinstance(value, bool) else f"expected a bool, got {value!r}"
 
 
 def load_planner(params: dict) -> tuple[object, str]:
     """Φ_P from its save_pretrained directory (verified against its manifest) and its identity string.
 
     Raises:
+        StartupError: no checkpoint given.
         CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
     """
     import torch
@@ -68,44 +71,116 @@ def load_planner(params: dict) -> tuple[object, str]:
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_msgs_py.hashing import sha256_file
 
+    if not params["checkpoint"]:
+        raise StartupError("parameter 'checkpoint': expected a checkpoint directory")
     torch.set_num_threads(params["torch_threads"])
     policy = PlanningPolicy.from_pretrained(params["checkpoint"]).to(params["device"])
     digest = sha256_file(Path(params["checkpoint"]) / "manifest.json")[:12]
     return policy, f"{Path(params['checkpoint']).resolve()}@{digest}"
 
 
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """Turns the rationale set of a step into the plan string a_t."""
 
-    def __init__(self) -> None:
-        super().__init__("planner_node")
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("planner_node", **kwargs)
         self.params = ros_glue.declare_parameters(self, PARAMETERS)
-        try:
-            self.policy, identity = load_planner(self.params)
-        except (OSError, ValueError, RuntimeError, KeyError, AssertionError) as err:
-            raise StartupError(f"planner checkpoint {self.params['checkpoint']!r}: {err}") from err
-        ros_glue.declare_parameters(self, generation_parameters(self.policy), self.params)
         self.health = ros_glue.NodeHealth(
-            self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
+            self, "", self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
         )
-        self.slot = LatestSlot()
-        self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+        self.configure_error = ""  # why the last configure failed ("" when it did not)
+        ros_glue.report_lifecycle(self, self.health, lambda: self.configure_error)
+        self.policy = None
+        self.plan_pub = self.info_pub = None
+        self.serving: list = []  # the subscriptions of the active state
         self._plan_lock = threading.Lock()  # a plan is never published while its publisher is replaced
         self._plan_latched = False  # /deder/plan's publisher holds a plan for late readers
         self._tasks_seen = 0
-        ros_glue.subscribe_tasks(self, self.on_task, MutuallyExclusiveCallbackGroup())
-        self.info_pub = self.create_publisher(PlanInfoMsg, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
-        self.lane = ros_glue.InferenceLane(self, self.infer, self.slot.pending)
+        self.slot = LatestSlot()
+        self.lane = ros_glue.InferenceLane(self, self.infer, lambda: self.slot.pending())
         self.health.add_source(self.lane.counts)
-        self.create_subscription(RationaleSetMsg, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
-                                 callback_group=self.lane.receipt)
         # Constrained decoding needs the objects of the step's KG and the guard the plans to avoid, which
         # the KG node published before the reasoner even started on it; cached by (episode, step).
         self.kg_facts: OrderedDict[tuple[int, int], tuple[set[str], list[str]]] = OrderedDict()
         self._kg_facts_cond = threading.Condition()
+        if self.params["autostart"]:
+            ros_glue.autostart(self)
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and verify Φ_P, declare the decoding parameters, create the (inactive) publishers."""
+        self.configure_error = ""
+        try:
+            with ros_glue.CHECKPOINT_LOAD_LOCK:
+                self.policy, identity = load_planner(self.params)
+            ros_glue.declare_once(self, generation_parameters(self.policy), self.params)
+        except StartupError as err:  # an empty checkpoint or a bad decoding parameter: already named
+            return self._configure_failed(err)
+        except (OSError, ValueError, RuntimeError, KeyError, AssertionError) as err:  # CheckpointError is a RuntimeError
+            return self._configure_failed(StartupError(f"planner checkpoint {self.params['checkpoint']!r}: {err}"))
+        except Exception as err:  # noqa: BLE001 - anything else also leaves the node unconfigured, with its reason
+            return self._configure_failed(err)
+        self.health.checkpoint = identity
+        self.plan_pub = self.create_lifecycle_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+        self.info_pub = self.create_lifecycle_publisher(PlanInfoMsg, PLAN_INFO_TOPIC, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+        ros_glue.log_transition(self, f"configured: {identity} (inactive until activated)")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the publishers, then subscribe to tasks, KG facts and rationales, and serve."""
+        super().on_activate(state)  # the lifecycle publishers
+        before = set(self.subscriptions)
+        ros_glue.subscribe_tasks(self, self.on_task, MutuallyExclusiveCallbackGroup())
+        self.create_subscription(RationaleSetMsg, RATIONALES_TOPIC, self.on_rationales, ros_glue.qos_profile(RATIONALES_TOPIC),
+                                 callback_group=self.lane.receipt)
         self.create_subscription(KnowledgeGraphMsg, KG_TOPIC, self.on_kg, ros_glue.qos_profile(KG_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
-        self.get_logger().info(f"ready: {identity}")
+        self.serving = ros_glue.subscriptions_since(self, before)
+        self.get_logger().info(f"ready: {self.health.checkpoint}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop serving; a reader that joins while inactive gets no plan of before (withdrawn)."""
+        super().on_deactivate(state)
+        self._stop_serving()
+        self.clear_latched_plan()
+        ros_glue.log_transition(self, "deactivated: not serving")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the model, the publishers and the cached KG facts (back to unconfigured)."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop serving and release everything, from whichever state the node was in."""
+        super().on_shutdown(state)
+        self._stop_serving()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _configure_failed(self, err: BaseException) -> TransitionCallbackReturn:
+        self.policy = None
+        return ros_glue.transition_failed(self, "configure", err)
+
+    def _stop_serving(self) -> None:
+        for sub in self.serving:
+            self.destroy_subscription(sub)
+        self.serving = []
+        if not ros_glue.drain_lane(self.lane, self.slot.take):
+            self.get_logger().warning("an inference was still running when serving stopped; its result is dropped")
+
+    def _release(self) -> None:
+        with self._plan_lock:
+            for pub in (self.plan_pub, self.info_pub):
+                if pub is not None:
+                    self.destroy_lifecycle_publisher(pub)
+            self.plan_pub = self.info_pub = None
+            self._plan_latched = False
+        self.policy = None
+        self.slot = LatestSlot()  # a later episode numbering (a restarted kg_node) starts afresh
+        with self._kg_facts_cond:
+            self.kg_facts.clear()
+        self.health.checkpoint = ""
 
     def on_kg(self, msg: KnowledgeGraphMsg) -> None:
         """Remember the entity names a step's plan may use: the whole KG's (``entities``), or, from a
@@ -158,12 +233,15 @@ class PlannerNode(Node):
         started = time.perf_counter()
         upstream_ms = sum(rset.latencies_ms.values()) + rset.latency_ms
         waited_ms = max(0.0, (time.time() - rset.stamp) * 1000.0 - upstream_ms) if rset.stamp > 0 else 0.0
+        policy = self.policy  # a cleanup may drop it; this inference keeps its own
+        if policy is None:
+            return
         try:
-            self.policy.config.num_beams = self.params["num_beams"]
-            self.policy.config.max_new_tokens = self.params["max_new_tokens"]
-            self.policy.config.avoid_futile_repeat = self.params["avoid_futile_repeat"]
+            policy.config.num_beams = self.params["num_beams"]
+            policy.config.max_new_tokens = self.params["max_new_tokens"]
+            policy.config.avoid_futile_repeat = self.params["avoid_futile_repeat"]
             allowed, avoid = self._step_facts(rset.episode, rset.step)
-            plan = self.policy.generate(list(rset.rationales), allowed, avoid)
+            plan = policy.generate(list(rset.rationales), allowed, avoid)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return
@@ -177,10 +255,13 @@ class PlannerNode(Node):
         except PayloadError as err:
             self.health.reject(RATIONALES_TOPIC, f"plan not encodable: {err.reason}")
             return
-        with self._plan_lock:
-            self.plan_pub.publish(String(data=plan))
-            self._plan_latched = True
-        self.info_pub.publish(info_msg)
+        with self._plan_lock:  # lifecycle publishers: nothing goes out unless the node is active
+            plan_pub, info_pub = self.plan_pub, self.info_pub
+            if plan_pub is None or info_pub is None:
+                return
+            plan_pub.publish(String(data=plan))
+            self._plan_latched = plan_pub.is_activated
+        info_pub.publish(info_msg)
         self.health.served(latency_ms)
 
     def on_task(self, msg: String) -> None:
@@ -196,11 +277,14 @@ class PlannerNode(Node):
         keeps its history until destroyed, so the episode starts on a new one, which first waits (bounded)
         until the readers matched to the old one have matched it, so none of them misses the new plan."""
         with self._plan_lock:
-            if not self._plan_latched:
+            if not self._plan_latched or self.plan_pub is None:
                 return
             readers = self.plan_pub.get_subscription_count()
-            self.destroy_publisher(self.plan_pub)
-            self.plan_pub = self.create_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+            active = self.plan_pub.is_activated
+            self.destroy_lifecycle_publisher(self.plan_pub)
+            self.plan_pub = self.create_lifecycle_publisher(String, PLAN_TOPIC, ros_glue.qos_profile(PLAN_TOPIC))
+            if active:  # replaced while serving: the node's activate has run already
+                self.plan_pub.on_activate(None)
             self._plan_latched = False
             deadline = time.monotonic() + REMATCH_WAIT_S
             while self.plan_pub.get_subscription_count() < readers and time.monotonic() < deadline:

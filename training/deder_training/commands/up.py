@@ -1,5 +1,8 @@
 """``deder up``: bring up kg_node, reasoner_node and planner_node on a pip-only install (no ``ros2
-launch``), optionally with the simulator in the loop to evaluate N tasks closed-loop through ROS."""
+launch``), optionally with the simulator in the loop to evaluate N tasks closed-loop through ROS.
+
+reasoner_node and planner_node are managed nodes: both are configured (checkpoints loaded and checked)
+before either is activated, so a bad checkpoint stops the bring-up before anything is served."""
 
 from __future__ import annotations
 
@@ -61,9 +64,21 @@ def _already_stopping(signum: int, frame: object) -> None:
     print("deder up: already stopping; waiting for the nodes to exit", file=sys.stderr, flush=True)
 
 
+def _sim_command(args: argparse.Namespace) -> list[str]:
+    """argv of the simulator node for ``--sim``."""
+    sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
+           "--seed", str(args.seed), "--max-steps", str(args.max_steps),
+           "--step-timeout", str(args.step_timeout), "--category", args.category]
+    for flag, value in (("--out", args.out), ("--tasks-file", args.tasks_file), ("--categories", args.categories)):
+        if value:
+            sim += [flag, str(value)]
+    return sim
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the stack, wait for Ctrl-C (or the simulator), stop every node cleanly."""
     from deder_training.ros.bringup import Bringup, stack_overrides
+    from deder_training.ros.lifecycle import LifecycleError
 
     overrides = stack_overrides(args.checkpoint)
     for node, params in parse_sets(args.set).items():
@@ -72,33 +87,35 @@ def run(args: argparse.Namespace) -> int:
     # sessions and would otherwise outlive this process.
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
-    stack = Bringup(overrides=overrides, single_process=args.single_process, log_dir=args.log_dir).start()
+    stack = Bringup(overrides=overrides, single_process=args.single_process, log_dir=args.log_dir)
     code = 0
     proc = None
     try:
-        if args.sim:
-            sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
-                   "--seed", str(args.seed), "--max-steps", str(args.max_steps),
-                   "--step-timeout", str(args.step_timeout), "--category", args.category]
-            for flag, value in (("--out", args.out), ("--tasks-file", args.tasks_file), ("--categories", args.categories)):
-                if value:
-                    sim += [flag, str(value)]
-            proc = subprocess.Popen(sim)
-            while proc.poll() is None:
-                if stack.failed():
-                    proc.terminate()
-                    break
-                time.sleep(0.2)  # supervising children, not waiting on the graph
-            code = proc.wait()
+        try:
+            stack.start()  # starts the nodes, configures both managed ones, then activates them
+        except LifecycleError as err:  # the children are stopped already
+            print(f"deder up: error: {err}", file=sys.stderr, flush=True)
+            code = 1
         else:
-            print(f"deder up: nodes running (pids {stack.pids()}); Ctrl-C to stop", flush=True)
-            while not stack.failed():
-                time.sleep(0.5)
-        failed = stack.failed()
-        if failed:
-            for name, rc in failed.items():
-                print(f"deder up: {name} exited with code {rc}:\n{stack.log_text(name)[-2000:]}", file=sys.stderr)
-            code = code or 1
+            if stack.failed():
+                pass  # a node exited while coming up: reported below with its log
+            elif args.sim:
+                proc = subprocess.Popen(_sim_command(args))
+                while proc.poll() is None:
+                    if stack.failed():
+                        proc.terminate()
+                        break
+                    time.sleep(0.2)  # supervising children, not waiting on the graph
+                code = proc.wait()
+            else:
+                print(f"deder up: nodes running (pids {stack.pids()}); Ctrl-C to stop", flush=True)
+                while not stack.failed():
+                    time.sleep(0.5)
+            failed = stack.failed()
+            if failed:
+                for name, rc in failed.items():
+                    print(f"deder up: {name} exited with code {rc}:\n{stack.log_text(name)[-2000:]}", file=sys.stderr)
+                code = code or 1
     except KeyboardInterrupt:
         print("deder up: stopping", flush=True)
     finally:

@@ -1,6 +1,10 @@
 """Bring-up without ``ros2 launch``: start the three DeDer nodes as processes (or all in one process),
 each with its package's ``config/<node>.yaml`` plus overrides, and shut them down cleanly.
 
+reasoner_node and planner_node are managed (lifecycle) nodes: they start with ``autostart:=false`` and
+:meth:`Bringup.activate` configures both (their checkpoints load in parallel), then activates them, so a
+bad checkpoint fails the bring-up at configure, before anything is served; kg_node is a plain node.
+
 Each child gets its own process group, so a Ctrl-C in the terminal reaches the manager, which then sends
 SIGINT to every child (rclpy's own clean shutdown), escalating to SIGTERM and SIGKILL after a grace period.
 """
@@ -28,6 +32,8 @@ NODES: dict[str, tuple[str, str]] = {  # node name -> (package, module)
     "planner_node": ("deder_planner_node", "deder_planner_node.planner_node"),
 }
 STACK_MODULE = "deder_training.ros.stack"  # the single-process bring-up of the same three nodes
+MANAGED = ("reasoner_node", "planner_node")  # lifecycle nodes, configured and activated by Bringup.activate
+ACTIVATION_ORDER = ("planner_node", "reasoner_node")  # downstream first: no rationale set goes unheard
 
 
 def _die_with_parent() -> None:
@@ -84,14 +90,23 @@ class Bringup:
     env: dict[str, str] | None = None
     log_dir: Path | None = None
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    transition_timeout_s: float = 180.0  # per transition, including process start-up and checkpoint load
 
-    def start(self) -> Bringup:
-        """Start the nodes; returns self (use as a context manager to always stop them)."""
+    def start(self, activate: bool = True) -> Bringup:
+        """Start the nodes and (``activate``) configure and activate the managed ones; returns self (use
+        as a context manager to always stop them).
+
+        Raises:
+            LifecycleError: as :meth:`activate`; the children are stopped first.
+        """
         self._tmp = tempfile.TemporaryDirectory(prefix="deder-up-")
         tmp = Path(self._tmp.name)
         logs = self.log_dir or tmp
         logs.mkdir(parents=True, exist_ok=True)
-        extra = write_overrides(tmp, self.overrides)
+        overrides = {node: dict(params) for node, params in self.overrides.items()}
+        for node in MANAGED:  # always driven from here, whatever --set says
+            overrides.setdefault(node, {})["autostart"] = False
+        extra = write_overrides(tmp, overrides)
         groups = [(STACK_MODULE, list(NODES))] if self.single_process else [(NODES[n][1], [n]) for n in NODES]
         for module, names in groups:
             files = [config_file(n) for n in names] + [extra]
@@ -104,7 +119,61 @@ class Bringup:
             )
             self.procs[label].log_file = log  # type: ignore[attr-defined]
             self.procs[label].log_path = logs / f"{label}.log"  # type: ignore[attr-defined]
+        if activate:
+            try:
+                self.activate()
+            except BaseException:  # a refused transition, or Ctrl-C while the checkpoints load
+                self.stop()
+                raise
         return self
+
+    def activate(self, timeout_s: float | None = None) -> None:
+        """Configure reasoner_node and planner_node (in parallel), then activate them.
+
+        Returns early, without raising, when a child process has exited: the caller reports that the
+        usual way (:meth:`failed`, :meth:`log_text`).
+
+        Raises:
+            LifecycleError: a node refused a transition (a bad checkpoint fails configure) or did not
+                answer in time; the message names the node and quotes its reason.
+        """
+        from deder_training.ros.lifecycle import LifecycleClient, LifecycleError
+
+        timeout_s = self.transition_timeout_s if timeout_s is None else timeout_s
+        domain = (self.env or os.environ).get("ROS_DOMAIN_ID")
+
+        def exited() -> str | None:
+            gone = self.failed()
+            return ", ".join(f"{name} exited with code {rc}" for name, rc in gone.items()) or None
+
+        client = LifecycleClient("deder_up_lifecycle", domain_id=int(domain) if domain else None)
+        try:
+            client.change_states(MANAGED, "configure", timeout_s, exited)
+            for node in ACTIVATION_ORDER:
+                client.change_state(node, "activate", timeout_s, exited)
+        except LifecycleError as err:
+            if self.failed():
+                return
+            if err.transition == "configure" and not err.reason:  # quote the child's own log line instead
+                logged = self.logged_failure(err.node)
+                if logged:
+                    raise LifecycleError(err.node, err.transition, f"{err}: {logged}", logged) from err
+            raise
+        finally:
+            client.close()
+
+    def logged_failure(self, node: str) -> str:
+        """The reason ``node`` logged for its last failed transition ("" when none is in its log)."""
+        label = "stack" if self.single_process else node
+        if label not in self.procs:
+            return ""
+        marker = f"[{node}]: "
+        found = ""
+        for line in self.log_text(label).splitlines():
+            _head, sep, text = line.partition(marker)
+            if sep and text.startswith("configure failed: "):
+                found = text[len("configure failed: "):]
+        return found
 
     def failed(self) -> dict[str, int]:
         """Children that have already exited, with their exit codes."""
@@ -145,7 +214,20 @@ class Bringup:
         return codes
 
     def __enter__(self) -> Bringup:
-        return self.start()
+        """Start and activate the stack; stops it again when it does not come up.
+
+        Raises:
+            LifecycleError: as :meth:`activate`.
+            RuntimeError: a node process exited during the bring-up (its log tail in the message).
+        """
+        self.start()
+        gone = self.failed()
+        if gone:
+            name, rc = next(iter(gone.items()))
+            message = f"{name} exited with code {rc}:\n{self.log_text(name)[-2000:]}"
+            self.stop()
+            raise RuntimeError(message)
+        return self
 
     def __exit__(self, *exc: object) -> None:
         self.stop()

@@ -51,6 +51,47 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float, what: str, poll_
         time.sleep(poll_s)
 
 
+class PrivateNode:
+    """An rclpy node in a context of its own, spun by a background thread: how the drivers of the graph
+    (StackClient, the lifecycle client, the graph recorder) talk to it without the caller's rclpy state.
+    No rclpy signal handlers are installed, so Ctrl-C stays a KeyboardInterrupt for the calling program."""
+
+    def __init__(self, name: str, domain_id: int | None = None) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = rclpy.create_node(name, context=self.context)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+        except BaseException:
+            ros_glue.shutdown_quietly(self.context)
+            raise
+        self._thread: threading.Thread | None = None
+
+    def spin_in_background(self) -> None:
+        """Start the spin thread (once the node's subscriptions and clients exist)."""
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001 - shutdown races end the spin thread; nothing to report
+            pass
+
+    def close(self) -> None:
+        """Stop spinning and release the context."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        ros_glue.shutdown_quietly(self.context)
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+
+
 @dataclass(frozen=True)
 class Reply:
     """A plan the stack published, with the time it was received (``time.perf_counter``)."""
@@ -67,20 +108,15 @@ class StackClient:
     """A node that feeds the stack and records its ``/deder/plan_info`` replies; spins in a thread."""
 
     def __init__(self, name: str = "deder_client", domain_id: int | None = None) -> None:
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
-        from diagnostic_msgs.msg import DiagnosticArray
         from deder_interfaces.msg import PlanInfo
         from deder_interfaces.srv import StartEpisode
-        from rclpy.executors import SingleThreadedExecutor
+        from diagnostic_msgs.msg import DiagnosticArray
         from std_msgs.msg import String
 
         self._String = String
         self._StartEpisode = StartEpisode
-        self.context = rclpy.Context()
-        # No rclpy signal handlers: Ctrl-C stays a KeyboardInterrupt for the calling program.
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(name, context=self.context)
+        self._private = PrivateNode(name, domain_id)
+        self.context, self.node = self._private.context, self._private.node
         self.task_pub = self.node.create_publisher(String, TASK_TOPIC, ros_glue.qos_profile(TASK_TOPIC))
         self.obs_pub = self.node.create_publisher(String, OBSERVATION_TOPIC, ros_glue.qos_profile(OBSERVATION_TOPIC))
         self.replies: list[Reply] = []
@@ -91,16 +127,7 @@ class StackClient:
             PlanInfo, PLAN_INFO_TOPIC, self._on_plan, ros_glue.qos_profile(PLAN_INFO_TOPIC))
         self.start_client = self.node.create_client(StartEpisode, START_EPISODE_SERVICE)
         self.diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001 - shutdown races end the spin thread; nothing to report
-            pass
+        self._private.spin_in_background()
 
     def _on_plan(self, msg: Any) -> None:
         try:
@@ -200,7 +227,4 @@ class StackClient:
 
     def close(self) -> None:
         """Stop spinning and release the private context."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        ros_glue.shutdown_quietly(self.context)
-        self._thread.join(timeout=5)
+        self._private.close()

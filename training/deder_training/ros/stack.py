@@ -2,6 +2,11 @@
 so torch and the Python runtime are loaded once (the paper targets capacity-limited devices).
 
 Usage: ``python -m deder_training.ros.stack --ros-args --params-file kg.yaml --params-file ...``.
+
+ReasonerNode and PlannerNode are lifecycle nodes: with ``autostart`` true they come up active in the
+constructor (a bad checkpoint exits 1); ``Bringup`` passes ``autostart: false`` and drives their
+``/reasoner_node/change_state`` and ``/planner_node/change_state`` services, served by this process's
+executor like any other callback (one checkpoint load at a time: ``ros_glue.CHECKPOINT_LOAD_LOCK``).
 """
 
 from __future__ import annotations
