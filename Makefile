@@ -35,7 +35,7 @@ $(STAMP): requirements.txt requirements-nodeps.txt $(foreach p,$(PKGS),$(p)/setu
 $(INTERFACES): $(STAMP) $(IFACE_SRC)/CMakeLists.txt $(IFACE_SRC)/package.xml $(wildcard $(IFACE_SRC)/*/*.msg $(IFACE_SRC)/*/*.srv $(IFACE_SRC)/*/*.action)
 	@command -v cmake >/dev/null && command -v g++ >/dev/null || \
 	  { echo "make setup: building deder_interfaces needs cmake and a C++ compiler (Debian: apt-get install cmake g++)"; exit 1; }
-	rm -rf $(IFACE_BUILD)
+	rm -rf $(IFACE_BUILD) && mkdir -p $(dir $(IFACE_BUILD))
 	AMENT_PREFIX_PATH=$(PREFIX) CMAKE_PREFIX_PATH=$(PREFIX) PATH=$(PREFIX)/bin:$$PATH \
 	  cmake -S $(IFACE_SRC) -B $(IFACE_BUILD) -DCMAKE_INSTALL_PREFIX=$(PREFIX) -DBUILD_TESTING=OFF \
 	  -DPython3_EXECUTABLE=$(PREFIX)/bin/python -DCMAKE_BUILD_TYPE=Release --log-level=WARNING > $(IFACE_BUILD).log 2>&1 \
