@@ -39,6 +39,8 @@ def main() -> None:
         save_file(tensors, f"{args.out}/weights.safetensors")
         with open(f"{args.out}/metrics.json", "w") as f:
             json.dump({"world": team.world, "reasoner": reasoner.metrics, "planner": planner.metrics}, f)
+    team.barrier()
+    workers.finish()
 
 
 if __name__ == "__main__":

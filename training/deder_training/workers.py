@@ -11,6 +11,7 @@ GPU, the ranks) is accelerate's ``PartialState``; mixed precision is torch autoc
 
 from __future__ import annotations
 
+import atexit
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -119,6 +120,9 @@ def current(device: str = "cpu") -> Workers:
     state = PartialState(cpu=torch.device(device).type == "cpu", timeout=BARRIER_TIMEOUT)
     local_world = int(os.environ.get("LOCAL_WORLD_SIZE", state.num_processes))
     _CURRENT = Workers(state.process_index, state.num_processes, state.local_process_index, local_world)
+    # a worker that exits with its gloo group still joined can abort in C++ at interpreter shutdown
+    # ("terminate called without an active exception"): leave the group on the way out
+    atexit.register(finish)
     return _CURRENT
 
 
