@@ -74,6 +74,7 @@ def test_pipeline_preset_long_sets_an_aggregation_round_and_explicit_flags_win()
     assert (mixed.dagger_rounds, mixed.dagger_fresh_tasks, mixed.eval_rounds) == (0, 5, True)
     assert config("--dagger-rounds", "2").dagger_rounds == 2
     assert config("--checkpoint-every", "25").checkpoint_every == 25
+    assert default.ground_task is False and config("--ground-task").ground_task is True
     weighted = config("--rationale-weight", "state=0.3", "plan_history=0.25")
     assert weighted.rationale_weights == {"state": 0.3, "plan_history": 0.25}
     from deder_training.pipeline import slot_weights

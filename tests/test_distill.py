@@ -404,3 +404,18 @@ def test_lr_schedule_warms_up_then_decays() -> None:
     assert [constant.lr_at(s, 100) for s in (0, 9, 50, 99)] == [1e-4, 1e-3, 1e-3, 1e-3]
     with pytest.raises(ValueError, match="lr_schedule"):
         DistillConfig(lr_schedule="linear")
+
+
+def test_a_grounded_policy_has_the_types_its_human_tasks_name_in_its_vocabulary() -> None:
+    """With ReasonerConfig.ground_task, the domain tokenizer is built over the grounded inputs: a type that a
+    human task names but no subgraph holds yet (KeyChain for 'the keys') is a word, not <unk>."""
+    from deder_training.tokenization import tokenizer_from_records
+
+    rows = [{**r, "task": "put the keys on the couch"} for r in synthetic_records(n_episodes=2, seed=0)]
+    assert all("KeyChain" not in r["subgraph"] for r in rows)
+    plain, grounded = tokenizer_from_records(rows), tokenizer_from_records(rows, ground=True)
+    assert "▁KeyChain" not in plain.get_vocab() and "▁KeyChain" in grounded.get_vocab()
+    config = DistillConfig(reasoner_steps=1, copy_pretrain_steps=0, batch_size=2, progress=False,
+                           reasoner=ReasonerConfig(prompt_length=2, max_new_tokens=4, ground_task=True))
+    policy = train_reasoning_policy(rows, config)
+    assert policy.config.ground_task and "▁KeyChain" in policy.tokenizer.get_vocab()

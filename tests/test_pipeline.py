@@ -63,3 +63,15 @@ def test_kg_stage_is_keyed_by_the_resolved_kg_config():
     implicit = kg_fingerprint({"encoder": "minilm"})
     assert kg_fingerprint({"encoder": "minilm", "pinned": list(DEFAULT_PINNED), "top_k": 32}) == implicit
     assert kg_fingerprint({"encoder": "minilm", "pinned": [*DEFAULT_PINNED, "Has"]}) != implicit
+
+
+def test_ground_task_redoes_the_students_and_keeps_the_data_stages():
+    """--ground-task changes Φ_R's input: the training stages are redone, the data stages (expert, teacher,
+    KG) are kept (eval is redone through its inputs, the new checkpoints)."""
+    from deder_training.pipeline import build_stages
+
+    def fingerprints(**kw) -> dict[str, str]:
+        return {s.name: s.fingerprint()["config_sha256"] for s, _ in build_stages(PipelineConfig(out="unused", **kw))}
+
+    plain, grounded = fingerprints(), fingerprints(ground_task=True)
+    assert {n for n in plain if plain[n] != grounded[n]} == {"reasoner (seed 0)", "planner (seed 0)"}

@@ -361,7 +361,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
         policy = init.train()
     else:
         _validate(records, config.reasoner.m)
-        tokenizer = tokenizer or tokenizer_from_records(records)
+        tokenizer = tokenizer or tokenizer_from_records(records, ground=config.reasoner.ground_task)
         policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
     data = {"records_sha256": records_hash(records), "n_records": str(len(records))}
     n = len(records)
@@ -373,7 +373,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
 
         from deder_training.pretrain import pretrain_copy
 
-        texts = [reasoner_input(r["task"], r["subgraph"]) for r in records]
+        texts = [reasoner_input(r["task"], r["subgraph"], policy.config.ground_task) for r in records]
         team = workers.current(config.device)
         policy.backbone.to(_worker_device(config, team))
         pretrain_copy(policy.backbone, policy.tokenizer, texts, config.copy_pretrain_steps, lr=config.lr,

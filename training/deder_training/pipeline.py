@@ -75,6 +75,9 @@ class PipelineConfig:
     """Φ_R anchors per optimizer step (Φ_P takes DistillConfig.planner_batch_size rows)."""
     lr: float = 1e-3
     """Peak learning rate of both loops."""
+    ground_task: bool = False
+    """Follow the task in Φ_R's input by the KG types its words name (ReasonerConfig.ground_task,
+    deder_msgs_py.grounding; not in the paper)."""
     rationale_weights: dict = field(default_factory=dict)
     """Weights of single rationales in L_Rtn by query name (``{"state": 0.3}``; unnamed ones weigh 1; empty:
     the paper's unweighted sum). Not in the paper."""
@@ -266,6 +269,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                      device=config.device, save_every=config.checkpoint_every,
                                      grad_accum=config.grad_accum, mixed_precision=config.mixed_precision,
                                      reasoner=ReasonerConfig(prompt_length=config.prompt_length,
+                                                             ground_task=config.ground_task,
                                                              rationale_weights=slot_weights(config)))
 
     def training_records(round_files: Sequence[Path]) -> list[dict]:
@@ -347,6 +351,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
              "lr": config.lr, "lr_schedule": config.lr_schedule}
     if config.rationale_weights:  # only when set, so the paper's unweighted runs keep their fingerprints
         train["rationale_weights"] = slot_weights(config)
+    if config.ground_task:  # likewise
+        train["ground_task"] = True
     if config.mixed_precision != "no":  # likewise; workers and grad_accum change no result, so no fingerprint
         train["mixed_precision"] = config.mixed_precision
     plan_train = {**train, "planner_batch_size": distill.DistillConfig.planner_batch_size}

@@ -25,10 +25,11 @@ PLAN_VERBS = (
 )  # fmt: skip
 
 
-def record_texts(record: Mapping[str, Any]) -> Iterator[str]:
-    """Every model-facing text of one D_Rtn row: encoder input, rationales, planner input and plan."""
+def record_texts(record: Mapping[str, Any], ground: bool = False) -> Iterator[str]:
+    """Every model-facing text of one D_Rtn row: encoder input (its task grounded when ``ground``, as
+    ReasonerConfig.ground_task), rationales, planner input and plan."""
     rationales = list(record.get("rationales", []))
-    yield reasoner_input(str(record.get("task", "")), str(record.get("subgraph", "")))
+    yield reasoner_input(str(record.get("task", "")), str(record.get("subgraph", "")), ground)
     yield from rationales
     if rationales:
         yield planner_input(rationales)
@@ -60,9 +61,10 @@ def train_domain_tokenizer(
 
 
 def tokenizer_from_records(
-    records: Iterable[Mapping[str, Any]], extra_words: Sequence[str] = (), min_frequency: int = 1
+    records: Iterable[Mapping[str, Any]], extra_words: Sequence[str] = (), min_frequency: int = 1,
+    ground: bool = False,
 ) -> PreTrainedTokenizerFast:
-    """train_domain_tokenizer over every text of a set of D_Rtn rows."""
+    """train_domain_tokenizer over every text of a set of D_Rtn rows (``ground``: see record_texts)."""
     return train_domain_tokenizer(
-        (text for record in records for text in record_texts(record)), extra_words, min_frequency
+        (text for record in records for text in record_texts(record, ground)), extra_words, min_frequency
     )

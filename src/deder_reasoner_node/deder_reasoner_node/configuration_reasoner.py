@@ -43,6 +43,9 @@ class ReasonerConfig:
     """Margin ε of the triplet loss L_Con."""
     contrastive_weight: float = 0.1
     """Weight of L_Con against L_Rtn in the reasoning-policy objective."""
+    ground_task: bool = False
+    """Follow the task in Φ_R's input by the KG types its words name (``deder_msgs_py.grounding``; not in
+    the paper). False for checkpoints written before the switch existed."""
     rationale_weights: tuple[float, ...] | None = None
     """Per-rationale weights w_i of L_Rtn in QUERIES order (None: the paper's unweighted sum). Not in the
     paper: a way to spend a small budget on the rationales the plan depends on."""
@@ -57,8 +60,9 @@ class ReasonerConfig:
             raise ValueError(f"ReasonerConfig.psi must be one of {PSI_VARIANTS}, got {self.psi!r}")
         if self.mode not in MODES:
             raise ValueError(f"ReasonerConfig.mode must be one of {MODES}, got {self.mode!r}")
-        if not isinstance(self.shared_graph, bool):
-            raise ValueError(f"ReasonerConfig.shared_graph must be a bool, got {self.shared_graph!r}")
+        for name in ("shared_graph", "ground_task"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"ReasonerConfig.{name} must be a bool, got {getattr(self, name)!r}")
         if not 0.0 <= float(self.alpha) <= 10.0:
             raise ValueError(f"ReasonerConfig.alpha must be in [0, 10], got {self.alpha!r}")
         if float(self.contrastive_margin) < 0.0:

@@ -141,7 +141,7 @@ class ReasoningPolicy(nn.Module):
         """
         m = self.config.m
         if self.config.mode == "single_step":
-            ids = self._ids([reasoner_input(t, g) for t, g in zip(tasks, subgraphs, strict=True)])
+            ids = self._ids([reasoner_input(t, g, self.config.ground_task) for t, g in zip(tasks, subgraphs, strict=True)])
             if self.config.shared_graph:
                 lengths = [len(x) for x in ids]
                 z, mask = packed_encode(self.backbone, self._embed_padded(ids), lengths, self.prefix, self.postfix)
@@ -156,7 +156,7 @@ class ReasoningPolicy(nn.Module):
             if previous is None:
                 raise ValueError("iterative mode needs the earlier rationales of every step")
             texts = [
-                iterative_reasoner_input(t, g, self.queries[i], list(prev[:i]))
+                iterative_reasoner_input(t, g, self.queries[i], list(prev[:i]), self.config.ground_task)
                 for t, g, prev in zip(tasks, subgraphs, previous, strict=True)
                 for i in range(m)
             ]
@@ -233,7 +233,7 @@ class ReasoningPolicy(nn.Module):
         if len(tasks) != len(subgraphs):
             raise ValueError(f"generate_batch: {len(tasks)} tasks but {len(subgraphs)} subgraphs")
         if len(tasks) > GENERATE_CHUNK:
-            lengths = [len(x) for x in self._ids([reasoner_input(t, g) for t, g in zip(tasks, subgraphs)])]
+            lengths = [len(x) for x in self._ids([reasoner_input(t, g, self.config.ground_task) for t, g in zip(tasks, subgraphs)])]
             order = sorted(range(len(tasks)), key=lengths.__getitem__)
             out: list[list[str]] = [[] for _ in tasks]
             for start in range(0, len(order), GENERATE_CHUNK):
@@ -250,7 +250,7 @@ class ReasoningPolicy(nn.Module):
                 return [flat[i * m : (i + 1) * m] for i in range(len(tasks))]
             written: list[list[str]] = [[] for _ in tasks]
             for i in range(m):  # m sequential calls, each conditioned on the rationales written so far
-                texts = [iterative_reasoner_input(t, g, self.queries[i], w) for t, g, w in zip(tasks, subgraphs, written)]
+                texts = [iterative_reasoner_input(t, g, self.queries[i], w, self.config.ground_task) for t, g, w in zip(tasks, subgraphs, written)]
                 z, mask = self.encode(self._ids(texts), [i] * len(tasks))
                 for rs, r in zip(written, self._decode(z, mask, [i] * len(tasks)), strict=True):
                     rs.append(r)

@@ -138,3 +138,22 @@ def test_grouped_teacher_forcing_gives_the_one_call_losses_and_gradients(make_re
                 others = [[texts[b][i]] * policy.config.m]
                 alone = policy.rationale_log_likelihood(z_hat[b : b + 1], mask[b : b + 1], others)[0, i]
                 assert abs(float(alone) - float(one_ll[b, i])) < 1e-4
+
+
+def test_ground_task_switch_changes_the_encoder_input_and_survives_save(make_reasoner, records, tmp_path) -> None:
+    """ReasonerConfig.ground_task: the task's types follow it in Φ_R's encoder input (so the encodings
+    differ for a task that names a type), old configs without the field load as False, and the switch
+    survives save/load."""
+    with pytest.raises(ValueError, match="ground_task"):
+        ReasonerConfig(ground_task="yes")
+    assert ReasonerConfig.from_dict({"m": 7}).ground_task is False
+    plain, grounded = make_reasoner(), make_reasoner(ground_task=True)
+    grounded.load_state_dict(plain.state_dict())
+    task, g = "put the apple in the fridge", records[0]["subgraph"]
+    z_plain, _ = plain.eval().prompted_encodings([task], [g])
+    z_ground, _ = grounded.eval().prompted_encodings([task], [g])
+    assert z_plain.shape != z_ground.shape or not torch.allclose(z_plain, z_ground)
+    # grounded: exactly the plain input of the task followed by its types
+    assert torch.allclose(z_ground, plain.prompted_encodings([f"{task} objects: Apple Fridge"], [g])[0])
+    grounded.save_pretrained(tmp_path / "r")
+    assert type(grounded).from_pretrained(tmp_path / "r").config.ground_task is True

@@ -71,6 +71,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weigh single rationales in L_Rtn, e.g. state=0.3 plan_history=0.3 (names: "
                         "goal state plan_history subgoal return_to_go target next_action_type; default: "
                         "all 1, the paper's sum)")
+    p.add_argument("--ground-task", action=argparse.BooleanOptionalAction, default=defaults.ground_task,
+                   help="follow the task in Φ_R's input by the KG types its words name, e.g. 'put the keys on "
+                        "the couch objects: KeyChain Sofa' (our extension; default: %(default)s)")
     p.add_argument("--lr-schedule", choices=["constant", "cosine"], default=defaults.lr_schedule,
                    help="learning-rate schedule after a 5%% linear warm-up (default: %(default)s)")
     p.add_argument("--constrained", choices=["both", "on", "off"], default=defaults.constrained,
@@ -174,7 +177,7 @@ def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class
         kg={"encoder": args.kg_encoder}, threads=int(args.threads) if str(args.threads).isdigit() else args.threads,
         prompt_length=args.prompt_length, batch_size=args.batch_size,
         lr=args.lr, lr_schedule=args.lr_schedule, constrained=args.constrained,
-        rationale_weights=_weights(args.rationale_weight),
+        rationale_weights=_weights(args.rationale_weight), ground_task=args.ground_task,
         tasks=args.tasks, human_per_task=args.human_per_task, dagger_rounds=pick("dagger_rounds"),
         dagger_beta=args.dagger_beta, dagger_fresh_tasks=pick("dagger_fresh_tasks"),
         dagger_reasoner_steps=args.dagger_reasoner_steps, dagger_planner_steps=args.dagger_planner_steps,
