@@ -1,6 +1,7 @@
 # One set-up for everything: a virtual environment with every package editable and pinned deps.
 #   make pipeline   run the main job on the embedded default (no dataset, no network, no GPU)
 #   make test       run the test suite
+#   make lint       ruff over the whole tree (settings in pyproject.toml)
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -17,7 +18,7 @@ export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 OUT ?= runs/default
 
-.PHONY: setup pipeline test bench clean
+.PHONY: setup pipeline test lint bench clean
 
 setup: $(STAMP) $(INTERFACES)
 
@@ -51,6 +52,9 @@ pipeline: setup
 
 test: setup
 	$(BIN)/python -m pytest -q tests src
+
+lint: setup
+	$(BIN)/ruff check src training tests benchmarks
 
 bench: setup
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done

@@ -21,9 +21,8 @@ GAMES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfwor
 
 def alfworld_games() -> None:
     """The expert on every solvable valid_seen game: SR and mean plan steps (50-step cap)."""
-    from deder_training.sim.alfworld_games import TaskRejected, load_game
-
     from deder_training.sim.alfred_traj import load_trajectory, replay_plan
+    from deder_training.sim.alfworld_games import TaskRejected, load_game
     from deder_training.sim.env import AlfredEnv
 
     steps, alfred, won, n, equal, near, alfred_won = [], [], 0, 0, 0, 0, 0

@@ -62,7 +62,7 @@ def main() -> None:
     total, resets = 0, 0
     start = time.perf_counter()
     for _ in range(args.repeat):
-        for env, stream in zip(envs, streams):
+        for env, stream in zip(envs, streams, strict=True):
             env.reset()
             resets += 1
             for command in stream:

@@ -94,7 +94,7 @@ def test_tasks_round_trip_through_json(tmp_path):
     write_tasks(tmp_path / "t.jsonl", tasks)
     back = read_tasks(tmp_path / "t.jsonl")
     assert [t.task_id for t in back] == [t.task_id for t in tasks]
-    for a, b in zip(tasks, back):
+    for a, b in zip(tasks, back, strict=True):
         assert a.objects == b.objects and a.goal == b.goal
         assert [r["observation"] for r in run_expert_episode(a).rows] == \
             [r["observation"] for r in run_expert_episode(b).rows]

@@ -9,6 +9,7 @@ from deder_planner_node.plan_grammar import PLAN_GRAMMAR
 from deder_reasoner_node.checkpoint import CheckpointError
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.synthetic_steps import synthetic_records
+
 from deder_training.deder_policy import DederPolicy, deder_kg_factory, subgraph_entities
 from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
 
@@ -175,6 +176,7 @@ def test_constrained_entities_are_the_whole_kg_not_only_the_retrieved_subgraph()
     1 keeps only the goal) may still be named by a constrained plan."""
     from deder_kg_node.graph import KGConfig
     from deder_msgs_py.prompts import format_subgraph
+
     from deder_training.deder_policy import subgraph_stage
 
     kg_fn = deder_kg_factory(KGConfig(encoder="lexical", top_k=1))()
@@ -399,7 +401,7 @@ def test_lr_schedule_warms_up_then_decays() -> None:
     cosine = DistillConfig(lr=1e-3, lr_schedule="cosine", warmup_fraction=0.1)
     lrs = [cosine.lr_at(s, 100) for s in range(100)]
     assert lrs[0] < lrs[5] < lrs[9] == pytest.approx(1e-3 * 0.5 * (1 + math.cos(math.pi * 0.09)))
-    assert all(a >= b for a, b in zip(lrs[10:], lrs[11:])) and lrs[-1] < 1e-5
+    assert all(a >= b for a, b in zip(lrs[10:], lrs[11:], strict=False)) and lrs[-1] < 1e-5
     constant = DistillConfig(lr=1e-3, warmup_fraction=0.1)
     assert [constant.lr_at(s, 100) for s in (0, 9, 50, 99)] == [1e-4, 1e-3, 1e-3, 1e-3]
     with pytest.raises(ValueError, match="lr_schedule"):

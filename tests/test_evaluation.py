@@ -7,8 +7,7 @@ import sys
 import pytest
 
 from deder_training.categories import build_and_save, load_categories
-from deder_training.evaluation import (evaluate, evaluate_categories, make_policy_factory, register_policy,
-                                       run_episode)
+from deder_training.evaluation import evaluate, evaluate_categories, make_policy_factory, register_policy, run_episode
 from deder_training.expert_dataset import build_expert_dataset
 from deder_training.policies import ExpertPolicy, Policy, RandomPolicy
 

@@ -61,7 +61,7 @@ def test_expert_solves_generated_tasks():
     results = [run_expert_episode(t) for t in tasks]
     won = sum(r.won for r in results)
     # Measured 2097/2100 raw draws (seed 0); the 3 misses are exhaustive searches of 19+ cabinets.
-    assert won >= 138, [t.task_id for t, r in zip(tasks, results) if not r.won]
+    assert won >= 138, [t.task_id for t, r in zip(tasks, results, strict=True) if not r.won]
     assert statistics.fmean(r.steps for r in results if r.won) < 12
 
 
@@ -111,7 +111,7 @@ def test_expert_dataset_rows_follow_the_contract(tmp_path):
         assert [r["step"] for r in ep] == list(range(len(ep)))
         assert ep[0]["prev_plan"] == "" and "Your task is to:" in ep[0]["observation"]
         assert ep[-1]["plan"] == "End"
-        for prev, row in zip(ep, ep[1:]):
+        for prev, row in zip(ep, ep[1:], strict=False):
             assert row["prev_plan"] == prev["plan"] and row["history"] == prev["history"] + [prev["plan"]]
         assert all(not r["plan"].startswith("go to") for r in ep)  # Table A.6 plans only
 

@@ -26,9 +26,9 @@ def test_expert_solves_every_solvable_valid_seen_game_with_both_descriptions(tmp
 def test_human_descriptions_replace_the_templated_goal():
     tasks, _ = load_split(SPLIT)
     human = with_description(tasks[:20], "human")
-    changed = [h for t, h in zip(tasks[:20], human) if h.description != t.description]
+    changed = [h for t, h in zip(tasks[:20], human, strict=False) if h.description != t.description]
     assert len(changed) >= 15
-    assert all(h.description in t.annotations for t, h in zip(tasks[:20], human) if h in changed)
+    assert all(h.description in t.annotations for t, h in zip(tasks[:20], human, strict=False) if h in changed)
     with pytest.raises(ValueError, match="description kind"):
         with_description(tasks[:1], "poetry")
 

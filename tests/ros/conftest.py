@@ -6,9 +6,9 @@ import random
 from pathlib import Path
 
 import pytest
+from ros_harness import build_tiny_checkpoint
 
 from deder_training.ros.graph import ros_env
-from ros_harness import build_tiny_checkpoint
 
 
 @pytest.fixture(scope="session")

@@ -55,7 +55,6 @@ def build_tiny_checkpoint(root: Path, seed: int = 0, max_new_tokens: int = 8) ->
     Short decoding budgets keep the graph tests fast on 2 cores; equality of plans holds for any setting.
     """
     import torch
-
     from deder_kg_node.graph import KGConfig
 
     from deder_training.model_sizes import build_planning_policy, build_reasoning_policy

@@ -11,14 +11,13 @@ from pathlib import Path
 
 import pytest
 import yaml
+from deder_msgs_py.schemas import KnowledgeGraph, PayloadError, Plan, RationaleSet, encode
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_typestore
 
 from deder_msgs_py import typed
-from deder_msgs_py.schemas import KnowledgeGraph, PayloadError, Plan, RationaleSet, encode
-
 from deder_training.ros.bag_io import (
     REFERENCE_PLAN_TOPIC,
     STRING,
@@ -299,7 +298,7 @@ def test_a_recorded_graph_bag_is_read_by_plain_rosbags_with_its_own_definitions(
     assert triples and all(set(t) == {"subject", "relation", "object"} for t in triples)
     assert all(m["total_triples"] >= len(m["triples"]) and m["entities"] for m in kgs)
     # The observation's stamp travels end to end through the three typed messages of a step.
-    for kg, rat, info in zip(kgs, rationales, infos):
+    for kg, rat, info in zip(kgs, rationales, infos, strict=True):
         assert kg["header"]["stamp"] == rat["header"]["stamp"] == info["header"]["stamp"]
     assert [m["data"] for m in msgs["/deder/plan"]] == [r.stack_plan for r in reports]
     assert [m["data"] for m in msgs["/deder/task"]] == [e.task for e in episodes]

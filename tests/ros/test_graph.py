@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from deder_msgs_py.schemas import PayloadError
 
 from deder_training.ros.bag_play import play_lockstep
@@ -106,9 +105,9 @@ def test_closed_loop_sr_matches_in_process_evaluation(stack, tasks, reference) -
 
 def _bad_typed_messages(rng: random.Random) -> dict[str, list]:
     """Typed messages that ROS delivers but the schemas refuse: per topic, one of each kind of fault."""
-    from deder_interfaces.msg import KnowledgeGraph, PlanInfo, RationaleSet, StageLatency, Triple
-
     from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, RATIONALES_TOPIC
+
+    from deder_interfaces.msg import KnowledgeGraph, PlanInfo, RationaleSet, StageLatency, Triple
 
     def noise(n: int) -> str:
         return "".join(chr(rng.randint(1, 0x2FF)) for _ in range(n))
@@ -137,9 +136,10 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     """Typed messages carry well-formed fields by construction; what they cannot rule out (texts over the
     limits, NaN or negative latencies, counts past 2**53, a stage named twice, an empty task or rationale
     set) is refused by the schemas' checks, counted per topic, and the stack keeps serving."""
-    from deder_msgs_py import ros_glue, typed
     from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, RATIONALES_TOPIC
     from std_msgs.msg import String
+
+    from deder_msgs_py import ros_glue, typed
 
     _, client = stack
     bad = _bad_typed_messages(random.Random(0))
@@ -324,12 +324,12 @@ def test_a_late_plan_reader_never_gets_the_previous_episodes_plan(stack, tasks) 
 
 def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     """Runs last in this module: it moves the reasoner's (episode, step) gate far ahead."""
-    from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
-
-    from deder_msgs_py import ros_glue
     from deder_msgs_py.schemas import KnowledgeGraph
     from deder_msgs_py.topics import KG_TOPIC
     from deder_msgs_py.typed import to_msg
+
+    from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
+    from deder_msgs_py import ros_glue
 
     _, client = stack
     pub = client.node.create_publisher(KnowledgeGraphMsg, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))

@@ -8,12 +8,11 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from deder_msgs_py.schemas import Plan
+from deder_msgs_py.typed import from_msg, to_msg
 from std_msgs.msg import String
 
 from deder_interfaces.msg import PlanInfo
-
-from deder_msgs_py.schemas import Plan
-from deder_msgs_py.typed import from_msg, to_msg
 
 TASK = "put a apple in fridge."
 OBS0 = "You are in the middle of a room. Looking quickly around you, you see a fridge 1, and a countertop 1.\n\n" \

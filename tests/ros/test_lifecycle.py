@@ -13,13 +13,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
+from ros_harness import NODE_MODULES
+from test_packaging import _LAUNCH, prefix  # noqa: F401 - the colcon-style install fixture, for the launch test
+
 from deder_training.ros.bringup import Bringup, stack_overrides
 from deder_training.ros.graph import GraphTimeout, StackClient, wait_until
 from deder_training.ros.lifecycle import LifecycleClient, LifecycleError
-from ros_harness import NODE_MODULES
-from test_packaging import _LAUNCH, prefix  # noqa: F401 - the colcon-style install fixture, for the launch test
 
 pytestmark = pytest.mark.ros
 
@@ -65,8 +65,8 @@ def test_transitions_in_order_and_serving_only_while_active(
     not subscribed); activate -> active, and a plan comes back end to end equal to the in-process policy's;
     deactivate -> inactive, unsubscribed, nothing served; the transition events arrive in exactly that order."""
     from deder_training.ros.layout import load_policy
-    from deder_training.sim.procgen import generate_tasks
     from deder_training.sim.env import AlfredEnv
+    from deder_training.sim.procgen import generate_tasks
 
     domain = int(domain_env["ROS_DOMAIN_ID"])
     processes("kg_node", {"checkpoint": str(tiny_checkpoint)}, domain_env, tmp_path)
@@ -150,7 +150,7 @@ def test_a_bad_checkpoint_fails_configure_and_the_node_stays_up(
     lc = LifecycleClient("test_lifecycle_bad", domain_id=int(domain_env["ROS_DOMAIN_ID"]))
     try:
         lc.watch(node, 120)
-        for attempt in range(2):
+        for _attempt in range(2):
             with pytest.raises(LifecycleError) as failure:
                 lc.change_state(node, "configure", 60)
             err = failure.value
@@ -206,11 +206,10 @@ def test_configure_after_cleanup_reloads_and_keeps_the_parameters(tiny_checkpoin
     """In one process: configure, activate, deactivate, cleanup, configure again succeeds (the decoding
     parameters are not declared twice and keep a value set meanwhile); autostart false starts unconfigured."""
     import rclpy
-    from rclpy.lifecycle import TransitionCallbackReturn
-    from rclpy.parameter import Parameter
-
     from deder_msgs_py.ros_glue import lifecycle_state
     from deder_planner_node.planner_node import PlannerNode
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(domain_env["ROS_DOMAIN_ID"]),
@@ -233,7 +232,7 @@ def test_configure_after_cleanup_reloads_and_keeps_the_parameters(tiny_checkpoin
 
 
 @pytest.mark.slow
-def test_stack_launch_file_shuts_down_when_a_configure_fails(prefix: Path, tiny_checkpoint: Path, tmp_path: Path) -> None:
+def test_stack_launch_file_shuts_down_when_a_configure_fails(prefix: Path, tiny_checkpoint: Path, tmp_path: Path) -> None:  # noqa: F811
     """Under Jazzy's launch (a ROS install; not on PyPI): the LifecycleNode handlers configure each managed
     node, a corrupt planner checkpoint fails that configure, and launch logs it and shuts the whole stack
     down by itself, every node stopping cleanly."""

@@ -5,8 +5,6 @@ import threading
 import time
 
 import pytest
-from deder_training.ros.graph import ros_env
-
 from deder_msgs_py.ros_glue import (
     InferenceLane,
     LatestSlot,
@@ -18,6 +16,8 @@ from deder_msgs_py.ros_glue import (
     shutdown_quietly,
     text_problem,
 )
+
+from deder_training.ros.graph import ros_env
 
 
 def test_step_gate_classifies_stale_and_out_of_order() -> None:

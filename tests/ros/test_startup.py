@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from ros_harness import NODE_MODULES, run_node_once
 
 pytestmark = pytest.mark.ros

@@ -22,11 +22,11 @@ MAX_STEPS = 5
 @pytest.fixture(scope="module")
 def stack(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory):
     """The three nodes as processes, a client, and an action client on the client's node."""
-    from deder_interfaces.action import RunTask
-    from deder_interfaces.srv import ReportOutcome
+    from deder_msgs_py.topics import REPORT_OUTCOME_SERVICE, RUN_TASK_ACTION
     from rclpy.action import ActionClient
 
-    from deder_msgs_py.topics import REPORT_OUTCOME_SERVICE, RUN_TASK_ACTION
+    from deder_interfaces.action import RunTask
+    from deder_interfaces.srv import ReportOutcome
 
     domain = random.randint(101, 232)
     scratch = tmp_path_factory.mktemp("action")
@@ -81,8 +81,8 @@ def kg_dropped(client, kind: str) -> int:
 
 def test_a_whole_episode_runs_through_the_action_with_feedback_per_step(stack, tasks, tiny_checkpoint) -> None:
     from action_msgs.msg import GoalStatus
-    from deder_interfaces.srv import ReportOutcome
 
+    from deder_interfaces.srv import ReportOutcome
     from deder_training.sim.env import AlfredEnv
 
     client, task = stack, tasks[0]

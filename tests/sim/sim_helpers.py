@@ -12,12 +12,12 @@ DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 ALFWORLD = DATA / "alfworld"
 
 
-def R(object_id: str, rtype: str, **kw) -> ObjectSpec:  # noqa: N802 - reads like a table row
+def R(object_id: str, rtype: str, **kw) -> ObjectSpec:  # noqa: N802, E743 - reads like a table row
     """A receptacle spec."""
     return ObjectSpec(object_id=object_id, object_type=rtype, is_receptacle=True, **kw)
 
 
-def O(object_id: str, otype: str, parent: str | None, **kw) -> ObjectSpec:  # noqa: N802
+def O(object_id: str, otype: str, parent: str | None, **kw) -> ObjectSpec:  # noqa: N802, E743
     """An object spec."""
     return ObjectSpec(object_id=object_id, object_type=otype, parent=parent, **kw)
 

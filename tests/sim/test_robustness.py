@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from sim_helpers import make_task
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from sim_helpers import make_task
 
 from deder_training.sim.env import AlfredEnv
 

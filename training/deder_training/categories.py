@@ -24,8 +24,15 @@ from deder_msgs_py.hashing import sha256_file
 from tqdm import tqdm
 
 from deder_training.expert_dataset import HOLDOUT_SCENES, expert_solves, solvable_tasks
-from deder_training.sim.procgen import (LAMP_SURFACES, LAMPS, describe_goal, feasible_goals, place_objects,
-                                        task_rng, template_count)
+from deder_training.sim.procgen import (
+    LAMP_SURFACES,
+    LAMPS,
+    describe_goal,
+    feasible_goals,
+    place_objects,
+    task_rng,
+    template_count,
+)
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import ObjectSpec, Task
 from deder_training.task_io import read_tasks, write_tasks

@@ -21,12 +21,12 @@ from typing import Any
 import torch
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.modeling_planner import PlanningPolicy
-from deder_reasoner_node import checkpoint as ckpt
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_embeddings
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 from tqdm.auto import tqdm
 
+from deder_reasoner_node import checkpoint as ckpt
 from deder_training import workers
 from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
 from deder_training.tokenization import tokenizer_from_records

@@ -18,10 +18,9 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
+from deder_reasoner_node.losses import IGNORE_INDEX
 from tqdm.auto import tqdm
 from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
-
-from deder_reasoner_node.losses import IGNORE_INDEX
 
 from deder_training.workers import Workers, autocast, optimizer_step
 

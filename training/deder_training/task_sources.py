@@ -60,8 +60,8 @@ def alfred_tasks(directory: Path, n_trials: int, seed: int = 0, max_steps: int =
     """The D_exp tasks of ``n_trials`` expert-solvable ALFRED trials (each with its human descriptions)
     and counts of what was read, rejected and left out."""
     from deder_training.expert_dataset import HOLDOUT_SCENES, expert_solves
-    from deder_training.sim.alfworld_games import TaskRejected
     from deder_training.sim.alfred_traj import load_trajectory
+    from deder_training.sim.alfworld_games import TaskRejected
 
     files = alfred_trial_files(directory)
     random.Random(f"alfred-trials:{seed}").shuffle(files)

@@ -22,20 +22,6 @@ from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.node import Node
-from std_msgs.msg import String
-
-from deder_kg_node.embeddings import make_encoder
-from deder_kg_node.episode import EpisodeKG
-from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
-from deder_kg_node.retrieval import DEFAULT_DELTA
-from deder_kg_node.sequencer import Drop, StepSequencer
-from deder_kg_node.task_action import TaskActionServer
-from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
-from deder_interfaces.msg import PlanInfo as PlanInfoMsg
-from deder_interfaces.srv import ReportOutcome, StartEpisode
-from deder_msgs_py import ros_glue, typed
 from deder_msgs_py.ros_glue import ParamSpec, StartupError
 from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError
 from deder_msgs_py.topics import (
@@ -46,6 +32,20 @@ from deder_msgs_py.topics import (
     START_EPISODE_SERVICE,
     TASK_TOPIC,
 )
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
+from deder_interfaces.msg import PlanInfo as PlanInfoMsg
+from deder_interfaces.srv import ReportOutcome, StartEpisode
+from deder_kg_node.embeddings import make_encoder
+from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
+from deder_kg_node.retrieval import DEFAULT_DELTA
+from deder_kg_node.sequencer import Drop, StepSequencer
+from deder_kg_node.task_action import TaskActionServer
+from deder_msgs_py import ros_glue, typed
 
 PARAMETERS = {
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",

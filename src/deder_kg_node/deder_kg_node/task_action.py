@@ -24,11 +24,11 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+from deder_msgs_py.topics import RUN_TASK_ACTION
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 
 from deder_interfaces.action import RunTask
-from deder_msgs_py.topics import RUN_TASK_ACTION
 
 POLL_S = 0.1  # how often a waiting goal re-checks for a cancel request (the cancel callback also wakes it)
 

@@ -8,7 +8,6 @@ import random
 from pathlib import Path
 
 import pytest
-
 from deder_kg_node.graph import EmbodiedKG
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from deder_kg_node.embeddings import LexicalEncoder, SentenceEncoder, lexical_tokens, make_encoder, minilm_model_dir
 
 

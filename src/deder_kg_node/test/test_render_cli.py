@@ -6,8 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-
-from deder_kg_node.render import layout, render_triples, triples_to_graph, _roles
+from deder_kg_node.render import _roles, layout, render_triples, triples_to_graph
 from deder_kg_node.replay import load_text_log, load_transcripts, replay
 
 cli = pytest.importorskip("deder_training.cli")

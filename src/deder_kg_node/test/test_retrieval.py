@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from deder_kg_node.embeddings import LexicalEncoder, SentenceEncoder
 from deder_kg_node.graph import AGENT, DEFAULT_PINNED, EmbodiedKG, KGConfig
 from deder_kg_node.retrieval import (

@@ -5,7 +5,6 @@ from __future__ import annotations
 import random
 
 import pytest
-
 from deder_kg_node.graph import AGENT, EmbodiedKG
 from deder_kg_node.names import node_name
 from deder_kg_node.parsing import parse_observation

@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from deder_kg_node.actions import command_to_plan
 from deder_kg_node.graph import AGENT, ROOM, EmbodiedKG
 from deder_kg_node.names import location_relation, node_name

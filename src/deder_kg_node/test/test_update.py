@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from deder_kg_node.actions import command_to_plan
 from deder_kg_node.graph import AGENT, ROOM, EmbodiedKG, KGConfig
 from deder_kg_node.names import camel_type, node_name
 from deder_kg_node.parsing import Event, parse_observation
 from deder_kg_node.update import set_task, update_graph
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 INITIAL = (
     "-= Welcome to TextWorld, ALFRED! =-\n\nYou are in the middle of a room. Looking quickly around you, you see "

@@ -375,6 +375,7 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
     """
     import threading
 
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import (
         ConditionReachedException,
         ExternalShutdownException,
@@ -382,7 +383,6 @@ def handoff_executor(threads: int = 4, context: Any = None) -> Any:
         ShutdownException,
         TimeoutException,
     )
-    from rclpy._rclpy_pybind11 import RCLError
 
     class HandoffExecutor(MultiThreadedExecutor):
         LEADER_POLL_S = 0.25  # how often a waiting leader checks that the loop is still wanted

@@ -4,8 +4,9 @@ import json
 from pathlib import Path
 
 import pytest
-from deder_msgs_py import prompts
 from deder_msgs_py.grounding import ground_task, grounded_task
+
+from deder_msgs_py import prompts
 
 ALFRED_VALID_SEEN = Path(__file__).resolve().parents[3].parent / "shared/data/alfred/json_2.1.0/valid_seen"
 

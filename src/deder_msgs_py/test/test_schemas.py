@@ -5,9 +5,6 @@ from __future__ import annotations
 import json
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from deder_msgs_py.schemas import (
     MAX_PAYLOAD_BYTES,
     SCHEMA_VERSION,
@@ -19,6 +16,8 @@ from deder_msgs_py.schemas import (
     decode,
     encode,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 text = st.text(max_size=40)
 count = st.integers(min_value=0, max_value=2**53)

@@ -10,10 +10,10 @@ from hypothesis import strategies as st
 
 pytest.importorskip("deder_interfaces", reason="deder_interfaces is built by `make setup`")
 
+from deder_msgs_py.schemas import KnowledgeGraph, PayloadError, Plan, RationaleSet, decode, encode  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
 from deder_msgs_py import typed  # noqa: E402
-from deder_msgs_py.schemas import KnowledgeGraph, PayloadError, Plan, RationaleSet, decode, encode  # noqa: E402
 
 text = st.text(st.characters(blacklist_characters="\x00", blacklist_categories=("Cs",)), max_size=40)
 count = st.integers(min_value=0, max_value=2**53)

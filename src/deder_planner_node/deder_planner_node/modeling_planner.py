@@ -8,7 +8,6 @@ from typing import Any
 
 import torch
 from deder_msgs_py.prompts import NEXT_ACTION_SLOT, planner_input
-from deder_reasoner_node import checkpoint as ckpt
 from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
 from torch import nn
 from transformers import GPT2Config, GPT2LMHeadModel, PreTrainedTokenizerFast
@@ -16,6 +15,7 @@ from transformers import GPT2Config, GPT2LMHeadModel, PreTrainedTokenizerFast
 from deder_planner_node.beam_search import ranked_beam_search
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.plan_grammar import build_trie, plan_token_ids
+from deder_reasoner_node import checkpoint as ckpt
 
 KIND = "planning_policy"
 REQUIRED_FILES = (

@@ -17,18 +17,18 @@ import time
 from collections import OrderedDict
 from pathlib import Path
 
+from deder_msgs_py.prompts import subgraph_entities
+from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
+from deder_msgs_py.schemas import PayloadError, Plan
+from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from std_msgs.msg import String
+
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
 from deder_interfaces.msg import RationaleSet as RationaleSetMsg
-from std_msgs.msg import String
-
 from deder_msgs_py import ros_glue, typed
-from deder_msgs_py.prompts import subgraph_entities
-from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
-from deder_msgs_py.schemas import Plan, PayloadError
-from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC
 
 KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans) kept for Φ_P
 KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
@@ -67,9 +67,9 @@ def load_planner(params: dict) -> tuple[object, str]:
         CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
     """
     import torch
+    from deder_msgs_py.hashing import sha256_file
 
     from deder_planner_node.modeling_planner import PlanningPolicy
-    from deder_msgs_py.hashing import sha256_file
 
     if not params["checkpoint"]:
         raise StartupError("parameter 'checkpoint': expected a checkpoint directory")

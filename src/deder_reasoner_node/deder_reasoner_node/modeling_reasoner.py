@@ -233,12 +233,12 @@ class ReasoningPolicy(nn.Module):
         if len(tasks) != len(subgraphs):
             raise ValueError(f"generate_batch: {len(tasks)} tasks but {len(subgraphs)} subgraphs")
         if len(tasks) > GENERATE_CHUNK:
-            lengths = [len(x) for x in self._ids([reasoner_input(t, g, self.config.ground_task) for t, g in zip(tasks, subgraphs)])]
+            lengths = [len(x) for x in self._ids([reasoner_input(t, g, self.config.ground_task) for t, g in zip(tasks, subgraphs, strict=True)])]
             order = sorted(range(len(tasks)), key=lengths.__getitem__)
             out: list[list[str]] = [[] for _ in tasks]
             for start in range(0, len(order), GENERATE_CHUNK):
                 part = order[start : start + GENERATE_CHUNK]
-                for i, rationales in zip(part, self.generate_batch([tasks[i] for i in part], [subgraphs[i] for i in part])):
+                for i, rationales in zip(part, self.generate_batch([tasks[i] for i in part], [subgraphs[i] for i in part]), strict=True):
                     out[i] = rationales
             return out
         was_training, m = self.training, self.config.m
@@ -250,7 +250,7 @@ class ReasoningPolicy(nn.Module):
                 return [flat[i * m : (i + 1) * m] for i in range(len(tasks))]
             written: list[list[str]] = [[] for _ in tasks]
             for i in range(m):  # m sequential calls, each conditioned on the rationales written so far
-                texts = [iterative_reasoner_input(t, g, self.queries[i], w, self.config.ground_task) for t, g, w in zip(tasks, subgraphs, written)]
+                texts = [iterative_reasoner_input(t, g, self.queries[i], w, self.config.ground_task) for t, g, w in zip(tasks, subgraphs, written, strict=True)]
                 z, mask = self.encode(self._ids(texts), [i] * len(tasks))
                 for rs, r in zip(written, self._decode(z, mask, [i] * len(tasks)), strict=True):
                     rs.append(r)

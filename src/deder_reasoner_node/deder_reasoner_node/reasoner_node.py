@@ -18,16 +18,16 @@ import sys
 import time
 from pathlib import Path
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
-from deder_interfaces.msg import RationaleSet as RationaleSetMsg
-
-from deder_msgs_py import ros_glue, typed
 from deder_msgs_py.prompts import QUERY_NAMES, format_subgraph
 from deder_msgs_py.ros_glue import LatestSlot, ParamSpec, StartupError
 from deder_msgs_py.schemas import PayloadError, RationaleSet
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+
+from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
+from deder_interfaces.msg import RationaleSet as RationaleSetMsg
+from deder_msgs_py import ros_glue, typed
 
 PARAMETERS = {  # declared at construction; the checkpoint itself is checked by configure
     "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a checkpoint directory",
@@ -55,8 +55,8 @@ def load_reasoner(params: dict) -> tuple[object, str]:
         CheckpointError: missing, corrupt or mismatched checkpoint (a RuntimeError).
     """
     import torch
-
     from deder_msgs_py.hashing import sha256_file
+
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
     if not params["checkpoint"]:

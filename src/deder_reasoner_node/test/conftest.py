@@ -9,6 +9,7 @@ import pytest
 import torch
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.synthetic_steps import synthetic_records
+
 from deder_training.distill import DistillConfig, train_reasoning_policy
 from deder_training.model_sizes import build_reasoning_policy
 from deder_training.tokenization import tokenizer_from_records

@@ -5,6 +5,7 @@ import random
 import pytest
 import torch
 from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_distance, slot_embeddings
+
 from deder_training.distill import contrastive_triplets
 
 

@@ -20,13 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
-
-from deder_msgs_py import schemas, typed
 from deder_msgs_py.schemas import PayloadError
 from deder_msgs_py.topics import (
     OBSERVATION_TOPIC,
@@ -36,6 +29,13 @@ from deder_msgs_py.topics import (
     TOPICS,
     qos_for,
 )
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from deder_msgs_py import schemas, typed
 
 STRING = "std_msgs/msg/String"
 REFERENCE_PLAN_TOPIC = "/deder/reference_plan"  # the recording policy's plan, kept off /deder/plan
@@ -306,7 +306,7 @@ def read_bag(path: Path | str) -> list[BagEpisode]:
         summary = json.loads(custom.get("deder/episodes", "[]"))
     except json.JSONDecodeError:
         summary = []
-    for episode, info in zip(episodes, summary if isinstance(summary, list) else []):
+    for episode, info in zip(episodes, summary if isinstance(summary, list) else [], strict=False):
         episode.task_id = str(info.get("task_id", ""))
         episode.won = bool(info.get("won", False))
     return episodes

@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from deder_msgs_py import ros_glue, typed
 from deder_msgs_py.schemas import PayloadError
 from deder_msgs_py.topics import (
     DIAGNOSTICS_TOPIC,
@@ -23,6 +22,8 @@ from deder_msgs_py.topics import (
     START_EPISODE_SERVICE,
     TASK_TOPIC,
 )
+
+from deder_msgs_py import ros_glue, typed
 
 
 class GraphTimeout(TimeoutError):
@@ -108,10 +109,11 @@ class StackClient:
     """A node that feeds the stack and records its ``/deder/plan_info`` replies; spins in a thread."""
 
     def __init__(self, name: str = "deder_client", domain_id: int | None = None) -> None:
-        from deder_interfaces.msg import PlanInfo
-        from deder_interfaces.srv import StartEpisode
         from diagnostic_msgs.msg import DiagnosticArray
         from std_msgs.msg import String
+
+        from deder_interfaces.msg import PlanInfo
+        from deder_interfaces.srv import StartEpisode
 
         self._String = String
         self._StartEpisode = StartEpisode

@@ -17,11 +17,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.topics import KG, OBSERVATION, PLAN, PLAN_INFO, RATIONALES, TASK, TopicSpec
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from deder_msgs_py import ros_glue
-from deder_msgs_py.topics import KG, OBSERVATION, PLAN, PLAN_INFO, RATIONALES, TASK, TopicSpec
-
 from deder_training.ros.bag_io import BAG_VERSION, bag_qos, deder_typestore
 from deder_training.ros.graph import PrivateNode, wait_until
 

@@ -14,9 +14,10 @@ from __future__ import annotations
 import sys
 
 from deder_kg_node.kg_node import KgNode
-from deder_msgs_py import ros_glue
 from deder_planner_node.planner_node import PlannerNode
 from deder_reasoner_node.reasoner_node import ReasonerNode
+
+from deder_msgs_py import ros_glue
 
 
 def main(args: list[str] | None = None) -> None:

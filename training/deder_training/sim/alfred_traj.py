@@ -14,10 +14,10 @@ import json
 import math
 from pathlib import Path
 
+from deder_training.sim.alfworld_games import TaskRejected
 from deder_training.sim.naming import demangle_pddl_id, mangle_alfred_id
 from deder_training.sim.procgen import describe_goal, scene_receptacles
 from deder_training.sim.scenes import default_catalog
-from deder_training.sim.alfworld_games import TaskRejected
 from deder_training.sim.task import TASK_TYPES, Goal, ObjectSpec, Task
 
 _STATE_RECEPTACLE = {"HeatObject": "Microwave", "CoolObject": "Fridge", "CleanObject": "SinkBasin"}

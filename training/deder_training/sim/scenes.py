@@ -151,7 +151,7 @@ class SceneCatalog:
         names = [p.name[: -len("-objects.json")] for p in (self.root / "gen" / "layouts").glob("FloorPlan*-objects.json")]
         return tuple(sorted(names, key=lambda n: int(n[len("FloorPlan"):])))
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - the catalog lives for the whole process
+    @functools.cache  # noqa: B019 - the catalog lives for the whole process
     def scene(self, name: str) -> SceneInfo:
         """Facts of one scene, e.g. ``scene("FloorPlan301")``; raises KeyError for an unknown scene."""
         if name not in self.scenes:

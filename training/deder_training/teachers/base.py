@@ -109,7 +109,7 @@ class Teacher(ABC):
         with ThreadPoolExecutor(max_workers=min(self.concurrency, len(requests))) as pool:
             return list(pool.map(one, requests))
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - a default that holds nothing, not abstract
         """Release resources (sessions, models); the default holds none."""
 
     def describe(self) -> str:
