@@ -31,7 +31,7 @@ def worker(args: argparse.Namespace) -> None:
     if args.records:
         records = read_jsonl(args.records)
     else:
-        from deder_reasoner_node.synthetic_steps import synthetic_records
+        from deder_training.synthetic_steps import synthetic_records
 
         records = synthetic_records(n_episodes=12, seed=0)
     team = workers.current()

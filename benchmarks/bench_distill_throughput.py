@@ -43,7 +43,7 @@ def main() -> None:
     if args.records:
         records = read_jsonl(args.records)
     else:
-        from deder_reasoner_node.synthetic_steps import synthetic_records
+        from deder_training.synthetic_steps import synthetic_records
 
         records = synthetic_records(n_episodes=40, seed=0)
     tokenizer = tokenizer_from_records(records)

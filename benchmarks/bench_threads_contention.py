@@ -31,7 +31,7 @@ torch.set_num_threads(threads)
 if records_path:
     records = [json.loads(l) for l in open(records_path) if l.strip()]
 else:
-    from deder_reasoner_node.synthetic_steps import synthetic_records
+    from deder_training.synthetic_steps import synthetic_records
     records = synthetic_records(n_episodes=40, seed=0)
 policy = build_reasoning_policy("tiny", tokenizer_from_records(records), ReasonerConfig(prompt_length=8), 0).train()
 opt = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=1e-3)

@@ -6,12 +6,12 @@ import math
 import pytest
 import torch
 from deder_planner_node.plan_grammar import PLAN_GRAMMAR
-from deder_reasoner_node.checkpoint import CheckpointError
+from deder_pretrained.checkpoint import CheckpointError
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
-from deder_reasoner_node.synthetic_steps import synthetic_records
 
 from deder_training.deder_policy import DederPolicy, deder_kg_factory, subgraph_entities
 from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
+from deder_training.synthetic_steps import synthetic_records
 
 
 @pytest.fixture(scope="module")

@@ -4,10 +4,10 @@ import random
 
 import torch
 from deder_msgs_py.prompts import reasoner_input
-from deder_reasoner_node.synthetic_steps import synthetic_records
 
 from deder_training.model_sizes import build_t5
 from deder_training.pretrain import copy_batch, copy_example, pretrain_copy
+from deder_training.synthetic_steps import synthetic_records
 from deder_training.tokenization import tokenizer_from_records
 
 

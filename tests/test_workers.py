@@ -13,13 +13,13 @@ import pytest
 import torch
 from deder_msgs_py.prompts import reasoner_input
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
-from deder_reasoner_node.synthetic_steps import synthetic_records
 from safetensors.torch import load_file
 
 from deder_training import workers
 from deder_training.distill import DistillConfig, reasoner_terms
 from deder_training.model_sizes import build_reasoning_policy
 from deder_training.pretrain import pretrain_copy
+from deder_training.synthetic_steps import synthetic_records
 from deder_training.tokenization import tokenizer_from_records
 
 SCRIPT = Path(__file__).with_name("dp_train.py")

@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
 def user_errors() -> tuple[type[BaseException], ...]:
     """Exceptions that report a user mistake (a bad value, a missing or corrupt file or checkpoint):
     they end a command with one ``deder <cmd>: error: ...`` line instead of a traceback."""
-    from deder_reasoner_node.checkpoint import CheckpointError
+    from deder_pretrained.checkpoint import CheckpointError
 
     from deder_training.rationales.construction import TeacherUnavailable
 

@@ -26,8 +26,8 @@ from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_em
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 from tqdm.auto import tqdm
 
-from deder_reasoner_node import checkpoint as ckpt
-from deder_training import workers
+from deder_pretrained import checkpoint as ckpt
+from deder_training import training_state, workers
 from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
 from deder_training.tokenization import tokenizer_from_records
 
@@ -190,7 +190,7 @@ def _save(run_dir: Path | None, policy, optimizer, step: int, config: DistillCon
         return
     step_dir = run_dir / "checkpoints" / f"{step:06d}"
     policy.save_pretrained(step_dir / "pretrained_model", _config_json(config), data)
-    ckpt.save_training_state(step_dir / "training_state", optimizer, step, {"metrics": metrics})
+    training_state.save_training_state(step_dir / "training_state", optimizer, step, {"metrics": metrics})
     last = run_dir / "checkpoints" / "last"
     tmp = last.with_name("last.tmp")
     tmp.unlink(missing_ok=True)
@@ -259,7 +259,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
     team.broadcast_parameters(policy)
     optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=config.lr)
     if state_dir is not None:
-        ckpt.load_training_state(state_dir, optimizer)
+        training_state.load_training_state(state_dir, optimizer)
     scaler = torch.amp.GradScaler(device.type, enabled=config.mixed_precision == "fp16")
     parts = team.world * config.grad_accum
     trainable = [p for p in policy.parameters() if p.requires_grad]

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
-from deder_reasoner_node.losses import IGNORE_INDEX
+from deder_pretrained.likelihood import IGNORE_INDEX
 from tqdm.auto import tqdm
 from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 

@@ -3,26 +3,16 @@
 from __future__ import annotations
 
 from collections.abc import Collection, Sequence
-from pathlib import Path
-from typing import Any
 
 import torch
 from deder_msgs_py.prompts import NEXT_ACTION_SLOT, planner_input
-from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
-from torch import nn
-from transformers import GPT2Config, GPT2LMHeadModel, PreTrainedTokenizerFast
+from deder_pretrained.likelihood import IGNORE_INDEX, sequence_log_likelihood
+from deder_pretrained.policy import PretrainedPolicy
+from transformers import GPT2LMHeadModel, PreTrainedTokenizerFast
 
 from deder_planner_node.beam_search import ranked_beam_search
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.plan_grammar import build_trie, plan_token_ids
-from deder_reasoner_node import checkpoint as ckpt
-
-KIND = "planning_policy"
-REQUIRED_FILES = (
-    "policy_config.json", "config.json", "model.safetensors", "tokenizer.json",
-    "tokenizer_config.json", "training_config.json", "data_hashes.json",
-)  # fmt: skip
-
 
 #: The widest search the no-progress guard tries before it gives up and returns the unguarded best.
 GUARD_MAX_BEAMS = 64
@@ -36,8 +26,13 @@ def _reasoned_end(rationales: Sequence[str]) -> bool:
     return bool(words) and words[0].lower() == "end"
 
 
-class PlanningPolicy(nn.Module):
+class PlanningPolicy(PretrainedPolicy):
     """Φ_P: the rationale set of a step -> one Table A.6 plan string."""
+
+    kind = "planning_policy"
+    config_key = "planner"
+    config_class = PlannerConfig
+    backbone_class = GPT2LMHeadModel
 
     def __init__(self, config: PlannerConfig, backbone: GPT2LMHeadModel, tokenizer: PreTrainedTokenizerFast) -> None:
         super().__init__()
@@ -87,8 +82,12 @@ class PlanningPolicy(nn.Module):
     @torch.no_grad()
     def generate(
         self, rationales: Sequence[str], allowed_objects: set[str] | None = None, avoid: Collection[str] = (),
+        num_beams: int | None = None, max_new_tokens: int | None = None, avoid_futile_repeat: bool | None = None,
     ) -> str:  # fmt: skip
         """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names.
+
+        ``num_beams``, ``max_new_tokens``, ``avoid_futile_repeat``: this call's decoding settings (None:
+        the config's), so a node can change them at run time without touching the policy.
 
         With the config's no-progress guard on (``avoid_futile_repeat``), a hypothesis in ``avoid``
         (plans that made no progress, ``EpisodeKG.futile``), or ``End`` while Φ_R's next-action
@@ -97,57 +96,32 @@ class PlanningPolicy(nn.Module):
         one even when every first-ranked beam was banned (the search widens, up to GUARD_MAX_BEAMS
         beams, until one is found). Only if no plan at all is left does the unguarded best come back.
         """
+        width = self.config.num_beams if num_beams is None else num_beams
+        budget = self.config.max_new_tokens if max_new_tokens is None else max_new_tokens
+        guard = self.config.avoid_futile_repeat if avoid_futile_repeat is None else avoid_futile_repeat
+        for name, value in (("num_beams", width), ("max_new_tokens", budget)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"PlanningPolicy.generate: {name} must be a positive int, got {value!r}")
         was_training = self.training
         self.eval()
         try:
             trie = build_trie(self.tokenizer, allowed_objects) if allowed_objects is not None else None
             search = lambda beams, reject=None: ranked_beam_search(  # noqa: E731
                 self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
-                beams, self.config.max_new_tokens, trie, reject,
+                beams, budget, trie, reject,
             )  # fmt: skip
             decode = lambda ids: self.tokenizer.decode(ids, skip_special_tokens=True).strip()  # noqa: E731
-            if self.config.avoid_futile_repeat:
+            if guard:
                 banned = {a.strip() for a in avoid}
                 if not _reasoned_end(rationales):
                     banned.add("End")
-                beams = self.config.num_beams
+                beams = width
                 while beams <= GUARD_MAX_BEAMS:  # wider until a plan outside the banned ones is found
                     ranked = search(beams, lambda ids: decode(ids) in banned)
                     if ranked:
                         return decode(ranked[0])
                     beams *= 4
-            return decode(search(self.config.num_beams)[0])
+            return decode(search(width)[0])
         finally:
             self.train(was_training)
 
-    def save_pretrained(
-        self, directory: str | Path, training_config: dict[str, Any] | None = None,
-        data_hashes: dict[str, str] | None = None,
-    ) -> Path:  # fmt: skip
-        """Write a self-validating checkpoint directory (safetensors + JSON, hashed in manifest.json)."""
-        path = Path(directory)
-        path.mkdir(parents=True, exist_ok=True)
-        ckpt.write_json(path / "policy_config.json", {"kind": KIND, "planner": self.config.to_dict()})
-        self.backbone.config.to_json_file(str(path / "config.json"))
-        ckpt.save_tensors(path / "model.safetensors", ckpt.unique_state_dict(self))
-        self.tokenizer.save_pretrained(str(path))
-        ckpt.write_json(path / "training_config.json", training_config or {})
-        ckpt.write_json(path / "data_hashes.json", data_hashes or {})
-        ckpt.write_manifest(path, KIND)
-        return path
-
-    @classmethod
-    def from_pretrained(cls, directory: str | Path) -> PlanningPolicy:
-        """Load a checkpoint written by save_pretrained; raises CheckpointError on anything wrong."""
-        path = ckpt.verify_directory(directory, KIND, REQUIRED_FILES)
-        meta = ckpt.read_json(path / "policy_config.json")
-        try:
-            config = PlannerConfig.from_dict(meta["planner"])
-            backbone = GPT2LMHeadModel(GPT2Config.from_json_file(str(path / "config.json")))
-            tokenizer = PreTrainedTokenizerFast.from_pretrained(str(path))
-            policy = cls(config, backbone, tokenizer)
-        except (KeyError, ValueError, TypeError, OSError) as exc:
-            raise ckpt.CheckpointError(f"{path}: config mismatch or invalid config ({exc})") from exc
-        ckpt.load_into(policy, ckpt.load_tensors(path / "model.safetensors"), path)
-        backbone.tie_weights()
-        return policy.eval()

@@ -8,7 +8,7 @@ from deder_planner_node.beam_search import beam_search
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_planner_node.plan_grammar import PLAN_GRAMMAR, admissible_plans, build_trie, plan_token_ids
-from deder_reasoner_node.checkpoint import CheckpointError, write_manifest
+from deder_pretrained.checkpoint import CheckpointError, write_manifest
 
 ENTITIES = {"Apple", "CounterTop", "Fridge", "SinkBasin"}
 
@@ -114,3 +114,19 @@ def test_word_concatenation_tokenizes_plans_exactly(plan_tokenizer) -> None:
 
     plans = admissible_plans(ENTITIES | {"Microwave"})
     assert _plan_ids(plan_tokenizer, plans) == [plan_token_ids(plan_tokenizer, p) for p in plans]
+
+
+def test_decoding_settings_of_one_call_leave_the_config_alone(make_planner, plan_records) -> None:
+    """generate(num_beams=, max_new_tokens=, avoid_futile_repeat=) decodes as a policy configured so, and the
+    policy's config is not touched (a node changes them at run time through these arguments)."""
+    planner, narrow = make_planner(seed=3), make_planner(seed=3)
+    _fit(planner, plan_records[:8], steps=12)
+    narrow.load_state_dict(planner.state_dict())
+    narrow.config.num_beams, narrow.config.max_new_tokens, narrow.config.avoid_futile_repeat = 1, 2, False
+    before = planner.config.to_dict()
+    for row in plan_records[:6]:
+        ours = planner.generate(row["rationales"], num_beams=1, max_new_tokens=2, avoid_futile_repeat=False)
+        assert ours == narrow.generate(row["rationales"])
+    assert planner.config.to_dict() == before
+    with pytest.raises(ValueError, match="num_beams"):
+        planner.generate(plan_records[0]["rationales"], num_beams=0)

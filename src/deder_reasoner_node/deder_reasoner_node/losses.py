@@ -1,4 +1,5 @@
-"""Losses of Φ_R (paper §4.2): rationale likelihood L_Rtn and the behaviour-based triplet loss L_Con."""
+"""Losses of Φ_R (paper §4.2): rationale likelihood L_Rtn and the behaviour-based triplet loss L_Con (the
+per-rationale log-likelihoods come from deder_pretrained.likelihood)."""
 
 from __future__ import annotations
 
@@ -6,16 +7,6 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
-
-IGNORE_INDEX = -100
-
-
-def sequence_log_likelihood(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-    """Sum of token log-probabilities per row: logits (N, L, V), labels (N, L) with -100 ignored -> (N,)."""
-    logp = F.log_softmax(logits.float(), dim=-1)
-    valid = labels != IGNORE_INDEX
-    picked = logp.gather(-1, labels.clamp(min=0).unsqueeze(-1)).squeeze(-1)  # (N, L)
-    return (picked * valid).sum(-1)
 
 
 def rationale_loss(log_likelihood: torch.Tensor, weights: Sequence[float] | None = None) -> torch.Tensor:

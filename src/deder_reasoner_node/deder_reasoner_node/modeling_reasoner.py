@@ -9,27 +9,22 @@ rationales written so far, and Ψ is skipped; both modes share every other line 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import torch
 from deder_msgs_py.prompts import QUERIES, iterative_reasoner_input, reasoner_input
+from deder_pretrained.likelihood import IGNORE_INDEX, sequence_log_likelihood
+from deder_pretrained.policy import PretrainedPolicy
 from torch import nn
-from transformers import PreTrainedTokenizerFast, T5Config, T5ForConditionalGeneration
+from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 
-from deder_reasoner_node import checkpoint as ckpt
+from deder_pretrained import checkpoint as ckpt
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.decoding import _lm_logits, greedy_decode
 from deder_reasoner_node.fast_decoder import fast_greedy_decode
-from deder_reasoner_node.losses import IGNORE_INDEX, sequence_log_likelihood
 from deder_reasoner_node.packed_encoder import packed_encode
 from deder_reasoner_node.prompt_attention import PromptedAttention
 
-KIND = "reasoning_policy"
-REQUIRED_FILES = (
-    "policy_config.json", "config.json", "model.safetensors", "prompt_pools.safetensors",
-    "tokenizer.json", "tokenizer_config.json", "training_config.json", "data_hashes.json",
-)  # fmt: skip
 POOL_NAMES = ("prefix", "postfix", "decoder_prompt")
 
 
@@ -58,8 +53,14 @@ def slot_length_groups(slot_lengths: Sequence[int], rows: int, prompt_length: in
     return best[n][1]
 
 
-class ReasoningPolicy(nn.Module):
+class ReasoningPolicy(PretrainedPolicy):
     """Φ_R: (task, subgraph text) -> m rationales, one per RL-specific query."""
+
+    kind = "reasoning_policy"
+    config_key = "reasoner"
+    config_class = ReasonerConfig
+    backbone_class = T5ForConditionalGeneration
+    extra_files = ("prompt_pools.safetensors",)
 
     def __init__(
         self,
@@ -216,29 +217,34 @@ class ReasoningPolicy(nn.Module):
         ).last_hidden_state[:, self.config.prompt_length :]  # drop the prompt positions
         return sequence_log_likelihood(_lm_logits(self.backbone, hidden), labels)
 
-    def _decode(self, z_hat: torch.Tensor, mask: torch.Tensor, slots: list[int]) -> list[str]:
+    def _decode(self, z_hat: torch.Tensor, mask: torch.Tensor, slots: list[int], max_new_tokens: int) -> list[str]:
         """Greedy-decode rows of ẑ (N, T, d) with their slots' decoder prompts into strings."""
         prompt = self.decoder_prompt[torch.tensor(slots, device=z_hat.device)]
         decode = fast_greedy_decode if self.decode_impl == "fast" else greedy_decode
-        ids = decode(self.backbone, z_hat, mask.long(), prompt, self.config.max_new_tokens)
+        ids = decode(self.backbone, z_hat, mask.long(), prompt, max_new_tokens)
         return [self.tokenizer.decode(x, skip_special_tokens=True).strip() for x in ids]
 
     @torch.no_grad()
-    def generate_batch(self, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
+    def generate_batch(self, tasks: Sequence[str], subgraphs: Sequence[str],
+                       max_new_tokens: int | None = None) -> list[list[str]]:
         """m rationales for each of a batch of steps (single-step: one decode; iterative: m decodes).
 
         More than GENERATE_CHUNK steps are decoded in chunks of steps of similar input length (less
         padding; each step's rationales are the same as decoded alone), returned in the order given.
+        ``max_new_tokens``: the decoding budget per rationale for this call (None: the config's).
         """
         if len(tasks) != len(subgraphs):
             raise ValueError(f"generate_batch: {len(tasks)} tasks but {len(subgraphs)} subgraphs")
+        budget = self.config.max_new_tokens if max_new_tokens is None else max_new_tokens
+        if not isinstance(budget, int) or isinstance(budget, bool) or budget < 1:
+            raise ValueError(f"generate_batch: max_new_tokens must be a positive int, got {budget!r}")
         if len(tasks) > GENERATE_CHUNK:
             lengths = [len(x) for x in self._ids([reasoner_input(t, g, self.config.ground_task) for t, g in zip(tasks, subgraphs, strict=True)])]
             order = sorted(range(len(tasks)), key=lengths.__getitem__)
             out: list[list[str]] = [[] for _ in tasks]
             for start in range(0, len(order), GENERATE_CHUNK):
                 part = order[start : start + GENERATE_CHUNK]
-                for i, rationales in zip(part, self.generate_batch([tasks[i] for i in part], [subgraphs[i] for i in part]), strict=True):
+                for i, rationales in zip(part, self.generate_batch([tasks[i] for i in part], [subgraphs[i] for i in part], budget), strict=True):
                     out[i] = rationales
             return out
         was_training, m = self.training, self.config.m
@@ -246,55 +252,33 @@ class ReasoningPolicy(nn.Module):
         try:
             if self.config.mode == "single_step":
                 z_hat, mask = self.prompted_encodings(tasks, subgraphs)
-                flat = self._decode(z_hat.flatten(0, 1), mask.flatten(0, 1), list(range(m)) * len(tasks))
+                flat = self._decode(z_hat.flatten(0, 1), mask.flatten(0, 1), list(range(m)) * len(tasks), budget)
                 return [flat[i * m : (i + 1) * m] for i in range(len(tasks))]
             written: list[list[str]] = [[] for _ in tasks]
             for i in range(m):  # m sequential calls, each conditioned on the rationales written so far
                 texts = [iterative_reasoner_input(t, g, self.queries[i], w, self.config.ground_task) for t, g, w in zip(tasks, subgraphs, written, strict=True)]
                 z, mask = self.encode(self._ids(texts), [i] * len(tasks))
-                for rs, r in zip(written, self._decode(z, mask, [i] * len(tasks)), strict=True):
+                for rs, r in zip(written, self._decode(z, mask, [i] * len(tasks), budget), strict=True):
                     rs.append(r)
             return written
         finally:
             self.train(was_training)
 
-    def generate(self, task: str, subgraph: str) -> list[str]:
+    def generate(self, task: str, subgraph: str, max_new_tokens: int | None = None) -> list[str]:
         """Φ_R(g): the m rationales for one step, in deder_msgs_py.prompts.QUERIES order."""
-        return self.generate_batch([task], [subgraph])[0]
+        return self.generate_batch([task], [subgraph], max_new_tokens)[0]
 
-    # ---- checkpoints --------------------------------------------------------------------------------
-    def save_pretrained(
-        self, directory: str | Path, training_config: dict[str, Any] | None = None,
-        data_hashes: dict[str, str] | None = None,
-    ) -> Path:  # fmt: skip
-        """Write a self-validating checkpoint directory (safetensors + JSON, hashed in manifest.json)."""
-        path = Path(directory)
-        path.mkdir(parents=True, exist_ok=True)
-        ckpt.write_json(path / "policy_config.json", {"kind": KIND, "reasoner": self.config.to_dict(), "queries": list(self.queries)})
-        self.backbone.config.to_json_file(str(path / "config.json"))
+    # ---- checkpoints (the directory itself: deder_pretrained.policy) -------------------------------
+    def tensor_groups(self) -> dict[str, dict[str, torch.Tensor]]:
+        """The backbone and Ψ in model.safetensors, the prompt pools θ_Pre, θ_Pos, θ_Dec apart."""
         weights = {k: v for k, v in ckpt.unique_state_dict(self).items() if k not in POOL_NAMES}
-        ckpt.save_tensors(path / "model.safetensors", weights)
-        ckpt.save_tensors(path / "prompt_pools.safetensors", {k: getattr(self, k) for k in POOL_NAMES})
-        self.tokenizer.save_pretrained(str(path))
-        ckpt.write_json(path / "training_config.json", training_config or {})
-        ckpt.write_json(path / "data_hashes.json", data_hashes or {})
-        ckpt.write_manifest(path, KIND)
-        return path
+        return {"model.safetensors": weights, "prompt_pools.safetensors": {k: getattr(self, k) for k in POOL_NAMES}}
+
+    def policy_meta(self) -> dict[str, Any]:
+        """The query texts, stored beside the config so a checkpoint answers the queries it was trained on."""
+        return {"queries": list(self.queries)}
 
     @classmethod
-    def from_pretrained(cls, directory: str | Path) -> ReasoningPolicy:
-        """Load a checkpoint written by save_pretrained; raises CheckpointError on anything wrong."""
-        path = ckpt.verify_directory(directory, KIND, REQUIRED_FILES)
-        meta = ckpt.read_json(path / "policy_config.json")
-        try:
-            config = ReasonerConfig.from_dict(meta["reasoner"])
-            backbone = T5ForConditionalGeneration(T5Config.from_json_file(str(path / "config.json")))
-            tokenizer = PreTrainedTokenizerFast.from_pretrained(str(path))
-            policy = cls(config, backbone, tokenizer, meta["queries"])
-        except (KeyError, ValueError, TypeError, OSError) as exc:
-            raise ckpt.CheckpointError(f"{path}: config mismatch or invalid config ({exc})") from exc
-        tensors = ckpt.load_tensors(path / "model.safetensors")
-        tensors.update(ckpt.load_tensors(path / "prompt_pools.safetensors"))
-        ckpt.load_into(policy, tensors, path)
-        backbone.tie_weights()
-        return policy.eval()
+    def from_parts(cls, config: ReasonerConfig, backbone: T5ForConditionalGeneration,
+                   tokenizer: PreTrainedTokenizerFast, meta: dict[str, Any]) -> ReasoningPolicy:
+        return cls(config, backbone, tokenizer, meta["queries"])

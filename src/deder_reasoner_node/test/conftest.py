@@ -8,10 +8,10 @@ starts from a Φ_R fitted for a few steps, whose rationales are real words of va
 import pytest
 import torch
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
-from deder_reasoner_node.synthetic_steps import synthetic_records
 
 from deder_training.distill import DistillConfig, train_reasoning_policy
 from deder_training.model_sizes import build_reasoning_policy
+from deder_training.synthetic_steps import synthetic_records
 from deder_training.tokenization import tokenizer_from_records
 
 BASE = {"prompt_length": 4, "max_new_tokens": 6}

@@ -4,7 +4,7 @@ import json
 
 import pytest
 import torch
-from deder_reasoner_node.checkpoint import CheckpointError, write_manifest
+from deder_pretrained.checkpoint import CheckpointError, write_manifest
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
 

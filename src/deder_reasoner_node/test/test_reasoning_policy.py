@@ -157,3 +157,13 @@ def test_ground_task_switch_changes_the_encoder_input_and_survives_save(make_rea
     assert torch.allclose(z_ground, plain.prompted_encodings([f"{task} objects: Apple Fridge"], [g])[0])
     grounded.save_pretrained(tmp_path / "r")
     assert type(grounded).from_pretrained(tmp_path / "r").config.ground_task is True
+
+
+def test_a_calls_decoding_budget_leaves_the_config_alone(make_reasoner, records) -> None:
+    """generate(max_new_tokens=k) decodes as a policy whose config says k, without changing the config."""
+    policy, short = make_reasoner(trained=True), make_reasoner(trained=True, max_new_tokens=2)
+    row = records[0]
+    assert policy.generate(row["task"], row["subgraph"], max_new_tokens=2) == short.generate(row["task"], row["subgraph"])
+    assert policy.config.max_new_tokens == 6
+    with pytest.raises(ValueError, match="max_new_tokens"):
+        policy.generate(row["task"], row["subgraph"], max_new_tokens=0)

@@ -1,6 +1,6 @@
 """Checkpoint directories for Φ_R and Φ_P: safetensors + JSON only, every file hashed in a manifest.
 
-Layout (one ``save_pretrained`` directory)::
+Layout (one ``PretrainedPolicy.save_pretrained`` directory, deder_pretrained.policy)::
 
     policy_config.json       the policy's own config (kind, sizes, prompt length, Ψ variant, ...)
     config.json              the transformers backbone config (T5Config / GPT2Config)
@@ -141,41 +141,3 @@ def unique_state_dict(module: torch.nn.Module) -> dict[str, torch.Tensor]:
         seen.add(tensor.data_ptr())
         out[name] = tensor
     return out
-
-
-def save_training_state(directory: Path, optimizer: torch.optim.Optimizer, step: int, extra: dict[str, Any]) -> None:
-    """Optimizer state as safetensors + JSON (no pickle), so a run resumes exactly where it stopped."""
-    directory.mkdir(parents=True, exist_ok=True)
-    state = optimizer.state_dict()
-    tensors: dict[str, torch.Tensor] = {}
-    scalars: dict[str, dict[str, Any]] = {}
-    for idx, entry in state["state"].items():
-        for key, value in entry.items():
-            if torch.is_tensor(value):
-                tensors[f"{idx}.{key}"] = value
-            else:
-                scalars.setdefault(str(idx), {})[key] = value
-    save_tensors(directory / "optimizer_state.safetensors", tensors)
-    write_json(
-        directory / "training_state.json",
-        {"step": step, "param_groups": state["param_groups"], "scalars": scalars, **extra},
-    )
-
-
-def load_training_state(directory: Path, optimizer: torch.optim.Optimizer) -> dict[str, Any]:
-    """Restore the optimizer saved by save_training_state; returns the JSON part (step, extras)."""
-    for name in ("optimizer_state.safetensors", "training_state.json"):
-        if not (directory / name).is_file():
-            raise CheckpointError(f"{directory}: missing {name}; cannot resume from this checkpoint")
-    meta = read_json(directory / "training_state.json")
-    state: dict[int, dict[str, Any]] = {}
-    for name, tensor in load_tensors(directory / "optimizer_state.safetensors").items():
-        idx, key = name.split(".", 1)
-        state.setdefault(int(idx), {})[key] = tensor
-    for idx, entry in meta.get("scalars", {}).items():
-        state.setdefault(int(idx), {}).update(entry)
-    try:
-        optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
-    except (KeyError, ValueError) as exc:
-        raise CheckpointError(f"{directory}: optimizer state does not fit this model ({exc})") from exc
-    return meta
