@@ -154,7 +154,7 @@ def test_deder_policy_refuses_non_text_and_oversized_inputs(trained) -> None:
     from deder_kg_node.graph import KGConfig
     from deder_msgs_py.schemas import MAX_TEXT_CHARS
 
-    from deder_training.deder_batch import deder_act_batch
+    from deder_training.deder_policy import act_batch as deder_act_batch
 
     reasoner, planner, _ = trained
     policy = DederPolicy(reasoner, planner, deder_kg_factory(KGConfig(encoder="lexical")))

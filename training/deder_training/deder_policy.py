@@ -1,7 +1,11 @@
 """DederPolicy: the Policy interface (reset / act) over U -> V -> Φ_R -> Φ_P, one plan per observation.
 
 The three stages are module-level functions (``subgraph_stage``, ``reasoning_stage``,
-``planning_stage``) so the ROS nodes call exactly the code the in-process policy runs, in this order.
+``planning_stage``), run in this order by ``act_batch``, the one in-process step (``DederPolicy.act`` is a
+batch of one; the evaluation harness steps many episodes with it). The ROS nodes run the same pieces
+across processes: kg_node the same ``EpisodeKG`` (U then V), reasoner_node ``ReasoningPolicy.generate``
+and planner_node ``PlanningPolicy.generate`` with the same entities and avoided plans.
+
 The KG is supplied as a factory of per-episode subgraph functions ``(task, last_plan, observation) ->
 subgraph``; :func:`deder_kg_factory` wires the embodied KG of ``deder_kg_node`` (U = update_graph,
 V = retrieve_subgraph), any other callable (a fixed text in a test, say) works the same way. A function
@@ -47,9 +51,9 @@ def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observat
     return Retrieved(sub if isinstance(sub, str) else format_subgraph(sub), retrieved.entities, retrieved.avoid)
 
 
-def reasoning_stage(reasoner: ReasoningPolicy, task: str, subgraph: str) -> list[str]:
-    """Φ_R: the m rationales of this step."""
-    return reasoner.generate(task, subgraph)
+def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
+    """Φ_R: the m rationales of each step of a batch (one batched decode)."""
+    return reasoner.generate_batch(list(tasks), list(subgraphs))
 
 
 def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None,
@@ -121,18 +125,44 @@ class DederPolicy:
         self._kg_fn = self.kg_factory()
 
     def act(self, observation: str) -> str:
-        """U -> V -> Φ_R -> Φ_P for one observation; returns the plan string a_t."""
-        if self._kg_fn is None:
+        """U -> V -> Φ_R -> Φ_P for one observation; returns the plan string a_t (a batch of one)."""
+        return act_batch([self], [observation])[0]
+
+
+def act_batch(policies: Sequence[DederPolicy], observations: Sequence[str]) -> list[str]:
+    """One step of many episodes: U and V per episode, one batched Φ_R decode per distinct reasoner, Φ_P
+    per episode; each plan is the one ``policy.act(observation)`` alone gives (each episode sees only its
+    own task and observations). Latencies are the batch's, shared out over its episodes."""
+    groups: dict[int, list[int]] = {}
+    for i, p in enumerate(policies):
+        groups.setdefault(id(p.reasoner), []).append(i)
+    plans: list[str] = [""] * len(policies)
+    for members in groups.values():
+        done = _step_sharing_a_reasoner([policies[i] for i in members], [observations[i] for i in members])
+        for i, plan in zip(members, done, strict=True):
+            plans[i] = plan
+    return plans
+
+
+def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequence[str]) -> list[str]:
+    for p in policies:
+        if p._kg_fn is None:
             raise RuntimeError("DederPolicy.act() called before reset(task)")
-        check_text("observation", observation)
-        t0 = time.perf_counter()
-        kg = subgraph_stage(self._kg_fn, self.task, self.last_plan, observation)
-        subgraph = kg.subgraph
-        t1 = time.perf_counter()
-        rationales = reasoning_stage(self.reasoner, self.task, subgraph)
-        t2 = time.perf_counter()
-        plan = planning_stage(self.planner, rationales, set(kg.entities) if self.constrained else None, kg.avoid)
-        t3 = time.perf_counter()
-        self.last_step = StepRecord(subgraph, rationales, plan, {"kg": t1 - t0, "reasoner": t2 - t1, "planner": t3 - t2})
-        self.last_plan = plan
-        return plan
+    for o in observations:
+        check_text("observation", o)
+    t0 = time.perf_counter()
+    stages = [subgraph_stage(p._kg_fn, p.task, p.last_plan, o) for p, o in zip(policies, observations, strict=True)]
+    t1 = time.perf_counter()
+    rationale_sets = reasoning_stage(policies[0].reasoner, [p.task for p in policies], [kg.subgraph for kg in stages])
+    t2 = time.perf_counter()
+    plans = []
+    for p, kg, rationales in zip(policies, stages, rationale_sets, strict=True):
+        plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid)
+        p.last_plan = plan
+        p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
+        plans.append(plan)
+    t3 = time.perf_counter()
+    share = {"kg": t1 - t0, "reasoner": t2 - t1, "planner": t3 - t2}
+    for p in policies:
+        p.last_step.latency = {k: v / len(policies) for k, v in share.items()}
+    return plans

@@ -20,7 +20,6 @@ from tqdm import tqdm
 
 from deder_training.lockstep import run_lockstep
 from deder_training.policies import PolicyFactory, expert_factory, random_factory
-from deder_training.sim.env import AlfredEnv
 from deder_training.sim.task import TASK_TYPES, Task
 
 log = logging.getLogger(__name__)
@@ -112,28 +111,19 @@ class EvalResult:
 
 def run_episode(policy, task: Task, seed: int, max_steps: int) -> EpisodeResult:
     """Play one episode; a policy exception ends it as a failure (it is reported, never raised)."""
-    env = AlfredEnv(task, max_steps=max_steps)
-    observation = env.reset()
-    policy.reset(task.description)
-    wants = getattr(policy, "wants_admissible", False)
-    result, errors, plans = None, 0, []
-    while True:
-        try:
-            plan = policy.act(observation, admissible=env.admissible_plans()) if wants else policy.act(observation)
-        except Exception as exc:  # noqa: BLE001 - a broken policy must not abort a whole evaluation
-            if errors == 0:
-                log.warning("policy raised on %s: %s: %s (counted; the step is a rejected plan)",
-                            task.task_id, type(exc).__name__, exc)
-            errors += 1
-            plan = f"<policy error: {type(exc).__name__}>"
-        result = env.step(plan)
-        plans.append(plan)
-        observation = result.observation
-        if result.done:
-            break
-    met, total = result.goal_conditions
-    return EpisodeResult(task.task_id, task.task_type, seed, result.won, met / total if total else 0.0, env.steps,
-                         errors, plans)
+    return _play([(policy, task)], [seed], max_steps, None)[0]
+
+
+def _play(episodes: Sequence[tuple[object, Task]], seeds: Sequence[int], max_steps: int, act_batch) -> list[EpisodeResult]:
+    """Episodes through the one runner (lockstep.run_lockstep), each with the plans it issued."""
+    plans: list[list[str]] = [[] for _ in episodes]
+    played = run_lockstep(episodes, max_steps, act_batch, on_step=lambda i, _o, plan, _r: plans[i].append(plan))
+    out = []
+    for (_, task), seed, (env, errors), issued in zip(episodes, seeds, played, plans, strict=True):
+        met, total = env.goal_conditions()
+        out.append(EpisodeResult(task.task_id, task.task_type, seed, env.won, met / total if total else 0.0,
+                                 env.steps, errors, issued))
+    return out
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -146,15 +136,7 @@ def play_jobs(policy_factory: PolicyFactory, jobs: Sequence[tuple[Task, int]], m
     act_batch = getattr(policy_factory, "act_batch", None)
     if act_batch is None:
         return [run_episode(policy_factory(task, seed), task, seed, max_steps) for task, seed in jobs]
-    plans: list[list[str]] = [[] for _ in jobs]
-    played = run_lockstep([(policy_factory(t, s), t) for t, s in jobs], max_steps, act_batch,
-                          on_step=lambda i, plan, _result: plans[i].append(plan))
-    out = []
-    for (task, seed), (env, errors), issued in zip(jobs, played, plans, strict=True):
-        met, total = env.goal_conditions()
-        out.append(EpisodeResult(task.task_id, task.task_type, seed, env.won, met / total if total else 0.0,
-                                 env.steps, errors, issued))
-    return out
+    return _play([(policy_factory(t, s), t) for t, s in jobs], [s for _, s in jobs], max_steps, act_batch)
 
 
 def job_units(tasks: Sequence[Task], seeds: Sequence[int], batch_size: int = 64) -> list[list[tuple[Task, int]]]:

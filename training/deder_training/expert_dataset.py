@@ -23,6 +23,7 @@ from tqdm import tqdm
 from deder_training import __version__
 from deder_training.expert import RuleExpert
 from deder_training.expert_belief import name_type
+from deder_training.lockstep import run_lockstep
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.procgen import generate_tasks
 from deder_training.sim.scenes import default_catalog
@@ -82,30 +83,50 @@ def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
     }
 
 
-def run_expert_episode(task: Task, episode: int = 0, max_steps: int = 50) -> Episode:
-    """Roll the expert out on ``task``; the rows follow the D_exp schema."""
-    env = AlfredEnv(task, max_steps=max_steps)
-    observation = env.reset()
-    expert = RuleExpert(task.goal)
-    rows, history, won, steps = [], [], False, 0
-    while True:
-        plan = expert.act(observation)  # also when won: the belief (and oracle) sees the last observation
-        if won:
-            plan = expert.last.plan = "End"  # the goal is met: the episode's last plan ends it
-        rows.append({
-            "task_id": task.task_id, "episode": episode, "step": len(rows), "task": task.description,
+class _RecordingExpert:
+    """The expert as a policy of the episode runner, writing a D_exp row per decision (with the oracle's
+    view of the state it decided in)."""
+
+    def __init__(self, env: AlfredEnv, task: Task, episode: int) -> None:
+        self.env, self.task, self.episode = env, task, episode
+        self.expert = RuleExpert(task.goal)
+        self.rows: list[dict] = []
+        self.history: list[str] = []
+
+    def reset(self, task_description: str) -> None:
+        """Nothing to reset: one recorder per episode."""
+
+    def act(self, observation: str, final: bool = False) -> str:
+        plan = self.expert.act(observation)  # also when won: the belief (and oracle) sees the last observation
+        if final:
+            plan = self.expert.last.plan = "End"  # the goal is met: the episode's last plan ends it
+        task = self.task
+        self.rows.append({
+            "task_id": task.task_id, "episode": self.episode, "step": len(self.rows), "task": task.description,
             "task_type": task.task_type, "observation": observation, "plan": plan,
-            "prev_plan": history[-1] if history else "", "history": list(history), "oracle": _oracle(env, expert, task),
+            "prev_plan": self.history[-1] if self.history else "", "history": list(self.history),
+            "oracle": _oracle(self.env, self.expert, task),
         })
-        history.append(plan)
-        if plan == "End" or env.done:
-            break
-        result = env.step(plan)
-        steps += 1
-        observation, won = result.observation, result.won
-        if result.done and not won:
-            break
-    return Episode(rows, won, steps, expert.instance_gotos)
+        self.history.append(plan)
+        return plan
+
+
+def run_expert_episode(task: Task, episode: int = 0, max_steps: int = 50) -> Episode:
+    """Roll the expert out on ``task`` (through the one episode runner, lockstep.run_lockstep); the rows
+    follow the D_exp schema. The expert's own ``End`` is a row but not a step; after the winning step one
+    more row, ``End``, is written from the last observation."""
+    env = AlfredEnv(task, max_steps=max_steps)
+    recorder = _RecordingExpert(env, task, episode)
+    steps = 0
+
+    def on_step(_i: int, _observation: str, plan: str, result) -> None:
+        nonlocal steps
+        steps += plan != "End"
+        if result.won:
+            recorder.act(result.observation, final=True)
+
+    run_lockstep([(recorder, task)], max_steps, envs=[env], on_step=on_step, raise_errors=True)
+    return Episode(recorder.rows, env.won, steps, recorder.expert.instance_gotos)
 
 
 def expert_solves(task: Task, max_steps: int = 50) -> bool:

@@ -14,22 +14,18 @@ from deder_training.ros.bag_io import BagEpisode, write_bag
 
 
 def rollout(policy: Any, task: Any, max_steps: int) -> BagEpisode:
-    """One episode: o_0 from reset, then per step a_t = policy.act(o_t) executed by the simulator."""
-    from deder_training.sim.env import AlfredEnv
+    """One episode through the one runner (lockstep.run_lockstep): o_0 from reset, then per step
+    a_t = policy.act(o_t) executed by the simulator."""
+    from deder_training.lockstep import run_lockstep
 
-    env = AlfredEnv(task, max_steps=max_steps)
-    observation = env.reset()
-    policy.reset(task.description)
     episode = BagEpisode(task=task.description, task_id=task.task_id)
-    for _ in range(max_steps):
-        plan = policy.act(observation)
+
+    def on_step(_i: int, observation: str, plan: str, result: Any) -> None:
         episode.observations.append(observation)
         episode.reference_plans.append(plan)
-        result = env.step(plan)
-        observation = result.observation
-        if result.done:
-            episode.won = bool(result.won)
-            break
+        episode.won = bool(result.won)
+
+    run_lockstep([(policy, task)], max_steps, on_step=on_step, raise_errors=True)
     return episode
 
 
