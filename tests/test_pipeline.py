@@ -75,3 +75,22 @@ def test_ground_task_redoes_the_students_and_keeps_the_data_stages():
 
     plain, grounded = fingerprints(), fingerprints(ground_task=True)
     assert {n for n in plain if plain[n] != grounded[n]} == {"reasoner (seed 0)", "planner (seed 0)"}
+
+
+def test_training_stages_are_keyed_by_their_whole_distill_config():
+    """Each training stage's fingerprint is its whole DistillConfig (nested ReasonerConfig included): Φ_P's
+    own budget redoes only Φ_P, a Φ_R field redoes both, a result-neutral one (grad_accum) neither."""
+    from deder_training.distill import DistillConfig
+    from deder_training.pipeline import build_stages
+
+    def fingerprints(**kw) -> dict[str, str]:
+        return {s.name: s.fingerprint()["config_sha256"] for s, _ in build_stages(PipelineConfig(out="unused", **kw))}
+
+    base = fingerprints()
+    changed = lambda **kw: {n for n, h in fingerprints(**kw).items() if h != base[n]}  # noqa: E731
+    assert changed(planner_steps=7) == {"planner (seed 0)"}
+    assert changed(prompt_length=4) == {"reasoner (seed 0)", "planner (seed 0)"}
+    assert changed(grad_accum=2) == set()
+    neutral = DistillConfig(output_dir="a", progress=False, save_every=5, log_every=3, grad_accum=2)
+    assert neutral.fingerprint("reasoner") == DistillConfig().fingerprint("reasoner")
+    assert "reasoner" in DistillConfig().fingerprint("reasoner") and "planner" not in DistillConfig().fingerprint("reasoner")

@@ -36,6 +36,12 @@ Record = dict[str, Any]
 LR_SCHEDULES = ("constant", "cosine")
 
 
+#: DistillConfig fields that change no trained weight (same run, same result): not in a stage's fingerprint.
+RESULT_NEUTRAL = ("output_dir", "progress", "save_every", "log_every", "grad_accum", "device")
+#: Fields only the Φ_P loop reads: changing them never redoes Φ_R.
+PLANNER_ONLY = ("planner_steps", "planner_batch_size", "planner_rationales", "pretrained_gpt2", "planner")
+
+
 @dataclass
 class DistillConfig:
     """Settings of both distillation loops (one CLI layer parses this)."""
@@ -108,6 +114,21 @@ class DistillConfig:
         workers.check_precision(self.mixed_precision, self.device)
         if not 0.0 <= float(self.warmup_fraction) < 1.0:
             raise ValueError(f"DistillConfig.warmup_fraction must be in [0, 1), got {self.warmup_fraction!r}")
+
+    def fingerprint(self, phase: str) -> dict[str, Any]:
+        """What makes the ``phase`` loop's result (``reasoner`` / ``planner``): every field, the nested
+        ReasonerConfig and PlannerConfig included, except those that change no weights (where files go,
+        logging, checkpoint spacing, gradient-accumulation parts, the device) and, for Φ_R, Φ_P's own
+        fields. A field added later is part of it by default, so a cached stage never hides it."""
+        if phase not in ("reasoner", "planner"):
+            raise ValueError(f"DistillConfig.fingerprint: phase must be reasoner or planner, got {phase!r}")
+        data = asdict(self)
+        for name in RESULT_NEUTRAL:
+            data.pop(name)
+        if phase == "reasoner":
+            for name in PLANNER_ONLY:
+                data.pop(name)
+        return data
 
     def lr_at(self, step: int, steps: int) -> float:
         """Learning rate of optimizer step ``step`` (0-based) of a ``steps``-step loop; a pure function of

@@ -347,24 +347,20 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         # The resolved KGConfig, defaults included: a changed default (say, the pinned relations) redoes g.
         (Stage("kg", {"kg": asdict(kg_config)}, (expert_jsonl, rationales_jsonl), kg), d["kg"]),
     ]
-    train = {"size": config.size, "prompt_length": config.prompt_length, "batch_size": config.batch_size,
-             "lr": config.lr, "lr_schedule": config.lr_schedule}
-    if config.rationale_weights:  # only when set, so the paper's unweighted runs keep their fingerprints
-        train["rationale_weights"] = slot_weights(config)
-    if config.ground_task:  # likewise
-        train["ground_task"] = True
-    if config.mixed_precision != "no":  # likewise; workers and grad_accum change no result, so no fingerprint
-        train["mixed_precision"] = config.mixed_precision
-    plan_train = {**train, "planner_batch_size": distill.DistillConfig.planner_batch_size}
+    def fingerprint(phase: str, seed: int, steps: int) -> dict:
+        """The whole DistillConfig of a training stage (DistillConfig.fingerprint), its step count set."""
+        cfg = _distill_config(root, seed)
+        setattr(cfg, f"{phase}_steps", steps)
+        return cfg.fingerprint(phase)
+
     finals = []
     round_config = {"beta": config.dagger_beta, "fresh_tasks": config.dagger_fresh_tasks, "teacher": config.teacher,
                     "max_steps": config.max_steps, "kg": asdict(kg_config)}
     for seed in config.train_seeds:
         run_dir = root / f"seed{seed}"
-        stages.append((Stage(f"reasoner (seed {seed})", {**train, "seed": seed, "steps": config.reasoner_steps,
-                                                         "copy_pretrain_steps": config.copy_pretrain_steps},
+        stages.append((Stage(f"reasoner (seed {seed})", fingerprint("reasoner", seed, config.reasoner_steps),
                              (records_jsonl,), reasoner(seed), parallel=True), run_dir / "reasoner"))
-        stages.append((Stage(f"planner (seed {seed})", {**plan_train, "seed": seed, "steps": config.planner_steps},
+        stages.append((Stage(f"planner (seed {seed})", fingerprint("planner", seed, config.planner_steps),
                              (records_jsonl, run_dir / "reasoner" / "final"), planner(seed), parallel=True),
                        run_dir / "planner"))
         round_files: list[Path] = []
@@ -375,11 +371,11 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                                  (expert_tasks, *student), aggregate(seed, r, student)), here / "aggregate"))
             round_files = [*round_files, here / "aggregate" / "records.jsonl"]
             stages.append((Stage(f"reasoner (seed {seed}, round {r})",
-                                 {**train, "seed": seed, "steps": config.dagger_reasoner_steps},
+                                 fingerprint("reasoner", seed, config.dagger_reasoner_steps),
                                  (records_jsonl, *round_files, student[0]),
                                  reasoner(seed, round_files, student[0]), parallel=True), here / "reasoner"))
             stages.append((Stage(f"planner (seed {seed}, round {r})",
-                                 {**plan_train, "seed": seed, "steps": config.dagger_planner_steps},
+                                 fingerprint("planner", seed, config.dagger_planner_steps),
                                  (records_jsonl, *round_files, here / "reasoner" / "final", student[1]),
                                  planner(seed, round_files, student[1]), parallel=True), here / "planner"))
         finals += policy_parts(run_dir, config.dagger_rounds)
