@@ -2,11 +2,11 @@
 
 Each relay process subscribes to ``/bench/hop<i>`` and republishes on ``/bench/hop<i+1>`` the way the
 DeDer model nodes do: the subscription (a reentrant group) parks the message and kicks a
-``ros_glue.InferenceLane``, whose callback (in its own callback group) publishes. The client times publish -> receipt through the chain
-and each relay reports the CPU time it spent. Kinds:
+``deder_ros_common.lane.InferenceLane``, whose callback (in its own callback group) publishes. The client
+times publish -> receipt through the chain and each relay reports the CPU time it spent. Kinds:
 
 * ``stock``: rclpy's ``MultiThreadedExecutor`` (4 threads);
-* ``handoff``: ``deder_msgs_py.ros_glue.handoff_executor`` (4 threads, its leader/follower ``spin()``),
+* ``handoff``: ``deder_ros_common.executor.handoff_executor`` (4 threads, its leader/follower ``spin()``),
   what the nodes spin on;
 * ``single``: rclpy's ``SingleThreadedExecutor`` (the floor; no inference beside receipt).
 
@@ -30,7 +30,9 @@ import sys, time
 import rclpy
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from std_msgs.msg import String
-from deder_msgs_py.ros_glue import InferenceLane, LatestSlot, handoff_executor
+from deder_ros_common.executor import handoff_executor
+from deder_ros_common.lane import InferenceLane
+from deder_ros_common.slots import LatestSlot
 
 kind, src, dst = sys.argv[1:4]
 rclpy.init()

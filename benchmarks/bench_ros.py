@@ -121,7 +121,7 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
 
 ECHO_NODE = """
 import rclpy
-from deder_msgs_py.ros_glue import handoff_executor
+from deder_ros_common.executor import handoff_executor
 from std_msgs.msg import String
 rclpy.init()
 node = rclpy.create_node("bench_echo")

@@ -7,13 +7,12 @@
   <maintainer email="maintainers@deder-ros.invalid">DeDer on ROS 2 maintainers</maintainer>
   <license>MIT</license>
   <exec_depend>deder_msgs_py</exec_depend>
+  <exec_depend>deder_ros_common</exec_depend>
   <exec_depend>deder_pretrained</exec_depend>
   <exec_depend>deder_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>deder_reasoner_node</exec_depend>
-  <exec_depend>deder_kg_node</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

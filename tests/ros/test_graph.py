@@ -137,13 +137,14 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     limits, NaN or negative latencies, counts past 2**53, a stage named twice, an empty task or rationale
     set) is refused by the schemas' checks, counted per topic, and the stack keeps serving."""
     from deder_msgs_py.topics import KG_TOPIC, PLAN_INFO_TOPIC, RATIONALES_TOPIC
+    from deder_ros_common.qos import qos_profile
     from std_msgs.msg import String
 
-    from deder_msgs_py import ros_glue, typed
+    from deder_msgs_py import typed
 
     _, client = stack
     bad = _bad_typed_messages(random.Random(0))
-    pubs = {t: client.node.create_publisher(type(bad[t][0]), t, ros_glue.qos_profile(t))
+    pubs = {t: client.node.create_publisher(type(bad[t][0]), t, qos_profile(t))
             for t in (KG_TOPIC, RATIONALES_TOPIC, PLAN_INFO_TOPIC)}
     from deder_training.ros.graph import wait_until
 
@@ -279,15 +280,15 @@ def test_a_late_plan_reader_never_gets_the_previous_episodes_plan(stack, tasks) 
     """/deder/plan is latched: a reader joining mid-episode gets the current plan, but one joining after
     a new task and before its first plan gets nothing until that plan, and the reader that was there all
     along misses none of them."""
+    from deder_ros_common.qos import qos_profile
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from deder_msgs_py import ros_glue
     from deder_training.ros.graph import wait_until
     from deder_training.sim.env import AlfredEnv
 
     _, client = stack
-    qos: QoSProfile = ros_glue.qos_profile("/deder/plan")
+    qos: QoSProfile = qos_profile("/deder/plan")
     got: dict[str, list[str]] = {"early": [], "mid": [], "late": []}
     subs = {name: None for name in got}
 
@@ -327,12 +328,12 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     from deder_msgs_py.schemas import KnowledgeGraph
     from deder_msgs_py.topics import KG_TOPIC
     from deder_msgs_py.typed import to_msg
+    from deder_ros_common.qos import qos_profile
 
     from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
-    from deder_msgs_py import ros_glue
 
     _, client = stack
-    pub = client.node.create_publisher(KnowledgeGraphMsg, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
+    pub = client.node.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
     from deder_training.ros.graph import wait_until
 
     wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "reasoner subscription")

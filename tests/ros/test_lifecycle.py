@@ -15,7 +15,7 @@ import pytest
 import yaml
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from ros_harness import NODE_MODULES
-from test_packaging import _LAUNCH, prefix  # noqa: F401 - the colcon-style install fixture, for the launch test
+from test_packaging import _LAUNCH, STACK_LAUNCH, prefix  # noqa: F401 - the colcon-style install fixture, for the launch test
 
 from deder_training.ros.bringup import Bringup, stack_overrides
 from deder_training.ros.graph import GraphTimeout, StackClient, wait_until
@@ -206,8 +206,8 @@ def test_configure_after_cleanup_reloads_and_keeps_the_parameters(tiny_checkpoin
     """In one process: configure, activate, deactivate, cleanup, configure again succeeds (the decoding
     parameters are not declared twice and keep a value set meanwhile); autostart false starts unconfigured."""
     import rclpy
-    from deder_msgs_py.ros_glue import lifecycle_state
     from deder_planner_node.planner_node import PlannerNode
+    from deder_ros_common.lifecycle import lifecycle_state
     from rclpy.lifecycle import TransitionCallbackReturn
     from rclpy.parameter import Parameter
 
@@ -246,7 +246,7 @@ def test_stack_launch_file_shuts_down_when_a_configure_fails(prefix: Path, tiny_
     (policy / "planner" / "model.safetensors").write_bytes(b"not a safetensors file")
     env = ros_env(base=dict(os.environ, AMENT_PREFIX_PATH=os.pathsep.join(
         [str(prefix), os.environ.get("AMENT_PREFIX_PATH", sys.prefix)])))
-    launch_file = prefix / "share/deder_planner_node/launch/deder_stack.launch.py"
+    launch_file = prefix / STACK_LAUNCH
     out = subprocess.run([sys.executable, "-c", _LAUNCH, str(launch_file), f"checkpoint:={policy}"], env=env,
                          capture_output=True, text=True, timeout=240)  # ends by itself, or this times out
     text = out.stdout + out.stderr

@@ -1,5 +1,6 @@
 """``ros2 run`` / ``ros2 launch`` compatibility: a colcon-style install of each node package lays out the
-ament index, ``lib/<pkg>/<executable>``, config and launch files where ROS tools look for them."""
+ament index, ``lib/<pkg>/<executable>``, config and launch files where ROS tools look for them; the shared
+glue (deder_ros_common) and the stack's bring-up (deder_bringup) install beside them."""
 
 from __future__ import annotations
 
@@ -15,13 +16,15 @@ from deder_training.ros.graph import ros_env
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = {"deder_kg_node": "kg_node", "deder_reasoner_node": "reasoner_node", "deder_planner_node": "planner_node"}
+INSTALLED = ("deder_ros_common", *PACKAGES, "deder_bringup")  # what the prefix holds, in dependency order
+STACK_LAUNCH = "share/deder_bringup/launch/deder_stack.launch.py"
 
 
 @pytest.fixture(scope="module")
 def prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Install the node packages the way colcon's ament_python build does (setup.cfg honoured)."""
+    """Install the packages the way colcon's ament_python build does (setup.cfg honoured)."""
     prefix = tmp_path_factory.mktemp("install")
-    for package in PACKAGES:
+    for package in INSTALLED:
         build = tmp_path_factory.mktemp(f"build_{package}")
         subprocess.run(
             [sys.executable, "setup.py", "-q", "build", "--build-base", str(build), "install", "--prefix",
@@ -42,9 +45,16 @@ def test_ament_layout(prefix: Path, package: str) -> None:
     assert os.access(prefix / "lib" / package / node, os.X_OK)
 
 
+@pytest.mark.parametrize("package", ["deder_ros_common", "deder_bringup"])
+def test_support_packages_are_in_the_ament_index(prefix: Path, package: str) -> None:
+    assert (prefix / "share/ament_index/resource_index/packages" / package).is_file()
+    assert (prefix / "share" / package / "package.xml").is_file()
+
+
 def test_stack_launch_file_is_installed(prefix: Path) -> None:
-    launch = prefix / "share/deder_planner_node/launch/deder_stack.launch.py"
+    launch = prefix / STACK_LAUNCH
     py_compile.compile(str(launch), doraise=True)
+    assert not (prefix / "share/deder_planner_node/launch/deder_stack.launch.py").exists()  # bring-up's, not a node's
 
 
 def test_installed_executable_runs_and_fails_cleanly(prefix: Path, tmp_path: Path) -> None:
@@ -93,7 +103,7 @@ def test_stack_launch_file_under_real_launch(prefix: Path, tiny_checkpoint: Path
     import signal
     import time
 
-    launch_file = prefix / "share/deder_planner_node/launch/deder_stack.launch.py"
+    launch_file = prefix / STACK_LAUNCH
     env = ros_env(base=dict(os.environ, AMENT_PREFIX_PATH=os.pathsep.join(
         [str(prefix), os.environ.get("AMENT_PREFIX_PATH", sys.prefix)])))
     argv = [sys.executable, "-c", _LAUNCH, str(launch_file), f"checkpoint:={tiny_checkpoint}",
@@ -133,3 +143,45 @@ def test_stack_launch_file_under_real_launch(prefix: Path, tiny_checkpoint: Path
         clean = [line for line in lines if f"[{executable}-" in line and "process has finished cleanly" in line]
         assert clean, text[-3000:]
     assert len(_started(lines, "reasoner_node")) == (2 if respawn else 1), text[-3000:]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("package", sorted(PACKAGES))
+def test_node_launch_file_under_real_launch(prefix: Path, tiny_checkpoint: Path, tmp_path: Path, package: str) -> None:
+    """``ros2 launch <pkg> <node>.launch.py params_file:=...`` under Jazzy's ``launch``/``launch_ros`` (where a
+    ROS install provides them): the node serves (a managed one driven through configure and activate by the
+    shared lifecycle handlers), and a SIGINT to launch stops it cleanly."""
+    pytest.importorskip("launch_ros", reason="launch_ros comes with a ROS install, not from PyPI")
+    import signal
+    import time
+
+    import yaml
+
+    node = PACKAGES[package]
+    checkpoint = tiny_checkpoint if node == "kg_node" else tiny_checkpoint / node[:-5]
+    params = tmp_path / f"{node}.yaml"
+    params.write_text(yaml.safe_dump({node: {"ros__parameters": {"checkpoint": str(checkpoint)}}}))
+    env = ros_env(base=dict(os.environ, AMENT_PREFIX_PATH=os.pathsep.join(
+        [str(prefix), os.environ.get("AMENT_PREFIX_PATH", sys.prefix)])))
+    launch_file = prefix / "share" / package / "launch" / f"{node}.launch.py"
+    proc = subprocess.Popen([sys.executable, "-c", _LAUNCH, str(launch_file), f"params_file:={params}"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    try:
+        deadline = time.monotonic() + 180
+        while not any("ready" in line for line in lines):
+            assert time.monotonic() < deadline, "".join(lines[-40:])
+            line = proc.stdout.readline()
+            assert line, "launch ended early:\n" + "".join(lines[-40:])
+            lines.append(line)
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+        lines += rest.splitlines(keepends=True)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = "".join(lines)
+    assert any(f"[{node}-" in line and "process has finished cleanly" in line for line in lines), text[-3000:]
+    assert f"ready: {checkpoint.resolve()}" in text, text[-3000:]

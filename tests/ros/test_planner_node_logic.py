@@ -13,8 +13,8 @@ from deder_msgs_py.typed import to_msg
 def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_checkpoint: Path) -> None:
     """With the guard on and no KG ever received (rationales fed directly), a step takes the facts at
     once instead of waiting KG_WAIT_S; once KGs arrive, each step gets its own entities and avoided plan."""
-    from deder_msgs_py.ros_glue import lifecycle_state
     from deder_planner_node.planner_node import KG_WAIT_S, PlannerNode
+    from deder_ros_common.lifecycle import lifecycle_state
 
     rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tiny_checkpoint / 'planner'}"])
     node = PlannerNode()

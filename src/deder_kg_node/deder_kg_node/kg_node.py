@@ -14,16 +14,12 @@ action (``task_action``) start and end episodes beside ``/deder/task``.
 from __future__ import annotations
 
 import functools
-import hashlib
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import replace
-from pathlib import Path
 
-from deder_msgs_py.ros_glue import ParamSpec, StartupError
-from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError
+from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, text_problem
 from deder_msgs_py.topics import (
     KG_TOPIC,
     OBSERVATION_TOPIC,
@@ -32,6 +28,11 @@ from deder_msgs_py.topics import (
     START_EPISODE_SERVICE,
     TASK_TOPIC,
 )
+from deder_ros_common.entry import StartupError, exit_with, run_nodes
+from deder_ros_common.health import NodeHealth
+from deder_ros_common.parameters import declare_parameters
+from deder_ros_common.qos import qos_profile
+from deder_ros_common.subscriptions import subscribe_tasks
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -41,23 +42,12 @@ from deder_interfaces.msg import PlanInfo as PlanInfoMsg
 from deder_interfaces.srv import ReportOutcome, StartEpisode
 from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode import EpisodeKG
-from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
-from deder_kg_node.retrieval import DEFAULT_DELTA
+from deder_kg_node.graph import KGConfig
+from deder_kg_node.node_config import PARAMETERS, load_kg_config, retrieval_parameters
 from deder_kg_node.sequencer import Drop, StepSequencer
 from deder_kg_node.task_action import TaskActionServer
-from deder_msgs_py import ros_glue, typed
-
-PARAMETERS = {
-    "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",
-                            f"DederPolicy checkpoint dir whose {KG_CONFIG_FILE} to use ('' = KGConfig defaults)",
-                            read_only=True),
-    "plan_timeout_s": ParamSpec(10.0, ros_glue.positive_float, "how long observation t waits for plan t-1"),
-    "max_pending": ParamSpec(64, ros_glue.positive_int, "observations queued before the oldest are dropped"),
-    "diagnostics_period_s": ParamSpec(1.0, ros_glue.positive_float, "period of /diagnostics reports"),
-    "max_episode_steps": ParamSpec(50, ros_glue.positive_int, "plans a /deder/run_task goal issues at most when it sets no max_steps"),
-    "outcome_grace_s": ParamSpec(2.0, ros_glue.positive_float,
-                                 "after End or the last allowed plan, how long a /deder/run_task goal waits for /deder/report_outcome"),
-}
+from deder_kg_node.task_echoes import TaskEchoes
+from deder_msgs_py import typed
 
 
 def locked(method):
@@ -69,75 +59,35 @@ def locked(method):
     return run
 
 
-def _cosine(value: object) -> str | None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and -1.0 <= value <= 1.0
-    return None if ok else f"expected a cosine threshold in [-1, 1], got {value!r}"
-
-
-def retrieval_parameters(config: KGConfig) -> dict[str, ParamSpec]:
-    """V's knobs, declared after loading so their defaults are the checkpoint's KG config."""
-    # δ = None in a KGConfig means "the encoder's default"; a ROS parameter needs the number itself,
-    # and V gives the same result for None and that number.
-    delta = config.delta if config.delta is not None else DEFAULT_DELTA.get(config.encoder, 0.3)
-    return {
-        "delta": ParamSpec(float(delta), _cosine, "retrieval threshold δ of V (default: the checkpoint's)"),
-        "top_k": ParamSpec(config.top_k, ros_glue.positive_int, "most triples retrieved (default: the checkpoint's)"),
-        "encoder": ParamSpec(config.encoder, lambda v: None if v in ("minilm", "lexical") else f"expected minilm|lexical, got {v!r}",
-                             "relevance encoder of V (default: the checkpoint's)", read_only=True),
-    }
-
-
-def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
-    """The KGConfig training used (``<checkpoint>/kg_config.json``) and its identity string.
-
-    Raises:
-        FileNotFoundError / ValueError: missing directory or file, bad JSON, unknown or invalid fields.
-    """
-    if not checkpoint:
-        return KGConfig(), "kg-config-defaults"
-    path = Path(checkpoint) / KG_CONFIG_FILE
-    if not Path(checkpoint).is_dir():
-        raise FileNotFoundError(f"checkpoint directory {checkpoint!r} does not exist")
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing; not a DederPolicy checkpoint")
-    config = KGConfig.from_json_file(path)
-    text = path.read_text()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    return config, f"{Path(checkpoint).resolve()}@{digest}"
-
-
-ECHO_WINDOW_S = 5.0  # an announced task that has not come back by then never will
-
-
 class KgNode(Node):
     """The embodied KG of one episode at a time: U on every observation, V's subgraph per served step."""
 
     def __init__(self) -> None:
         super().__init__("kg_node")
-        self.params = ros_glue.declare_parameters(self, PARAMETERS)
+        self.params = declare_parameters(self, PARAMETERS)
         try:
             self.base_config, identity = load_kg_config(self.params["checkpoint"])
-            ros_glue.declare_parameters(self, retrieval_parameters(self.base_config), self.params)
+            declare_parameters(self, retrieval_parameters(self.base_config), self.params)
             make_encoder(self.params["encoder"])  # load E(.) now: a missing MiniLM fails start-up, not step 0
         except (OSError, ValueError, TypeError, RuntimeError) as err:
             raise StartupError(f"KG configuration from checkpoint {self.params['checkpoint']!r}: {err}") from err
         inference = MutuallyExclusiveCallbackGroup()  # the topic and service callbacks that touch graph state
         self.lock = threading.RLock()  # ... and the action's goal callbacks, which run in their own group
-        self.health = ros_glue.NodeHealth(
+        self.health = NodeHealth(
             self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
         )
         self.task = ""
         self.graph: EpisodeKG | None = None
         self.steps = StepSequencer(self.params)  # episode and step numbering, a_{t-1} before o_t
-        self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, ros_glue.qos_profile(KG_TOPIC))
-        self.task_pub = self.create_publisher(String, TASK_TOPIC, ros_glue.qos_profile(TASK_TOPIC))
-        self._echoes: deque[tuple[str, float]] = deque()  # (task, when) announced, not yet seen coming back
+        self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
+        self.task_pub = self.create_publisher(String, TASK_TOPIC, qos_profile(TASK_TOPIC))
+        self._echoes = TaskEchoes()  # tasks announced here, not yet seen coming back
         # The task subscriptions are created first so an executor that finds task and observation ready
         # together serves the task first.
-        ros_glue.subscribe_tasks(self, self.on_task, inference)
+        subscribe_tasks(self, self.on_task, inference)
         self.create_subscription(String, OBSERVATION_TOPIC, self.on_observation,
-                                 ros_glue.qos_profile(OBSERVATION_TOPIC), callback_group=inference)
-        self.create_subscription(PlanInfoMsg, PLAN_INFO_TOPIC, self.on_plan_info, ros_glue.qos_profile(PLAN_INFO_TOPIC),
+                                 qos_profile(OBSERVATION_TOPIC), callback_group=inference)
+        self.create_subscription(PlanInfoMsg, PLAN_INFO_TOPIC, self.on_plan_info, qos_profile(PLAN_INFO_TOPIC),
                                  callback_group=inference)
         self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
         self.create_service(StartEpisode, START_EPISODE_SERVICE, self.on_start_episode, callback_group=inference)
@@ -158,11 +108,7 @@ class KgNode(Node):
     @locked
     def on_task(self, msg: String) -> None:
         """A task on /deder/task starts a new episode (unless it is this node's own echo, below)."""
-        now = time.monotonic()
-        while self._echoes and now - self._echoes[0][1] > ECHO_WINDOW_S:
-            self._echoes.popleft()
-        if self._echoes and self._echoes[0][0] == msg.data:
-            self._echoes.popleft()
+        if self._echoes.is_echo(msg.data, time.monotonic()):
             return
         self.begin_episode(msg.data, TASK_TOPIC)
 
@@ -170,7 +116,7 @@ class KgNode(Node):
         """Publish a task that started an episode here (service, action) on /deder/task, so the rest of
         the graph (the planner withdraws its latched plan, recorders log it) sees every episode start
         the same way; the copy that comes back to this node's own task subscription is skipped."""
-        self._echoes.append((task, time.monotonic()))
+        self._echoes.announced(task, time.monotonic())
         self.task_pub.publish(String(data=task))
 
     @locked
@@ -187,7 +133,7 @@ class KgNode(Node):
     def begin_episode(self, task: str, source: str) -> str | None:
         """A new task starts a new episode: empty graph, step 0, no previous plan. Returns why the task
         was refused (counted as a rejection on ``source``), or None."""
-        problem = ros_glue.text_problem(task, MAX_TEXT_CHARS)
+        problem = text_problem(task, MAX_TEXT_CHARS)
         if problem:
             self.health.reject(source, problem)
             return problem
@@ -223,7 +169,7 @@ class KgNode(Node):
     @locked
     def on_observation(self, msg: String) -> None:
         """Number the observation within the episode and queue it for U and V."""
-        problem = ros_glue.text_problem(msg.data, MAX_TEXT_CHARS)
+        problem = text_problem(msg.data, MAX_TEXT_CHARS)
         if problem:
             self.health.reject(OBSERVATION_TOPIC, problem)
             return
@@ -290,7 +236,7 @@ class KgNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """``ros2 run deder_kg_node kg_node`` / ``python -m deder_kg_node.kg_node``."""
-    ros_glue.exit_with(ros_glue.run_nodes([KgNode], args if args is not None else sys.argv))
+    exit_with(run_nodes([KgNode], args if args is not None else sys.argv))
 
 
 if __name__ == "__main__":

@@ -1,19 +1,9 @@
 """ros2 launch deder_kg_node kg_node.launch.py [params_file:=...]: one kg_node with its shipped parameters."""
 
-from pathlib import Path
-
-from ament_index_python.packages import get_package_share_directory
+from deder_ros_common.launch_files import node_launch_description
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
 
 
 def generate_launch_description() -> LaunchDescription:
     """The node, reading config/kg_node.yaml unless another params file is given."""
-    default = str(Path(get_package_share_directory("deder_kg_node")) / "config" / "kg_node.yaml")
-    return LaunchDescription([
-        DeclareLaunchArgument("params_file", default_value=default, description="ROS params file for kg_node"),
-        Node(package="deder_kg_node", executable="kg_node", name="kg_node", output="screen",
-             parameters=[LaunchConfiguration("params_file")]),
-    ])
+    return node_launch_description("deder_kg_node", "kg_node", managed=False)

@@ -2,7 +2,8 @@
 and ``NodeStatus`` (diagnostics), with codecs that reject bad payloads with a precise reason.
 
 Wire form: one compact JSON object ``{"kind": ..., "version": ..., <fields>}``. Decoding never raises
-anything but :class:`PayloadError`, whatever the input (checked by property-based tests).
+anything but :class:`PayloadError`, whatever the input (checked by property-based tests). The plain-text
+payloads (task, observation) are checked by :func:`text_problem`.
 """
 
 from __future__ import annotations
@@ -27,6 +28,19 @@ class PayloadError(ValueError):
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
+
+
+def text_problem(text: Any, max_chars: int = MAX_TEXT_CHARS) -> str | None:
+    """Why a plain-text payload (task, observation) is unusable, or None when it is fine."""
+    if not isinstance(text, str):
+        return f"expected text, got {type(text).__name__}"
+    if not text.strip():
+        return "empty text"
+    if len(text) > max_chars:
+        return f"{len(text)} characters exceeds the limit of {max_chars}"
+    if "\x00" in text:
+        return "text contains a NUL character"
+    return None
 
 
 def _text(name: str, value: Any, max_chars: int = MAX_TEXT_CHARS) -> str:

@@ -1,6 +1,6 @@
 """Topic names, payload kinds and QoS of the DeDer runtime graph, as plain data (docs/ros.md prints them as a table).
 
-The nodes build rclpy QoS profiles from these descriptions (``deder_msgs_py.ros_glue.qos_profile``), so
+The nodes build rclpy QoS profiles from these descriptions (``deder_ros_common.qos.qos_profile``), so
 the table below is the single place a topic's name or QoS is decided.
 """
 

@@ -15,6 +15,7 @@ from deder_msgs_py.schemas import (
     RationaleSet,
     decode,
     encode,
+    text_problem,
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -137,3 +138,11 @@ def test_kg_payload_without_entities_still_decodes() -> None:
     data["entities"] = ["Apple", 3]
     with pytest.raises(PayloadError, match=r"entities\[1\]"):
         decode("kg", json.dumps(data))
+
+
+def test_text_problem_reasons() -> None:
+    assert text_problem("You arrive at loc 3.", 100) is None
+    assert text_problem("   ", 100) == "empty text"
+    assert "exceeds" in text_problem("x" * 101, 100)
+    assert "NUL" in text_problem("a\x00b", 100)
+    assert "expected text" in text_problem(3, 100)

@@ -23,7 +23,7 @@ from deder_msgs_py.topics import (
     TASK_TOPIC,
 )
 
-from deder_msgs_py import ros_glue, typed
+from deder_msgs_py import typed
 
 
 class GraphTimeout(TimeoutError):
@@ -59,6 +59,7 @@ class PrivateNode:
 
     def __init__(self, name: str, domain_id: int | None = None) -> None:
         import rclpy
+        from deder_ros_common.entry import shutdown_quietly
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
@@ -69,7 +70,7 @@ class PrivateNode:
             self.executor = SingleThreadedExecutor(context=self.context)
             self.executor.add_node(self.node)
         except BaseException:
-            ros_glue.shutdown_quietly(self.context)
+            shutdown_quietly(self.context)
             raise
         self._thread: threading.Thread | None = None
 
@@ -86,9 +87,11 @@ class PrivateNode:
 
     def close(self) -> None:
         """Stop spinning and release the context."""
+        from deder_ros_common.entry import shutdown_quietly
+
         self.executor.shutdown()
         self.node.destroy_node()
-        ros_glue.shutdown_quietly(self.context)
+        shutdown_quietly(self.context)
         if self._thread is not None:
             self._thread.join(timeout=5)
 
@@ -109,6 +112,7 @@ class StackClient:
     """A node that feeds the stack and records its ``/deder/plan_info`` replies; spins in a thread."""
 
     def __init__(self, name: str = "deder_client", domain_id: int | None = None) -> None:
+        from deder_ros_common.qos import qos_profile
         from diagnostic_msgs.msg import DiagnosticArray
         from std_msgs.msg import String
 
@@ -119,14 +123,14 @@ class StackClient:
         self._StartEpisode = StartEpisode
         self._private = PrivateNode(name, domain_id)
         self.context, self.node = self._private.context, self._private.node
-        self.task_pub = self.node.create_publisher(String, TASK_TOPIC, ros_glue.qos_profile(TASK_TOPIC))
-        self.obs_pub = self.node.create_publisher(String, OBSERVATION_TOPIC, ros_glue.qos_profile(OBSERVATION_TOPIC))
+        self.task_pub = self.node.create_publisher(String, TASK_TOPIC, qos_profile(TASK_TOPIC))
+        self.obs_pub = self.node.create_publisher(String, OBSERVATION_TOPIC, qos_profile(OBSERVATION_TOPIC))
         self.replies: list[Reply] = []
         self.diagnostics: dict[str, dict[str, str]] = {}  # node name -> latest key/values
         self.bad_replies = 0
         self._cond = threading.Condition()
         self.plan_sub = self.node.create_subscription(
-            PlanInfo, PLAN_INFO_TOPIC, self._on_plan, ros_glue.qos_profile(PLAN_INFO_TOPIC))
+            PlanInfo, PLAN_INFO_TOPIC, self._on_plan, qos_profile(PLAN_INFO_TOPIC))
         self.start_client = self.node.create_client(StartEpisode, START_EPISODE_SERVICE)
         self.diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
         self._private.spin_in_background()

@@ -20,7 +20,6 @@ from typing import Any
 from deder_msgs_py.topics import KG, OBSERVATION, PLAN, PLAN_INFO, RATIONALES, TASK, TopicSpec
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from deder_msgs_py import ros_glue
 from deder_training.ros.bag_io import BAG_VERSION, bag_qos, deder_typestore
 from deder_training.ros.graph import PrivateNode, wait_until
 
@@ -77,9 +76,11 @@ class GraphRecorder:
             raise
         self.context, self.node = self._private.context, self._private.node
         try:
+            from deder_ros_common.qos import qos_profile, volatile
+
             self.subscriptions = {}
             for spec in self.topics.values():
-                qos = ros_glue.volatile(ros_glue.qos_profile(spec.name))
+                qos = volatile(qos_profile(spec.name))
                 qos.depth = max(qos.depth, RECORD_DEPTH)
                 self.subscriptions[spec.name] = self.node.create_subscription(
                     _message_class(spec.msg_type), spec.name,

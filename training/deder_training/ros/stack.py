@@ -6,7 +6,7 @@ Usage: ``python -m deder_training.ros.stack --ros-args --params-file kg.yaml --p
 ReasonerNode and PlannerNode are lifecycle nodes: with ``autostart`` true they come up active in the
 constructor (a bad checkpoint exits 1); ``Bringup`` passes ``autostart: false`` and drives their
 ``/reasoner_node/change_state`` and ``/planner_node/change_state`` services, served by this process's
-executor like any other callback (one checkpoint load at a time: ``ros_glue.CHECKPOINT_LOAD_LOCK``).
+executor like any other callback (one checkpoint load at a time: ``deder_ros_common.lifecycle.CHECKPOINT_LOAD_LOCK``).
 """
 
 from __future__ import annotations
@@ -16,15 +16,14 @@ import sys
 from deder_kg_node.kg_node import KgNode
 from deder_planner_node.planner_node import PlannerNode
 from deder_reasoner_node.reasoner_node import ReasonerNode
-
-from deder_msgs_py import ros_glue
+from deder_ros_common.entry import exit_with, run_nodes
 
 
 def main(args: list[str] | None = None) -> None:
     """Spin the three nodes in this process; exits non-zero when any of them cannot start."""
     # Each node's inference has its own callback group, so three threads let the stages overlap.
-    code = ros_glue.run_nodes([KgNode, ReasonerNode, PlannerNode], args if args is not None else sys.argv, threads=4)
-    ros_glue.exit_with(code)
+    code = run_nodes([KgNode, ReasonerNode, PlannerNode], args if args is not None else sys.argv, threads=4)
+    exit_with(code)
 
 
 if __name__ == "__main__":

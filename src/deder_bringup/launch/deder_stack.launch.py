@@ -1,4 +1,4 @@
-"""ros2 launch deder_planner_node deder_stack.launch.py checkpoint:=<DederPolicy dir> [respawn:=true]
+"""ros2 launch deder_bringup deder_stack.launch.py checkpoint:=<DederPolicy dir> [respawn:=true]
 
 The same graph ``deder up`` starts on a pip-only install: kg_node, reasoner_node and planner_node, each
 with its package's config/<node>.yaml, the checkpoint directories filled in from one DederPolicy dir.
@@ -17,27 +17,18 @@ respawned, like kg_node). Launch cannot re-drive a respawned node reliably: the 
 ``wait_for_service`` passes at once, the request goes to the dead server, and launch_ros waits for its
 answer without a timeout (seen with launch_ros 0.26, Jazzy: the respawned node stayed unconfigured).
 
-The lifecycle pattern is launch_ros's own (Jazzy): ``launch_ros.actions.LifecycleNode``, a
-``launch_ros.events.lifecycle.ChangeState`` event emitted for it, and ``launch_ros.event_handlers.
-OnStateTransition`` to react to its transitions -- launch_ros@jazzy ``examples/lifecycle_pub_sub_launch.py``;
-https://docs.ros.org/en/jazzy/p/launch_ros/launch_ros.events.lifecycle.html and
-https://docs.ros.org/en/jazzy/p/launch_ros/launch_ros.actions.lifecycle_transition.html (which lists the
-configure transition as configuring -> inactive, so a failed one is configuring -> unconfigured).
+The lifecycle pattern is launch_ros's own (Jazzy), shared with the per-node launch files:
+``deder_ros_common.launch_files.lifecycle_handlers``, whose docstring names the references.
 """
 
-from pathlib import Path
-
-import lifecycle_msgs.msg
-from ament_index_python.packages import get_package_share_directory
+from deder_ros_common.launch_files import lifecycle_handlers, shipped_params
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
 from launch.conditions import UnlessCondition
-from launch.event_handlers import OnProcessExit, OnProcessStart
-from launch.events import Shutdown, matches_action
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import LifecycleNode, Node
-from launch_ros.event_handlers import OnStateTransition
-from launch_ros.events.lifecycle import ChangeState
 
 NODES = (  # (package, executable, checkpoint sub-directory or None for the policy directory itself)
     ("deder_kg_node", "kg_node", None),
@@ -47,32 +38,6 @@ NODES = (  # (package, executable, checkpoint sub-directory or None for the poli
 MANAGED = {"reasoner_node", "planner_node"}  # lifecycle nodes: configured, then activated, by launch
 
 RESPAWN_DELAY_S = 2.0  # launch takes a float here, not a substitution
-
-
-def _config(package: str, node: str) -> str:
-    return str(Path(get_package_share_directory(package)) / "config" / f"{node}.yaml")
-
-
-def lifecycle_handlers(node: LifecycleNode, executable: str, condition: UnlessCondition) -> list:
-    """Configure ``node`` once its process has started, activate it on reaching inactive, and shut the
-    launch down when its configure fails (the node logs why, then stays unconfigured)."""
-
-    def change(transition_id: int) -> EmitEvent:
-        return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node), transition_id=transition_id))
-
-    return [
-        # On the process start, not at launch start: the ChangeState then waits for a process that exists.
-        RegisterEventHandler(OnProcessStart(
-            target_action=node, on_start=[change(lifecycle_msgs.msg.Transition.TRANSITION_CONFIGURE)]),
-            condition=condition),
-        RegisterEventHandler(OnStateTransition(
-            target_lifecycle_node=node, start_state="configuring", goal_state="inactive",
-            entities=[change(lifecycle_msgs.msg.Transition.TRANSITION_ACTIVATE)]), condition=condition),
-        RegisterEventHandler(OnStateTransition(
-            target_lifecycle_node=node, start_state="configuring", goal_state="unconfigured",
-            entities=[LogInfo(msg=f"{executable} failed to configure (its log says why); shutting down"),
-                      EmitEvent(event=Shutdown(reason=f"{executable} failed to configure"))]), condition=condition),
-    ]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -85,7 +50,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="restart a node that dies instead of shutting the stack down"),
     ]
     for package, executable, sub in NODES:
-        params = [_config(package, executable), {"checkpoint": ckpt if sub is None else PathJoinSubstitution([ckpt, sub])}]
+        params = [shipped_params(package, executable), {"checkpoint": ckpt if sub is None else PathJoinSubstitution([ckpt, sub])}]
         common = dict(package=package, executable=executable, name=executable, output="screen",
                       respawn=respawn, respawn_delay=RESPAWN_DELAY_S)
         if executable in MANAGED:  # launch drives the transitions unless respawn:=true (see above)

@@ -1,0 +1,61 @@
+"""kg_node's parameters and the KG configuration it serves: the ``kg_config.json`` a checkpoint was trained
+with, and V's knobs declared from it. Plain logic, no rclpy."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from deder_ros_common.param_spec import ParamSpec, positive_float, positive_int
+
+from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
+from deder_kg_node.retrieval import DEFAULT_DELTA
+
+PARAMETERS = {
+    "checkpoint": ParamSpec("", lambda v: None if isinstance(v, str) else "expected a path",
+                            f"DederPolicy checkpoint dir whose {KG_CONFIG_FILE} to use ('' = KGConfig defaults)",
+                            read_only=True),
+    "plan_timeout_s": ParamSpec(10.0, positive_float, "how long observation t waits for plan t-1"),
+    "max_pending": ParamSpec(64, positive_int, "observations queued before the oldest are dropped"),
+    "diagnostics_period_s": ParamSpec(1.0, positive_float, "period of /diagnostics reports"),
+    "max_episode_steps": ParamSpec(50, positive_int, "plans a /deder/run_task goal issues at most when it sets no max_steps"),
+    "outcome_grace_s": ParamSpec(2.0, positive_float,
+                                 "after End or the last allowed plan, how long a /deder/run_task goal waits for /deder/report_outcome"),
+}
+
+
+def _cosine(value: object) -> str | None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and -1.0 <= value <= 1.0
+    return None if ok else f"expected a cosine threshold in [-1, 1], got {value!r}"
+
+
+def retrieval_parameters(config: KGConfig) -> dict[str, ParamSpec]:
+    """V's knobs, declared after loading so their defaults are the checkpoint's KG config."""
+    # δ = None in a KGConfig means "the encoder's default"; a ROS parameter needs the number itself,
+    # and V gives the same result for None and that number.
+    delta = config.delta if config.delta is not None else DEFAULT_DELTA.get(config.encoder, 0.3)
+    return {
+        "delta": ParamSpec(float(delta), _cosine, "retrieval threshold δ of V (default: the checkpoint's)"),
+        "top_k": ParamSpec(config.top_k, positive_int, "most triples retrieved (default: the checkpoint's)"),
+        "encoder": ParamSpec(config.encoder, lambda v: None if v in ("minilm", "lexical") else f"expected minilm|lexical, got {v!r}",
+                             "relevance encoder of V (default: the checkpoint's)", read_only=True),
+    }
+
+
+def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
+    """The KGConfig training used (``<checkpoint>/kg_config.json``) and its identity string.
+
+    Raises:
+        FileNotFoundError / ValueError: missing directory or file, bad JSON, unknown or invalid fields.
+    """
+    if not checkpoint:
+        return KGConfig(), "kg-config-defaults"
+    path = Path(checkpoint) / KG_CONFIG_FILE
+    if not Path(checkpoint).is_dir():
+        raise FileNotFoundError(f"checkpoint directory {checkpoint!r} does not exist")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing; not a DederPolicy checkpoint")
+    config = KGConfig.from_json_file(path)
+    text = path.read_text()
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    return config, f"{Path(checkpoint).resolve()}@{digest}"

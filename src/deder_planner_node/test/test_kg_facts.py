@@ -1,0 +1,30 @@
+"""KgFacts: the KG facts of recent steps, waited for by the inference (plain logic)."""
+
+import threading
+import time
+
+from deder_planner_node.kg_facts import KgFacts
+
+
+def test_facts_are_kept_per_step_up_to_capacity() -> None:
+    facts = KgFacts(capacity=2)
+    assert len(facts) == 0 and facts.wait(0, 0, 0.0) is None
+    facts.add(0, 0, {"Pen"}, [])
+    facts.add(0, 1, {"Pen", "Desk"}, ["GotoLocation Desk"])
+    facts.add(0, 2, {"Mug"}, [])
+    assert len(facts) == 2 and facts.wait(0, 0, 0.0) is None  # the oldest step went
+    assert facts.wait(0, 1, 0.0) == ({"Pen", "Desk"}, ["GotoLocation Desk"])
+    facts.clear()
+    assert len(facts) == 0
+
+
+def test_a_waiting_step_wakes_when_its_facts_arrive() -> None:
+    facts = KgFacts()
+    adder = threading.Thread(target=facts.add, args=(1, 3, {"Apple"}, []))  # the KG callback, another group
+    started = time.monotonic()
+    adder.start()
+    try:
+        assert facts.wait(1, 3, 5.0) == ({"Apple"}, [])
+    finally:
+        adder.join()
+    assert time.monotonic() - started < 4.0  # woken, not timed out

@@ -1,0 +1,17 @@
+"""rclpy glue shared by the three DeDer nodes, one concern per module.
+
+- ``qos``: rclpy QoS profiles built from ``deder_msgs_py.topics``.
+- ``subscriptions``: ``/deder/task`` read with both durabilities, each sample handled once.
+- ``param_spec``: ``ParamSpec`` and its validators (plain data, no rclpy).
+- ``parameters``: declaring and validating a node's parameters, at start-up and on every later set.
+- ``health``: ``NodeHealth``, the traffic counts a node publishes on ``/diagnostics``.
+- ``slots``: the (episode, step) gate and the latest-input slot (plain logic, no rclpy).
+- ``lane``: ``InferenceLane``, a node's inference callback group entered directly when idle.
+- ``executor``: ``handoff_executor``, the leader/follower multi-threaded executor the nodes spin on.
+- ``entry``: ``StartupError`` and the Jazzy entry-point shape (``run_nodes``, ``exit_with``).
+- ``lifecycle``: helpers for managed nodes (state label, autostart, failed transitions, /diagnostics).
+- ``managed_node``: ``ManagedPolicyNode``, the lifecycle of a node that serves one policy checkpoint.
+- ``launch_files``: what the per-node launch files share (needs Jazzy's ``launch`` / ``launch_ros``).
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,73 @@
+"""``InferenceLane``: a model node's inference callback in its own callback group, entered directly by the
+receiving thread when idle; ``drain_lane`` stops it serving."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+
+
+class InferenceLane:
+    """A node's inference callback in its own mutually exclusive callback group, entered directly.
+
+    The receiving subscription parks its input (in a ``slots.LatestSlot``) and calls :meth:`kick`. When
+    the lane's group is idle, the receiving thread enters that group itself, exactly as the executor
+    would (``beginning_execution`` / ``ending_execution``), and runs the inference at once. When the group
+    is busy, the lane's guard condition is triggered and the executor dispatches the inference as soon as
+    the group frees. Either way inference never runs twice at once and always takes the newest input.
+
+    Why: dispatching through the guard condition costs one more executor round per model hop. Measured
+    with ``benchmarks/bench_ros.py``, three runs each, alternating: e2e minus stage time was 5.2–6.4 ms
+    inline against 6.7–8.3 ms dispatched (three processes), and 4.5–5.6 against 7.6–8.0 ms (single process).
+    The receiving subscription belongs in a reentrant group (:attr:`receipt`), so inputs that arrive
+    while an inline inference runs are still received, checked, counted and parked.
+    """
+
+    def __init__(self, node: Any, callback: Callable[[], None], pending: Callable[[], bool]) -> None:
+        self.group = MutuallyExclusiveCallbackGroup()
+        self.receipt = ReentrantCallbackGroup()
+        self._callback = callback
+        self._pending = pending
+        self.guard = node.create_guard_condition(callback, self.group)
+        self.inline = 0  # inferences started directly by kick()
+        self.dispatched = 0  # kicks that found the group busy and left it to the executor
+
+    def kick(self) -> None:
+        """Run the inference now if the lane is idle, else have the executor run it when it frees."""
+        if not self.group.beginning_execution(self.guard):
+            self.dispatched += 1
+            self.guard.trigger()
+            return
+        self.inline += 1
+        try:
+            self._callback()
+        finally:
+            self.group.ending_execution(self.guard)
+            if self._pending():  # parked while this ran; the executor may have skipped the busy group
+                self.guard.trigger()
+
+    def counts(self) -> list[tuple[str, str]]:
+        """How inferences were started so far, as /diagnostics key-value pairs (a NodeHealth source)."""
+        return [("lane_inline", str(self.inline)), ("lane_dispatched", str(self.dispatched))]
+
+
+def drain_lane(lane: InferenceLane, take: Callable[[], Any], timeout_s: float = 30.0) -> bool:
+    """Stop serving: drop the parked input (``take``) and wait until an inference in flight has ended.
+
+    Called after the receiving subscriptions are gone (deactivate), so nothing new is parked; holds the
+    lane's group for an instant once it is free, which is when no inference runs. Returns False when an
+    inference was still running after ``timeout_s`` (the caller logs it; its result is not published,
+    the lifecycle publishers being off by then).
+    """
+    take()
+    deadline = time.monotonic() + timeout_s
+    while not lane.group.beginning_execution(lane.guard):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)  # polls the group's state, bounded by timeout_s
+    lane.group.ending_execution(lane.guard)
+    take()  # a kick that raced the subscription's destruction
+    return True

@@ -1,0 +1,46 @@
+"""InferenceLane: inline when idle, left to the executor when busy, never two inferences at once."""
+
+import threading
+
+from deder_ros_common.lane import InferenceLane
+from deder_ros_common.slots import LatestSlot
+
+
+def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_executor, spin_until) -> None:
+    """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
+    runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""
+    node, executor = node_and_executor
+    slot, served, threads = LatestSlot(), [], []
+    busy, release, running = threading.Event(), threading.Event(), threading.Lock()
+
+    def infer() -> None:
+        assert running.acquire(blocking=False), "two inferences at once"
+        try:
+            item = slot.take()
+            if item is None:
+                return
+            threads.append(threading.current_thread().name)
+            if item == "slow":
+                busy.set()
+                assert release.wait(5.0)
+            served.append(item)
+        finally:
+            running.release()
+
+    lane = InferenceLane(node, infer, slot.pending)
+    slot.offer(0, 0, "first")
+    lane.kick()  # idle: served before kick() returns, on this thread
+    assert served == ["first"] and threads == [threading.current_thread().name] and lane.inline == 1
+
+    slot.offer(0, 1, "slow")
+    worker = threading.Thread(target=lane.kick, name="receipt")
+    worker.start()
+    assert busy.wait(5.0)
+    slot.offer(0, 2, "newer")
+    lane.kick()  # busy: handed to the executor
+    assert lane.dispatched == 1 and served == ["first"]
+    release.set()
+    worker.join(5.0)
+    spin_until(executor, lambda: served == ["first", "slow", "newer"])
+    assert threads[-1] != threading.current_thread().name and threads[-1] != "receipt"  # an executor worker
+    assert dict(lane.counts()) == {"lane_inline": "2", "lane_dispatched": "1"}
