@@ -70,7 +70,7 @@ def test_policies_follow_the_protocol_and_bad_policies_are_contained(cats):
     assert evaluate(make_policy_factory("broken"), [task], seeds=[0], max_steps=2).sr_mean == 0.0
     with pytest.raises(ValueError, match="unknown policy"):
         make_policy_factory("no-such-policy")
-    with pytest.raises(FileNotFoundError, match="no reasoner checkpoint"):
+    with pytest.raises(FileNotFoundError, match="not a DederPolicy directory"):
         make_policy_factory(str(cats[1]))  # a directory without checkpoints
     with pytest.raises(ValueError, match="at least one seed"):
         evaluate(make_policy_factory("expert"), [task], seeds=[])

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 from deder_msgs_py.schemas import PayloadError
 
+from deder_training.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
 from deder_training.ros.graph import StackClient, ros_env
-from deder_training.ros.layout import load_policy
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 MAX_STEPS = 6

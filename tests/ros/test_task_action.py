@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from deder_training.policy_dir import load_policy
 from deder_training.ros.bringup import Bringup, stack_overrides
 from deder_training.ros.graph import StackClient, ros_env, wait_until
-from deder_training.ros.layout import load_policy
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 MAX_STEPS = 5

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from deder_training.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
 from deder_training.ros.graph import StackClient, ros_env
-from deder_training.ros.layout import load_policy
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -140,7 +140,7 @@ def test_a_pipeline_output_folder_resolves_to_its_first_seeds_policy(tiny_checkp
     of the lowest seed; a folder with none of the layouts is named in the error."""
     import shutil
 
-    from deder_training.ros.layout import resolve
+    from deder_training.policy_dir import resolve
 
     run = tmp_path / "runs" / "default"
     for seed in (2, 0):

@@ -32,21 +32,12 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
 
 
 def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None) -> PolicyFactory:
-    """A DederPolicy factory from ``spec``: a folder with ``reasoner/`` and ``planner/`` checkpoints."""
-    root = Path(spec)
-    dirs = {}
-    for part in ("reasoner", "planner"):
-        found = [d for d in (root / part / "final", root / part) if (d / "config.json").exists()]
-        if not found:
-            raise FileNotFoundError(f"{root}: no {part} checkpoint (looked for {part}/final/ and {part}/ "
-                                    "with config.json); train one with `deder pipeline`")
-        dirs[part] = found[0]
-    kg_config = None
-    from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
+    """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.policy_dir
+    resolves), served with the KG config it was trained with."""
+    from deder_training.policy_dir import resolve
 
-    if (root / KG_CONFIG_FILE).is_file():  # an exported policy: serve it with the KG it was trained on
-        kg_config = KGConfig.from_json_file(root / KG_CONFIG_FILE)
-    return checkpoint_factory(dirs["reasoner"], dirs["planner"], kg_config, constrained, guard)
+    parts = resolve(spec)
+    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, constrained, guard)
 
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,

@@ -13,9 +13,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from deder_kg_node.episode import EpisodeKG
-from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
+from deder_kg_node.graph import KGConfig
 from tqdm.auto import tqdm
 
+from deder_training.policy_dir import export_policy, policy_parts
 from deder_training.stages import Stage, run_stage
 
 
@@ -414,26 +415,6 @@ def teacher_fingerprint(config: PipelineConfig) -> dict:
     resolved = TeacherConfig.from_dict(teacher_config(config))
     model = resolved.resolved_model() if config.teacher == "openai" else resolved.model
     return {"teacher": config.teacher, "model": model, "wave": config.teacher_concurrency}
-
-
-def policy_parts(run_dir: Path, round_index: int) -> tuple[Path, Path]:
-    """(Φ_R, Φ_P) final checkpoints of one training seed after ``round_index`` aggregation rounds."""
-    base = run_dir if round_index == 0 else run_dir / f"round{round_index}"
-    return base / "reasoner" / "final", base / "planner" / "final"
-
-
-def export_policy(run_dir: Path, kg_config: KGConfig, round_index: int = 0) -> Path:
-    """``run_dir/policy``: the DederPolicy layout ``deder up --checkpoint`` and ``deder eval`` load
-    (``kg_config.json`` + links to the final Φ_R and Φ_P checkpoints of the last aggregation round)."""
-    policy = run_dir / "policy"
-    policy.mkdir(exist_ok=True)
-    (policy / KG_CONFIG_FILE).write_text(json.dumps(kg_config.to_dict(), indent=2))
-    for part, target in zip(("reasoner", "planner"), policy_parts(run_dir, round_index), strict=True):
-        link = policy / part
-        if link.is_symlink() or link.exists():
-            link.unlink()
-        link.symlink_to(Path("..") / target.relative_to(run_dir), target_is_directory=True)
-    return policy
 
 
 def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> Path:

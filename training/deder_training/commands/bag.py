@@ -70,7 +70,7 @@ def policy_factory(spec: str):  # noqa: ANN201 - returns a callable task -> Poli
         from deder_training.ros.bag_record import expert_policy
 
         return expert_policy
-    from deder_training.ros.layout import load_policy
+    from deder_training.policy_dir import load_policy
 
     policy = load_policy(spec)
     return lambda task: policy
