@@ -14,4 +14,9 @@
 - ``launch_files``: what the per-node launch files share (needs Jazzy's ``launch`` / ``launch_ros``).
 """
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:  # installed metadata: the repository's VERSION (a ROS package's package.xml repeats it)
+    __version__ = version("deder_ros_common")
+except PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
