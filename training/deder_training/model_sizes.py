@@ -40,7 +40,7 @@ class SizePreset:
 
 SIZES: dict[str, SizePreset] = {
     # About 2.3M (T5) + 0.9M (GPT-2) parameters plus the embeddings of the domain vocabulary. Two layers,
-    # not three: the decode loop is overhead-bound, and 3 -> 2 layers measured 62 -> 56 ms CPU per step.
+    # not three: the decode loop is overhead-bound, so a layer less is a faster step (docs/RESULTS.md).
     "tiny": SizePreset(
         t5=dict(d_model=192, d_kv=48, d_ff=768, num_layers=2, num_decoder_layers=2, num_heads=4),
         gpt2=dict(n_embd=192, n_layer=2, n_head=4, n_positions=320),

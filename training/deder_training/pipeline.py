@@ -65,13 +65,13 @@ class PipelineConfig:
     """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
     in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
     planner_steps: int = 1500
-    """Optimizer steps of the Φ_P loop (batch 32; 600 steps of 8 left Φ_P copying the wrong object out of
-    right rationales: plan accuracy on Φ_R's rationales 0.43 at 600 x 8, 0.87 at 2000 x 32)."""
+    """Optimizer steps of the Φ_P loop (batch 32; fewer, smaller steps left Φ_P copying the wrong object
+    out of right rationales: docs/RESULTS.md)."""
     kg: dict = field(default_factory=lambda: {"encoder": "minilm"})
     """KGConfig fields (δ, top_k, encoder, ...)."""
     prompt_length: int = 8
     """Length of each soft prompt θ_Pre/θ_Pos/θ_Dec. The paper uses 20; the tiny CPU default uses 8,
-    which makes a Φ_R training step about 3x cheaper (measured on this 2-core CPU)."""
+    which makes a Φ_R training step much cheaper (docs/RESULTS.md)."""
     batch_size: int = 8
     """Φ_R anchors per optimizer step (Φ_P takes DistillConfig.planner_batch_size rows)."""
     lr: float = 1e-3

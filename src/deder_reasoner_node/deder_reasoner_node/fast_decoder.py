@@ -1,7 +1,8 @@
 """A compact T5 decoder for greedy inference: HF's weights, fewer tensor ops per step.
 
-Measured on the tiny model, one HF ``T5Stack`` decoder step costs ~3 ms of CPU time for ~0.2 ms of
-arithmetic: per-call mask construction, cache bookkeeping and module dispatch. This loop runs the same
+On the tiny model one HF ``T5Stack`` decoder step is mostly overhead, not arithmetic: per-call mask
+construction, cache bookkeeping and module dispatch (figures: docs/RESULTS.md, "Where the figures left
+the docstrings"). This loop runs the same
 computation (RMS norm, self-attention with T5's relative position bias, cross-attention, feed-forward,
 tied LM head with its d^-0.5 rescale) on preallocated key/value buffers: the relative-position bias and
 causal mask are built once per call, the cross-attention keys/values once per call, and rows that emit

@@ -28,11 +28,11 @@ from deder_reasoner_node.prompt_attention import PromptedAttention
 POOL_NAMES = ("prefix", "postfix", "decoder_prompt")
 
 
-#: The fixed cost of one more decoder call, in decoder positions (measured on the tiny size: a call of
-#: 8 rows costs about as much as 100 more positions in one call).
+#: The fixed cost of one more decoder call, in decoder positions (measured on the tiny size;
+#: docs/RESULTS.md).
 GROUP_CALL_POSITIONS = 100
 #: Steps per batched decode in generate_batch: larger batches are cut into chunks of similar input
-#: length (measured on the tiny size, 2 threads: 32 sorted rows 43 rows/s, 16 unsorted 31).
+#: length (the fastest measured on the tiny size; docs/RESULTS.md).
 GENERATE_CHUNK = 32
 
 

@@ -19,9 +19,8 @@ class InferenceLane:
     is busy, the lane's guard condition is triggered and the executor dispatches the inference as soon as
     the group frees. Either way inference never runs twice at once and always takes the newest input.
 
-    Why: dispatching through the guard condition costs one more executor round per model hop. Measured
-    with ``benchmarks/bench_ros.py``, three runs each, alternating: e2e minus stage time was 5.2–6.4 ms
-    inline against 6.7–8.3 ms dispatched (three processes), and 4.5–5.6 against 7.6–8.0 ms (single process).
+    Why: dispatching through the guard condition costs one more executor round per model hop
+    (``benchmarks/bench_ros.py``; the figures are in docs/RESULTS.md).
     The receiving subscription belongs in a reentrant group (:attr:`receipt`), so inputs that arrive
     while an inline inference runs are still received, checked, counted and parked.
     """

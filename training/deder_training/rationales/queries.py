@@ -72,8 +72,7 @@ def query_messages(
     """Eq. 1's prompt for r_l: examples C_k as earlier chat turns answering q_l, then τ, {r_j}_{j<l}, q_l.
 
     Dialogue turns rather than one text block: the paper (App. C) notes chat LLMs need in-context examples
-    designed as dialogue, and SmolLM2 copied example text verbatim from a block (measured: 0/2 vs 1/2 sets
-    passing the rule critic on the fixture).
+    designed as dialogue, and SmolLM2 copied example text verbatim from a block (docs/RESULTS.md).
     """
     if not 0 <= index < M_RATIONALES:
         raise ValueError(f"query index must be in [0, {M_RATIONALES}), got {index}")
