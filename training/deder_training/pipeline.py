@@ -10,6 +10,7 @@ import json
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 from deder_kg_node.episode import EpisodeKG
@@ -210,10 +211,64 @@ def attach_subgraphs(expert_rows: Iterable[dict], kg_config: KGConfig, progress:
     return subgraphs
 
 
-def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
-    """The ordered stages of the main job and their output folders."""
-    # Imported here: each stage's module is heavy (torch, transformers) and the CLI's --help must be fast.
-    from deder_training import categories, distill, evaluation, expert_dataset, workers
+@dataclass(frozen=True)
+class RunPaths:
+    """Where a run's stages write, under its output root."""
+
+    root: Path
+
+    def stage(self, name: str) -> Path:
+        """The folder of a data stage: expert, categories, rationales, kg or eval."""
+        return self.root / name
+
+    @property
+    def expert_jsonl(self) -> Path:
+        return self.root / "expert" / "expert.jsonl"
+
+    @property
+    def expert_tasks(self) -> Path:
+        return self.root / "expert" / "tasks.jsonl"
+
+    @property
+    def rationales_jsonl(self) -> Path:
+        return self.root / "rationales" / "rationales.jsonl"
+
+    @property
+    def records_jsonl(self) -> Path:
+        """D_Rtn with every row's subgraph: what the students train on."""
+        return self.root / "kg" / "records.jsonl"
+
+    def seed_dir(self, seed: int) -> Path:
+        return self.root / f"seed{seed}"
+
+
+# ---- the stages: each a function of (config, paths, its own arguments, out); build_stages binds them ----
+def expert_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
+    """D_exp: the expert's trajectories over procedural or real ALFRED tasks."""
+    from deder_training import expert_dataset
+    from deder_training.task_sources import alfred_tasks, parse_task_source
+
+    kind, where = parse_task_source(config.tasks)
+    tasks = None
+    if kind == "alfred":
+        tasks, counts = alfred_tasks(where, config.n_trajectories, seed=config.seed, max_steps=config.max_steps,
+                                     human_per_task=config.human_per_task)
+        print(f"[expert] ALFRED trials {counts}: {len(tasks)} episodes")
+        if not tasks:
+            raise ValueError(f"{where}: no ALFRED trial the expert solves ({counts})")
+    expert_dataset.build_expert_dataset(out, n_trajectories=len(tasks) if tasks else config.n_trajectories,
+                                        seed=config.seed, tasks=tasks)
+
+
+def categories_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
+    """The four evaluation categories, disjoint from D_exp's tasks where the paper says so."""
+    from deder_training import categories
+
+    categories.build_and_save(out, paths.expert_jsonl, sizes=config.category_sizes, seed=config.seed)
+
+
+def rationales_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
+    """D_Rtn from the teacher; a dataset the critic accepted nothing of stops the run here, unfinished."""
     from deder_training.rationales.build import (
         MANIFEST_FILE,
         EmptyDataset,
@@ -221,169 +276,178 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         empty_dataset_message,
     )
 
-    root = Path(config.out)
-    d = {name: root / name for name in ("expert", "categories", "rationales", "kg", "eval")}
-    expert_jsonl = d["expert"] / "expert.jsonl"
-    expert_tasks = d["expert"] / "tasks.jsonl"
-    rationales_jsonl = d["rationales"] / "rationales.jsonl"
-    records_jsonl = d["kg"] / "records.jsonl"
+    path = build_rationale_dataset(paths.expert_jsonl, out, teacher_config=teacher_config(config),
+                                   config={"wave": config.teacher_concurrency if config.teacher == "openai" else 1})
+    summary = json.loads((path.parent / MANIFEST_FILE).read_text())["summary"]
+    if summary["transitions"] and not summary["accepted"]:
+        raise EmptyDataset(empty_dataset_message(summary))
+
+
+def kg_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
+    """Every D_Rtn row with the retrieved subgraph g its step saw (the KG replayed over D_exp)."""
+    subgraphs = attach_subgraphs(read_jsonl(paths.expert_jsonl), KGConfig(**config.kg))
+    with open(out / "records.jsonl", "w") as f:
+        for row in read_jsonl(paths.rationales_jsonl):
+            row["subgraph"] = subgraphs[(row["episode"], row["step"])]
+            f.write(json.dumps(row, sort_keys=True) + "\n")
+
+
+def distill_config(config: PipelineConfig, out: Path, seed: int):
+    """The DistillConfig of a training stage of seed ``seed`` writing to ``out``."""
+    from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+
+    from deder_training import distill
+
+    return distill.DistillConfig(size=config.size, seed=seed, reasoner_steps=config.reasoner_steps,
+                                 planner_steps=config.planner_steps, batch_size=config.batch_size,
+                                 copy_pretrain_steps=config.copy_pretrain_steps,
+                                 lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
+                                 device=config.device, save_every=config.checkpoint_every,
+                                 grad_accum=config.grad_accum, mixed_precision=config.mixed_precision,
+                                 reasoner=ReasonerConfig(prompt_length=config.prompt_length,
+                                                         ground_task=config.ground_task,
+                                                         rationale_weights=slot_weights(config)))
+
+
+def training_records(paths: RunPaths, round_files: Sequence[Path]) -> list[dict]:
+    """D_Rtn plus the rows of the aggregation rounds so far."""
+    rows = read_jsonl(paths.records_jsonl)
+    for path in round_files:
+        rows += read_jsonl(path)
+    return rows
+
+
+def reasoner_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_files: Sequence[Path],
+                   init: Path | None, out: Path) -> None:
+    """Φ_R on D_Rtn (and the rounds' rows), from scratch or continuing from ``init``."""
+    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+    from deder_training import distill, workers
+
+    cfg = distill_config(config, out, seed)
+    if init is not None:
+        cfg.reasoner_steps = config.dagger_reasoner_steps
+    start = ReasoningPolicy.from_pretrained(init) if init is not None else None
+    policy = distill.train_reasoning_policy(training_records(paths, round_files), cfg, init=start)
+    if workers.current(config.device).main:
+        policy.save_pretrained(out / "final", *policy.provenance)
+
+
+def planner_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_files: Sequence[Path],
+                  init: Path | None, out: Path) -> None:
+    """Φ_P on the rationales the Φ_R beside it generates, from scratch or continuing from ``init``."""
+    from deder_planner_node.modeling_planner import PlanningPolicy
+    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+    from deder_training import distill, workers
+
+    cfg = distill_config(config, out, seed)
+    if init is not None:
+        cfg.planner_steps = config.dagger_planner_steps
+    reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
+    start = PlanningPolicy.from_pretrained(init) if init is not None else None
+    policy = distill.train_planning_policy(training_records(paths, round_files), reasoning, cfg, init=start)
+    if workers.current(config.device).main:
+        policy.save_pretrained(out / "final", *policy.provenance)
+
+
+def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_index: int,
+                    student: tuple[Path, Path], out: Path) -> None:
+    """One aggregation round's rows: the student rolled out, its states labelled (deder_training.dagger)."""
+    from deder_training import dagger, evaluation
+
+    tasks = dagger.round_tasks(paths.expert_tasks, config.dagger_fresh_tasks, config.seed, round_index)
+    factory = evaluation.checkpoint_factory(*student, KGConfig(**config.kg), constrained=True)
+    dagger.build_round(out, factory, tasks, round_index, beta=config.dagger_beta, seed=seed,
+                       max_steps=config.max_steps, teacher=teacher_config(config))
+
+
+def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
+    """SR / GC of every seed's final policy on the four categories, with the expert and random beside them."""
+    from deder_training import categories, evaluation
+
     kg_config = KGConfig(**config.kg)
+    checkpoints = {s: policy_parts(paths.seed_dir(s), config.dagger_rounds) for s in config.train_seeds}
+    for constrained, where in (("off", out), ("on", out / "constrained")):
+        if config.constrained in (constrained, "both"):
+            evaluation.evaluate_checkpoints(checkpoints, paths.stage("categories"), where, max_steps=config.max_steps,
+                                            kg_config=kg_config, limit=config.eval_limit,
+                                            constrained=constrained == "on", workers=config.eval_workers)
+    for r in range(config.dagger_rounds if config.eval_rounds else 0):  # the earlier rounds' policies
+        earlier = {s: policy_parts(paths.seed_dir(s), r) for s in config.train_seeds}
+        evaluation.evaluate_checkpoints(earlier, paths.stage("categories"), out / "rounds" / f"round{r}",
+                                        max_steps=config.max_steps, kg_config=kg_config,
+                                        limit=config.eval_limit, constrained=True, workers=config.eval_workers)
+    # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
+    cats = {name: evaluation.spread_subset(tasks, config.eval_limit)
+            for name, tasks in categories.load_categories(paths.stage("categories")).items()}
+    for name in ("expert", "random"):
+        evaluation.evaluate_categories(evaluation.make_policy_factory(name), cats, out / "reference" / name,
+                                       seeds=list(config.train_seeds), max_steps=config.max_steps,
+                                       config={"policy": name})
 
-    def expert(out: Path) -> None:
-        from deder_training.task_sources import alfred_tasks, parse_task_source
 
-        kind, where = parse_task_source(config.tasks)
-        tasks = None
-        if kind == "alfred":
-            tasks, counts = alfred_tasks(where, config.n_trajectories, seed=config.seed, max_steps=config.max_steps,
-                                         human_per_task=config.human_per_task)
-            print(f"[expert] ALFRED trials {counts}: {len(tasks)} episodes")
-            if not tasks:
-                raise ValueError(f"{where}: no ALFRED trial the expert solves ({counts})")
-        expert_dataset.build_expert_dataset(out, n_trajectories=len(tasks) if tasks else config.n_trajectories,
-                                            seed=config.seed, tasks=tasks)
-
-    def cats(out: Path) -> None:
-        categories.build_and_save(out, expert_jsonl, sizes=config.category_sizes, seed=config.seed)
-
-    def rationales(out: Path) -> None:
-        path = build_rationale_dataset(expert_jsonl, out, teacher_config=teacher_config(config),
-                                       config={"wave": config.teacher_concurrency if config.teacher == "openai" else 1})
-        summary = json.loads((path.parent / MANIFEST_FILE).read_text())["summary"]
-        if summary["transitions"] and not summary["accepted"]:  # nothing to distill: stop here, unfinished
-            raise EmptyDataset(empty_dataset_message(summary))
-
-    def kg(out: Path) -> None:
-        subgraphs = attach_subgraphs(read_jsonl(expert_jsonl), kg_config)
-        with open(out / "records.jsonl", "w") as f:
-            for row in read_jsonl(rationales_jsonl):
-                row["subgraph"] = subgraphs[(row["episode"], row["step"])]
-                f.write(json.dumps(row, sort_keys=True) + "\n")
-
-    def _distill_config(out: Path, seed: int) -> distill.DistillConfig:
-        from deder_reasoner_node.configuration_reasoner import ReasonerConfig
-
-        return distill.DistillConfig(size=config.size, seed=seed, reasoner_steps=config.reasoner_steps,
-                                     planner_steps=config.planner_steps, batch_size=config.batch_size,
-                                     copy_pretrain_steps=config.copy_pretrain_steps,
-                                     lr=config.lr, lr_schedule=config.lr_schedule, output_dir=str(out),
-                                     device=config.device, save_every=config.checkpoint_every,
-                                     grad_accum=config.grad_accum, mixed_precision=config.mixed_precision,
-                                     reasoner=ReasonerConfig(prompt_length=config.prompt_length,
-                                                             ground_task=config.ground_task,
-                                                             rationale_weights=slot_weights(config)))
-
-    def training_records(round_files: Sequence[Path]) -> list[dict]:
-        """D_Rtn plus the rows of the aggregation rounds so far."""
-        rows = read_jsonl(records_jsonl)
-        for path in round_files:
-            rows += read_jsonl(path)
-        return rows
-
-    def reasoner(seed: int, round_files: Sequence[Path] = (), init: Path | None = None) -> Callable[[Path], None]:
-        def run(out: Path) -> None:
-            from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
-
-            cfg = _distill_config(out, seed)
-            if init is not None:
-                cfg.reasoner_steps = config.dagger_reasoner_steps
-            start = ReasoningPolicy.from_pretrained(init) if init is not None else None
-            policy = distill.train_reasoning_policy(training_records(round_files), cfg, init=start)
-            if workers.current(config.device).main:
-                policy.save_pretrained(out / "final", *policy.provenance)
-        return run
-
-    def planner(seed: int, round_files: Sequence[Path] = (), init: Path | None = None) -> Callable[[Path], None]:
-        def run(out: Path) -> None:
-            from deder_planner_node.modeling_planner import PlanningPolicy
-            from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
-
-            cfg = _distill_config(out, seed)
-            if init is not None:
-                cfg.planner_steps = config.dagger_planner_steps
-            reasoning = ReasoningPolicy.from_pretrained(out.parent / "reasoner" / "final")
-            start = PlanningPolicy.from_pretrained(init) if init is not None else None
-            policy = distill.train_planning_policy(training_records(round_files), reasoning, cfg, init=start)
-            if workers.current(config.device).main:
-                policy.save_pretrained(out / "final", *policy.provenance)
-        return run
-
-    def aggregate(seed: int, round_index: int, student: tuple[Path, Path]) -> Callable[[Path], None]:
-        def run(out: Path) -> None:
-            from deder_training import dagger
-
-            tasks = dagger.round_tasks(expert_tasks, config.dagger_fresh_tasks, config.seed, round_index)
-            factory = evaluation.checkpoint_factory(*student, kg_config, constrained=True)
-            dagger.build_round(out, factory, tasks, round_index, beta=config.dagger_beta, seed=seed,
-                               max_steps=config.max_steps, teacher=teacher_config(config))
-        return run
-
-    def evaluate(out: Path) -> None:
-        checkpoints = {s: policy_parts(root / f"seed{s}", config.dagger_rounds) for s in config.train_seeds}
-        for constrained, where in (("off", out), ("on", out / "constrained")):
-            if config.constrained in (constrained, "both"):
-                evaluation.evaluate_checkpoints(checkpoints, d["categories"], where, max_steps=config.max_steps,
-                                                kg_config=kg_config, limit=config.eval_limit,
-                                                constrained=constrained == "on", workers=config.eval_workers)
-        for r in range(config.dagger_rounds if config.eval_rounds else 0):  # the earlier rounds' policies
-            earlier = {s: policy_parts(root / f"seed{s}", r) for s in config.train_seeds}
-            evaluation.evaluate_checkpoints(earlier, d["categories"], out / "rounds" / f"round{r}",
-                                            max_steps=config.max_steps, kg_config=kg_config,
-                                            limit=config.eval_limit, constrained=True, workers=config.eval_workers)
-        # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
-        cats = {name: evaluation.spread_subset(tasks, config.eval_limit)
-                for name, tasks in categories.load_categories(d["categories"]).items()}
-        for name in ("expert", "random"):
-            evaluation.evaluate_categories(evaluation.make_policy_factory(name), cats, out / "reference" / name,
-                                           seeds=list(config.train_seeds), max_steps=config.max_steps,
-                                           config={"policy": name})
-
+def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
+    """The ordered stages of the main job and their output folders (each stage's function bound to the
+    run's config and paths; its fingerprint from the config it reads)."""
+    paths = RunPaths(Path(config.out))
+    kg_config = KGConfig(**config.kg)
+    bind = lambda fn, *args: partial(fn, config, paths, *args)  # noqa: E731
     data = {"seed": config.seed}
     source = {} if config.tasks == "procgen" else {"tasks": config.tasks, "human_per_task": config.human_per_task,
                                                    "max_steps": config.max_steps}
     stages = [
-        (Stage("expert", {**data, "n": config.n_trajectories, **source}, (), expert), d["expert"]),
-        (Stage("categories", {**data, "sizes": config.category_sizes}, (expert_jsonl,), cats), d["categories"]),
-        (Stage("rationales", teacher_fingerprint(config), (expert_jsonl,), rationales), d["rationales"]),
+        (Stage("expert", {**data, "n": config.n_trajectories, **source}, (), bind(expert_stage)),
+         paths.stage("expert")),
+        (Stage("categories", {**data, "sizes": config.category_sizes}, (paths.expert_jsonl,), bind(categories_stage)),
+         paths.stage("categories")),
+        (Stage("rationales", teacher_fingerprint(config), (paths.expert_jsonl,), bind(rationales_stage)),
+         paths.stage("rationales")),
         # The resolved KGConfig, defaults included: a changed default (say, the pinned relations) redoes g.
-        (Stage("kg", {"kg": asdict(kg_config)}, (expert_jsonl, rationales_jsonl), kg), d["kg"]),
+        (Stage("kg", {"kg": asdict(kg_config)}, (paths.expert_jsonl, paths.rationales_jsonl), bind(kg_stage)),
+         paths.stage("kg")),
     ]
+
     def fingerprint(phase: str, seed: int, steps: int) -> dict:
         """The whole DistillConfig of a training stage (DistillConfig.fingerprint), its step count set."""
-        cfg = _distill_config(root, seed)
+        cfg = distill_config(config, paths.root, seed)
         setattr(cfg, f"{phase}_steps", steps)
         return cfg.fingerprint(phase)
 
     finals = []
     round_config = {"beta": config.dagger_beta, "fresh_tasks": config.dagger_fresh_tasks, "teacher": config.teacher,
                     "max_steps": config.max_steps, "kg": asdict(kg_config)}
+    records = paths.records_jsonl
     for seed in config.train_seeds:
-        run_dir = root / f"seed{seed}"
+        run_dir = paths.seed_dir(seed)
         stages.append((Stage(f"reasoner (seed {seed})", fingerprint("reasoner", seed, config.reasoner_steps),
-                             (records_jsonl,), reasoner(seed), parallel=True), run_dir / "reasoner"))
+                             (records,), bind(reasoner_stage, seed, (), None), parallel=True), run_dir / "reasoner"))
         stages.append((Stage(f"planner (seed {seed})", fingerprint("planner", seed, config.planner_steps),
-                             (records_jsonl, run_dir / "reasoner" / "final"), planner(seed), parallel=True),
-                       run_dir / "planner"))
+                             (records, run_dir / "reasoner" / "final"), bind(planner_stage, seed, (), None),
+                             parallel=True), run_dir / "planner"))
         round_files: list[Path] = []
         for r in range(1, config.dagger_rounds + 1):
             student = policy_parts(run_dir, r - 1)
             here = run_dir / f"round{r}"
             stages.append((Stage(f"aggregate (seed {seed}, round {r})", {**round_config, "seed": seed, "round": r},
-                                 (expert_tasks, *student), aggregate(seed, r, student)), here / "aggregate"))
+                                 (paths.expert_tasks, *student), bind(aggregate_stage, seed, r, student)),
+                           here / "aggregate"))
             round_files = [*round_files, here / "aggregate" / "records.jsonl"]
             stages.append((Stage(f"reasoner (seed {seed}, round {r})",
                                  fingerprint("reasoner", seed, config.dagger_reasoner_steps),
-                                 (records_jsonl, *round_files, student[0]),
-                                 reasoner(seed, round_files, student[0]), parallel=True), here / "reasoner"))
+                                 (records, *round_files, student[0]),
+                                 bind(reasoner_stage, seed, tuple(round_files), student[0]), parallel=True),
+                           here / "reasoner"))
             stages.append((Stage(f"planner (seed {seed}, round {r})",
                                  fingerprint("planner", seed, config.dagger_planner_steps),
-                                 (records_jsonl, *round_files, here / "reasoner" / "final", student[1]),
-                                 planner(seed, round_files, student[1]), parallel=True), here / "planner"))
+                                 (records, *round_files, here / "reasoner" / "final", student[1]),
+                                 bind(planner_stage, seed, tuple(round_files), student[1]), parallel=True),
+                           here / "planner"))
         finals += policy_parts(run_dir, config.dagger_rounds)
     stages.append((Stage("eval", {"train_seeds": list(config.train_seeds), "max_steps": config.max_steps,
                                   "limit": config.eval_limit, "constrained": config.constrained,
                                   "eval_rounds": config.eval_rounds},
-                         (d["categories"], *finals), evaluate), d["eval"]))
+                         (paths.stage("categories"), *finals), bind(eval_stage)), paths.stage("eval")))
     return stages
 
 
