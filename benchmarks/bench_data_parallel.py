@@ -24,14 +24,14 @@ def worker(args: argparse.Namespace) -> None:
     import torch
     from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 
-    from deder_training import distill, workers
+    from deder_training.learning import distill, workers
     from deder_training.pipeline import read_jsonl
 
     torch.set_num_threads(args.threads_each)
     if args.records:
         records = read_jsonl(args.records)
     else:
-        from deder_training.synthetic_steps import synthetic_records
+        from deder_training.data.synthetic_steps import synthetic_records
 
         records = synthetic_records(n_episodes=12, seed=0)
     team = workers.current()

@@ -12,9 +12,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from deder_training.categories import build_and_save, load_categories
-from deder_training.evaluation import evaluate_categories, make_policy_factory
-from deder_training.expert_dataset import build_expert_dataset, run_expert_episode
+from deder_training.data.categories import build_and_save, load_categories
+from deder_training.data.expert_dataset import build_expert_dataset, run_expert_episode
+from deder_training.evaluation.harness import evaluate_categories, make_policy_factory
 
 GAMES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfworld" / "json_2.1.1" / "valid_seen"
 

@@ -24,10 +24,10 @@ import torch
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.modeling_reasoner import GROUP_CALL_POSITIONS
 
-from deder_training import distill
-from deder_training.model_sizes import build_reasoning_policy
+from deder_training.learning import distill
+from deder_training.learning.model_sizes import build_reasoning_policy
+from deder_training.learning.tokenization import tokenizer_from_records
 from deder_training.pipeline import read_jsonl
-from deder_training.tokenization import tokenizer_from_records
 
 
 def main() -> None:
@@ -43,7 +43,7 @@ def main() -> None:
     if args.records:
         records = read_jsonl(args.records)
     else:
-        from deder_training.synthetic_steps import synthetic_records
+        from deder_training.data.synthetic_steps import synthetic_records
 
         records = synthetic_records(n_episodes=40, seed=0)
     tokenizer = tokenizer_from_records(records)

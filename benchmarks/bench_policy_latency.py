@@ -30,12 +30,12 @@ from deder_msgs_py.prompts import format_subgraph
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from tqdm import tqdm
 
-from deder_training.deder_policy import subgraph_entities
-from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
-from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
+from deder_training.data.synthetic_steps import OBJECTS, SOURCES, synthetic_records
+from deder_training.evaluation.deder_policy import subgraph_entities
+from deder_training.learning.distill import DistillConfig, train_planning_policy, train_reasoning_policy
+from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
+from deder_training.learning.tokenization import tokenizer_from_records
 from deder_training.pipeline import PipelineConfig
-from deder_training.synthetic_steps import OBJECTS, SOURCES, synthetic_records
-from deder_training.tokenization import tokenizer_from_records
 
 # P as each size is trained: the tiny CPU default (`deder pipeline --prompt-length`, PipelineConfig) and
 # ReasonerConfig's own default, the paper's 20, for t5-small shapes.

@@ -51,7 +51,7 @@ STAGES = ("kg", "reasoner", "planner")
 
 def in_process(checkpoint: Path, episodes: list) -> tuple[list[float], dict[str, list[float]]]:
     """Per-step milliseconds of DederPolicy.act on the same observations, in all and per stage."""
-    from deder_training.policy_dir import load_policy
+    from deder_training.evaluation.policy_dir import load_policy
 
     policy = load_policy(checkpoint)
     times, stages = [], {k: [] for k in STAGES}

@@ -18,7 +18,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import torch  # noqa: E402
 
-from deder_training.expert_dataset import build_expert_dataset  # noqa: E402
+from deder_training.data.expert_dataset import build_expert_dataset  # noqa: E402
 from deder_training.rationales import build_rationale_dataset  # noqa: E402
 from deder_training.teachers import make_teacher  # noqa: E402
 

@@ -21,17 +21,17 @@ import time
 CHILD = r"""
 import json, random, sys, time, torch
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
-from deder_training import distill
-from deder_training.model_sizes import build_reasoning_policy
-from deder_training.threads import resolve_threads
-from deder_training.tokenization import tokenizer_from_records
+from deder_training.learning import distill
+from deder_training.learning.model_sizes import build_reasoning_policy
+from deder_training.learning.threads import resolve_threads
+from deder_training.learning.tokenization import tokenizer_from_records
 threads_arg, records_path, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])
 threads = resolve_threads(threads_arg)
 torch.set_num_threads(threads)
 if records_path:
     records = [json.loads(l) for l in open(records_path) if l.strip()]
 else:
-    from deder_training.synthetic_steps import synthetic_records
+    from deder_training.data.synthetic_steps import synthetic_records
     records = synthetic_records(n_episodes=40, seed=0)
 policy = build_reasoning_policy("tiny", tokenizer_from_records(records), ReasonerConfig(prompt_length=8), 0).train()
 opt = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad], lr=1e-3)

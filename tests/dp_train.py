@@ -11,9 +11,9 @@ import torch
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from safetensors.torch import save_file
 
-from deder_training import workers
-from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
-from deder_training.synthetic_steps import synthetic_records
+from deder_training.data.synthetic_steps import synthetic_records
+from deder_training.learning import workers
+from deder_training.learning.distill import DistillConfig, train_planning_policy, train_reasoning_policy
 
 
 def main() -> None:

@@ -4,9 +4,15 @@ import json
 
 import pytest
 
-from deder_training.categories import CategoryConfig, build_and_save, build_categories, load_categories, relevant_ids
-from deder_training.expert_dataset import HOLDOUT_SCENES, build_expert_dataset
-from deder_training.task_io import read_tasks
+from deder_training.data.categories import (
+    CategoryConfig,
+    build_and_save,
+    build_categories,
+    load_categories,
+    relevant_ids,
+)
+from deder_training.data.expert_dataset import HOLDOUT_SCENES, build_expert_dataset
+from deder_training.data.task_io import read_tasks
 
 SIZES = {"train": 14, "seen": 21, "unseen_spatial": 21, "unseen_environment": 7}
 
@@ -81,9 +87,9 @@ def test_config_validation(built):
 def test_tasks_round_trip_through_json(tmp_path):
     from pathlib import Path
 
-    from deder_training.expert_dataset import run_expert_episode
+    from deder_training.data.expert_dataset import run_expert_episode
+    from deder_training.data.task_io import write_tasks
     from deder_training.sim.procgen import generate_tasks
-    from deder_training.task_io import write_tasks
 
     tasks = generate_tasks(7, seed=9)
     games = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfworld" / "json_2.1.1" / "valid_seen"

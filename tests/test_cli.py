@@ -156,7 +156,7 @@ def test_a_bad_kg_config_names_the_file_and_the_unknown_field(tmp_path):
 def test_auto_threads_take_the_free_cores():
     import os
 
-    from deder_training.threads import busy_cores, free_cores, resolve_threads
+    from deder_training.learning.threads import busy_cores, free_cores, resolve_threads
 
     busy = busy_cores(0.05)  # sampled from /proc/stat: a share of the machine's cores
     assert busy is None or 0.0 <= busy <= (os.cpu_count() or 1) + 0.01

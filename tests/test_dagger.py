@@ -1,4 +1,4 @@
-"""On-policy aggregation (deder_training.dagger): rows come from the states the student visits, labelled by
+"""On-policy aggregation (deder_training.data.dagger): rows come from the states the student visits, labelled by
 the expert from the student's own observation history; the pipeline's rounds train on them."""
 
 import json
@@ -7,8 +7,8 @@ import re
 import pytest
 import torch
 
-from deder_training.dagger import collect_round, dedupe, is_table_plan, mixing_probability
-from deder_training.expert_dataset import run_expert_episode, solvable_tasks
+from deder_training.data.dagger import collect_round, dedupe, is_table_plan, mixing_probability
+from deder_training.data.expert_dataset import run_expert_episode, solvable_tasks
 from deder_training.pipeline import PipelineConfig, run_pipeline
 
 
@@ -57,7 +57,7 @@ def test_rows_come_from_the_states_the_student_visits(task):
     room = own.rows[0]["observation"]
     # A detour: the first receptacle type of the room that the expert does not go to first.
     listed = re.findall(r"an? (\w+) \d+", room.split("you see", 1)[1].split("\n")[0])
-    from deder_training.expert import RuleExpert
+    from deder_training.data.expert import RuleExpert
 
     camel = RuleExpert(task.goal).camel
     detour = next(f"GotoLocation {camel(t)}" for t in listed if f"GotoLocation {camel(t)}" != expert_first)

@@ -9,9 +9,9 @@ from deder_planner_node.plan_grammar import PLAN_GRAMMAR
 from deder_pretrained.checkpoint import CheckpointError
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 
-from deder_training.deder_policy import DederPolicy, deder_kg_factory, subgraph_entities
-from deder_training.distill import DistillConfig, train_planning_policy, train_reasoning_policy
-from deder_training.synthetic_steps import synthetic_records
+from deder_training.data.synthetic_steps import synthetic_records
+from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory, subgraph_entities
+from deder_training.learning.distill import DistillConfig, train_planning_policy, train_reasoning_policy
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_a_corrupt_last_checkpoint_falls_back_to_the_newest_intact_one(rows, tmp
     weights = ckpts / "000004" / "pretrained_model" / "model.safetensors"
     weights.write_bytes(weights.read_bytes()[:100])  # a save cut short
     (ckpts / "000004" / "pretrained_model" / ".tmp_killed_save").write_text("half")
-    with caplog.at_level(logging.WARNING, logger="deder_training.distill"):
+    with caplog.at_level(logging.WARNING, logger="deder_training.learning.distill"):
         resumed = train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), **steps))
     assert "resuming from checkpoint 000002" in caplog.text and "000004" in caplog.text
     for (name, a), (_, b) in zip(straight.state_dict().items(), resumed.state_dict().items(), strict=True):
@@ -154,7 +154,7 @@ def test_deder_policy_refuses_non_text_and_oversized_inputs(trained) -> None:
     from deder_kg_node.graph import KGConfig
     from deder_msgs_py.schemas import MAX_TEXT_CHARS
 
-    from deder_training.deder_policy import act_batch as deder_act_batch
+    from deder_training.evaluation.deder_policy import act_batch as deder_act_batch
 
     reasoner, planner, _ = trained
     policy = DederPolicy(reasoner, planner, deder_kg_factory(KGConfig(encoder="lexical")))
@@ -177,7 +177,7 @@ def test_constrained_entities_are_the_whole_kg_not_only_the_retrieved_subgraph()
     from deder_kg_node.graph import KGConfig
     from deder_msgs_py.prompts import format_subgraph
 
-    from deder_training.deder_policy import subgraph_stage
+    from deder_training.evaluation.deder_policy import subgraph_stage
 
     kg_fn = deder_kg_factory(KGConfig(encoder="lexical", top_k=1))()
     task = "put a clean apple in fridge."
@@ -323,8 +323,8 @@ def test_no_progress_guard_closes_cycles_back_to_an_earlier_situation() -> None:
 
 def test_pretrained_weights_load_from_a_local_directory(rows, tmp_path) -> None:
     """A local save_pretrained dir (as a user's t5-small would be) is used with its own tokenizer."""
-    from deder_training.model_sizes import build_reasoning_policy, build_t5
-    from deder_training.tokenization import tokenizer_from_records
+    from deder_training.learning.model_sizes import build_reasoning_policy, build_t5
+    from deder_training.learning.tokenization import tokenizer_from_records
 
     tokenizer = tokenizer_from_records(rows)
     source, _ = build_t5("tiny", tokenizer)
@@ -344,9 +344,9 @@ def test_length_chunked_losses_equal_one_padded_batch(rows, mode) -> None:
     """Encoding the step's rows in length-sorted chunks changes the arithmetic, not the losses."""
     import random
 
-    from deder_training.distill import reasoner_terms
-    from deder_training.model_sizes import build_reasoning_policy
-    from deder_training.tokenization import tokenizer_from_records
+    from deder_training.learning.distill import reasoner_terms
+    from deder_training.learning.model_sizes import build_reasoning_policy
+    from deder_training.learning.tokenization import tokenizer_from_records
 
     policy = build_reasoning_policy("tiny", tokenizer_from_records(rows), ReasonerConfig(prompt_length=4, mode=mode))
     policy.eval()
@@ -368,9 +368,9 @@ def test_packed_psi_gives_the_losses_and_gradients_of_per_slot_psi(rows, monkeyp
 
     from deder_reasoner_node.prompt_attention import PromptedAttention
 
-    from deder_training.distill import reasoner_terms
-    from deder_training.model_sizes import build_reasoning_policy
-    from deder_training.tokenization import tokenizer_from_records
+    from deder_training.learning.distill import reasoner_terms
+    from deder_training.learning.model_sizes import build_reasoning_policy
+    from deder_training.learning.tokenization import tokenizer_from_records
 
     policy = build_reasoning_policy("tiny", tokenizer_from_records(rows), ReasonerConfig(prompt_length=4))
     policy.eval().double()  # no dropout, and float64 so the two orders of summation agree closely
@@ -411,7 +411,7 @@ def test_lr_schedule_warms_up_then_decays() -> None:
 def test_a_grounded_policy_has_the_types_its_human_tasks_name_in_its_vocabulary() -> None:
     """With ReasonerConfig.ground_task, the domain tokenizer is built over the grounded inputs: a type that a
     human task names but no subgraph holds yet (KeyChain for 'the keys') is a word, not <unk>."""
-    from deder_training.tokenization import tokenizer_from_records
+    from deder_training.learning.tokenization import tokenizer_from_records
 
     rows = [{**r, "task": "put the keys on the couch"} for r in synthetic_records(n_episodes=2, seed=0)]
     assert all("KeyChain" not in r["subgraph"] for r in rows)

@@ -9,10 +9,10 @@ import sys
 
 import pytest
 
-from deder_training.categories import build_and_save, load_categories
-from deder_training.eval_shards import merge, parse_shard
-from deder_training.evaluation import evaluate_categories, make_policy_factory
-from deder_training.expert_dataset import build_expert_dataset
+from deder_training.data.categories import build_and_save, load_categories
+from deder_training.data.expert_dataset import build_expert_dataset
+from deder_training.evaluation.harness import evaluate_categories, make_policy_factory
+from deder_training.evaluation.shards import merge, parse_shard
 
 SIZES = {"train": 6, "seen": 6, "unseen_spatial": 6, "unseen_environment": 4}
 
@@ -77,8 +77,8 @@ def test_deder_eval_of_a_checkpoint_with_workers_and_merged_shards(cats, tmp_pat
     merged shards give the bytes of --workers 1."""
     import torch
 
-    from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
-    from deder_training.tokenization import train_domain_tokenizer
+    from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.learning.tokenization import train_domain_tokenizer
 
     torch.set_num_threads(1)
     tasks = [t for ts in load_categories(cats).values() for t in ts]

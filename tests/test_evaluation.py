@@ -6,10 +6,16 @@ import sys
 
 import pytest
 
-from deder_training.categories import build_and_save, load_categories
-from deder_training.evaluation import evaluate, evaluate_categories, make_policy_factory, register_policy, run_episode
-from deder_training.expert_dataset import build_expert_dataset
-from deder_training.policies import ExpertPolicy, Policy, RandomPolicy
+from deder_training.data.categories import build_and_save, load_categories
+from deder_training.data.expert_dataset import build_expert_dataset
+from deder_training.evaluation.harness import (
+    evaluate,
+    evaluate_categories,
+    make_policy_factory,
+    register_policy,
+    run_episode,
+)
+from deder_training.evaluation.policies import ExpertPolicy, Policy, RandomPolicy
 
 SIZES = {"train": 14, "seen": 14, "unseen_spatial": 14, "unseen_environment": 7}
 
@@ -93,8 +99,8 @@ def test_cli_eval_and_data_build(tmp_path):
 def test_checkpoint_directory_plugs_in_deder_policy(cats, tmp_path):
     torch = pytest.importorskip("torch")
     torch.set_num_threads(1)
-    from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
-    from deder_training.tokenization import train_domain_tokenizer
+    from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.learning.tokenization import train_domain_tokenizer
 
     categories, _ = cats
     tasks = categories["train"][:2]

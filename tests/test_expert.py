@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.expert import RuleExpert
-from deder_training.expert_belief import Belief, split_names
-from deder_training.expert_dataset import build_expert_dataset, run_expert_episode
+from deder_training.data.expert import RuleExpert
+from deder_training.data.expert_belief import Belief, split_names
+from deder_training.data.expert_dataset import build_expert_dataset, run_expert_episode
 from deder_training.sim.alfred_traj import load_trajectory, replay_plan
 from deder_training.sim.alfworld_games import TaskRejected, load_game
 from deder_training.sim.env import AlfredEnv

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.evaluation import make_policy_factory
-from deder_training.games_eval import evaluate_games, with_description
+from deder_training.evaluation.games import evaluate_games, with_description
+from deder_training.evaluation.harness import make_policy_factory
 from deder_training.sim.alfworld_games import load_split
 
 SPLIT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfworld" / "json_2.1.1" / "valid_seen"

@@ -2,9 +2,9 @@
 
 import pytest
 
-from deder_training.evaluation import evaluate
-from deder_training.lockstep import act_each, run_lockstep
-from deder_training.policies import expert_factory
+from deder_training.evaluation.harness import evaluate
+from deder_training.evaluation.policies import expert_factory
+from deder_training.sim.lockstep import act_each, run_lockstep
 from deder_training.sim.procgen import generate_tasks
 
 

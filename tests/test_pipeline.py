@@ -5,8 +5,8 @@ import json
 import pytest
 import torch
 
-from deder_training.categories import load_categories
-from deder_training.evaluation import evaluate, make_policy_factory
+from deder_training.data.categories import load_categories
+from deder_training.evaluation.harness import evaluate, make_policy_factory
 from deder_training.pipeline import PipelineConfig, run_pipeline
 
 
@@ -80,7 +80,7 @@ def test_ground_task_redoes_the_students_and_keeps_the_data_stages():
 def test_training_stages_are_keyed_by_their_whole_distill_config():
     """Each training stage's fingerprint is its whole DistillConfig (nested ReasonerConfig included): Φ_P's
     own budget redoes only Φ_P, a Φ_R field redoes both, a result-neutral one (grad_accum) neither."""
-    from deder_training.distill import DistillConfig
+    from deder_training.learning.distill import DistillConfig
     from deder_training.pipeline import build_stages
 
     def fingerprints(**kw) -> dict[str, str]:

@@ -6,7 +6,7 @@ import json
 import pytest
 from deder_kg_node.graph import KGConfig
 
-from deder_training.policy_dir import export_policy, policy_parts, resolve
+from deder_training.evaluation.policy_dir import export_policy, policy_parts, resolve
 
 
 def _checkpoint(path):

@@ -1,14 +1,14 @@
-"""Copy pretraining of a from-scratch T5 backbone (deder_training.pretrain)."""
+"""Copy pretraining of a from-scratch T5 backbone (deder_training.learning.pretrain)."""
 
 import random
 
 import torch
 from deder_msgs_py.prompts import reasoner_input
 
-from deder_training.model_sizes import build_t5
-from deder_training.pretrain import copy_batch, copy_example, pretrain_copy
-from deder_training.synthetic_steps import synthetic_records
-from deder_training.tokenization import tokenizer_from_records
+from deder_training.data.synthetic_steps import synthetic_records
+from deder_training.learning.model_sizes import build_t5
+from deder_training.learning.pretrain import copy_batch, copy_example, pretrain_copy
+from deder_training.learning.tokenization import tokenizer_from_records
 
 
 def test_copy_examples_are_windows_of_the_input() -> None:

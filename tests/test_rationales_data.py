@@ -69,7 +69,7 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> Path:
 def real_expert_jsonl(out_dir: Path, n_trajectories: int = 2, seed: int = 0) -> Path | None:
     """D_exp built by the real expert dataset builder, or None while it is not available."""
     try:
-        from deder_training.expert_dataset import build_expert_dataset
+        from deder_training.data.expert_dataset import build_expert_dataset
     except ImportError:
         return None
     result = Path(build_expert_dataset(out_dir, n_trajectories=n_trajectories, seed=seed))

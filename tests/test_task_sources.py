@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.task_sources import alfred_tasks, parse_task_source, with_human_descriptions
+from deder_training.data.task_sources import alfred_tasks, parse_task_source, with_human_descriptions
 
 TRAIN = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfred" / "json_2.1.0" / "train"
 needs_data = pytest.mark.skipif(not TRAIN.is_dir(), reason="shared ALFRED data not present")
@@ -50,7 +50,7 @@ def test_alfred_trials_become_tasks_with_their_human_descriptions():
 def test_human_descriptions_take_turns_across_trials():
     from dataclasses import replace
 
-    from deder_training.expert_dataset import solvable_tasks
+    from deder_training.data.expert_dataset import solvable_tasks
 
     base = replace(solvable_tasks(1, seed=0)[0][0], annotations=("a one.", "a two.", "a three."))
     assert [t.description for t in with_human_descriptions(base, 1, 0)][1:] == ["a one."]

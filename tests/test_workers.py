@@ -1,4 +1,4 @@
-"""Data-parallel training (deder_training.workers): the parts of a step add up to the one-process step,
+"""Data-parallel training (deder_training.learning.workers): the parts of a step add up to the one-process step,
 two torchrun workers (gloo, CPU) reach one process's weights, and a stopped run resumes on another count."""
 
 import copy
@@ -15,12 +15,12 @@ from deder_msgs_py.prompts import reasoner_input
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from safetensors.torch import load_file
 
-from deder_training import workers
-from deder_training.distill import DistillConfig, reasoner_terms
-from deder_training.model_sizes import build_reasoning_policy
-from deder_training.pretrain import pretrain_copy
-from deder_training.synthetic_steps import synthetic_records
-from deder_training.tokenization import tokenizer_from_records
+from deder_training.data.synthetic_steps import synthetic_records
+from deder_training.learning import workers
+from deder_training.learning.distill import DistillConfig, reasoner_terms
+from deder_training.learning.model_sizes import build_reasoning_policy
+from deder_training.learning.pretrain import pretrain_copy
+from deder_training.learning.tokenization import tokenizer_from_records
 
 SCRIPT = Path(__file__).with_name("dp_train.py")
 
@@ -95,7 +95,7 @@ def test_bf16_autocast_trains_on_the_cpu() -> None:
     """--mixed-precision bf16 runs the loops under autocast on a CPU (the GPU path is the same code)."""
     torch.set_num_threads(1)
     rows = synthetic_records(n_episodes=4, seed=2)
-    from deder_training.distill import train_planning_policy, train_reasoning_policy
+    from deder_training.learning.distill import train_planning_policy, train_reasoning_policy
 
     config = DistillConfig(reasoner_steps=2, planner_steps=2, batch_size=4, planner_batch_size=8, progress=False,
                            mixed_precision="bf16", reasoner=ReasonerConfig(prompt_length=4, max_new_tokens=8))

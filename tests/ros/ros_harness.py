@@ -57,9 +57,9 @@ def build_tiny_checkpoint(root: Path, seed: int = 0, max_new_tokens: int = 8) ->
     import torch
     from deder_kg_node.graph import KGConfig
 
-    from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
-    from deder_training.policy_dir import write_policy_dir
-    from deder_training.tokenization import train_domain_tokenizer
+    from deder_training.evaluation.policy_dir import write_policy_dir
+    from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.learning.tokenization import train_domain_tokenizer
 
     torch.set_num_threads(1)
     tokenizer = train_domain_tokenizer(simulator_texts())

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from deder_msgs_py.schemas import PayloadError
 
-from deder_training.policy_dir import load_policy
+from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
@@ -75,7 +75,7 @@ def test_bag_replay_publishes_the_in_process_plan_for_every_step(stack, tasks, r
 
 
 def test_closed_loop_sr_matches_in_process_evaluation(stack, tasks, reference) -> None:
-    from deder_training.evaluation import evaluate
+    from deder_training.evaluation.harness import evaluate
     from deder_training.ros.sim_node import RosPolicy
 
     _, client = stack

@@ -64,7 +64,7 @@ def test_transitions_in_order_and_serving_only_while_active(
     """autostart false: unconfigured and not subscribed; configure -> inactive (checkpoint loaded, still
     not subscribed); activate -> active, and a plan comes back end to end equal to the in-process policy's;
     deactivate -> inactive, unsubscribed, nothing served; the transition events arrive in exactly that order."""
-    from deder_training.policy_dir import load_policy
+    from deder_training.evaluation.policy_dir import load_policy
     from deder_training.sim.env import AlfredEnv
     from deder_training.sim.procgen import generate_tasks
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.policy_dir import load_policy
+from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bringup import Bringup, stack_overrides
 from deder_training.ros.graph import StackClient, ros_env, wait_until
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.policy_dir import load_policy
+from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
@@ -23,7 +23,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_up_sim_prints_sr_gc_equal_to_in_process(tiny_checkpoint: Path, tmp_path: Path) -> None:
-    from deder_training.evaluation import evaluate
+    from deder_training.evaluation.harness import evaluate
     from deder_training.ros.sim_node import make_tasks
 
     out = tmp_path / "result.json"
@@ -140,7 +140,7 @@ def test_a_pipeline_output_folder_resolves_to_its_first_seeds_policy(tiny_checkp
     of the lowest seed; a folder with none of the layouts is named in the error."""
     import shutil
 
-    from deder_training.policy_dir import resolve
+    from deder_training.evaluation.policy_dir import resolve
 
     run = tmp_path / "runs" / "default"
     for seed in (2, 0):

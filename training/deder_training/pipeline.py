@@ -17,7 +17,7 @@ from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
 from tqdm.auto import tqdm
 
-from deder_training.policy_dir import export_policy, policy_parts
+from deder_training.evaluation.policy_dir import export_policy, policy_parts
 from deder_training.stages import Stage, run_stage
 
 
@@ -34,7 +34,7 @@ class PipelineConfig:
     also played with ``human_per_task`` human descriptions)."""
     tasks: str = "procgen"
     """Task source of D_exp: procgen (the embedded default, no dataset) or alfred:DIR (real ALFRED trials
-    in json_2.1.0 layout, with their human task descriptions; deder_training.task_sources)."""
+    in json_2.1.0 layout, with their human task descriptions; deder_training.data.task_sources)."""
     human_per_task: int = 1
     """alfred: episodes per trial with a human annotation as the task text, beside the templated one."""
     category_sizes: dict = field(default_factory=lambda: {
@@ -63,7 +63,7 @@ class PipelineConfig:
     reasoner_steps: int = 700
     """Optimizer steps of the Φ_R loop."""
     copy_pretrain_steps: int = 300
-    """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.pretrain; stands
+    """Copy-pretraining steps of a from-scratch T5 before the Φ_R loop (deder_training.learning.pretrain; stands
     in for the pretrained t5-small weights of the paper; skipped when such weights are loaded)."""
     planner_steps: int = 1500
     """Optimizer steps of the Φ_P loop (batch 32; fewer, smaller steps left Φ_P copying the wrong object
@@ -90,7 +90,7 @@ class PipelineConfig:
     what the nodes serve), free (off), or both: eval/ holds the free-decoding results, eval/constrained/
     the constrained ones (with "on" alone, eval/constrained/ too)."""
     threads: int | str = "auto"
-    """torch CPU threads, or ``auto``: the cores free when the job starts (deder_training.threads; more
+    """torch CPU threads, or ``auto``: the cores free when the job starts (deder_training.learning.threads; more
     threads than free cores slows small models down 5-20x)."""
     checkpoint_every: int = 100
     """Training checkpoints every this many optimizer steps (and at the end of each loop): what an
@@ -98,7 +98,7 @@ class PipelineConfig:
     device: str = "cpu"
     """torch device of the training loops (cuda when a GPU is at hand); evaluation runs on the CPU."""
     dagger_rounds: int = 0
-    """On-policy rationale aggregation rounds after the first (Φ_R, Φ_P) (deder_training.dagger; our
+    """On-policy rationale aggregation rounds after the first (Φ_R, Φ_P) (deder_training.data.dagger; our
     extension, not in the paper): roll the student out, label its states with the expert and the
     teacher, continue training on D_Rtn plus every round's rows."""
     dagger_beta: float = 0.5
@@ -112,21 +112,21 @@ class PipelineConfig:
     eval_rounds: bool = False
     """Also evaluate every earlier round's policy (constrained decoding), under eval/rounds/round<r>/."""
     eval_workers: int = 1
-    """Processes playing the evaluation's episodes (deder_training.eval_shards; the results of one
+    """Processes playing the evaluation's episodes (deder_training.evaluation.shards; the results of one
     process). Not part of the eval stage's fingerprint."""
     grad_accum: int = 1
     """Gradient accumulation: parts each training worker cuts its share of a batch into (same update, less
-    memory per pass; deder_training.workers). Not part of any fingerprint (it changes no result)."""
+    memory per pass; deder_training.learning.workers). Not part of any fingerprint (it changes no result)."""
     mixed_precision: str = "no"
     """Autocast of the training loops: no, bf16, or fp16 (CUDA only)."""
 
     def __post_init__(self) -> None:
         if self.n_trajectories < 1:
             raise ValueError(f"PipelineConfig.n_trajectories must be >= 1, got {self.n_trajectories}")
-        from deder_training.task_sources import parse_task_source
+        from deder_training.data.task_sources import parse_task_source
 
         parse_task_source(self.tasks)
-        from deder_training.threads import resolve_threads
+        from deder_training.learning.threads import resolve_threads
 
         resolve_threads(self.threads)
         for name in ("max_steps", "batch_size", "prompt_length", "checkpoint_every", "teacher_concurrency",
@@ -164,10 +164,10 @@ class PipelineConfig:
 
             resolved = TeacherConfig.from_dict(teacher_config(self))
             resolved.resolved_model(), resolved.resolved_base_url()
-        from deder_training.distill import resolve_device
+        from deder_training.learning.distill import resolve_device
 
         resolve_device(self.device)
-        from deder_training.workers import check_precision
+        from deder_training.learning.workers import check_precision
 
         check_precision(self.mixed_precision, self.device)
         for name in ("dagger_rounds", "dagger_fresh_tasks", "dagger_reasoner_steps", "dagger_planner_steps"):
@@ -245,8 +245,8 @@ class RunPaths:
 # ---- the stages: each a function of (config, paths, its own arguments, out); build_stages binds them ----
 def expert_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     """D_exp: the expert's trajectories over procedural or real ALFRED tasks."""
-    from deder_training import expert_dataset
-    from deder_training.task_sources import alfred_tasks, parse_task_source
+    from deder_training.data import expert_dataset
+    from deder_training.data.task_sources import alfred_tasks, parse_task_source
 
     kind, where = parse_task_source(config.tasks)
     tasks = None
@@ -262,7 +262,7 @@ def expert_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
 
 def categories_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     """The four evaluation categories, disjoint from D_exp's tasks where the paper says so."""
-    from deder_training import categories
+    from deder_training.data import categories
 
     categories.build_and_save(out, paths.expert_jsonl, sizes=config.category_sizes, seed=config.seed)
 
@@ -296,7 +296,7 @@ def distill_config(config: PipelineConfig, out: Path, seed: int):
     """The DistillConfig of a training stage of seed ``seed`` writing to ``out``."""
     from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 
-    from deder_training import distill
+    from deder_training.learning import distill
 
     return distill.DistillConfig(size=config.size, seed=seed, reasoner_steps=config.reasoner_steps,
                                  planner_steps=config.planner_steps, batch_size=config.batch_size,
@@ -322,7 +322,7 @@ def reasoner_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_fil
     """Φ_R on D_Rtn (and the rounds' rows), from scratch or continuing from ``init``."""
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-    from deder_training import distill, workers
+    from deder_training.learning import distill, workers
 
     cfg = distill_config(config, out, seed)
     if init is not None:
@@ -339,7 +339,7 @@ def planner_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_file
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-    from deder_training import distill, workers
+    from deder_training.learning import distill, workers
 
     cfg = distill_config(config, out, seed)
     if init is not None:
@@ -353,8 +353,9 @@ def planner_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_file
 
 def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_index: int,
                     student: tuple[Path, Path], out: Path) -> None:
-    """One aggregation round's rows: the student rolled out, its states labelled (deder_training.dagger)."""
-    from deder_training import dagger, evaluation
+    """One aggregation round's rows: the student rolled out, its states labelled (deder_training.data.dagger)."""
+    from deder_training.data import dagger
+    from deder_training.evaluation.harness import harness as evaluation
 
     tasks = dagger.round_tasks(paths.expert_tasks, config.dagger_fresh_tasks, config.seed, round_index)
     factory = evaluation.checkpoint_factory(*student, KGConfig(**config.kg), constrained=True)
@@ -364,7 +365,8 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
 
 def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     """SR / GC of every seed's final policy on the four categories, with the expert and random beside them."""
-    from deder_training import categories, evaluation
+    from deder_training.data import categories
+    from deder_training.evaluation.harness import harness as evaluation
 
     kg_config = KGConfig(**config.kg)
     checkpoints = {s: policy_parts(paths.seed_dir(s), config.dagger_rounds) for s in config.train_seeds}
@@ -484,14 +486,14 @@ def teacher_fingerprint(config: PipelineConfig) -> dict:
 def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> Path:
     """Run (or resume) every stage; returns the evaluation folder.
 
-    Under ``torchrun`` / ``accelerate launch`` (deder_training.workers) every worker trains Φ_R and Φ_P
+    Under ``torchrun`` / ``accelerate launch`` (deder_training.learning.workers) every worker trains Φ_R and Φ_P
     data-parallel; the data stages, the aggregation rollouts, the export and the evaluation run on the
     main process while the others wait, and the other workers stop after the last training stage.
     """
     import torch
 
-    from deder_training import workers
-    from deder_training.threads import resolve_threads
+    from deder_training.learning import workers
+    from deder_training.learning.threads import resolve_threads
 
     team = workers.current(config.device)
     threads = resolve_threads(config.threads)

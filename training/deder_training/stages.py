@@ -72,7 +72,7 @@ def _fingerprint_in(path: Path):
 def run_stage(stage: Stage, out_dir: Path, log: Callable[[str], None] = print, team=None) -> bool:
     """Run ``stage`` unless already done; returns True when it ran. The marker is written last.
 
-    ``team`` (deder_training.workers.Workers, several processes): every worker runs a parallel stage
+    ``team`` (deder_training.learning.workers.Workers, several processes): every worker runs a parallel stage
     between barriers, the main process alone clears the folder and writes the markers.
     """
     main = team is None or team.main

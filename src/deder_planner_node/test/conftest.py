@@ -3,9 +3,9 @@
 import pytest
 import torch
 
-from deder_training.model_sizes import build_planning_policy
-from deder_training.synthetic_steps import synthetic_records
-from deder_training.tokenization import tokenizer_from_records
+from deder_training.data.synthetic_steps import synthetic_records
+from deder_training.learning.model_sizes import build_planning_policy
+from deder_training.learning.tokenization import tokenizer_from_records
 
 
 @pytest.fixture(scope="session")

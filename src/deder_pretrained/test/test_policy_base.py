@@ -10,7 +10,7 @@ from deder_pretrained.likelihood import IGNORE_INDEX, sequence_log_likelihood
 from deder_pretrained.policy import COMMON_FILES, PretrainedPolicy
 from transformers import GPT2Config, GPT2LMHeadModel
 
-from deder_training.tokenization import train_domain_tokenizer
+from deder_training.learning.tokenization import train_domain_tokenizer
 
 
 @dataclass

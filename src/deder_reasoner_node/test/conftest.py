@@ -9,10 +9,10 @@ import pytest
 import torch
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 
-from deder_training.distill import DistillConfig, train_reasoning_policy
-from deder_training.model_sizes import build_reasoning_policy
-from deder_training.synthetic_steps import synthetic_records
-from deder_training.tokenization import tokenizer_from_records
+from deder_training.data.synthetic_steps import synthetic_records
+from deder_training.learning.distill import DistillConfig, train_reasoning_policy
+from deder_training.learning.model_sizes import build_reasoning_policy
+from deder_training.learning.tokenization import tokenizer_from_records
 
 BASE = {"prompt_length": 4, "max_new_tokens": 6}
 

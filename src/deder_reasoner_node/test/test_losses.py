@@ -6,7 +6,7 @@ import pytest
 import torch
 from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_distance, slot_embeddings
 
-from deder_training.distill import contrastive_triplets
+from deder_training.learning.distill import contrastive_triplets
 
 
 def test_rationale_loss_is_the_negative_summed_log_likelihood() -> None:

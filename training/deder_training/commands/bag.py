@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="'expert' (rule-based, default) or a trained policy (DederPolicy dir or pipeline run)")
     rec.add_argument("--tasks", type=positive_int, default=5, help="number of tasks (default 5)")
     rec.add_argument("--seed", type=int, default=0, help="task-generation seed (default 0)")
-    rec.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.task_io)")
+    rec.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.data.task_io)")
     rec.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
     rec.add_argument("--category", default="seen", help="with --categories: which one (default seen)")
     rec.add_argument("--max-steps", type=positive_int, default=30, help="step limit per episode (default 30)")
@@ -70,7 +70,7 @@ def policy_factory(spec: str):  # noqa: ANN201 - returns a callable task -> Poli
         from deder_training.ros.bag_record import expert_policy
 
         return expert_policy
-    from deder_training.policy_dir import load_policy
+    from deder_training.evaluation.policy_dir import load_policy
 
     policy = load_policy(spec)
     return lambda task: policy

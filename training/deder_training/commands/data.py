@@ -43,12 +43,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_build(args: argparse.Namespace) -> int:
     """Build D_exp, then the categories; prints the two manifests' counts."""
-    from deder_training.categories import build_and_save
-    from deder_training.expert_dataset import build_expert_dataset, expert_solves, real_tasks
+    from deder_training.data.categories import build_and_save
+    from deder_training.data.expert_dataset import build_expert_dataset, expert_solves, real_tasks
 
     tasks = None
     if args.tasks:
-        from deder_training.task_sources import alfred_tasks, parse_task_source
+        from deder_training.data.task_sources import alfred_tasks, parse_task_source
 
         try:
             kind, where = parse_task_source(args.tasks)

@@ -75,8 +75,8 @@ def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
     """``--policy`` / ``--constrained`` / ``--guard`` / ``--workers`` / ``--shard`` (deder eval and deder
     games): the policy factory for this process (None when workers build their own) and the
     evaluate_categories keywords. A malformed --shard or a bad checkpoint fails here, before any work."""
-    from deder_training.eval_shards import parse_shard
-    from deder_training.evaluation import make_policy_factory
+    from deder_training.evaluation.harness import make_policy_factory
+    from deder_training.evaluation.shards import parse_shard
 
     shard = parse_shard(args.shard) if args.shard else None
     guard = None if args.guard is None else args.guard == "on"
@@ -86,7 +86,7 @@ def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
 
 
 def run_merge(args: argparse.Namespace) -> int:
-    from deder_training.eval_shards import merge
+    from deder_training.evaluation.shards import merge
 
     merge(args.shards, args.out)
     print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
@@ -95,8 +95,8 @@ def run_merge(args: argparse.Namespace) -> int:
 
 def run_eval(args: argparse.Namespace) -> int:
     """Load or build the categories, evaluate, write results.json and sr_gc.png."""
-    from deder_training.categories import build_and_save, load_categories
-    from deder_training.evaluation import evaluate_categories, spread_subset
+    from deder_training.data.categories import build_and_save, load_categories
+    from deder_training.evaluation.harness import evaluate_categories, spread_subset
 
     if not args.policy:
         raise ValueError("--policy is required (expert | random | <checkpoint dir>)")
@@ -104,7 +104,7 @@ def run_eval(args: argparse.Namespace) -> int:
     factory, scale = policy_and_scale_out(args)
     cat_dir = args.categories
     if cat_dir is None:
-        from deder_training.expert_dataset import build_expert_dataset
+        from deder_training.data.expert_dataset import build_expert_dataset
 
         tmp = Path(tempfile.mkdtemp(prefix="deder_eval_"))
         jsonl = build_expert_dataset(tmp / "expert", n_trajectories=args.n, seed=args.data_seed,

@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deder_training.games_eval import evaluate_games
+    from deder_training.evaluation.games import evaluate_games
 
     if not args.split.is_dir():
         raise ValueError(f"{args.split} is not a folder of ALFWorld games")

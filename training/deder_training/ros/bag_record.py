@@ -16,7 +16,7 @@ from deder_training.ros.bag_io import BagEpisode, write_bag
 def rollout(policy: Any, task: Any, max_steps: int) -> BagEpisode:
     """One episode through the one runner (lockstep.run_lockstep): o_0 from reset, then per step
     a_t = policy.act(o_t) executed by the simulator."""
-    from deder_training.lockstep import run_lockstep
+    from deder_training.sim.lockstep import run_lockstep
 
     episode = BagEpisode(task=task.description, task_id=task.task_id)
 
@@ -38,6 +38,6 @@ def record(out: Path | str, tasks: Sequence[Any], policy_factory: Callable[[Any]
 
 def expert_policy(task: Any) -> Any:
     """The rule-based expert for ``task`` (the default recording policy)."""
-    from deder_training.policies import ExpertPolicy
+    from deder_training.evaluation.policies import ExpertPolicy
 
     return ExpertPolicy(task.goal)

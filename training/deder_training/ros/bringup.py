@@ -235,7 +235,7 @@ class Bringup:
 
 
 def stack_overrides(checkpoint: Path | str, scratch: Path | None = None) -> dict[str, dict[str, Any]]:
-    """Node parameters that point the three nodes at one trained policy (see ``deder_training.policy_dir.resolve``)."""
+    """Node parameters that point the three nodes at one trained policy (see ``deder_training.evaluation.policy_dir.resolve``)."""
     from deder_training.ros.layout import node_overrides
 
     if scratch is not None:

@@ -1,12 +1,12 @@
 """The three nodes' parameters for one trained policy, for ``deder up`` and the launch files: where kg_node,
-reasoner_node and planner_node find their parts (the layouts themselves: deder_training.policy_dir)."""
+reasoner_node and planner_node find their parts (the layouts themselves: deder_training.evaluation.policy_dir)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from deder_training.policy_dir import resolve, write_kg_config
+from deder_training.evaluation.policy_dir import resolve, write_kg_config
 
 
 def node_overrides(path: Path | str, scratch: Path) -> dict[str, dict[str, Any]]:

@@ -1,7 +1,7 @@
 """The simulator in the loop: a node that publishes each episode's task and observations and executes
 every plan the stack answers with, so the whole ROS stack is evaluated closed-loop.
 
-The episode loop is ``deder_training.evaluation.evaluate`` itself, driven through ``RosPolicy`` (a
+The episode loop is ``deder_training.evaluation.harness.evaluate`` itself, driven through ``RosPolicy`` (a
 Policy whose ``act`` is a round trip through the graph), so closed-loop SR/GC are computed by exactly
 the code that scores the in-process policy.
 
@@ -62,7 +62,7 @@ def _plain(value: Any) -> Any:
 def run_closed_loop(tasks: list, seeds: list[int], max_steps: int, step_timeout_s: float = 60.0,
                     stack_timeout_s: float = 60.0) -> tuple[Any, list[float]]:
     """Evaluate ``tasks`` through the running stack; returns the EvalResult and per-step latencies."""
-    from deder_training.evaluation import evaluate
+    from deder_training.evaluation.harness import evaluate
 
     client = StackClient("deder_sim")
     try:
@@ -86,7 +86,7 @@ def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     """Which episodes to run (procedural, a tasks file or a saved category) and how long to wait."""
     parser.add_argument("--tasks", type=int, default=10, help="number of tasks (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="task-generation and evaluation seed (default 0)")
-    parser.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.task_io)")
+    parser.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.data.task_io)")
     parser.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
     parser.add_argument("--category", default="seen",
                         help="with --categories: train | seen | unseen_spatial | unseen_environment (default seen)")
@@ -98,11 +98,11 @@ def make_tasks(n: int, seed: int, tasks_file: Path | None = None, categories: Pa
                category: str = "seen") -> list:
     """The first ``n`` tasks of a tasks file or saved category, else ``n`` procedural tasks."""
     if tasks_file is not None:
-        from deder_training.task_io import read_tasks
+        from deder_training.data.task_io import read_tasks
 
         return read_tasks(tasks_file)[:n]
     if categories is not None:
-        from deder_training.categories import load_categories
+        from deder_training.data.categories import load_categories
 
         return load_categories(categories, (category,))[category][:n]
     from deder_training.sim.procgen import generate_tasks

@@ -27,9 +27,9 @@ from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 from tqdm.auto import tqdm
 
 from deder_pretrained import checkpoint as ckpt
-from deder_training import training_state, workers
-from deder_training.model_sizes import build_planning_policy, build_reasoning_policy
-from deder_training.tokenization import tokenizer_from_records
+from deder_training.learning import training_state, workers
+from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
+from deder_training.learning.tokenization import tokenizer_from_records
 
 log = logging.getLogger(__name__)
 Record = dict[str, Any]
@@ -47,7 +47,7 @@ class DistillConfig:
     """Settings of both distillation loops (one CLI layer parses this)."""
 
     size: str = "tiny"
-    """Model size preset (deder_training.model_sizes.SIZES)."""
+    """Model size preset (deder_training.learning.model_sizes.SIZES)."""
     seed: int = 0
     """Seed of initialisation and of batch sampling."""
     reasoner_steps: int = 300
@@ -75,7 +75,7 @@ class DistillConfig:
     planner_rationales: str = "generated"
     """generated: Φ_P learns from Φ_R's own rationales (Algorithm 1); teacher: from D_Rtn's (ablation)."""
     copy_pretrain_steps: int = 0
-    """Steps of copy pretraining (deder_training.pretrain) of a randomly initialised T5 backbone on the
+    """Steps of copy pretraining (deder_training.learning.pretrain) of a randomly initialised T5 backbone on the
     records' input texts before the Φ_R loop; skipped when pretrained weights were loaded."""
     pretrained_t5: str | None = None
     """Local directory of pretrained T5 weights (else the HF cache for `paper`, else random)."""
@@ -265,7 +265,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
 
     ``loss_fn(policy, rng, part, parts)`` returns part ``part`` of ``parts``' share of the step's loss
     terms (the shares add up to the whole batch's terms). With data-parallel workers
-    (deder_training.workers) each takes its ``grad_accum`` parts, the gradients are summed over the
+    (deder_training.learning.workers) each takes its ``grad_accum`` parts, the gradients are summed over the
     workers and only the main process writes checkpoints; one process with ``grad_accum`` 1 computes
     the whole batch in one part.
     """
@@ -375,7 +375,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
     """Algorithm 1, first loop: fit Φ_R (backbone and θ_Pre, θ_Pos, θ_Dec, Ψ) with L_Rtn + L_Con.
 
     ``init``: continue from this trained Φ_R (its tokenizer and config; no copy pretraining), as an
-    aggregation round does (deder_training.dagger).
+    aggregation round does (deder_training.data.dagger).
     """
     if init is not None:
         _validate(records, init.config.m)
@@ -392,7 +392,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
             and not getattr(policy.backbone, "deder_pretrained", False)):
         from deder_msgs_py.prompts import reasoner_input
 
-        from deder_training.pretrain import pretrain_copy
+        from deder_training.learning.pretrain import pretrain_copy
 
         texts = [reasoner_input(r["task"], r["subgraph"], policy.config.ground_task) for r in records]
         team = workers.current(config.device)

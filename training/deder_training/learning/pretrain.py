@@ -22,7 +22,7 @@ from deder_pretrained.likelihood import IGNORE_INDEX
 from tqdm.auto import tqdm
 from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 
-from deder_training.workers import Workers, autocast, optimizer_step
+from deder_training.learning.workers import Workers, autocast, optimizer_step
 
 
 def copy_example(ids: Sequence[int], rng: random.Random, max_target: int) -> tuple[list[int], list[int]]:

@@ -21,14 +21,14 @@ from deder_msgs_py.hashing import sha256_file
 from tqdm import tqdm
 
 from deder_training import __version__
-from deder_training.expert import RuleExpert
-from deder_training.expert_belief import name_type
-from deder_training.lockstep import run_lockstep
+from deder_training.data.expert import RuleExpert
+from deder_training.data.expert_belief import name_type
+from deder_training.data.task_io import write_tasks
 from deder_training.sim.env import AlfredEnv
+from deder_training.sim.lockstep import run_lockstep
 from deder_training.sim.procgen import generate_tasks
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import Task
-from deder_training.task_io import write_tasks
 
 # ALFRED's valid_unseen scenes (one per room type): never in D_exp, they form Unseen Environment.
 HOLDOUT_SCENES: tuple[str, ...] = ("FloorPlan10", "FloorPlan219", "FloorPlan308", "FloorPlan424")

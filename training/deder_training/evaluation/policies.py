@@ -12,7 +12,7 @@ import random
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
-from deder_training.expert import RuleExpert
+from deder_training.data.expert import RuleExpert
 from deder_training.sim.task import Goal, Task
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from deder_training.expert_belief import Belief, name_type
+from deder_training.data.expert_belief import Belief, name_type
 from deder_training.sim.scenes import SceneCatalog, default_catalog
 from deder_training.sim.task import Goal
 

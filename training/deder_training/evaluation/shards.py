@@ -16,8 +16,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from deder_training.evaluation import EpisodeResult, play_jobs, summarize, write_report
-from deder_training.policies import PolicyFactory
+from deder_training.evaluation.harness import EpisodeResult, play_jobs, summarize, write_report
+from deder_training.evaluation.policies import PolicyFactory
 from deder_training.sim.task import Task
 
 SHARD_FORMAT = "deder-eval-shard/1"

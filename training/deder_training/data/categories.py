@@ -23,7 +23,8 @@ from pathlib import Path
 from deder_msgs_py.hashing import sha256_file
 from tqdm import tqdm
 
-from deder_training.expert_dataset import HOLDOUT_SCENES, expert_solves, solvable_tasks
+from deder_training.data.expert_dataset import HOLDOUT_SCENES, expert_solves, solvable_tasks
+from deder_training.data.task_io import read_tasks, write_tasks
 from deder_training.sim.procgen import (
     LAMP_SURFACES,
     LAMPS,
@@ -35,7 +36,6 @@ from deder_training.sim.procgen import (
 )
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import ObjectSpec, Task
-from deder_training.task_io import read_tasks, write_tasks
 
 CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
 DEFAULT_SIZES = {"train": 312, "seen": 528, "unseen_spatial": 1415, "unseen_environment": 58}

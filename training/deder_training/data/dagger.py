@@ -28,10 +28,10 @@ from typing import Any
 from deder_planner_node.plan_grammar import PLAN_GRAMMAR
 from tqdm import tqdm
 
-from deder_training.expert import Intent, RuleExpert
-from deder_training.expert_dataset import _oracle
-from deder_training.lockstep import run_lockstep
+from deder_training.data.expert import Intent, RuleExpert
+from deder_training.data.expert_dataset import _oracle
 from deder_training.sim.env import AlfredEnv
+from deder_training.sim.lockstep import run_lockstep
 from deder_training.sim.task import Task
 
 log = logging.getLogger(__name__)
@@ -186,9 +186,9 @@ def dedupe(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def round_tasks(tasks_jsonl: Path, fresh: int, seed: int, round_index: int) -> list[Task]:
     """D_exp's own tasks plus ``fresh`` new expert-solvable procedural tasks drawn for this round (never
     from the Unseen Environment scenes)."""
-    from deder_training.expert_dataset import HOLDOUT_SCENES, solvable_tasks
+    from deder_training.data.expert_dataset import HOLDOUT_SCENES, solvable_tasks
+    from deder_training.data.task_io import read_tasks
     from deder_training.sim.scenes import default_catalog
-    from deder_training.task_io import read_tasks
 
     tasks = read_tasks(tasks_jsonl)
     if fresh > 0:

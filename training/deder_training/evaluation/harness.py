@@ -18,8 +18,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from deder_training.lockstep import run_lockstep
-from deder_training.policies import PolicyFactory, expert_factory, random_factory
+from deder_training.evaluation.policies import PolicyFactory, expert_factory, random_factory
+from deder_training.sim.lockstep import run_lockstep
 from deder_training.sim.task import TASK_TYPES, Task
 
 log = logging.getLogger(__name__)
@@ -32,9 +32,9 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
 
 
 def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None) -> PolicyFactory:
-    """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.policy_dir
+    """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.evaluation.policy_dir
     resolves), served with the KG config it was trained with."""
-    from deder_training.policy_dir import resolve
+    from deder_training.evaluation.policy_dir import resolve
 
     parts = resolve(spec)
     return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, constrained, guard)
@@ -176,7 +176,7 @@ def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequen
 
 def category_hash(tasks: Sequence[Task]) -> str:
     """sha256 of a category's tasks (the data identity written beside its results)."""
-    from deder_training.task_io import task_to_dict
+    from deder_training.data.task_io import task_to_dict
 
     payload = json.dumps([task_to_dict(t) for t in tasks], sort_keys=True).encode()
     return hashlib.sha256(payload).hexdigest()
@@ -190,10 +190,10 @@ def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[s
 
     ``workers`` > 1 plays the lockstep units in that many processes, each building its policy with
     ``builder`` (a picklable callable); ``shard=(k, n)`` plays only the k-th of n shares of the units and
-    writes ``shard-k-of-n.json`` instead, for ``deder eval merge`` (deder_training.eval_shards). Either
+    writes ``shard-k-of-n.json`` instead, for ``deder eval merge`` (deder_training.evaluation.shards). Either
     way the results are those of one process, in the same order.
     """
-    from deder_training import eval_shards
+    from deder_training.evaluation.harness import shards as eval_shards
 
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
@@ -211,7 +211,7 @@ def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[s
 def write_report(config: dict, hashes: dict[str, str], results: dict[str, EvalResult], out_dir: str | Path) -> dict:
     """Print the SR/GC table of ``results``; write ``results.json``, ``sr_gc.png`` and ``episodes.jsonl``
     (one line per episode: category, task, seed, outcome, the plans issued) into ``out_dir``."""
-    from deder_training.plots import plot_categories
+    from deder_training.evaluation.plots import plot_categories
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -247,8 +247,8 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-    from deder_training.deder_batch import DederFactory
-    from deder_training.deder_policy import deder_kg_factory
+    from deder_training.evaluation.deder_batch import DederFactory
+    from deder_training.evaluation.deder_policy import deder_kg_factory
 
     models = {seed: (ReasoningPolicy.from_pretrained(r), PlanningPolicy.from_pretrained(p))
               for seed, (r, p) in checkpoints.items()}
@@ -270,7 +270,7 @@ def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], 
     """
     import functools
 
-    from deder_training.categories import load_categories
+    from deder_training.data.categories import load_categories
 
     builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained)
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},

@@ -59,7 +59,7 @@ def alfred_tasks(directory: Path, n_trials: int, seed: int = 0, max_steps: int =
                  progress: bool = True) -> tuple[list[Task], dict[str, int]]:  # fmt: skip
     """The D_exp tasks of ``n_trials`` expert-solvable ALFRED trials (each with its human descriptions)
     and counts of what was read, rejected and left out."""
-    from deder_training.expert_dataset import HOLDOUT_SCENES, expert_solves
+    from deder_training.data.expert_dataset import HOLDOUT_SCENES, expert_solves
     from deder_training.sim.alfred_traj import load_trajectory
     from deder_training.sim.alfworld_games import TaskRejected
 

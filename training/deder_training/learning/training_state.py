@@ -1,5 +1,5 @@
 """The optimizer's state beside a training checkpoint: safetensors + JSON (no pickle), so a stopped Φ_R or
-Φ_P loop resumes exactly where it stopped (deder_training.distill). Training-only, so it lives here and not
+Φ_P loop resumes exactly where it stopped (deder_training.learning.distill). Training-only, so it lives here and not
 in the robot-side packages."""
 
 from __future__ import annotations

@@ -6,8 +6,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from deder_training.evaluation import evaluate_categories
-from deder_training.policies import PolicyFactory
+from deder_training.evaluation.harness import evaluate_categories
+from deder_training.evaluation.policies import PolicyFactory
 from deder_training.sim.alfworld_games import load_split
 from deder_training.sim.task import Task
 

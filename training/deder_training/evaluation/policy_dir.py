@@ -75,7 +75,7 @@ def load_policy(path: Path | str, constrained: bool = False) -> Any:
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
-    from deder_training.deder_policy import DederPolicy, deder_kg_factory
+    from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory
 
     parts = resolve(path)
     return DederPolicy(ReasoningPolicy.from_pretrained(parts.reasoner_dir),

@@ -3,7 +3,7 @@ step itself is ``deder_policy.act_batch``, which ``DederPolicy.act`` is a batch 
 
 from __future__ import annotations
 
-from deder_training.deder_policy import DederPolicy, act_batch
+from deder_training.evaluation.deder_policy import DederPolicy, act_batch
 
 
 class DederFactory:
