@@ -355,7 +355,7 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
                     student: tuple[Path, Path], out: Path) -> None:
     """One aggregation round's rows: the student rolled out, its states labelled (deder_training.data.dagger)."""
     from deder_training.data import dagger
-    from deder_training.evaluation.harness import harness as evaluation
+    from deder_training.evaluation import harness as evaluation
 
     tasks = dagger.round_tasks(paths.expert_tasks, config.dagger_fresh_tasks, config.seed, round_index)
     factory = evaluation.checkpoint_factory(*student, KGConfig(**config.kg), constrained=True)
@@ -366,7 +366,7 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
 def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     """SR / GC of every seed's final policy on the four categories, with the expert and random beside them."""
     from deder_training.data import categories
-    from deder_training.evaluation.harness import harness as evaluation
+    from deder_training.evaluation import harness as evaluation
 
     kg_config = KGConfig(**config.kg)
     checkpoints = {s: policy_parts(paths.seed_dir(s), config.dagger_rounds) for s in config.train_seeds}

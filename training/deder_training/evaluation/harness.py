@@ -193,7 +193,7 @@ def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[s
     writes ``shard-k-of-n.json`` instead, for ``deder eval merge`` (deder_training.evaluation.shards). Either
     way the results are those of one process, in the same order.
     """
-    from deder_training.evaluation.harness import shards as eval_shards
+    from deder_training.evaluation import shards as eval_shards
 
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
