@@ -39,7 +39,7 @@ from deder_training.pipeline import PipelineConfig
 
 # P as each size is trained: the tiny CPU default (`deder pipeline --prompt-length`, PipelineConfig) and
 # ReasonerConfig's own default, the paper's 20, for t5-small shapes.
-DEFAULT_PROMPT_LENGTH = {"tiny": PipelineConfig.prompt_length, "paper": ReasonerConfig.prompt_length}
+DEFAULT_PROMPT_LENGTH = {"tiny": PipelineConfig().train.reasoner.prompt_length, "paper": ReasonerConfig.prompt_length}
 
 
 def _inputs(n: int, triples: int, seed: int) -> list[tuple[str, str]]:

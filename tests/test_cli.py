@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def test_top_level_help_lists_commands():
     out = subprocess.run([sys.executable, "-m", "deder_training.cli", "--help"], capture_output=True, text=True)
@@ -17,15 +19,15 @@ def test_pipeline_rejects_bad_values_with_one_line_and_no_traceback(tmp_path, ca
         monkeypatch.delenv(name, raising=False)
     from deder_training.cli import main
 
-    cases = [(["--dagger-beta", "2"], "dagger_beta must be in [0, 1]"),
-             (["--dagger-rounds", "-1"], "dagger_rounds must be >= 0"),
+    cases = [(["--dagger-beta", "2"], "beta must be in [0, 1], got 2.0 (--dagger-beta)"),
+             (["--dagger-rounds", "-1"], "rounds must be >= 0, got -1 (--dagger-rounds)"),
              (["--tasks", "alfred:"], "task source must be 'procgen' or 'alfred:DIR'"),
              (["--device", "tpu"], "device must be"),
              (["--max-steps", "0"], "max_steps must be >= 1"),
-             (["--eval-limit", "-5"], "eval_limit must be >= 0"),
+             (["--eval-limit", "-5"], "limit must be >= 0, got -5 (--eval-limit)"),
              (["--train-size", "-3"], "category_sizes must be >= 1"),
              (["--train-seeds", "1", "1"], "distinct seeds"),
-             (["--checkpoint-every", "0"], "checkpoint_every must be >= 1"),
+             (["--checkpoint-every", "0"], "save_every must be >= 1, got 0 (--checkpoint-every)"),
              (["--teacher", "openai", "--teacher-base-url", "http://127.0.0.1:9/v1"], "needs a model name"),
              (["--teacher", "openai", "--teacher-model", "m"], "needs a base URL"),
              (["--rationale-weight", "state"], "expects NAME=W pairs"),
@@ -65,37 +67,38 @@ def test_pipeline_preset_long_sets_an_aggregation_round_and_explicit_flags_win()
     command.register(parser.add_subparsers())
     config = lambda *argv: command._config(parser.parse_args(["pipeline", *argv]), PipelineConfig)  # noqa: E731
     default = config()
-    assert default == PipelineConfig() and default.dagger_rounds == 0 and default.constrained == "on"
+    assert default == PipelineConfig() and default.dagger.rounds == 0 and default.eval.constrained == "on"
     long = config("--preset", "long")
-    assert long.dagger_rounds == PRESETS["long"]["dagger_rounds"] == 1
-    assert long.dagger_fresh_tasks == 312 and long.eval_rounds is True
-    assert long.reasoner_steps == default.reasoner_steps  # a preset changes only what it names
+    assert long.dagger.rounds == PRESETS["long"]["dagger.rounds"] == 1
+    assert long.dagger.fresh_tasks == 312 and long.eval.rounds is True
+    assert long.train == default.train  # a preset changes only what it names
     mixed = config("--preset", "long", "--dagger-rounds", "0", "--dagger-fresh-tasks", "5")
-    assert (mixed.dagger_rounds, mixed.dagger_fresh_tasks, mixed.eval_rounds) == (0, 5, True)
-    assert config("--dagger-rounds", "2").dagger_rounds == 2
-    assert config("--checkpoint-every", "25").checkpoint_every == 25
-    assert default.ground_task is False and config("--ground-task").ground_task is True
+    assert (mixed.dagger.rounds, mixed.dagger.fresh_tasks, mixed.eval.rounds) == (0, 5, True)
+    assert config("--dagger-rounds", "2").dagger.rounds == 2
+    assert config("--checkpoint-every", "25").train.save_every == 25
+    assert default.train.reasoner.ground_task is False and config("--ground-task").train.reasoner.ground_task is True
     weighted = config("--rationale-weight", "state=0.3", "plan_history=0.25")
-    assert weighted.rationale_weights == {"state": 0.3, "plan_history": 0.25}
-    from deder_training.pipeline import slot_weights
-
-    assert slot_weights(weighted) == (1.0, 0.3, 0.25, 1.0, 1.0, 1.0, 1.0) and slot_weights(default) is None
+    assert weighted.train.reasoner.rationale_weights == (1.0, 0.3, 0.25, 1.0, 1.0, 1.0, 1.0)
+    assert default.train.reasoner.rationale_weights is None
+    with pytest.raises(ValueError, match="unknown rationales"):
+        config("--rationale-weight", "mood=2")
 
 
 def test_pipeline_passes_the_openai_teacher_flags_and_environment_through(monkeypatch):
-    from deder_training.pipeline import PipelineConfig, build_stages, teacher_config
+    from deder_training.pipeline import PipelineConfig, build_stages
     from deder_training.teachers import make_teacher
+    from deder_training.teachers.config import TeacherConfig
 
     monkeypatch.setenv("OPENAI_MODEL", "served-from-env")
     monkeypatch.setenv("OPENAI_BASE_URL", "http://127.0.0.1:9/v1")
-    config = PipelineConfig(out="unused", teacher="openai", teacher_concurrency=3)
-    teacher = make_teacher(teacher_config(config))
+    config = PipelineConfig(out="unused", teacher=TeacherConfig(kind="openai", concurrency=3))
+    teacher = make_teacher(config.teacher)
     assert teacher.config.model == "served-from-env" and teacher.base_url == "http://127.0.0.1:9/v1"
     assert teacher.concurrency == 3
-    flags = PipelineConfig(out="unused", teacher="openai", teacher_model="m", teacher_base_url="http://h:1/v1")
-    assert make_teacher(teacher_config(flags)).base_url == "http://h:1/v1"
+    flags = PipelineConfig(out="unused", teacher=TeacherConfig(kind="openai", model="m", base_url="http://h:1/v1"))
+    assert make_teacher(flags.teacher).base_url == "http://h:1/v1"
     stage = {s.name: s for s, _ in build_stages(flags)}["rationales"]
-    assert stage.config == {"teacher": "openai", "model": "m", "wave": 4}
+    assert stage.config == {"kind": "openai", "model": "m", "wave": 4, "max_new_tokens": 24, "critic_max_new_tokens": 4}
     assert {s.name: s for s, _ in build_stages(config)}["rationales"].config["model"] == "served-from-env"
     assert "h:1" not in str(stage.config)  # the model identifies the replies, the URL does not
 

@@ -38,12 +38,45 @@ def test_flags_take_type_default_and_help_from_the_dataclass() -> None:
 
 
 def test_every_pipeline_config_field_has_a_flag() -> None:
-    """A PipelineConfig field without a way in from `deder pipeline` is a bug (the CLI is generated from
-    the dataclass; the few fields it parses itself are named here)."""
+    """A PipelineConfig field, nested ones included, without a way in from `deder pipeline` is a bug (the
+    CLI is generated from the dataclasses; the few fields it parses itself or leaves out are named)."""
     from deder_training.commands import pipeline as command
     from deder_training.pipeline import PipelineConfig
 
-    parsed_by_hand = {"category_sizes", "kg", "rationale_weights", "threads"}
-    generated = {*command.GENERAL, *command.SCALING, *command.AGGREGATION}
-    assert {f.name for f in dataclasses.fields(PipelineConfig)} == generated | parsed_by_hand
-    assert not generated & parsed_by_hand
+    def leaves(obj, prefix=""):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                yield from leaves(value, f"{prefix}{f.name}.")
+            else:
+                yield prefix + f.name
+
+    # The size presets shape Φ_R and Φ_P (architecture fields); the command parses these by hand.
+    parsed_by_hand = {"eval.category_sizes", "train.reasoner.rationale_weights", "threads"}
+    shaped_by_size = {name for name in leaves(PipelineConfig()) if name.startswith(("train.reasoner.", "train.planner."))}
+    shaped_by_size -= {"train.reasoner.prompt_length", "train.reasoner.ground_task", "train.reasoner.rationale_weights"}
+    generated = set(command.GENERATED)
+    assert len(generated) == len(command.GENERATED)
+    assert set(leaves(PipelineConfig())) == generated | parsed_by_hand | set(command.NO_FLAG) | shaped_by_size
+    assert not generated & (parsed_by_hand | set(command.NO_FLAG))
+    flags = [command.flag_of(name) for name in generated]
+    assert len(set(flags)) == len(flags)  # every flag names one field
+
+
+def test_nested_flags_build_the_nested_config() -> None:
+    """Dotted flags land in their sub-config, which checks its values; the rest keep their defaults."""
+    from deder_training.commands import pipeline as command
+    from deder_training.config_cli import with_values
+    from deder_training.pipeline import PipelineConfig
+
+    parser = argparse.ArgumentParser()
+    command.register(parser.add_subparsers())
+    parse = lambda *argv: command._config(parser.parse_args(["pipeline", *argv]), PipelineConfig)  # noqa: E731
+    config = parse("--reasoner-steps", "9", "--prompt-length", "4", "--kg-top-k", "5", "--teacher", "local",
+                   "--dagger-beta", "0.25", "--eval-limit", "3", "--seen-size", "7", "--kg-pinned", "At", "Holding")
+    assert (config.train.reasoner_steps, config.train.reasoner.prompt_length) == (9, 4)
+    assert (config.kg.top_k, config.kg.pinned, config.teacher.kind) == (5, ("At", "Holding"), "local")
+    assert (config.dagger.beta, config.eval.limit, config.eval.category_sizes["seen"]) == (0.25, 3, 7)
+    assert config.train.planner_steps == PipelineConfig().train.planner_steps == 1500
+    with pytest.raises(ValueError, match="top_k"):
+        with_values(PipelineConfig(), {"kg.top_k": 0})

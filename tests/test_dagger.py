@@ -3,13 +3,16 @@ the expert from the student's own observation history; the pipeline's rounds tra
 
 import json
 import re
+from dataclasses import replace
 
 import pytest
 import torch
+from deder_kg_node.graph import KGConfig
 
 from deder_training.data.dagger import collect_round, dedupe, is_table_plan, mixing_probability
 from deder_training.data.expert_dataset import run_expert_episode, solvable_tasks
 from deder_training.pipeline import PipelineConfig, run_pipeline
+from deder_training.pipeline_config import AggregationConfig, DataConfig, EvalConfig, default_train
 
 
 class ScriptedStudent:
@@ -93,11 +96,11 @@ def test_dedupe_keeps_one_row_per_repeated_state():
 def test_pipeline_aggregation_round_trains_on_student_states(tmp_path):
     torch.set_num_threads(1)
     config = PipelineConfig(
-        out=str(tmp_path / "run"), n_trajectories=6,
-        category_sizes={"train": 3, "seen": 3, "unseen_spatial": 3, "unseen_environment": 2},
-        max_steps=6, reasoner_steps=2, planner_steps=2, batch_size=2, copy_pretrain_steps=2,
-        kg={"encoder": "lexical"}, threads=1, constrained="on", dagger_rounds=1, dagger_reasoner_steps=2,
-        dagger_planner_steps=2, dagger_fresh_tasks=2,
+        out=str(tmp_path / "run"), data=DataConfig(n_trajectories=6), max_steps=6,
+        eval=EvalConfig(category_sizes={"train": 3, "seen": 3, "unseen_spatial": 3, "unseen_environment": 2}),
+        train=replace(default_train(), reasoner_steps=2, planner_steps=2, batch_size=2, copy_pretrain_steps=2),
+        kg=KGConfig(encoder="lexical"), threads=1,
+        dagger=AggregationConfig(rounds=1, reasoner_steps=2, planner_steps=2, fresh_tasks=2),
     )
     logs: list[str] = []
     run_pipeline(config, log=logs.append)

@@ -1,6 +1,8 @@
 """Command-line flags generated from a config dataclass, so a field, its default and its documentation are
 written once (the dataclass) and the CLI follows: ``--reasoner-steps`` for ``reasoner_steps``, its type
-from the annotation, its help from the attribute's docstring, its default from the dataclass.
+from the annotation, its help from the attribute's docstring, its default from the dataclass. Nested
+sub-configs are reached by dotted names (``train.reasoner.prompt_length``), and ``with_values`` builds the
+nested config back from the parsed values.
 
 A command names only what the dataclass cannot say: a flag spelled otherwise (``--trajectories`` for
 ``n_trajectories``), the choices of a string field, an argument group, and the fields it parses itself
@@ -35,13 +37,41 @@ def flag_name(field: str) -> str:
     return "--" + field.replace("_", "-")
 
 
-def _kind(annotation: Any) -> str:
+def dotted_get(obj: Any, dest: str) -> Any:
+    """``dotted_get(config, "train.reasoner.prompt_length")``: a field of a nested dataclass."""
+    for name in dest.split("."):
+        obj = getattr(obj, name)
+    return obj
+
+
+def with_values(obj: Any, values: Mapping[str, Any]) -> Any:
+    """A copy of the (nested) dataclass ``obj`` with ``values`` set, keyed by dotted field name; each
+    sub-config touched is rebuilt, so its own checks run on the new values."""
+    top: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for dest, value in values.items():
+        head, _, rest = dest.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            top[head] = value
+    for head, sub in nested.items():
+        top[head] = with_values(getattr(obj, head), sub)
+    return dataclasses.replace(obj, **top)
+
+
+def _kind(annotation: Any) -> tuple[str, bool]:
+    """A field's flag type and whether None is allowed (``str | None``)."""
     text = annotation.__name__ if isinstance(annotation, type) else str(annotation)  # int, or tuple[int, ...]
     text = text.replace(" ", "")
+    optional = text.endswith("|None")
+    text = text.removesuffix("|None")
     if text in ("int", "float", "str", "bool"):
-        return text
+        return text, optional
     if text.startswith("tuple[int"):
-        return "ints"
+        return "ints", optional
+    if text.startswith("tuple[str"):
+        return "strs", optional
     raise TypeError(f"config_cli: no flag type for a field annotated {annotation!r}; parse it in the command")
 
 
@@ -49,49 +79,55 @@ def add_config_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, 
                      fields: Iterable[str], *, flags: Mapping[str, str] | None = None,
                      choices: Mapping[str, Iterable[str]] | None = None,
                      defaults_of: Mapping[str, Any] | None = None) -> list[str]:
-    """Add one flag per named field of ``cls`` to ``parser`` (its ``dest`` is the field name).
+    """Add one flag per named field of the dataclass ``cls`` to ``parser``.
+
+    A field of a nested sub-config is named by its dotted path (``train.reasoner_steps``); its flag's
+    ``dest`` is that path, and its flag ``--`` + the last part (``--reasoner-steps``) unless ``flags``
+    spells it otherwise.
 
     Args:
         defaults: an instance whose values are the flags' defaults (``defaults_of`` overrides one; a None
             there leaves the flag unset, for a preset to fill in).
-        flags: a field's flag when it is not ``--field-name``.
-        choices: the allowed values of a field.
+        flags: a field's flag when it is not ``--last-part``.
+        choices: the allowed values of a field, by dotted name.
 
     Returns:
-        The field names added, for ``values_from_args``.
+        The dotted names added, for ``values_from_args``.
     """
-    docs, types = field_docs(cls), {f.name: f.type for f in dataclasses.fields(cls)}
     flags, choices, defaults_of = flags or {}, choices or {}, defaults_of or {}
     added = []
-    for name in fields:
+    for dest in fields:
+        parent, _, name = dest.rpartition(".")
+        owner = type(dotted_get(defaults, parent)) if parent else cls
+        types = {f.name: f.type for f in dataclasses.fields(owner)}
         if name not in types:
-            raise KeyError(f"config_cli: {cls.__name__} has no field {name!r}")
-        kind = _kind(types[name])
-        default = defaults_of[name] if name in defaults_of else getattr(defaults, name)
-        shown = getattr(defaults, name) if default is None else default
+            raise KeyError(f"config_cli: {owner.__name__} has no field {name!r} ({dest})")
+        kind, optional = _kind(types[name])
+        default = defaults_of[dest] if dest in defaults_of else dotted_get(defaults, dest)
+        shown = dotted_get(defaults, dest) if default is None else default
         if isinstance(shown, tuple):
             shown = " ".join(map(str, shown))
-        help_text = (docs.get(name, "") + f" (default: {shown})").replace("%", "%%")
-        options: dict[str, Any] = {"dest": name, "default": list(default) if isinstance(default, tuple) else default,
+        help_text = (field_docs(owner).get(name, "") + f" (default: {shown})").replace("%", "%%")
+        options: dict[str, Any] = {"dest": dest, "default": list(default) if isinstance(default, tuple) else default,
                                    "help": help_text}
         if kind == "bool":
             options["action"] = argparse.BooleanOptionalAction
-        elif kind == "ints":
-            options.update(type=int, nargs="+", metavar="N")
+        elif kind in ("ints", "strs"):
+            options.update(type=int if kind == "ints" else str, nargs="+", metavar="N" if kind == "ints" else "TEXT")
         else:
             options["type"] = {"int": int, "float": float, "str": str}[kind]
             options["metavar"] = {"int": "N", "float": "X", "str": "TEXT"}[kind]
-        if name in choices:
-            options["choices"] = list(choices[name])
+        if dest in choices:
+            options["choices"] = list(choices[dest])
             options.pop("metavar", None)
-        parser.add_argument(flags.get(name, flag_name(name)), **options)
-        added.append(name)
+        parser.add_argument(flags.get(dest, flag_name(name)), **options)
+        added.append(dest)
     return added
 
 
 def values_from_args(args: argparse.Namespace, names: Iterable[str], fallback: Mapping[str, Any]) -> dict[str, Any]:
-    """The parsed values of ``names``; one left unset (None) takes ``fallback[name]`` (a preset's value or
-    the dataclass default), and a list becomes the tuple the dataclass holds."""
+    """The parsed values of ``names`` (dotted); one left unset (None) takes ``fallback[name]`` (a preset's
+    value or the dataclass default), and a list becomes the tuple the dataclass holds."""
     out = {}
     for name in names:
         value = getattr(args, name)

@@ -1,35 +1,24 @@
 """KgNode: keeps the embodied knowledge graph, applies U on each observation and publishes V's subgraph.
 
 Topics: ``/deder/task`` and ``/deder/observation`` in (``std_msgs/String``), ``/deder/plan_info`` in
-(``deder_interfaces/PlanInfo``: a_{t-1}, tagged with its (episode, step) so it is matched to the right step),
-``/deder/kg`` out (``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out.
-
-Ordering rules (``sequencer.StepSequencer``, plain logic): observation t waits for the plan of step t-1
-(up to ``plan_timeout_s``), since U(g_{t-1}, a_{t-1}, o_t) needs it and the two come from different
-publishers. When several observations are queued, the older ones are stale: U still folds them into
-the graph, but only the newest is retrieved and published. The episode services and the ``/deder/run_task``
-action (``task_action``) start and end episodes beside ``/deder/task``.
+(``deder_interfaces/PlanInfo``: a_{t-1} tagged with its (episode, step)), ``/deder/kg`` out
+(``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out. The plain logic is elsewhere: the ordering
+rules (o_t waits for a_{t-1}; older queued observations are folded in, not published) in ``sequencer``,
+U and V over the ready steps in ``step_server``; the episode services in ``episode_services`` and the
+``/deder/run_task`` action in ``task_action`` start and end episodes beside ``/deder/task``.
 """
 
 from __future__ import annotations
 
-import functools
 import sys
 import threading
 import time
-from dataclasses import replace
 
-from deder_msgs_py.schemas import MAX_TEXT_CHARS, KnowledgeGraph, PayloadError, text_problem
-from deder_msgs_py.topics import (
-    KG_TOPIC,
-    OBSERVATION_TOPIC,
-    PLAN_INFO_TOPIC,
-    REPORT_OUTCOME_SERVICE,
-    START_EPISODE_SERVICE,
-    TASK_TOPIC,
-)
+from deder_msgs_py.schemas import MAX_TEXT_CHARS, PayloadError, text_problem
+from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
 from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.health import NodeHealth
+from deder_ros_common.locking import locked
 from deder_ros_common.parameters import declare_parameters
 from deder_ros_common.qos import qos_profile
 from deder_ros_common.subscriptions import subscribe_tasks
@@ -39,24 +28,14 @@ from std_msgs.msg import String
 
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
-from deder_interfaces.srv import ReportOutcome, StartEpisode
 from deder_kg_node.embeddings import make_encoder
-from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.episode_services import EpisodeServices
 from deder_kg_node.graph import KGConfig
-from deder_kg_node.node_config import PARAMETERS, load_kg_config, retrieval_parameters
+from deder_kg_node.node_config import PARAMETERS, load_kg_config, retrieval_parameters, runtime_config
 from deder_kg_node.sequencer import Drop, StepSequencer
+from deder_kg_node.step_server import Rejection, StepServer
 from deder_kg_node.task_action import TaskActionServer
-from deder_kg_node.task_echoes import TaskEchoes
 from deder_msgs_py import typed
-
-
-def locked(method):
-    """Run a callback under the node's lock: graph state is also touched by the action's goal threads."""
-    @functools.wraps(method)
-    def run(self, *args, **kwargs):
-        with self.lock:
-            return method(self, *args, **kwargs)
-    return run
 
 
 class KgNode(Node):
@@ -73,15 +52,10 @@ class KgNode(Node):
             raise StartupError(f"KG configuration from checkpoint {self.params['checkpoint']!r}: {err}") from err
         inference = MutuallyExclusiveCallbackGroup()  # the topic and service callbacks that touch graph state
         self.lock = threading.RLock()  # ... and the action's goal callbacks, which run in their own group
-        self.health = NodeHealth(
-            self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup()
-        )
-        self.task = ""
-        self.graph: EpisodeKG | None = None
+        self.health = NodeHealth(self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup())
         self.steps = StepSequencer(self.params)  # episode and step numbering, a_{t-1} before o_t
+        self.server = StepServer(self.steps)  # the task, the graph, U and V over the ready steps
         self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
-        self.task_pub = self.create_publisher(String, TASK_TOPIC, qos_profile(TASK_TOPIC))
-        self._echoes = TaskEchoes()  # tasks announced here, not yet seen coming back
         # The task subscriptions are created first so an executor that finds task and observation ready
         # together serves the task first.
         subscribe_tasks(self, self.on_task, inference)
@@ -90,8 +64,7 @@ class KgNode(Node):
         self.create_subscription(PlanInfoMsg, PLAN_INFO_TOPIC, self.on_plan_info, qos_profile(PLAN_INFO_TOPIC),
                                  callback_group=inference)
         self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
-        self.create_service(StartEpisode, START_EPISODE_SERVICE, self.on_start_episode, callback_group=inference)
-        self.create_service(ReportOutcome, REPORT_OUTCOME_SERVICE, self.on_report_outcome, callback_group=inference)
+        self.episode_services = EpisodeServices(self, inference)  # /deder/start_episode, /deder/report_outcome
         self.tasks = TaskActionServer(self)
         self.get_logger().info(f"ready: {identity}, {self.config()}")
 
@@ -102,33 +75,13 @@ class KgNode(Node):
 
     def config(self) -> KGConfig:
         """The KG config in force: the checkpoint's, with V's runtime parameters applied."""
-        return replace(self.base_config, delta=float(self.params["delta"]), top_k=self.params["top_k"],
-                       encoder=self.params["encoder"])
+        return runtime_config(self.base_config, self.params)
 
     @locked
     def on_task(self, msg: String) -> None:
-        """A task on /deder/task starts a new episode (unless it is this node's own echo, below)."""
-        if self._echoes.is_echo(msg.data, time.monotonic()):
-            return
-        self.begin_episode(msg.data, TASK_TOPIC)
-
-    def announce_task(self, task: str) -> None:
-        """Publish a task that started an episode here (service, action) on /deder/task, so the rest of
-        the graph (the planner withdraws its latched plan, recorders log it) sees every episode start
-        the same way; the copy that comes back to this node's own task subscription is skipped."""
-        self._echoes.announced(task, time.monotonic())
-        self.task_pub.publish(String(data=task))
-
-    @locked
-    def on_start_episode(self, request: StartEpisode.Request, response: StartEpisode.Response) -> StartEpisode.Response:
-        """``/deder/start_episode``: start an episode and answer with its number once it has begun."""
-        problem = self.begin_episode(request.task, START_EPISODE_SERVICE)
-        response.accepted = problem is None
-        response.episode = max(self.episode, 0)
-        response.message = problem or ""
-        if problem is None:
-            self.announce_task(request.task)
-        return response
+        """A task on /deder/task starts a new episode (unless it is this node's own announcement)."""
+        if not self.episode_services.is_echo(msg.data):
+            self.begin_episode(msg.data, TASK_TOPIC)
 
     def begin_episode(self, task: str, source: str) -> str | None:
         """A new task starts a new episode: empty graph, step 0, no previous plan. Returns why the task
@@ -137,29 +90,12 @@ class KgNode(Node):
         if problem:
             self.health.reject(source, problem)
             return problem
-        self.task = task
-        self.graph = EpisodeKG(self.config())
-        self.graph.reset(self.task)
-        self._count(self.steps.begin())
+        self._count(self.server.begin(task, self.config()))
         self.health.extra["episode"] = str(self.episode)
         self.health.publish()  # an immediate report tells drivers the episode has started
         self.tasks.wake()  # a running goal of the previous episode is superseded
         self.pump()
         return None
-
-    @locked
-    def on_report_outcome(self, request: ReportOutcome.Request,
-                          response: ReportOutcome.Response) -> ReportOutcome.Response:
-        """``/deder/report_outcome``: the caller says how the current episode ended; that ends it."""
-        if self.episode < 0 or request.episode != self.episode:
-            response.accepted = False
-            response.message = f"episode {request.episode} is not the current episode ({self.episode})"
-            return response
-        self.health.extra["last_outcome"] = f"episode {self.episode}: {'success' if request.success else 'failure'}"
-        self.tasks.on_outcome(self.episode, bool(request.success))
-        self.end_episode("reported")
-        response.accepted = True
-        return response
 
     def end_episode(self, why: str) -> None:
         """No more observations for the current episode: queued ones are dropped, later ones refused."""
@@ -204,34 +140,21 @@ class KgNode(Node):
 
     def pump(self) -> None:
         """Serve queued observations in order while the previous step's plan is known."""
-        while (ready := self.steps.next_ready()) is not None:
-            obs, last_action = ready
-            started = time.perf_counter()
-            # EpisodeKG is the one U-then-V implementation shared with the in-process policy and training.
-            self.graph.config = self.config()  # δ / top_k set at run time apply from this step on
-            try:
-                triples = self.graph.observe(obs.text, last_action)
-            except Exception as err:  # noqa: BLE001 - no single observation may take the node down
-                self.health.reject(OBSERVATION_TOPIC, f"U/V failed: {type(err).__name__}: {err}")
-                continue
-            if self.steps.newer_waiting():  # folded into the graph; only the newest is published
-                self.health.drop("stale", f"episode {obs.episode} step {obs.step}")
-                continue
-            latency_ms = (time.perf_counter() - started) * 1000.0
-            payload = KnowledgeGraph(
-                episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,
-                total_triples=len(self.graph.kg), stamp=obs.stamp, latency_ms=latency_ms,
-                entities=sorted(self.graph.entities()), avoid=sorted(self.graph.futile),
-            )
-            try:
-                out = typed.to_msg(payload)
-            except PayloadError as err:  # e.g. an observation naming an object longer than a triple allows
-                self.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
-                continue
-            self.pub.publish(out)
-            self.steps.published(obs.step)
-            self.health.served(latency_ms)
-            self.health.extra["step"] = str(obs.step)
+        for out in self.server.serve(self.config()):
+            if isinstance(out, Drop):
+                self._count([out])
+            elif isinstance(out, Rejection):
+                self.health.reject(OBSERVATION_TOPIC, out.reason)
+            else:
+                try:
+                    msg = typed.to_msg(out)
+                except PayloadError as err:  # e.g. an observation naming an object longer than a triple allows
+                    self.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
+                    continue
+                self.pub.publish(msg)
+                self.steps.published(out.step)
+                self.health.served(out.latency_ms)
+                self.health.extra["step"] = str(out.step)
 
 
 def main(args: list[str] | None = None) -> None:

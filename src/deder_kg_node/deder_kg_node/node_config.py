@@ -4,6 +4,7 @@ with, and V's knobs declared from it. Plain logic, no rclpy."""
 from __future__ import annotations
 
 import hashlib
+from dataclasses import replace
 from pathlib import Path
 
 from deder_ros_common.param_spec import ParamSpec, positive_float, positive_int
@@ -59,3 +60,8 @@ def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
     text = path.read_text()
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     return config, f"{Path(checkpoint).resolve()}@{digest}"
+
+
+def runtime_config(base: KGConfig, params: dict) -> KGConfig:
+    """The KG config in force: the checkpoint's, with V's runtime parameters (δ, top_k, encoder) applied."""
+    return replace(base, delta=float(params["delta"]), top_k=params["top_k"], encoder=params["encoder"])

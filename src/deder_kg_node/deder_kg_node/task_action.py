@@ -60,7 +60,7 @@ def decide(run: GoalRun, cancel: bool, superseded: bool, last_plan_at: float | N
 
 class TaskActionServer:
     """The RunTask action server on ``node`` (a KgNode: ``lock``, ``episode``, ``begin_episode``,
-    ``announce_task``, ``end_episode``, ``params``, ``health``)."""
+    ``episode_services.announce_task``, ``end_episode``, ``params``, ``health``)."""
 
     def __init__(self, node: Any) -> None:
         self.node = node
@@ -103,7 +103,7 @@ class TaskActionServer:
                 self.node.get_logger().warning(f"{RUN_TASK_ACTION}: goal refused: {problem}")
                 return GoalResponse.REJECT
             episode = self.node.episode
-            self.node.announce_task(goal.task)
+            self.node.episode_services.announce_task(goal.task)
         with self.cond:
             self.runs[episode] = GoalRun(episode, int(goal.max_steps) or int(self.node.params["max_episode_steps"]))
             self._begun[id(goal)] = (goal, episode)

@@ -13,11 +13,11 @@ from __future__ import annotations
 import sys
 import time
 
-from deder_msgs_py.schemas import PayloadError, Plan
+from deder_msgs_py.schemas import PayloadError
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import exit_with, run_nodes
-from deder_ros_common.managed_node import ManagedPolicyNode, policy_parameters
-from deder_ros_common.param_spec import ParamSpec, boolean, positive_int
+from deder_ros_common.managed_node import ManagedPolicyNode
+from deder_ros_common.param_spec import ParamSpec
 from deder_ros_common.qos import qos_profile
 from deder_ros_common.subscriptions import subscribe_tasks
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -27,11 +27,9 @@ from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import RationaleSet as RationaleSetMsg
 from deder_msgs_py import typed
 from deder_planner_node.kg_facts import KgFacts
+from deder_planner_node.node_parameters import KG_WAIT_S, PARAMETERS, decoding_specs
 from deder_planner_node.plan_outputs import PlanOutputs
-
-KG_WAIT_S = 1.0  # the KG of a step normally arrives long before its rationales; this covers a slow hop
-
-PARAMETERS = policy_parameters("PlanningPolicy save_pretrained directory")
+from deder_planner_node.plan_record import plan_record, waited_ms
 
 
 class PlannerNode(ManagedPolicyNode):
@@ -59,16 +57,7 @@ class PlannerNode(ManagedPolicyNode):
 
     def decoding_parameters(self, policy: object) -> dict[str, ParamSpec]:
         """Beam width, length, constrained decoding and the no-progress guard (defaults: the checkpoint's)."""
-        return {
-            "num_beams": ParamSpec(policy.config.num_beams, positive_int,
-                                   "beam size of the plan decoder (default: the checkpoint's)"),
-            "max_new_tokens": ParamSpec(policy.config.max_new_tokens, positive_int,
-                                        "most tokens of one plan string (default: the checkpoint's)"),
-            # Off by default, as in DederPolicy; on, plans may only name the objects present in the KG.
-            "constrained_decoding": ParamSpec(False, boolean, "restrict decoding to Table A.6 plans over the objects in the KG"),
-            "avoid_futile_repeat": ParamSpec(policy.config.avoid_futile_repeat, boolean,
-                                             "no-progress guard: skip KnowledgeGraph.avoid's plans, and End unless Φ_R's next action is End"),
-        }
+        return decoding_specs(policy.config)
 
     def create_outputs(self) -> None:
         """The /deder/plan and /deder/plan_info lifecycle publishers."""
@@ -129,8 +118,7 @@ class PlannerNode(ManagedPolicyNode):
         if rset is None:
             return
         started = time.perf_counter()
-        upstream_ms = sum(rset.latencies_ms.values()) + rset.latency_ms
-        waited_ms = max(0.0, (time.time() - rset.stamp) * 1000.0 - upstream_ms) if rset.stamp > 0 else 0.0
+        wait_ms = waited_ms(rset, time.time())
         policy = self.policy  # a cleanup may drop it; this inference keeps its own
         if policy is None:
             return
@@ -143,12 +131,8 @@ class PlannerNode(ManagedPolicyNode):
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return
         latency_ms = (time.perf_counter() - started) * 1000.0
-        latencies = dict(rset.latencies_ms)
-        latencies.update(reasoner=rset.latency_ms, wait_planner=waited_ms, planner=latency_ms)
-        info = Plan(episode=rset.episode, step=rset.step, plan=plan, rationales=list(rset.rationales),
-                    stamp=rset.stamp, latencies_ms=latencies)
         try:
-            info_msg = typed.to_msg(info)
+            info_msg = typed.to_msg(plan_record(rset, plan, latency_ms, wait_ms))
         except PayloadError as err:
             self.health.reject(RATIONALES_TOPIC, f"plan not encodable: {err.reason}")
             return

@@ -3,38 +3,10 @@ checks, into the same live values dict."""
 
 from __future__ import annotations
 
-import random
-
 import pytest
 from deder_ros_common.entry import StartupError
 from deder_ros_common.param_spec import ParamSpec, positive_int
 from deder_ros_common.parameters import declare_once, declare_parameters
-
-
-@pytest.fixture
-def make_node(monkeypatch):
-    """``make_node(**overrides)``: a plain node on a private context with those parameter overrides."""
-    import rclpy
-    from deder_ros_common.entry import shutdown_quietly
-    from rclpy.parameter import Parameter
-
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(random.randint(101, 200)))
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    nodes = []
-
-    def make(**overrides):
-        nodes.append(rclpy.create_node("params_test", context=context, start_parameter_services=False,
-                                       parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
-        return nodes[-1]
-
-    try:
-        yield make
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        shutdown_quietly(context)
 
 
 def _set(node, name: str, value) -> bool:

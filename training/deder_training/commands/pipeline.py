@@ -18,22 +18,44 @@ Run the whole DeDer pipeline, resumable stage by stage:
 A rerun skips finished stages whose config and inputs are unchanged."""
 
 
-#: PipelineConfig fields with a flag of their own, generated from the dataclass (config_cli): the flag,
-#: its type, default and help come from the field. Grouped as --help shows them.
-GENERAL = ("out", "seed", "n_trajectories", "tasks", "human_per_task", "train_seeds", "eval_limit", "max_steps",
-           "teacher", "teacher_model", "teacher_base_url", "teacher_concurrency", "size", "reasoner_steps",
-           "copy_pretrain_steps", "planner_steps", "prompt_length", "batch_size", "lr", "lr_schedule",
-           "ground_task", "constrained", "checkpoint_every", "device")
-SCALING = ("eval_workers", "grad_accum", "mixed_precision")
-AGGREGATION = ("dagger_rounds", "dagger_beta", "dagger_fresh_tasks", "dagger_reasoner_steps",
-               "dagger_planner_steps", "eval_rounds")
-#: Flags not spelled --field-name, and the choices of string fields.
-FLAGS = {"n_trajectories": "--trajectories"}
-CHOICES = {"teacher": ("oracle", "local", "openai"), "size": ("tiny", "paper"), "lr_schedule": ("constant", "cosine"),
-           "constrained": ("both", "on", "off"), "mixed_precision": ("no", "bf16", "fp16")}
-#: The category sizes: one flag each for PipelineConfig.category_sizes.
+#: PipelineConfig fields with a flag of their own, by dotted name, generated from the dataclasses
+#: (config_cli): the flag, its type, default and help come from the field. Grouped as --help shows them.
+GENERAL = ("out", "seed", "data.n_trajectories", "data.tasks", "data.human_per_task", "train_seeds", "eval.limit",
+           "max_steps", "eval.constrained", "train.size", "train.reasoner_steps", "train.copy_pretrain_steps",
+           "train.planner_steps", "train.reasoner.prompt_length", "train.batch_size", "train.lr",
+           "train.lr_schedule", "train.reasoner.ground_task", "train.save_every", "train.device")
+TRAINING = ("train.planner_batch_size", "train.warmup_fraction", "train.grad_clip", "train.planner_rationales",
+            "train.pretrained_t5", "train.pretrained_gpt2", "train.log_every", "train.progress")
+TEACHER = ("teacher.kind", "teacher.model", "teacher.base_url", "teacher.concurrency", "teacher.timeout_s",
+           "teacher.max_retries", "teacher.backoff_s", "teacher.max_new_tokens", "teacher.critic_max_new_tokens",
+           "teacher.threads", "teacher.device")
+KG = ("kg.encoder", "kg.delta", "kg.top_k", "kg.max_triples", "kg.pinned", "kg.level")
+SCALING = ("eval.workers", "train.grad_accum", "train.mixed_precision")
+AGGREGATION = ("dagger.rounds", "dagger.beta", "dagger.fresh_tasks", "dagger.reasoner_steps", "dagger.planner_steps",
+               "eval.rounds")
+GENERATED = (*GENERAL, *TRAINING, *TEACHER, *KG, *SCALING, *AGGREGATION)
+#: Fields with no flag: set per training stage, or a secret that stays in the environment.
+NO_FLAG = {"train.seed": "from --train-seeds", "train.output_dir": "a stage's folder",
+           "teacher.api_key": "$DEDER_TEACHER_API_KEY or $OPENAI_API_KEY only, never a command line"}
+#: Flags not spelled --last-part: a section's prefix, or a name of its own.
+PREFIXES = {"teacher": "--teacher-", "kg": "--kg-", "dagger": "--dagger-", "eval": "--eval-"}
+FLAGS = {"data.n_trajectories": "--trajectories", "teacher.kind": "--teacher", "eval.constrained": "--constrained",
+         "train.save_every": "--checkpoint-every"}
+CHOICES = {"teacher.kind": ("oracle", "local", "openai"), "train.size": ("tiny", "paper"),
+           "train.lr_schedule": ("constant", "cosine"), "eval.constrained": ("both", "on", "off"),
+           "train.mixed_precision": ("no", "bf16", "fp16"), "train.planner_rationales": ("generated", "teacher"),
+           "kg.encoder": ("minilm", "lexical"), "kg.level": ("type", "instance")}
+#: The category sizes: one flag each for EvalConfig.category_sizes.
 SIZE_FLAGS = {"train": "--train-size", "seen": "--seen-size", "unseen_spatial": "--unseen-spatial-size",
               "unseen_environment": "--unseen-environment-size"}
+
+
+def flag_of(dest: str) -> str:
+    """The flag of a dotted field: FLAGS, else the section's prefix and the field's own name."""
+    if dest in FLAGS:
+        return FLAGS[dest]
+    section, _, name = dest.rpartition(".")
+    return PREFIXES.get(section, "--") + name.replace("_", "-")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,27 +70,28 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "one on-policy aggregation round over D_exp's tasks and 312 fresh ones, every round "
                         "evaluated; about 75 minutes); flags given explicitly override the preset "
                         "(default: %(default)s)")
-    add_config_flags(p, PipelineConfig, defaults, GENERAL, flags=FLAGS, choices=CHOICES)
+    add = lambda group, names, **kw: add_config_flags(  # noqa: E731
+        group, PipelineConfig, defaults, names, flags={d: flag_of(d) for d in names}, choices=CHOICES, **kw)
+    add(p, GENERAL)
     for category, flag in SIZE_FLAGS.items():
-        p.add_argument(flag, type=int, metavar="N", default=defaults.category_sizes[category],
+        p.add_argument(flag, type=int, metavar="N", default=defaults.eval.category_sizes[category],
                        help=f"tasks in the {category} evaluation category (default: %(default)s)")
-    p.add_argument("--kg-encoder", choices=["minilm", "lexical"], default=defaults.kg["encoder"],
-                   help="relevance function S of the KG retriever (default: %(default)s)")
     p.add_argument("--rationale-weight", nargs="+", default=[], metavar="NAME=W",
                    help="weigh single rationales in L_Rtn, e.g. state=0.3 plan_history=0.3 (names: "
                         "goal state plan_history subgoal return_to_go target next_action_type; default: "
                         "all 1, the paper's sum)")
     p.add_argument("--threads", default=defaults.threads,
                    help="torch CPU threads, or auto: the cores not busy when the run starts (default: %(default)s)")
-    g = p.add_argument_group("scaling out (docs/cluster.md): run under `torchrun --nproc_per_node N -m "
+    add(p.add_argument_group("distillation (DistillConfig)"), TRAINING)
+    add(p.add_argument_group("teacher (TeacherConfig; its key only from the environment)"), TEACHER)
+    add(p.add_argument_group("knowledge graph (KGConfig)"), KG)
+    add(p.add_argument_group("scaling out (docs/cluster.md): run under `torchrun --nproc_per_node N -m "
                              "deder_training.cli pipeline ...` or `accelerate launch -m deder_training.cli "
-                             "pipeline ...` to train with N data-parallel workers")
-    add_config_flags(g, PipelineConfig, defaults, SCALING, choices=CHOICES,
-                     defaults_of={"mixed_precision": _launcher_precision()})
-    g = p.add_argument_group("on-policy aggregation (DAgger; our extension, not in the paper); "
-                             f"--preset long sets {PRESETS['long']}")
-    add_config_flags(g, PipelineConfig, defaults, AGGREGATION, choices=CHOICES,
-                     defaults_of={name: None for name in PRESETS["long"]})  # unset: the preset decides
+                             "pipeline ...` to train with N data-parallel workers"), SCALING,
+        defaults_of={"train.mixed_precision": _launcher_precision()})
+    add(p.add_argument_group("on-policy aggregation (DAgger; our extension, not in the paper); "
+                             "--preset long sets " + " ".join(f"{flag_of(k)} {v}" for k, v in PRESETS["long"].items())), AGGREGATION,
+        defaults_of={name: None for name in PRESETS["long"]})  # unset: the preset decides
     p.set_defaults(func=run)
 
 
@@ -78,10 +101,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = _config(args, PipelineConfig)
     except ValueError as err:
-        print(f"deder pipeline: error: {err}", file=sys.stderr)
+        print(f"deder pipeline: error: {err}{_flag_hint(str(err), PipelineConfig())}", file=sys.stderr)
         return 2
     run_pipeline(config)  # bad data paths or contents end in deder's one error line (cli.main)
     return 0
+
+
+def _flag_hint(message: str, defaults) -> str:
+    """`` (--flag)`` when ``message`` names a field (``DistillConfig.save_every``) that a flag sets."""
+    from deder_training.config_cli import dotted_get
+
+    for dest in GENERATED:
+        parent, _, name = dest.rpartition(".")
+        owner = type(dotted_get(defaults, parent)).__name__ if parent else "PipelineConfig"
+        if f"{owner}.{name} " in message:
+            return f" ({flag_of(dest)})"
+    return ""
 
 
 def _launcher_precision() -> str:
@@ -90,8 +125,11 @@ def _launcher_precision() -> str:
     return value if value in ("no", "bf16", "fp16") else "no"
 
 
-def _weights(pairs: list[str]) -> dict[str, float]:
-    """``["state=0.3", ...]`` -> ``{"state": 0.3}``; a malformed pair is a ValueError naming it."""
+def _weights(pairs: list[str]) -> tuple[float, ...] | None:
+    """``["state=0.3", ...]`` -> ReasonerConfig.rationale_weights in QUERIES order (None: none given, the
+    paper's unweighted sum); a malformed pair or an unknown name is a ValueError naming it."""
+    from deder_msgs_py.prompts import QUERY_NAMES
+
     out = {}
     for pair in pairs:
         name, sep, value = pair.partition("=")
@@ -101,19 +139,22 @@ def _weights(pairs: list[str]) -> dict[str, float]:
             sep = ""
         if not sep or not name:
             raise ValueError(f"--rationale-weight expects NAME=W pairs, got {pair!r}")
-    return out
+    unknown = sorted(set(out) - set(QUERY_NAMES))
+    if unknown:
+        raise ValueError(f"--rationale-weight: unknown rationales {unknown}; known: {list(QUERY_NAMES)}")
+    return tuple(out.get(name, 1.0) for name in QUERY_NAMES) if out else None
 
 
 def _config(args: argparse.Namespace, PipelineConfig):  # noqa: N803 - the class, imported lazily
-    from deder_training.config_cli import values_from_args
+    from deder_training.config_cli import dotted_get, values_from_args, with_values
     from deder_training.pipeline import PRESETS
 
     defaults = PipelineConfig()
-    fallback = {**{name: getattr(defaults, name) for name in (*GENERAL, *SCALING, *AGGREGATION)},
+    fallback = {**{name: dotted_get(defaults, name) for name in GENERATED},
                 **PRESETS[args.preset]}  # an explicit flag, else the preset's value, else the default
-    return PipelineConfig(
-        **values_from_args(args, (*GENERAL, *SCALING, *AGGREGATION), fallback),
-        category_sizes={category: getattr(args, flag[2:].replace("-", "_")) for category, flag in SIZE_FLAGS.items()},
-        kg={"encoder": args.kg_encoder}, threads=int(args.threads) if str(args.threads).isdigit() else args.threads,
-        rationale_weights=_weights(args.rationale_weight),
-    )
+    values = values_from_args(args, GENERATED, fallback)
+    values["eval.category_sizes"] = {category: getattr(args, flag[2:].replace("-", "_"))
+                                     for category, flag in SIZE_FLAGS.items()}
+    values["train.reasoner.rationale_weights"] = _weights(args.rationale_weight)
+    values["threads"] = int(args.threads) if str(args.threads).isdigit() else args.threads
+    return with_values(defaults, values)

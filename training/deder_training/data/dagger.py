@@ -33,6 +33,7 @@ from deder_training.data.expert_dataset import _oracle
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.lockstep import run_lockstep
 from deder_training.sim.task import Task
+from deder_training.teachers.config import TeacherConfig
 
 log = logging.getLogger(__name__)
 ROWS_FILE = "dagger.jsonl"
@@ -200,7 +201,7 @@ def round_tasks(tasks_jsonl: Path, fresh: int, seed: int, round_index: int) -> l
 
 
 def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_index: int, beta: float = 0.5,
-                seed: int = 0, max_steps: int = 50, teacher: str | dict = "oracle", progress: bool = True) -> Path:
+                seed: int = 0, max_steps: int = 50, teacher: str | dict | TeacherConfig = "oracle", progress: bool = True) -> Path:
     """One aggregation round on disk: ``dagger.jsonl`` (labelled rows), ``rationales/`` (the teacher's
     D_Rtn build over them) and ``records.jsonl`` (accepted rows with rationales and the student's KG,
     ready for distillation). Episode ids are offset by 1,000,000 per round so they never collide with
@@ -212,11 +213,12 @@ def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_ind
     kept = dedupe(rows)
     summary.left_out["duplicate state"] = len(rows) - len(kept)
     summary.rows = len(kept)
+    teacher = TeacherConfig(kind=teacher) if isinstance(teacher, str) else TeacherConfig.from_dict(teacher) \
+        if isinstance(teacher, dict) else teacher
     config = {"round": round_index, "beta": beta, "mixing_probability": mixing_probability(beta, round_index),
-              "seed": seed, "max_steps": max_steps, "teacher": teacher, "tasks": len(tasks)}
+              "seed": seed, "max_steps": max_steps, "teacher": teacher.public(), "tasks": len(tasks)}
     labelled = write_round(out_dir, kept, summary, config)
-    rationales = build_rationale_dataset(labelled, out_dir / "rationales", teacher_config={"kind": teacher} if isinstance(teacher, str) else dict(teacher),
-                                         progress=progress)
+    rationales = build_rationale_dataset(labelled, out_dir / "rationales", teacher_config=teacher, progress=progress)
     subgraphs = {(r["episode"], r["step"]): r["subgraph"] for r in kept}
     records = out_dir / "records.jsonl"
     with open(rationales) as src, open(records, "w", encoding="utf-8") as dst:

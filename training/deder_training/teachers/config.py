@@ -84,6 +84,18 @@ class TeacherConfig:
         """The API key from config or environment ("" when the server needs none)."""
         return self.api_key or os.environ.get("DEDER_TEACHER_API_KEY") or os.environ.get("OPENAI_API_KEY", "")
 
+    def fingerprint(self) -> dict[str, Any]:
+        """What decides the rationales this teacher writes: its kind, the model (openai: as resolved from
+        the environment too) and its answer lengths; not how it is reached (URL, key, timeouts, retries,
+        threads, device). An openai teacher's requests in flight (a wave) are part of it."""
+        if self.kind == "oracle":
+            return {"kind": "oracle"}
+        out = {"kind": self.kind, "model": self.resolved_model() if self.kind == "openai" else self.model,
+               "max_new_tokens": self.max_new_tokens, "critic_max_new_tokens": self.critic_max_new_tokens}
+        if self.kind == "openai":
+            out["wave"] = self.concurrency
+        return out
+
     def public(self) -> dict[str, Any]:
         """The config as written to manifests and logs: the key is replaced by whether one is set."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
