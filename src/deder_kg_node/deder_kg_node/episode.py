@@ -23,13 +23,14 @@ class EpisodeKG:
         self._last_observation: str | None = None
         self._situation: tuple | None = None  # (o_t, what the agent holds): where a_t is issued
         self._tried: dict[tuple, set[str]] = {}  # situation -> plans issued in it this episode
+        self._history: list[str] = []  # "a_{t-1} -> o_t" per step, for KGConfig.reasoner_input == "history"
 
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
         self.kg.reset()
         self.task = task
         self.futile, self._last_observation = set(), None
-        self._situation, self._tried = None, {}
+        self._situation, self._tried, self._history = None, {}, []
         set_task(self.kg, task)
 
     def observe(self, observation: str, last_action: str | None) -> list[Triple]:
@@ -49,6 +50,7 @@ class EpisodeKG:
         if action and self._situation is not None:
             self._tried.setdefault(self._situation, set()).add(action)
         self._last_observation = text
+        self._history.append(f"{action} -> {text}" if action else text)
         apply_events(self.kg, last_action, events)
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph
@@ -70,5 +72,12 @@ class EpisodeKG:
         return {rename(n) for s, r, o in self.kg.triples() if r != "Task" for n in (s, o)}
 
     def observe_text(self, observation: str, last_action: str | None) -> str:
-        """:meth:`observe` formatted as model input text (``deder_msgs_py.prompts.format_subgraph``)."""
-        return format_subgraph(self.observe(observation, last_action))
+        """U, then Φ_R's input text of this step: :meth:`observe` formatted
+        (``deder_msgs_py.prompts.format_subgraph``), or with ``reasoner_input="history"`` the raw history."""
+        triples = self.observe(observation, last_action)
+        return self.history_text() if self.config.reasoner_input == "history" else format_subgraph(triples)
+
+    def history_text(self) -> str:
+        """The last ``history_steps`` steps as ``a_{t-1} -> o_t``, newest first (what a truncated encoder
+        input keeps is the present): the "− KG" ablation's input in place of the subgraph."""
+        return " || ".join(reversed(self._history[-self.config.history_steps:]))

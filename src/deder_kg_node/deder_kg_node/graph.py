@@ -56,6 +56,12 @@ class KGConfig:
     history (add "Has" for the room's receptacle listing)."""
     level: str = "type"
     """``type``: instance numbers dropped and duplicates merged (``x2``); ``instance``: as stored."""
+    reasoner_input: str = "subgraph"
+    """What Φ_R reads each step: ``subgraph`` (V's retrieved subgraph of the embodied KG: DeDer) or
+    ``history`` (the raw observation history, newest first: the paper's "− KG" ablation; the KG is still
+    kept for constrained decoding and the no-progress guard; in-process only, kg_node refuses it)."""
+    history_steps: int = 8
+    """``history``: the last this many (plan, observation) steps."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_triples, int) or self.max_triples < 8:
@@ -68,6 +74,10 @@ class KGConfig:
             raise ValueError(f"KGConfig.encoder must be 'minilm' or 'lexical', got {self.encoder!r}")
         if self.level not in ("type", "instance"):
             raise ValueError(f"KGConfig.level must be 'type' or 'instance', got {self.level!r}")
+        if self.reasoner_input not in ("subgraph", "history"):
+            raise ValueError(f"KGConfig.reasoner_input must be 'subgraph' or 'history', got {self.reasoner_input!r}")
+        if not isinstance(self.history_steps, int) or self.history_steps < 1:
+            raise ValueError(f"KGConfig.history_steps must be an int >= 1, got {self.history_steps!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (``kg_config.json`` of a policy directory)."""

@@ -57,6 +57,9 @@ def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing; not a DederPolicy checkpoint")
     config = KGConfig.from_json_file(path)
+    if config.reasoner_input != "subgraph":  # /deder/kg carries triples; the ablation runs in-process only
+        raise ValueError(f"{path}: reasoner_input={config.reasoner_input!r} is an in-process ablation; "
+                         "kg_node serves the subgraph (reasoner_input='subgraph')")
     text = path.read_text()
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     return config, f"{Path(checkpoint).resolve()}@{digest}"

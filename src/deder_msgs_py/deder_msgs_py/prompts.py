@@ -72,6 +72,12 @@ def iterative_reasoner_input(task: str, subgraph: str, query: str, previous: Seq
     return f"{reasoner_input(task, subgraph, ground)} query: {query} previous: {before}"
 
 
+def observation_inputs(task: str, observations: str) -> list[str]:
+    """What an End2End Φ_P (``PlannerConfig.inputs == "observations"``) reads in place of a rationale set:
+    the task and the step's KG-stage text (the raw history under ``KGConfig.reasoner_input="history"``)."""
+    return [task, observations]
+
+
 def planner_input(rationales: Sequence[str]) -> str:
     """Prompt of Φ_P: the rationale set, then the marker after which the plan string is generated."""
     return RATIONALE_SEP.join(r.strip() for r in rationales) + PLAN_MARKER

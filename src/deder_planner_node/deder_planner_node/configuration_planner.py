@@ -24,8 +24,14 @@ class PlannerConfig:
     issued in the same situation this episode), and not ``End`` unless Φ_R's next-action rationale is
     End. False: the paper's plain beam-search argmax."""
 
+    inputs: str = "rationales"
+    """What Φ_P reads: ``rationales`` (Φ_R's rationale set: DeDer) or ``observations`` (the task and the
+    step's KG-stage text, no Φ_R: the End2End baseline of ``deder compare``; in-process only)."""
+
     def __post_init__(self) -> None:
         """Validate every field; errors name the field, the expectation and the value given."""
+        if self.inputs not in ("rationales", "observations"):
+            raise ValueError(f"PlannerConfig.inputs must be rationales|observations, got {self.inputs!r}")
         for name in ("num_beams", "max_new_tokens", "max_input_tokens", "max_plan_tokens"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:

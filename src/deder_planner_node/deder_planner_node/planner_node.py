@@ -15,7 +15,7 @@ import time
 
 from deder_msgs_py.schemas import PayloadError
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
-from deder_ros_common.entry import exit_with, run_nodes
+from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.managed_node import ManagedPolicyNode
 from deder_ros_common.param_spec import ParamSpec
 from deder_ros_common.qos import qos_profile
@@ -54,6 +54,15 @@ class PlannerNode(ManagedPolicyNode):
         from deder_planner_node.modeling_planner import PlanningPolicy
 
         return PlanningPolicy
+
+    def load_policy(self) -> tuple[object, str]:
+        """Φ_P from its checkpoint; an End2End baseline (it reads observations, not /deder/rationales) is
+        refused: configure fails with one line."""
+        policy, identity = super().load_policy()
+        if policy.config.inputs != "rationales":
+            raise StartupError(f"{self.params['checkpoint']}: a Φ_P with inputs={policy.config.inputs!r} (the End2End "
+                               "baseline) reads no rationale sets; planner_node serves inputs='rationales'")
+        return policy, identity
 
     def decoding_parameters(self, policy: object) -> dict[str, ParamSpec]:
         """Beam width, length, constrained decoding and the no-progress guard (defaults: the checkpoint's)."""

@@ -29,7 +29,8 @@ TRAINING = ("train.planner_batch_size", "train.warmup_fraction", "train.grad_cli
 TEACHER = ("teacher.kind", "teacher.model", "teacher.base_url", "teacher.concurrency", "teacher.timeout_s",
            "teacher.max_retries", "teacher.backoff_s", "teacher.max_new_tokens", "teacher.critic_max_new_tokens",
            "teacher.threads", "teacher.device")
-KG = ("kg.encoder", "kg.delta", "kg.top_k", "kg.max_triples", "kg.pinned", "kg.level")
+KG = ("kg.encoder", "kg.delta", "kg.top_k", "kg.max_triples", "kg.pinned", "kg.level", "kg.reasoner_input",
+      "kg.history_steps")
 SCALING = ("eval.workers", "train.grad_accum", "train.mixed_precision")
 AGGREGATION = ("dagger.rounds", "dagger.beta", "dagger.fresh_tasks", "dagger.reasoner_steps", "dagger.planner_steps",
                "eval.rounds")
@@ -44,7 +45,8 @@ FLAGS = {"data.n_trajectories": "--trajectories", "teacher.kind": "--teacher", "
 CHOICES = {"teacher.kind": ("oracle", "local", "openai"), "train.size": ("tiny", "paper"),
            "train.lr_schedule": ("constant", "cosine"), "eval.constrained": ("both", "on", "off"),
            "train.mixed_precision": ("no", "bf16", "fp16"), "train.planner_rationales": ("generated", "teacher"),
-           "kg.encoder": ("minilm", "lexical"), "kg.level": ("type", "instance")}
+           "kg.encoder": ("minilm", "lexical"), "kg.level": ("type", "instance"),
+           "kg.reasoner_input": ("subgraph", "history")}
 #: The category sizes: one flag each for EvalConfig.category_sizes.
 SIZE_FLAGS = {"train": "--train-size", "seen": "--seen-size", "unseen_spatial": "--unseen-spatial-size",
               "unseen_environment": "--unseen-environment-size"}

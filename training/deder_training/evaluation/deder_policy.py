@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
-from deder_msgs_py.prompts import format_subgraph, subgraph_entities
+from deder_msgs_py.prompts import format_subgraph, observation_inputs, subgraph_entities
 from deder_msgs_py.schemas import MAX_TEXT_CHARS
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
@@ -76,6 +76,8 @@ def deder_kg_factory(config=None) -> KgFactory:
         def subgraph(task: str, last_plan: str | None, observation: str) -> Retrieved:
             if kg.task != task:  # the first observation of an episode
                 kg.reset(task)
+            if cfg.reasoner_input == "history":  # the "− KG" ablation: Φ_R reads the raw history
+                return Retrieved(kg.observe_text(observation, last_plan), frozenset(kg.entities()), frozenset(kg.futile))
             triples = kg.observe(observation, last_plan)
             return Retrieved(triples, frozenset(kg.entities()), frozenset(kg.futile))
 
@@ -110,9 +112,11 @@ class DederPolicy:
     """The distilled sLM policy: a plan string per observation from (task, observation) text only."""
 
     def __init__(
-        self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False
+        self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False,
+        view: Callable[[Sequence[str]], list[str]] | None = None,
     ) -> None:
         self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
+        self.view = view  # what Φ_P is shown of the rationale set (rationale_views.RationaleView; None: all)
         self.task = ""
         self.last_plan: str | None = None
         self.last_step = StepRecord()
@@ -135,7 +139,7 @@ def act_batch(policies: Sequence[DederPolicy], observations: Sequence[str]) -> l
     own task and observations). Latencies are the batch's, shared out over its episodes."""
     groups: dict[int, list[int]] = {}
     for i, p in enumerate(policies):
-        groups.setdefault(id(p.reasoner), []).append(i)
+        groups.setdefault((id(p.reasoner), p.planner.config.inputs), []).append(i)
     plans: list[str] = [""] * len(policies)
     for members in groups.values():
         done = _step_sharing_a_reasoner([policies[i] for i in members], [observations[i] for i in members])
@@ -153,10 +157,15 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
     t0 = time.perf_counter()
     stages = [subgraph_stage(p._kg_fn, p.task, p.last_plan, o) for p, o in zip(policies, observations, strict=True)]
     t1 = time.perf_counter()
-    rationale_sets = reasoning_stage(policies[0].reasoner, [p.task for p in policies], [kg.subgraph for kg in stages])
+    if policies[0].planner.config.inputs == "observations":  # End2End: Φ_P reads the task and g, no Φ_R
+        rationale_sets = [observation_inputs(p.task, kg.subgraph) for p, kg in zip(policies, stages, strict=True)]
+    else:
+        rationale_sets = reasoning_stage(policies[0].reasoner, [p.task for p in policies], [kg.subgraph for kg in stages])
     t2 = time.perf_counter()
     plans = []
     for p, kg, rationales in zip(policies, stages, rationale_sets, strict=True):
+        if p.view is not None:
+            rationales = p.view(rationales)
         plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})

@@ -241,9 +241,10 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 
 
 def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
-                        constrained: bool = False, guard: bool | None = None) -> PolicyFactory:  # fmt: skip
+                        constrained: bool = False, guard: bool | None = None, view=None) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
-    evaluation seed plays); ``guard`` as in ``checkpoint_factory``."""
+    evaluation seed plays); ``guard`` as in ``checkpoint_factory``; ``view``: what Φ_P is shown of each
+    rationale set (rationale_views.RationaleView; None: all of it)."""
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
@@ -255,26 +256,28 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
     if guard is not None:
         for _, planner in models.values():
             planner.config.avoid_futile_repeat = guard
-    return DederFactory(models, deder_kg_factory(kg_config), constrained=constrained)
+    return DederFactory(models, deder_kg_factory(kg_config), constrained=constrained, view=view)
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
                          out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0,
-                         constrained: bool = False, workers: int = 1) -> dict:
+                         constrained: bool = False, workers: int = 1, view=None) -> dict:
     """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
 
     SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
     evaluates at most that many tasks per category, spread evenly over it; ``constrained`` restricts
     Φ_P's decoding to the plan grammar and the objects in the KG; ``workers`` processes play the episodes
-    (the same results as one).
+    (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it).
     """
     import functools
 
     from deder_training.data.categories import load_categories
 
-    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained)
+    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained, None, view)
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
               "categories": str(categories_dir), "limit_per_category": limit, "constrained": constrained}
+    if view is not None and not view.whole:  # results of the whole set keep the config they always had
+        config["rationale_view"] = view.name
     categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
     return evaluate_categories(builder() if workers == 1 else None, categories, out_dir, sorted(checkpoints),
                                max_steps, config, workers=workers, builder=builder)

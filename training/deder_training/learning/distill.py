@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from deder_msgs_py.prompts import observation_inputs
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
@@ -438,7 +439,9 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     ``init``: continue from this trained Φ_P instead of a fresh one (an aggregation round).
     """
     _validate(records, reasoner.config.m)
-    if config.planner_rationales == "generated":
+    if config.planner.inputs == "observations":  # End2End: no rationales, the task and the KG-stage text
+        rationales = [observation_inputs(r["task"], r["subgraph"]) for r in records]
+    elif config.planner_rationales == "generated":
         reasoner.to(_worker_device(config))
         rationales = generate_rationales(reasoner, records, progress=config.progress)
         reasoner.cpu()

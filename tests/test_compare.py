@@ -1,0 +1,139 @@
+"""deder compare on tiny budgets: every row of the harness trains or plays, each switch reaches the model
+it ablates, rows share their data, finished rows are never recomputed, and the tables are written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from deder_msgs_py.prompts import QUERY_NAMES
+
+from deder_training.commands.compare import base_config, parse_overrides
+from deder_training.compare import harness, methods, tables
+from deder_training.evaluation.rationale_views import RationaleView
+
+TINY = {"data.n_trajectories": 4, "max_steps": 4, "threads": 1, "kg.encoder": "lexical",
+        "eval.category_sizes": {"train": 2, "seen": 2, "unseen_spatial": 2, "unseen_environment": 2},
+        "train.reasoner_steps": 2, "train.planner_steps": 2, "train.copy_pretrain_steps": 1, "train.batch_size": 2,
+        "train.progress": False}
+
+
+def test_rationale_views_blank_the_left_out_slots() -> None:
+    full = [f"r{i}" for i in range(len(QUERY_NAMES))]
+    assert RationaleView()(full) == full
+    assert RationaleView(omit=1)(full) == ["r0", "", "r2", "r3", "r4", "r5", "r6"]
+    assert RationaleView(first=2)(full) == ["r0", "r1", "", "", "", "", ""]
+    assert RationaleView.parse("omit:state") == RationaleView(omit=1) and RationaleView.parse("first:3").first == 3
+    assert RationaleView.parse(RationaleView(omit=6).name) == RationaleView(omit=6)
+    for bad in ("omit:mood", "first:0", "first:8", "drop:1"):
+        with pytest.raises(ValueError):
+            RationaleView.parse(bad)
+
+
+def test_selection_brings_the_row_a_view_plays_and_refuses_unknown_rows() -> None:
+    assert [m.name for m in methods.select(["first-2"], [])] == ["deder", "first-2"]
+    everything = methods.select(["deder", *methods.BASELINES], ["all"])
+    assert len(everything) == len(methods.METHODS) and everything[0].name == "deder"
+    assert "end2end" not in methods.ABLATIONS
+    with pytest.raises(ValueError, match="not in the harness yet"):
+        methods.select(["zsp"], [])
+    assert [m.name for m in methods.select(["saycan"], [])] == ["deder", "saycan"]  # it plays deder's tasks
+    assert "no-kg" in methods.ABLATIONS and "no-kg-lcon" in methods.ABLATIONS
+    with pytest.raises(ValueError, match="unknown method"):
+        methods.select(["deder"], ["no-such-row"])
+    assert parse_overrides(["eval.limit=3", "kg.encoder=lexical"]) == {"eval.limit": 3, "kg.encoder": "lexical"}
+    with pytest.raises(ValueError, match="--set"):
+        base_config("default", {"train.no_such_field": 1}, [0])
+
+
+@pytest.mark.slow
+def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
+    from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+
+    torch.set_num_threads(1)
+    out = tmp_path / "cmp"
+    base = base_config("default", TINY, [0])
+    rows = methods.select(["deder", "end2end"], ["all"])
+    logs: list[str] = []
+    lm = harness.LMSettings(limit=1)  # SmolLM2 plays one task per category
+    done = harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm)
+    assert set(done) == set(methods.METHODS)
+    assert done["saycan"]["lm"].startswith("SmolLM2") and done["saycan"]["data_sha256"] == done["deder"]["data_sha256"]
+    assert all(r["n_tasks"] == 1 for r in done["saycan"]["results"].values())
+    # Every trained row after the first shares the first one's data stages.
+    for name in ("no-lcon", "iterative", "no-psi-c", "no-psi-g", "no-psi", "psi-a"):
+        assert (out / "rows" / name / "kg").is_symlink()
+        assert done[name]["data_sha256"] == done["deder"]["data_sha256"]
+    # − KG builds its own Φ_R input (the raw history), on the same D_exp and D_Rtn and the same tasks.
+    for name in ("no-kg", "no-kg-lcon"):
+        assert not (out / "rows" / name / "kg").is_symlink() and done[name]["data_sha256"] == done["deder"]["data_sha256"]
+        records = [json.loads(line) for line in (out / "rows" / name / "kg" / "records.jsonl").read_text().splitlines()]
+        assert records and all(" -> " in r["subgraph"] or r["step"] == 0 for r in records)
+        assert not any(" On " in r["subgraph"] and r["subgraph"].count(";") > 3 for r in records)  # no triples
+    policy_kg = json.loads((out / "rows" / "no-kg" / "seed0" / "policy" / "kg_config.json").read_text())
+    assert policy_kg["reasoner_input"] == "history"  # evaluation plays it with the history too
+    from deder_planner_node.modeling_planner import PlanningPolicy
+
+    end2end = PlanningPolicy.from_pretrained(out / "rows" / "end2end" / "seed0" / "planner" / "final")
+    assert end2end.config.inputs == "observations" and not (out / "rows" / "end2end" / "kg").is_symlink()
+    # Each switch reached the Φ_R it ablates.
+    def reasoner(name):
+        return ReasoningPolicy.from_pretrained(out / "rows" / name / "seed0" / "reasoner" / "final")
+
+    assert reasoner("no-lcon").config.contrastive_weight == 0.0 and reasoner("deder").config.contrastive_weight > 0
+    assert reasoner("no-kg-lcon").config.contrastive_weight == 0.0
+    metrics = json.loads((out / "rows" / "no-lcon" / "seed0" / "reasoner" / "reasoner" / "metrics.json").read_text())
+    assert all(m["loss"] == pytest.approx(m["l_rtn"]) for m in metrics)  # L_Con weighs nothing
+    assert {reasoner(n).config.psi for n in ("no-psi-c", "no-psi-g", "no-psi", "psi-a")} == {"gated", "causal", "none", "plain"}
+    assert reasoner("iterative").config.mode == "iterative"
+    params = {n: {k.split(".")[0] for k, _ in reasoner(n).named_parameters()} for n in ("deder", "no-psi")}
+    assert params["deder"] - params["no-psi"]  # Ψ's parameters are gone with Ψ
+    # The view rows play deder's policy, with their view, on the same tasks.
+    for name in ("omit-state", "first-1"):
+        assert done[name]["policy_of"] == "deder" and done[name]["view"] == methods.METHODS[name].view.name
+        report = json.loads((out / "rows" / name / "eval" / "results.json").read_text())
+        assert report["config"]["rationale_view"] == done[name]["view"]
+        assert report["data_sha256"] == done["deder"]["data_sha256"]
+    assert all(row["inference_ms"]["steps"] > 0 and row["inference_ms"]["median"] > 0 for row in done.values())
+    written = tables.write_outputs(done, out)
+    table4 = written["table4"].read_text()
+    assert all(methods.METHODS[n].label in table4 for n in ("deder", "iterative", "no-psi", "psi-a"))
+    assert all(label in written["table3"].read_text() for label in ("− L_Con", "− KG", "− KG & L_Con"))
+    assert "SayCan (SmolLM2" in written["table1"].read_text() and "End2End" in written["table1"].read_text()
+    assert "rationales 1..6" in written["figure4"].read_text()
+    summary = json.loads(written["json"].read_text())
+    assert summary["rows"]["no-lcon"]["config_sha256"] == done["no-lcon"]["config_sha256"]
+    assert written["png"].stat().st_size > 0
+    # A rerun recomputes nothing; a changed recipe for one row recomputes that row and the rows it feeds.
+    again: list[str] = []
+    harness.run_rows(rows, base, out, timing_tasks=1, log=again.append, lm=lm)
+    assert sum("finished already" in line for line in again) == len(rows)
+    changed = [m for m in rows if m.name in ("no-lcon", "omit-goal")]
+    changed[0] = methods.Method("no-lcon", "− L_Con", ("table3",), {"train.reasoner.contrastive_weight": 0.0,
+                                                                      "train.reasoner_steps": 3})
+    third: list[str] = []
+    harness.run_rows([methods.METHODS["deder"], *changed], base, out, timing_tasks=1, log=third.append, lm=lm)
+    assert [line.split(":")[0] for line in third if line.startswith("[compare]") and "running ->" in line] == [
+        "[compare] no-lcon"]
+
+
+@pytest.mark.slow
+def test_end2end_overfits_a_three_task_set(tmp_path) -> None:
+    """End2End (one GPT-2 from the task and the raw history to the plan, no rationales) learns to play the
+    three tasks it was trained on, and plays them without a Φ_R."""
+    from deder_training.data.categories import load_categories
+    from deder_training.evaluation.harness import evaluate, make_policy_factory
+
+    torch.set_num_threads(1)
+    recipe = {**TINY, "data.n_trajectories": 3, "max_steps": 30, "train.planner_steps": 200, "train.planner_batch_size": 16,
+              "eval.category_sizes": {"train": 3, "seen": 1, "unseen_spatial": 1, "unseen_environment": 1}}
+    row = methods.METHODS["end2end"]
+    done = harness.run_rows([row], base_config("default", recipe, [0]), tmp_path, timing_tasks=1)
+    assert done["end2end"]["results"]["train"]["sr_mean"] >= 66.0, done["end2end"]["results"]["train"]
+    factory = make_policy_factory(str(tmp_path / "rows" / "end2end" / "seed0" / "policy"), constrained=True)
+    tasks = load_categories(tmp_path / "rows" / "end2end" / "categories")["train"]
+    reasoner = factory(tasks[0], 0).reasoner  # one Φ_R object behind every episode of the factory
+    reasoner.generate_batch = None  # End2End never asks Φ_R for a rationale: a call would be an error
+    result = evaluate(factory, tasks, seeds=[0], max_steps=30)
+    assert sum(e.policy_errors for e in result.episodes) == 0 and result.summary()["sr_mean"] >= 66.0

@@ -1,0 +1,199 @@
+"""``deder compare``'s harness: every row on the same data, tasks, evaluation and seeds, resumable per row.
+
+Each row lives in ``<out>/rows/<name>/`` and is finished when its ``row.json`` holds the hash of the
+config that made it: a rerun never recomputes a finished row, and a changed config recomputes only the
+rows it touches (a trained row resumes through the pipeline's own stages). Trained rows whose data config
+equals the first trained row's link its data stages (D_exp, the categories, D_Rtn, the KG) instead of
+building them again.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from deder_training.compare.methods import Method
+from deder_training.config_cli import with_values
+from deder_training.pipeline import PipelineConfig, build_stages, run_pipeline
+from deder_training.stages import config_hash
+
+DATA_STAGES = ("expert", "categories", "rationales", "kg")
+ROW_FILE = "row.json"
+
+
+def row_config(method: Method, base: PipelineConfig, out: Path) -> PipelineConfig:
+    """The PipelineConfig of a trained row: the base with the row's overrides, under its own folder."""
+    return with_values(base, {**method.overrides, "out": str(out / "rows" / method.name)})
+
+
+def _data_configs(config: PipelineConfig) -> list[dict]:
+    return [stage.config for stage, _ in build_stages(config) if stage.name in DATA_STAGES]
+
+
+def share_data(config: PipelineConfig, owner: PipelineConfig) -> bool:
+    """Link ``owner``'s data stages into ``config``'s run folder when both build the same data; returns
+    whether they are shared."""
+    if _data_configs(config) != _data_configs(owner):
+        return False
+    root, source = Path(config.out), Path(owner.out)
+    root.mkdir(parents=True, exist_ok=True)
+    for name in DATA_STAGES:
+        link = root / name
+        if not link.exists() and not link.is_symlink():
+            link.symlink_to((source / name).resolve(), target_is_directory=True)
+    return True
+
+
+def _read_row(path: Path, key: str) -> dict | None:
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return row if isinstance(row, dict) and row.get("config_sha256") == key else None
+
+
+def _results_of(eval_dir: Path) -> dict:
+    return json.loads((eval_dir / "results.json").read_text())
+
+
+def _policy_parts(config: PipelineConfig) -> dict[int, tuple[Path, Path]]:
+    from deder_training.evaluation.policy_dir import policy_parts
+
+    return {s: tuple(policy_parts(Path(config.out) / f"seed{s}", config.dagger.rounds)) for s in config.train_seeds}
+
+
+class _Timed:
+    """A policy whose act() calls are timed (wall clock, seconds, into ``times``)."""
+
+    def __init__(self, policy: Any, times: list[float]) -> None:
+        self.policy, self.times = policy, times
+
+    def reset(self, task_description: str) -> None:
+        self.policy.reset(task_description)
+
+    def act(self, observation: str) -> str:
+        start = time.perf_counter()
+        try:
+            return self.policy.act(observation)
+        finally:
+            self.times.append(time.perf_counter() - start)
+
+
+def inference_ms(factory: Callable, categories_dir: Path, max_steps: int, n_tasks: int) -> dict[str, float]:
+    """Median and mean wall time of one act() (for DeDer U, V, Φ_R, Φ_P; one episode at a time, a batch of
+    one) over the episodes of ``n_tasks`` tasks spread over the Seen category, in ms."""
+    from deder_training.data.categories import load_categories
+    from deder_training.evaluation.harness import spread_subset
+    from deder_training.sim.lockstep import run_lockstep
+
+    times: list[float] = []
+    for task in spread_subset(load_categories(categories_dir)["seen"], n_tasks):
+        run_lockstep([(_Timed(factory(task, 0), times), task)], max_steps)
+    if not times:
+        return {"median": 0.0, "mean": 0.0, "steps": 0}
+    return {"median": 1000 * statistics.median(times), "mean": 1000 * statistics.fmean(times), "steps": len(times)}
+
+
+def _deder_factory(checkpoints: dict[int, tuple[Path, Path]], config: PipelineConfig, method: Method) -> Callable:
+    from deder_training.evaluation.harness import checkpoints_factory
+
+    return checkpoints_factory(dict(list(checkpoints.items())[:1]), config.kg,
+                               constrained=config.eval.constrained != "off", view=method.view)
+
+
+def _lm_row(method: Method, config: PipelineConfig, row_dir: Path, lm: LMSettings) -> tuple[dict, Callable, str]:
+    """A language planner's results on the first trained row's tasks (``lm.limit`` per category)."""
+    from deder_training.compare.lm import LocalLM
+    from deder_training.compare.saycan import SayCanFactory
+    from deder_training.data.categories import load_categories
+    from deder_training.evaluation.harness import evaluate_categories, spread_subset
+
+    scorer = lm.load(LocalLM)
+    factory = SayCanFactory(scorer, config.kg)
+    categories = {name: spread_subset(tasks, lm.limit)
+                  for name, tasks in load_categories(Path(config.out) / "categories").items()}
+    report = evaluate_categories(factory, categories, row_dir / "eval", seeds=list(config.train_seeds),
+                                 max_steps=config.max_steps, config={"policy": method.lm_planner, "lm": scorer.name,
+                                                                     "limit_per_category": lm.limit})
+    return report, factory, scorer.name
+
+
+@dataclass(frozen=True)
+class LMSettings:
+    """The LM of the language-planner rows: ``model`` (a model directory or ``.gguf``; "" = SmolLM2) and
+    the tasks per category they play (an LM on a CPU is slow)."""
+
+    model: str = ""
+    limit: int = 10
+    threads: int = 1
+
+    def load(self, cls: Callable) -> Any:
+        return cls(self.model, threads=self.threads)
+
+
+def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_tasks: int = 3,
+             log: Callable[[str], None] = print, lm: LMSettings = LMSettings()) -> dict[str, dict]:
+    """Run (or resume) every row; returns ``{name: row}`` with each row's results and config hash."""
+    from deder_training.evaluation.harness import evaluate_checkpoints
+
+    rows: dict[str, dict] = {}
+    configs: dict[str, PipelineConfig] = {}
+    owner: PipelineConfig | None = None
+    for method in methods:
+        row_dir = out / "rows" / method.name
+        if method.trains:
+            config = row_config(method, base, out)
+            ref_key = None
+        elif method.lm_planner is not None:
+            if owner is None:
+                raise ValueError(f"row {method.name!r} plays the first trained row's tasks: run deder too")
+            config, ref_key = owner, {"data_sha256": rows[Path(owner.out).name]["data_sha256"], "lm": asdict(lm)}
+        else:
+            if method.policy_of not in configs:
+                raise ValueError(f"row {method.name!r} plays {method.policy_of!r}'s policy: run that row too")
+            config, ref_key = configs[method.policy_of], rows[method.policy_of]["config_sha256"]
+        plain = {k: v for k, v in config.to_dict().items() if k != "out"}
+        key = config_hash({"method": method.name, "overrides": method.overrides, "config": plain,
+                           "view": method.view.name, "policy_of": ref_key, "timing_tasks": timing_tasks})
+        configs[method.name] = config
+        done = _read_row(row_dir / ROW_FILE, key)
+        if done is not None:
+            log(f"[compare] {method.name}: finished already, skipping ({row_dir})")
+            rows[method.name] = done
+            owner = owner or (config if method.trains else None)
+            continue
+        log(f"[compare] {method.name}: running -> {row_dir}")
+        lm_name = None
+        if method.lm_planner is not None:
+            results, factory, lm_name = _lm_row(method, config, row_dir, lm)
+        elif method.trains:
+            shared = owner is not None and share_data(config, owner)
+            if shared:
+                log(f"[compare] {method.name}: data stages shared with {owner.out}")
+            owner = owner or config
+            eval_dir = run_pipeline(config, log=log)
+            results = _results_of(eval_dir / ("constrained" if config.eval.constrained != "off" else ""))
+            factory = _deder_factory(_policy_parts(config), config, method)
+        else:
+            checkpoints = _policy_parts(config)
+            factory = _deder_factory(checkpoints, config, method)
+            results = evaluate_checkpoints(checkpoints, Path(config.out) / "categories", row_dir / "eval",
+                                           max_steps=config.max_steps, kg_config=config.kg, limit=config.eval.limit,
+                                           constrained=config.eval.constrained != "off", workers=config.eval.workers,
+                                           view=method.view)
+        row: dict[str, Any] = {"method": method.name, "label": method.label, "tables": list(method.tables),
+                               "config_sha256": key, "overrides": method.overrides, "view": method.view.name,
+                               "policy_of": method.policy_of, "config": plain, "seeds": list(config.train_seeds),
+                               "data_sha256": results.get("data_sha256", {}), "results": results["results"],
+                               "lm": lm_name, "limit_per_category": lm.limit if lm_name else config.eval.limit,
+                               "inference_ms": inference_ms(factory, Path(config.out) / "categories",
+                                                            config.max_steps, timing_tasks)}
+        row_dir.mkdir(parents=True, exist_ok=True)
+        (row_dir / ROW_FILE).write_text(json.dumps(row, indent=2, sort_keys=True))
+        rows[method.name] = row
+    return rows

@@ -1,0 +1,109 @@
+"""SayCan as a row of ``deder compare`` (Ahn et al., 2022, the paper's language-planner baseline): at each
+step every Table A.6 plan over the KG's objects is scored by a language model's log-likelihood of it given
+the task and the history, times an affordance term read off the embodied KG (what is where, where the
+agent is, what it holds); the best-scoring plan is issued.
+
+The LM term is the mean token log-probability (``lm.LocalLM.score``); the affordance is 1 or 0 (a plan the
+KG says cannot succeed now is not scored), so the product is taken in log space as a filter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.graph import KGConfig
+from deder_kg_node.names import type_of
+from deder_planner_node.plan_grammar import admissible_plans
+
+HISTORY_STEPS = 6  # the plans and observations of the last steps the prompt shows
+SLICERS = ("Knife", "ButterKnife")
+
+
+class Scorer(Protocol):
+    def score(self, prompt: str, continuations: Sequence[str]) -> list[float]: ...
+
+
+def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) -> list[str]:
+    """The plans the KG says can succeed now (type-level names, as plans use them)."""
+    facts = [(type_of(s), r, type_of(o)) for s, r, o in triples]
+    at = {o for s, r, o in facts if s == "Agent" and r == "At"}
+    at_instance = {o for s, r, o in triples if s == "Agent" and r == "At"}
+    places = {o for s, r, o in triples if (s == "Room" and r == "Has") or r in ("On", "In")}
+    elsewhere = {type_of(p) for p in places - at_instance}  # a receptacle type with an instance not here
+    held = {o for s, r, o in facts if s == "Agent" and r == "Holding"}
+    placed = {(s, o) for s, r, o in facts if r in ("On", "In")}
+    closed = {s for s, r, o in facts if r == "Is" and o == "Closed"}
+    opened = {s for s, r, o in facts if r == "Is" and o == "Open"}
+    here = {s for s, o in placed if o in at}  # objects at the agent's location
+
+    def ok(plan: str) -> bool:
+        verb, *args = plan.split()
+        if verb == "End":
+            return True
+        if verb == "GotoLocation":
+            return args[0] in elsewhere
+        if verb == "OpenObject":
+            return args[0] in at and args[0] in closed
+        if verb == "CloseObject":
+            return args[0] in at and args[0] in opened
+        if verb == "PickupObject":
+            return not held and args[1] in at and (args[0], args[1]) in placed
+        if verb == "PutObject":  # into the receptacle here, or into a movable one standing here (a box)
+            return args[0] in held and (args[1] in at or args[1] in here)
+        if verb in ("HeatObject", "CoolObject", "CleanObject"):
+            return args[0] in held and args[1] in at
+        if verb == "ToggleObject":
+            return args[0] in here
+        if verb == "SliceObject":
+            return args[0] in here and bool(held & set(SLICERS))
+        return False
+
+    return [p for p in plans if ok(p)]
+
+
+def prompt_text(task: str, history: Sequence[tuple[str, str]], observation: str) -> str:
+    """The LM's context: the task, the last steps (plan and what followed), the observation now."""
+    lines = ["A household robot plans one step at a time. Plans look like GotoLocation Fridge, "
+             "PickupObject Apple CounterTop, PutObject Apple Fridge, CleanObject Apple SinkBasin, End.",
+             f"Task: {task}"]
+    lines += [f"Step: {plan} -> {seen}" for plan, seen in history[-HISTORY_STEPS:]]
+    lines += [f"Now: {observation}", "Next plan:"]
+    return "\n".join(lines)
+
+
+class SayCanPolicy:
+    """The Policy interface (reset / act) over an LM scorer and the embodied KG."""
+
+    def __init__(self, scorer: Scorer, kg_config: KGConfig | None = None) -> None:
+        self.scorer = scorer
+        self.kg = EpisodeKG(kg_config or KGConfig())
+        self.task = ""
+        self.last_plan: str | None = None
+        self.history: list[tuple[str, str]] = []
+        self.last_scores: dict[str, float] = {}
+
+    def reset(self, task_description: str) -> None:
+        self.task, self.last_plan, self.history = task_description, None, []
+        self.kg.reset(task_description)
+
+    def act(self, observation: str) -> str:
+        self.kg.observe(observation, self.last_plan)
+        if self.last_plan is not None:
+            self.history.append((self.last_plan, observation.strip()))
+        candidates = affordable(admissible_plans(self.kg.entities()), self.kg.kg.triples())
+        scores = self.scorer.score(prompt_text(self.task, self.history, observation.strip()), candidates)
+        self.last_scores = dict(zip(candidates, scores, strict=True))
+        self.last_plan = max(self.last_scores, key=self.last_scores.get) if candidates else "End"
+        return self.last_plan
+
+
+class SayCanFactory:
+    """``(task, seed) -> SayCanPolicy`` sharing one LM (loaded once)."""
+
+    def __init__(self, scorer: Scorer, kg_config: KGConfig | None = None) -> None:
+        self.scorer, self.kg_config = scorer, kg_config
+
+    def __call__(self, task, seed: int) -> SayCanPolicy:
+        return SayCanPolicy(self.scorer, self.kg_config)
