@@ -54,12 +54,17 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     torch.set_num_threads(1)
     out = tmp_path / "cmp"
     base = base_config("default", TINY, [0])
-    rows = methods.select(["deder", "end2end"], ["all"])
+    rows = methods.select(["deder", *methods.BASELINES], ["all"])
     logs: list[str] = []
     lm = harness.LMSettings(limit=1)  # SmolLM2 plays one task per category
     done = harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm)
     assert set(done) == set(methods.METHODS)
-    assert done["saycan"]["lm"].startswith("SmolLM2") and done["saycan"]["data_sha256"] == done["deder"]["data_sha256"]
+    from deder_training.data.categories import load_categories
+    from deder_training.evaluation.harness import category_hash, spread_subset
+
+    deder_tasks = load_categories(out / "rows" / "deder" / "categories")  # SayCan plays one of each of them
+    assert done["saycan"]["lm"].startswith("SmolLM2")
+    assert done["saycan"]["data_sha256"] == {c: category_hash(spread_subset(t, 1)) for c, t in deder_tasks.items()}
     assert all(r["n_tasks"] == 1 for r in done["saycan"]["results"].values())
     # Every trained row after the first shares the first one's data stages.
     for name in ("no-lcon", "iterative", "no-psi-c", "no-psi-g", "no-psi", "psi-a"):

@@ -80,3 +80,7 @@ def test_nested_flags_build_the_nested_config() -> None:
     assert config.train.planner_steps == PipelineConfig().train.planner_steps == 1500
     with pytest.raises(ValueError, match="top_k"):
         with_values(PipelineConfig(), {"kg.top_k": 0})
+    with pytest.raises(ValueError, match="DistillConfig has no field 'nope'"):
+        with_values(PipelineConfig(), {"train.nope": 1})
+    with pytest.raises(ValueError, match="no fields of its own"):
+        with_values(PipelineConfig(), {"max_steps.x": 1})

@@ -46,7 +46,8 @@ def dotted_get(obj: Any, dest: str) -> Any:
 
 def with_values(obj: Any, values: Mapping[str, Any]) -> Any:
     """A copy of the (nested) dataclass ``obj`` with ``values`` set, keyed by dotted field name; each
-    sub-config touched is rebuilt, so its own checks run on the new values."""
+    sub-config touched is rebuilt, so its own checks run on the new values. A name that is no field is a
+    ValueError naming the sub-config and its fields."""
     top: dict[str, Any] = {}
     nested: dict[str, dict[str, Any]] = {}
     for dest, value in values.items():
@@ -55,8 +56,15 @@ def with_values(obj: Any, values: Mapping[str, Any]) -> Any:
             nested.setdefault(head, {})[rest] = value
         else:
             top[head] = value
+    known = {f.name for f in dataclasses.fields(obj)}
+    unknown = sorted((set(top) | set(nested)) - known)
+    if unknown:
+        raise ValueError(f"{type(obj).__name__} has no field {unknown[0]!r}; its fields: {sorted(known)}")
     for head, sub in nested.items():
-        top[head] = with_values(getattr(obj, head), sub)
+        inner = getattr(obj, head)
+        if not dataclasses.is_dataclass(inner):
+            raise ValueError(f"{type(obj).__name__}.{head} has no fields of its own (given {sorted(sub)})")
+        top[head] = with_values(inner, sub)
     return dataclasses.replace(obj, **top)
 
 

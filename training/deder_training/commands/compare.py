@@ -67,7 +67,7 @@ def base_config(preset: str, overrides: dict, seeds: list[int]):
     values = {**PRESETS[preset], **overrides, "train_seeds": tuple(seeds)}
     try:
         return with_values(PipelineConfig(), values)
-    except (AttributeError, TypeError) as err:  # a dotted name that is no field
+    except ValueError as err:
         raise ValueError(f"--set: {err}") from err
 
 

@@ -151,7 +151,7 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             ref_key = None
         elif method.lm_planner is not None:
             if owner is None:
-                raise ValueError(f"row {method.name!r} plays the first trained row's tasks: run deder too")
+                raise ValueError(f"row {method.name!r} plays the first trained row's tasks: run the row 'deder' as well")
             config, ref_key = owner, {"data_sha256": rows[Path(owner.out).name]["data_sha256"], "lm": asdict(lm)}
         else:
             if method.policy_of not in configs:
