@@ -14,12 +14,14 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import functools
 import inspect
 import textwrap
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 
+@functools.cache  # read once per class: every `deder` call builds every command's flags
 def field_docs(cls: type) -> dict[str, str]:
     """Attribute docstrings of a dataclass (the string literal right after each field), by field name."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
