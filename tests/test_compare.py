@@ -34,10 +34,10 @@ def test_rationale_views_blank_the_left_out_slots() -> None:
 def test_selection_brings_the_row_a_view_plays_and_refuses_unknown_rows() -> None:
     assert [m.name for m in methods.select(["first-2"], [])] == ["deder", "first-2"]
     everything = methods.select(["deder", *methods.BASELINES], ["all"])
-    assert len(everything) == len(methods.METHODS) and everything[0].name == "deder"
+    on_any_teacher = {name for name, m in methods.METHODS.items() if not m.teachers}  # scotd, scott, few-shot: an LLM
+    assert {m.name for m in everything} == on_any_teacher and everything[0].name == "deder"
     assert "end2end" not in methods.ABLATIONS
-    with pytest.raises(ValueError, match="not in the harness yet"):
-        methods.select(["zsp"], [])
+    assert [m.name for m in methods.select(["llm-planner", "zsp"], [])] == ["deder", "zsp", "llm-planner"]
     assert [m.name for m in methods.select(["saycan"], [])] == ["deder", "saycan"]  # it plays deder's tasks
     assert "no-kg" in methods.ABLATIONS and "no-kg-lcon" in methods.ABLATIONS
     with pytest.raises(ValueError, match="unknown method"):
@@ -54,11 +54,14 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     torch.set_num_threads(1)
     out = tmp_path / "cmp"
     base = base_config("default", TINY, [0])
-    rows = methods.select(["deder", *methods.BASELINES], ["all"])
+    # zsp and llm-planner: test_compare_language_planners.py; scotd, scott, few-shot need an LLM teacher
+    # (test_distill_baselines.py).
+    elsewhere = {"zsp", "llm-planner"}
+    rows = [m for m in methods.select(["deder", *methods.BASELINES], ["all"]) if m.name not in elsewhere]
     logs: list[str] = []
     lm = harness.LMSettings(limit=1)  # SmolLM2 plays one task per category
     done = harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm)
-    assert set(done) == set(methods.METHODS)
+    assert set(done) == {name for name, m in methods.METHODS.items() if not m.teachers} - elsewhere
     from deder_training.data.categories import load_categories
     from deder_training.evaluation.harness import category_hash, spread_subset
 

@@ -211,7 +211,7 @@ def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> N
     kg.observe("Nothing happens.", "PutObject Pen Desk")
     assert kg.futile == {"PutObject Pen Desk", "GotoLocation Desk"}  # both changed nothing at the desk
     kg.observe("You pick up the pen 1 from the desk 1.", "PickupObject Pen Desk")
-    assert kg.futile == set()
+    assert kg.futile == {"PutObject Pen Desk"}  # progress: only the plan that would undo it is left out
 
     _, planner, _ = trained
     rationales = rows[0]["rationales"]
@@ -287,6 +287,69 @@ def test_no_progress_guard_ends_only_when_the_next_action_rationale_says_end(tra
         planner.config.avoid_futile_repeat = True
 
 
+def test_no_progress_guard_avoids_undoing_the_last_plan() -> None:
+    """Putting an object back where it was just picked up (or picking up what was just put) returns the
+    world to where it was: after a pickup that worked, the matching put is futile; after a failed
+    pickup it is not (nothing to undo), and the next step forgets it."""
+    from deder_kg_node.episode import EpisodeKG, undoing
+    from deder_kg_node.graph import KGConfig
+
+    assert undoing("PickupObject Pen GarbageCan") == "PutObject Pen GarbageCan"
+    assert undoing("PutObject Pen Desk") == "PickupObject Pen Desk"
+    assert undoing("GotoLocation Desk") is None and undoing("OpenObject Fridge") is None and undoing("End") is None
+    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg.reset("put some pen on desk.")
+    kg.observe("You are in the middle of a room. Looking quickly around you, you see a desk 1, a garbagecan 1.", None)
+    kg.observe("You arrive at loc 6. On the garbagecan 1, you see a pen 2.", "GotoLocation GarbageCan")
+    assert kg.futile == set()
+    kg.observe("You pick up the pen 2 from the garbagecan 1.", "PickupObject Pen GarbageCan")
+    assert kg.futile == {"PutObject Pen GarbageCan"}
+    kg.observe("You arrive at loc 2. On the desk 1, you see a cd 1.", "GotoLocation Desk")
+    assert kg.futile == set()  # somewhere else: putting the pen down is no undo here
+    kg.observe("You put the pen 2 in/on the desk 1.", "PutObject Pen Desk")
+    assert kg.futile == {"PickupObject Pen Desk"}
+    kg.observe("Nothing happens.", "PickupObject Cd Desk")
+    assert "PutObject Cd Desk" not in kg.futile and "PickupObject Cd Desk" in kg.futile  # it failed: nothing to undo
+
+
+def test_the_kg_affords_only_plans_that_can_succeed_now() -> None:
+    """EpisodeKG.affordable_plans: what the agent can do where it is with what it holds (every expert
+    plan of D_exp passes this test, docs/RESULTS.md session 15)."""
+    from deder_kg_node.episode import EpisodeKG
+    from deder_kg_node.graph import KGConfig
+
+    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg.reset("put some pen on desk.")
+    kg.observe("You are in the middle of a room. Looking quickly around you, you see a desk 1, a garbagecan 1.", None)
+    start = set(kg.affordable_plans())
+    assert {"GotoLocation Desk", "GotoLocation GarbageCan", "End"} <= start
+    assert not any(p.split()[0] in ("PickupObject", "PutObject") for p in start)  # nothing seen, nothing held
+    kg.observe("You arrive at loc 6. On the garbagecan 1, you see a pen 2.", "GotoLocation GarbageCan")
+    there = set(kg.affordable_plans())
+    assert "PickupObject Pen GarbageCan" in there and "GotoLocation GarbageCan" not in there
+    assert "PickupObject Pen Desk" not in there and "PutObject Pen Desk" not in there
+    kg.observe("You pick up the pen 2 from the garbagecan 1.", "PickupObject Pen GarbageCan")
+    held = set(kg.affordable_plans())
+    assert "PutObject Pen GarbageCan" in held and "PickupObject Pen GarbageCan" not in held
+    kg.observe("You arrive at loc 2. On the desk 1, you see a cd 1.", "GotoLocation Desk")
+    assert "PutObject Pen Desk" in set(kg.affordable_plans())
+
+
+def test_constrained_decoding_writes_only_the_plans_the_kg_affords(trained, rows) -> None:
+    """With ``afford`` the constrained search holds exactly those plans: Φ_P answers with one of them (not
+    its unrestricted best, left out here), the guard still bans among them, and an empty list restricts
+    nothing."""
+    _, planner, _ = trained
+    rationales, objects = rows[0]["rationales"], {"CounterTop", "Apple", "Fridge", "Mug"}
+    best = planner.generate(rationales, objects)
+    afford = [p for p in ("GotoLocation Fridge", "PickupObject Mug CounterTop", "OpenObject Fridge") if p != best]
+    first = planner.generate(rationales, objects, afford=[*afford, "End"])
+    assert first in afford  # End is banned too: Φ_R's next action is not End
+    second = planner.generate(rationales, objects, {first}, afford=[*afford, "End"])
+    assert second in afford and second != first
+    assert planner.generate(rationales, objects, afford=[]) == best
+
+
 def test_no_progress_guard_closes_cycles_back_to_an_earlier_situation() -> None:
     """A plan issued earlier in the same situation (same observation, same held objects) is futile when
     the episode comes back there: GotoLocation ArmChair grounded to armchair 1, 2, 1, ... is a cycle.
@@ -311,7 +374,7 @@ def test_no_progress_guard_closes_cycles_back_to_an_earlier_situation() -> None:
     kg.observe("Nothing happens.", "CloseObject ArmChair")
     assert kg.futile == {"GotoLocation ArmChair", "OpenObject ArmChair", "CloseObject ArmChair"}
     kg.observe("You pick up the pillow 1 from the armchair 1.", "PickupObject Pillow ArmChair")
-    assert kg.futile == set()
+    assert kg.futile == {"PutObject Pillow ArmChair"}  # a new situation; only the undo is left out
     kg.observe(two, "GotoLocation ArmChair")
     assert kg.futile == set()  # armchair 2 again, but now holding the pillow: a new situation
     kg.observe("Nothing happens.", "PutObject Pillow Sofa")

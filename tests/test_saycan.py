@@ -70,11 +70,8 @@ def test_the_affordance_rules_out_what_the_kg_says_cannot_work() -> None:
 
 
 @pytest.mark.slow
-def test_smollm2_plays_saycan_through_the_same_code() -> None:
-    from deder_training.compare.lm import LocalLM
-
-    lm = LocalLM()
-    policy = SayCanPolicy(lm)
+def test_smollm2_plays_saycan_through_the_same_code(smollm2_lm) -> None:
+    policy = SayCanPolicy(smollm2_lm)
     tasks, _ = solvable_tasks(1, seed=5)
     result = evaluate(lambda task, seed: policy, tasks, seeds=[0], max_steps=4)
     episode = result.episodes[0]

@@ -124,8 +124,8 @@ def rationales_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None
     )
 
     teacher = config.teacher
-    path = build_rationale_dataset(paths.expert_jsonl, out, teacher_config=teacher,
-                                   config={"wave": teacher.concurrency if teacher.kind == "openai" else 1})
+    construction = replace(config.rationales, wave=teacher.concurrency if teacher.kind == "openai" else 1)
+    path = build_rationale_dataset(paths.expert_jsonl, out, teacher_config=teacher, config=construction)
     summary = json.loads((path.parent / MANIFEST_FILE).read_text())["summary"]
     if summary["transitions"] and not summary["accepted"]:
         raise EmptyDataset(empty_dataset_message(summary))
@@ -238,7 +238,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
          paths.stage("expert")),
         (Stage("categories", {"seed": config.seed, "sizes": config.eval.category_sizes}, (paths.expert_jsonl,),
                bind(categories_stage)), paths.stage("categories")),
-        (Stage("rationales", config.teacher.fingerprint(), (paths.expert_jsonl,), bind(rationales_stage)),
+        (Stage("rationales", config.rationales_fingerprint(), (paths.expert_jsonl,), bind(rationales_stage)),
          paths.stage("rationales")),
         # The resolved KGConfig, defaults included: a changed default (say, the pinned relations) redoes g.
         (Stage("kg", {"kg": asdict(config.kg)}, (paths.expert_jsonl, paths.rationales_jsonl), bind(kg_stage)),

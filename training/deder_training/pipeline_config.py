@@ -3,6 +3,7 @@
 
 - ``data``: D_exp's task source and size (DataConfig);
 - ``teacher``: who writes D_Rtn (``teachers.config.TeacherConfig``);
+- ``rationales``: how D_Rtn is built from D_exp (``rationales.config.RationaleConfig``);
 - ``kg``: the knowledge graph and its retriever (``deder_kg_node.graph.KGConfig``);
 - ``train``: Φ_R and Φ_P's distillation (``learning.distill.DistillConfig``, with the pipeline's CPU budget;
   its ``seed`` and ``output_dir`` are set per training stage);
@@ -19,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from deder_kg_node.graph import KGConfig
 
+from deder_training.rationales.config import RationaleConfig
 from deder_training.teachers.config import TeacherConfig
 
 if TYPE_CHECKING:
@@ -163,13 +165,14 @@ class PipelineConfig:
     threads than free cores slows small models down 5-20x)."""
     data: DataConfig = field(default_factory=DataConfig)
     teacher: TeacherConfig = field(default_factory=TeacherConfig)
+    rationales: RationaleConfig = field(default_factory=RationaleConfig)
     kg: KGConfig = field(default_factory=KGConfig)
     train: DistillConfig = field(default_factory=default_train)
     dagger: AggregationConfig = field(default_factory=AggregationConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     #: The nested sub-configs, by field name.
-    SECTIONS = ("data", "teacher", "kg", "train", "dagger", "eval")
+    SECTIONS = ("data", "teacher", "rationales", "kg", "train", "dagger", "eval")
 
     def __post_init__(self) -> None:
         from deder_training.learning.threads import resolve_threads
@@ -185,4 +188,11 @@ class PipelineConfig:
         """Plain-JSON form (``pipeline_config.json``); the teacher's key is never written."""
         data = asdict(self)
         data["teacher"].pop("api_key")
+        data["rationales"] = self.rationales.as_dict()
         return data
+
+    def rationales_fingerprint(self) -> dict[str, Any]:
+        """What D_Rtn depends on: the teacher, and the construction settings changed from their defaults
+        (the default construction keeps the fingerprint it had before they were part of it)."""
+        changed = self.rationales.changed()
+        return {**self.teacher.fingerprint(), **({"rationales": changed} if changed else {})}

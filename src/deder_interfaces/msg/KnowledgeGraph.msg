@@ -15,3 +15,6 @@ float64 latency_ms
 string[] entities
 # Plans that made no progress in this situation; the planner's no-progress guard skips them.
 string[] avoid
+# The plans the whole KG affords now (where the agent is, what it holds, what is where and open):
+# constrained decoding writes only these. Empty: no restriction (a publisher that does not say).
+string[] afford

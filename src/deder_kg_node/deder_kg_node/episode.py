@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from deder_msgs_py.prompts import format_subgraph
 
+from deder_kg_node.affordance import affordable_plans
 from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig, Triple
 from deder_kg_node.names import type_of
 from deder_kg_node.parsing import parse_observation
@@ -41,7 +42,9 @@ class EpisodeKG:
         issued earlier in the episode in this same situation (o_t word for word, holding the same
         objects in the same states; after a plan that changed nothing, the situation it was issued in):
         the episode came back here after it, so issuing it again closes a cycle (``GotoLocation
-        ArmChair`` grounded to armchair 1, 2, 1, ... until the step cap).
+        ArmChair`` grounded to armchair 1, 2, 1, ... until the step cap). And the plan that would undo
+        a_{t-1} when a_{t-1} worked (:func:`undoing`): putting an object back where it was just picked
+        up returns the world to the state before, a cycle the observation text does not show.
         """
         events = parse_observation(observation)
         text = observation.strip()
@@ -57,6 +60,8 @@ class EpisodeKG:
         if not unchanged or self._situation is None:  # "Nothing happens." names no situation: it is the last one
             self._situation = (text, self._holding())
         self.futile = ({action} if action and unchanged else set()) | self._tried.get(self._situation, set())
+        if action and not unchanged and (undo := undoing(action)):
+            self.futile.add(undo)
         return retrieve_with_config(self.kg, observation, self.task, self.config)
 
     def _holding(self) -> frozenset[Triple]:
@@ -71,6 +76,11 @@ class EpisodeKG:
         rename = type_of if self.config.level == "type" else str
         return {rename(n) for s, r, o in self.kg.triples() if r != "Task" for n in (s, o)}
 
+    def affordable_plans(self) -> list[str]:
+        """The grammatical plans over :meth:`entities` that the KG says can succeed now (``End`` always):
+        what constrained decoding lets Φ_P write (``deder_kg_node.affordance``)."""
+        return affordable_plans(self.entities(), self.kg.triples())
+
     def observe_text(self, observation: str, last_action: str | None) -> str:
         """U, then Φ_R's input text of this step: :meth:`observe` formatted
         (``deder_msgs_py.prompts.format_subgraph``), or with ``reasoner_input="history"`` the raw history."""
@@ -81,3 +91,14 @@ class EpisodeKG:
         """The last ``history_steps`` steps as ``a_{t-1} -> o_t``, newest first (what a truncated encoder
         input keeps is the present): the "− KG" ablation's input in place of the subgraph."""
         return " || ".join(reversed(self._history[-self.config.history_steps:]))
+
+
+def undoing(plan: str) -> str | None:
+    """The plan that undoes ``plan`` right after it worked, at the plans' type level: ``PutObject X R``
+    after ``PickupObject X R`` (the agent has not moved, so R is the receptacle it took X from) and
+    ``PickupObject X R`` after ``PutObject X R``; None for any other plan."""
+    verb, *args = plan.split()
+    if len(args) != 2:
+        return None
+    inverse = {"PickupObject": "PutObject", "PutObject": "PickupObject"}.get(verb)
+    return f"{inverse} {args[0]} {args[1]}" if inverse else None

@@ -59,4 +59,5 @@ class StepServer:
                 total_triples=len(self.graph.kg), stamp=obs.stamp,
                 latency_ms=(time.perf_counter() - started) * 1000.0,
                 entities=sorted(self.graph.entities()), avoid=sorted(self.graph.futile),
+                afford=sorted(self.graph.affordable_plans()),
             )

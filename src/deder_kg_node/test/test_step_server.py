@@ -35,6 +35,10 @@ def test_each_ready_observation_becomes_one_subgraph_of_its_step() -> None:
     server.steps.add_plan(0, 0, "PickupObject Apple CounterTop")
     (second,) = list(server.serve(CONFIG))
     assert second.step == 1 and any(t[1] == "Holding" for t in second.triples)
+    # The plans the KG affords travel with the subgraph: holding the apple, it can only go on with it.
+    assert "End" in first.afford and "PickupObject Apple CounterTop" in first.afford
+    assert "PickupObject Apple CounterTop" not in second.afford and "GotoLocation SinkBasin" not in second.afford
+    assert "PutObject Apple CounterTop" in second.afford  # put back: afforded (the guard is what avoids it)
 
 
 def test_an_older_queued_observation_is_folded_in_and_dropped_as_stale() -> None:

@@ -126,12 +126,15 @@ class KnowledgeGraph:
     # already issued in this same situation): the planner's no-progress guard skips them. Optional and
     # additive like ``entities``.
     avoid: list[str] = field(default_factory=list)
+    # The plans the whole KG affords now (EpisodeKG.affordable_plans): constrained decoding writes only
+    # these. Optional and additive; empty means no restriction.
+    afford: list[str] = field(default_factory=list)
     version: int = SCHEMA_VERSION
 
     CHECKS: ClassVar[dict[str, Any]] = {
         "episode": _count, "step": _count, "triples": _triples, "task": _text,
         "total_triples": _count, "stamp": _seconds, "latency_ms": _seconds, "entities": _texts,
-        "avoid": _texts,
+        "avoid": _texts, "afford": _texts,
     }
 
 

@@ -81,7 +81,7 @@ def _latency_dict(name: str, items: Any) -> dict[str, float]:
 def _texts_of(obj: Any) -> list[str]:
     """Every text an object carries (ROS strings end at a NUL, so none may hold one)."""
     out = [getattr(obj, name) for name in ("task", "plan") if hasattr(obj, name)]
-    for name in ("rationales", "queries", "entities", "avoid"):
+    for name in ("rationales", "queries", "entities", "avoid", "afford"):
         out += getattr(obj, name, [])
     out += [part for triple in getattr(obj, "triples", []) for part in triple]
     out += list(getattr(obj, "latencies_ms", {}))
@@ -105,7 +105,7 @@ def to_msg(obj: Any) -> Any:
             episode=obj.episode, step=obj.step, task=obj.task,
             triples=[Triple(subject=s, relation=r, object=o) for s, r, o in obj.triples],
             total_triples=obj.total_triples, latency_ms=obj.latency_ms,
-            entities=list(obj.entities), avoid=list(obj.avoid))
+            entities=list(obj.entities), avoid=list(obj.avoid), afford=list(obj.afford))
     elif isinstance(obj, RationaleSet):
         msg = message_class("rationales")(
             episode=obj.episode, step=obj.step, task=obj.task, queries=list(obj.queries),
@@ -150,7 +150,8 @@ def from_msg(msg: Any, kind: str | None = None) -> Any:
                 episode=msg.episode, step=msg.step, task=msg.task,
                 triples=[(t.subject, t.relation, t.object) for t in msg.triples],
                 total_triples=msg.total_triples, stamp=stamp, latency_ms=msg.latency_ms,
-                entities=list(msg.entities), avoid=list(msg.avoid))
+                entities=list(msg.entities), avoid=list(msg.avoid),
+                afford=list(getattr(msg, "afford", ())))  # bags recorded before the field came
         elif actual == "rationales":
             obj = RationaleSet(
                 episode=msg.episode, step=msg.step, task=msg.task, queries=list(msg.queries),

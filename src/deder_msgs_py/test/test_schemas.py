@@ -28,7 +28,7 @@ triples = st.lists(st.tuples(text, text, text), max_size=12)
 
 kgs = st.builds(KnowledgeGraph, episode=count, step=count, triples=triples, task=text,
                 total_triples=count, stamp=seconds, latency_ms=seconds, entities=st.lists(text, max_size=6),
-                avoid=st.lists(text, max_size=2))
+                avoid=st.lists(text, max_size=2), afford=st.lists(text, max_size=3))
 rationale_sets = st.builds(RationaleSet, episode=count, step=count, rationales=st.lists(text, max_size=8),
                            task=text, stamp=seconds, latency_ms=seconds, latencies_ms=latencies)
 plans = st.builds(Plan, episode=count, step=count, plan=text, rationales=st.lists(text, max_size=8),

@@ -24,7 +24,8 @@ latencies = st.dictionaries(st.text(max_size=10).filter(lambda s: "\x00" not in 
 
 kgs = st.builds(KnowledgeGraph, episode=count, step=count, triples=st.lists(st.tuples(text, text, text), max_size=12),
                 task=text, total_triples=count, stamp=stamps, latency_ms=seconds,
-                entities=st.lists(text, max_size=6), avoid=st.lists(text, max_size=2))
+                entities=st.lists(text, max_size=6), avoid=st.lists(text, max_size=2),
+                afford=st.lists(text, max_size=3))
 rationale_sets = st.builds(RationaleSet, episode=count, step=count, rationales=st.lists(text, max_size=8), task=text,
                            stamp=stamps, latency_ms=seconds, latencies_ms=latencies, queries=st.lists(text, max_size=8))
 plans = st.builds(Plan, episode=count, step=count, plan=text, rationales=st.lists(text, max_size=8),

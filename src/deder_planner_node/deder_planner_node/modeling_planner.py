@@ -12,7 +12,7 @@ from transformers import GPT2LMHeadModel, PreTrainedTokenizerFast
 
 from deder_planner_node.beam_search import ranked_beam_search
 from deder_planner_node.configuration_planner import PlannerConfig
-from deder_planner_node.plan_grammar import build_trie, plan_token_ids
+from deder_planner_node.plan_grammar import build_trie, plan_token_ids, plans_trie
 
 #: The widest search the no-progress guard tries before it gives up and returns the unguarded best.
 GUARD_MAX_BEAMS = 64
@@ -83,8 +83,11 @@ class PlanningPolicy(PretrainedPolicy):
     def generate(
         self, rationales: Sequence[str], allowed_objects: set[str] | None = None, avoid: Collection[str] = (),
         num_beams: int | None = None, max_new_tokens: int | None = None, avoid_futile_repeat: bool | None = None,
+        afford: Collection[str] | None = None,
     ) -> str:  # fmt: skip
-        """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names.
+        """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names, and
+        with ``afford`` as well only those plans (the ones the KG says can succeed now,
+        ``deder_kg_node.affordance``; ignored without ``allowed_objects`` or when empty).
 
         ``num_beams``, ``max_new_tokens``, ``avoid_futile_repeat``: this call's decoding settings (None:
         the config's), so a node can change them at run time without touching the policy.
@@ -105,7 +108,9 @@ class PlanningPolicy(PretrainedPolicy):
         was_training = self.training
         self.eval()
         try:
-            trie = build_trie(self.tokenizer, allowed_objects) if allowed_objects is not None else None
+            trie = None
+            if allowed_objects is not None:
+                trie = plans_trie(self.tokenizer, afford) if afford else build_trie(self.tokenizer, allowed_objects)
             search = lambda beams, reject=None: ranked_beam_search(  # noqa: E731
                 self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
                 beams, budget, trie, reject,

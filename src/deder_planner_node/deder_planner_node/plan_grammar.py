@@ -10,39 +10,12 @@ from __future__ import annotations
 from collections.abc import Iterable
 from functools import lru_cache
 
+from deder_msgs_py.plans import PLAN_GRAMMAR, admissible_plans
 from transformers import PreTrainedTokenizerBase
 
-# Table A.6: verb -> argument pattern; O = object, R = receptacle, a literal name is a fixed argument.
-PLAN_GRAMMAR: dict[str, tuple[str, ...]] = {
-    "GotoLocation": ("R",),
-    "OpenObject": ("R",),
-    "CloseObject": ("R",),
-    "PickupObject": ("O", "R"),
-    "PutObject": ("O", "R"),
-    "ToggleObject": ("O",),
-    "SliceObject": ("O",),
-    "HeatObject": ("O", "Microwave"),
-    "CoolObject": ("O", "Fridge"),
-    "CleanObject": ("O", "SinkBasin"),
-    "End": (),
-}
+__all__ = ["PLAN_GRAMMAR", "PlanTrie", "admissible_plans", "build_trie", "plan_token_ids", "plans_trie"]
+
 _MARKER = "=>"  # plans are tokenized after the planner prompt's marker, exactly as in training
-
-
-def admissible_plans(entities: Iterable[str]) -> list[str]:
-    """Every grammatical plan whose arguments are entities of the KG (object ≠ receptacle)."""
-    names = sorted({e.strip() for e in entities if e and e.strip() and " " not in e.strip()})
-    plans: list[str] = []
-    for verb, pattern in PLAN_GRAMMAR.items():
-        if not pattern:
-            plans.append(verb)
-        elif len(pattern) == 1:
-            plans.extend(f"{verb} {x}" for x in names)
-        elif pattern[1] in ("O", "R"):
-            plans.extend(f"{verb} {o} {r}" for o in names for r in names if o != r)
-        else:
-            plans.extend(f"{verb} {o} {pattern[1]}" for o in names if o != pattern[1])
-    return plans
 
 
 def plan_token_ids(tokenizer: PreTrainedTokenizerBase, plan: str) -> list[int]:
@@ -90,15 +63,28 @@ def _plan_ids(tokenizer: PreTrainedTokenizerBase, plans: list[str]) -> list[list
     return [ids[head:] for ids in batch]
 
 
-@lru_cache(maxsize=64)
-def _cached_trie(tokenizer: PreTrainedTokenizerBase, entities: frozenset[str]) -> PlanTrie:
-    plans = admissible_plans(entities)
+def _trie_of(tokenizer: PreTrainedTokenizerBase, plans: list[str]) -> PlanTrie:
     unk = tokenizer.unk_token_id
     # A plan naming a word outside the vocabulary could only be written as <unk>: not admissible.
     seqs = (ids for ids in _plan_ids(tokenizer, plans) if unk is None or unk not in ids)
     return PlanTrie(seqs, tokenizer.eos_token_id)
 
 
+@lru_cache(maxsize=64)
+def _cached_trie(tokenizer: PreTrainedTokenizerBase, entities: frozenset[str]) -> PlanTrie:
+    return _trie_of(tokenizer, admissible_plans(entities))
+
+
 def build_trie(tokenizer: PreTrainedTokenizerBase, entities: Iterable[str]) -> PlanTrie:
     """The (cached) trie of admissible plans over ``entities``; consecutive steps reuse it."""
     return _cached_trie(tokenizer, frozenset(entities))
+
+
+@lru_cache(maxsize=256)
+def _cached_plans_trie(tokenizer: PreTrainedTokenizerBase, plans: frozenset[str]) -> PlanTrie:
+    return _trie_of(tokenizer, sorted(plans))
+
+
+def plans_trie(tokenizer: PreTrainedTokenizerBase, plans: Iterable[str]) -> PlanTrie:
+    """The (cached) trie of exactly ``plans`` (e.g. the plans the KG affords now)."""
+    return _cached_plans_trie(tokenizer, frozenset(p.strip() for p in plans if p.strip()))

@@ -111,14 +111,14 @@ class PlannerNode(ManagedPolicyNode):
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
         self.lane.kick()
 
-    def _step_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str]]:
-        """(entity set for constrained decoding or None, plans the guard avoids) of one step."""
+    def _step_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str], list[str] | None]:
+        """(entity set for constrained decoding or None, plans the guard avoids, afforded plans or None)."""
         constrained = self.params["constrained_decoding"]
         # The KG callback runs in another group, so waiting here cannot deadlock.
         facts = self.kg_facts.for_step(episode, step, constrained, self.params["avoid_futile_repeat"], KG_WAIT_S)
         if facts is None:
             self.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
-            return None, []
+            return None, [], None
         return facts
 
     def infer(self) -> None:
@@ -132,10 +132,10 @@ class PlannerNode(ManagedPolicyNode):
         if policy is None:
             return
         try:
-            allowed, avoid = self._step_facts(rset.episode, rset.step)
+            allowed, avoid, afford = self._step_facts(rset.episode, rset.step)
             plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
                                    max_new_tokens=self.params["max_new_tokens"],
-                                   avoid_futile_repeat=self.params["avoid_futile_repeat"])
+                                   avoid_futile_repeat=self.params["avoid_futile_repeat"], afford=afford)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return

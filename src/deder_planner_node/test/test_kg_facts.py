@@ -10,10 +10,13 @@ def test_facts_are_kept_per_step_up_to_capacity() -> None:
     facts = KgFacts(capacity=2)
     assert len(facts) == 0 and facts.wait(0, 0, 0.0) is None
     facts.add(0, 0, {"Pen"}, [])
-    facts.add(0, 1, {"Pen", "Desk"}, ["GotoLocation Desk"])
+    facts.add(0, 1, {"Pen", "Desk"}, ["GotoLocation Desk"], ["PickupObject Pen Desk", "End"])
     facts.add(0, 2, {"Mug"}, [])
     assert len(facts) == 2 and facts.wait(0, 0, 0.0) is None  # the oldest step went
-    assert facts.wait(0, 1, 0.0) == ({"Pen", "Desk"}, ["GotoLocation Desk"])
+    assert facts.wait(0, 1, 0.0) == ({"Pen", "Desk"}, ["GotoLocation Desk"], ["PickupObject Pen Desk", "End"])
+    assert facts.for_step(0, 1, True, True, 0.0)[2] == ["PickupObject Pen Desk", "End"]
+    assert facts.for_step(0, 1, False, True, 0.0)[2] is None  # unconstrained: no restriction
+    assert facts.for_step(0, 2, True, True, 0.0)[2] is None  # a publisher that sent no afforded plans
     facts.clear()
     assert len(facts) == 0
 
@@ -24,7 +27,7 @@ def test_a_waiting_step_wakes_when_its_facts_arrive() -> None:
     started = time.monotonic()
     adder.start()
     try:
-        assert facts.wait(1, 3, 5.0) == ({"Apple"}, [])
+        assert facts.wait(1, 3, 5.0) == ({"Apple"}, [], [])
     finally:
         adder.join()
     assert time.monotonic() - started < 4.0  # woken, not timed out

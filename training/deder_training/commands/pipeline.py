@@ -29,24 +29,33 @@ TRAINING = ("train.planner_batch_size", "train.warmup_fraction", "train.grad_cli
 TEACHER = ("teacher.kind", "teacher.model", "teacher.base_url", "teacher.concurrency", "teacher.timeout_s",
            "teacher.max_retries", "teacher.backoff_s", "teacher.max_new_tokens", "teacher.critic_max_new_tokens",
            "teacher.threads", "teacher.device")
+RATIONALES = ("rationales.mode", "rationales.k", "rationales.max_retries", "rationales.critic",
+              "rationales.critic_votes", "rationales.encoder", "rationales.retry_temperature", "rationales.seed",
+              "rationales.limit", "rationales.max_consecutive_failures", "rationales.samples",
+              "rationales.temperature", "rationales.decoding", "rationales.contrast_weight",
+              "rationales.counterfactual")
 KG = ("kg.encoder", "kg.delta", "kg.top_k", "kg.max_triples", "kg.pinned", "kg.level", "kg.reasoner_input",
       "kg.history_steps")
 SCALING = ("eval.workers", "train.grad_accum", "train.mixed_precision")
 AGGREGATION = ("dagger.rounds", "dagger.beta", "dagger.fresh_tasks", "dagger.reasoner_steps", "dagger.planner_steps",
                "eval.rounds")
-GENERATED = (*GENERAL, *TRAINING, *TEACHER, *KG, *SCALING, *AGGREGATION)
+GENERATED = (*GENERAL, *TRAINING, *TEACHER, *RATIONALES, *KG, *SCALING, *AGGREGATION)
 #: Fields with no flag: set per training stage, or a secret that stays in the environment.
 NO_FLAG = {"train.seed": "from --train-seeds", "train.output_dir": "a stage's folder",
-           "teacher.api_key": "$DEDER_TEACHER_API_KEY or $OPENAI_API_KEY only, never a command line"}
+           "teacher.api_key": "$DEDER_TEACHER_API_KEY or $OPENAI_API_KEY only, never a command line",
+           "rationales.wave": "the openai teacher's concurrency, else 1",
+           "rationales.critic_teacher": "a TeacherConfig mapping: `deder rationales build --config`"}
 #: Flags not spelled --last-part: a section's prefix, or a name of its own.
-PREFIXES = {"teacher": "--teacher-", "kg": "--kg-", "dagger": "--dagger-", "eval": "--eval-"}
+PREFIXES = {"teacher": "--teacher-", "rationales": "--rationale-", "kg": "--kg-", "dagger": "--dagger-", "eval": "--eval-"}
 FLAGS = {"data.n_trajectories": "--trajectories", "teacher.kind": "--teacher", "eval.constrained": "--constrained",
          "train.save_every": "--checkpoint-every"}
 CHOICES = {"teacher.kind": ("oracle", "local", "openai"), "train.size": ("tiny", "paper"),
            "train.lr_schedule": ("constant", "cosine"), "eval.constrained": ("both", "on", "off"),
            "train.mixed_precision": ("no", "bf16", "fp16"), "train.planner_rationales": ("generated", "teacher"),
            "kg.encoder": ("minilm", "lexical"), "kg.level": ("type", "instance"),
-           "kg.reasoner_input": ("subgraph", "history")}
+           "kg.reasoner_input": ("subgraph", "history"), "rationales.mode": ("deder", "few-shot"),
+           "rationales.critic": ("auto", "rule", "llm", "rule+llm", "none"), "rationales.encoder": ("minilm", "lexical"),
+           "rationales.decoding": ("teacher", "contrastive")}
 #: The category sizes: one flag each for EvalConfig.category_sizes.
 SIZE_FLAGS = {"train": "--train-size", "seen": "--seen-size", "unseen_spatial": "--unseen-spatial-size",
               "unseen_environment": "--unseen-environment-size"}
@@ -86,6 +95,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="torch CPU threads, or auto: the cores not busy when the run starts (default: %(default)s)")
     add(p.add_argument_group("distillation (DistillConfig)"), TRAINING)
     add(p.add_argument_group("teacher (TeacherConfig; its key only from the environment)"), TEACHER)
+    add(p.add_argument_group("rationale dataset construction (RationaleConfig)"), RATIONALES)
     add(p.add_argument_group("knowledge graph (KGConfig)"), KG)
     add(p.add_argument_group("scaling out (docs/cluster.md): run under `torchrun --nproc_per_node N -m "
                              "deder_training.cli pipeline ...` or `accelerate launch -m deder_training.cli "

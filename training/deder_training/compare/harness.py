@@ -9,6 +9,7 @@ building them again.
 
 from __future__ import annotations
 
+import functools
 import json
 import statistics
 import time
@@ -17,7 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from deder_training.compare.methods import Method
+from deder_training.compare.methods import Method, check_teacher
 from deder_training.config_cli import with_values
 from deder_training.pipeline import PipelineConfig, build_stages, run_pipeline
 from deder_training.stages import config_hash
@@ -106,34 +107,76 @@ def _deder_factory(checkpoints: dict[int, tuple[Path, Path]], config: PipelineCo
                                constrained=config.eval.constrained != "off", view=method.view)
 
 
+def lm_factory(planner: str, lm: Any, config: PipelineConfig) -> Callable:
+    """The policy factory of language planner ``planner`` over ``lm``: SayCan on the KG alone, ZSP and
+    LLM-Planner with in-context examples from the expert's episodes in the run folder's D_exp."""
+    from deder_training.compare.saycan import SayCanFactory
+
+    if planner == "saycan":
+        return SayCanFactory(lm, config.kg)
+    from deder_training.compare.incontext import BankedFactory, ExampleBank
+    from deder_training.compare.llm_planner import LLMPlannerPolicy
+    from deder_training.compare.zsp import ZSPPolicy
+
+    policies = {"zsp": ZSPPolicy, "llm-planner": LLMPlannerPolicy}
+    if planner not in policies:
+        raise ValueError(f"unknown language planner {planner!r}; expected saycan or one of {sorted(policies)}")
+    bank = ExampleBank.from_jsonl(Path(config.out) / "expert" / "expert.jsonl")
+    return BankedFactory(policies[planner], lm, bank, config.kg)
+
+
+def require_scores(method: Method, model: Any) -> None:
+    """Check, before a row that scores plans plays, that its LM gives log-probabilities (while playing, a
+    failed call would only count as a policy error of that step).
+
+    Raises:
+        openai_lm.LMError: naming the row and what the endpoint lacks.
+    """
+    from deder_training.compare.openai_lm import SCORING_ROWS, LMError
+
+    if method.lm_planner in SCORING_ROWS:
+        try:
+            model.score("Task:", ["End"])
+        except LMError as err:
+            raise LMError(f"row {method.name!r} needs log-probabilities from its LM: {err}") from err
+
+
 def _lm_row(method: Method, config: PipelineConfig, row_dir: Path, lm: LMSettings) -> tuple[dict, Callable, str]:
     """A language planner's results on the first trained row's tasks (``lm.limit`` per category)."""
-    from deder_training.compare.lm import LocalLM
-    from deder_training.compare.saycan import SayCanFactory
     from deder_training.data.categories import load_categories
     from deder_training.evaluation.harness import evaluate_categories, spread_subset
 
-    scorer = lm.load(LocalLM)
-    factory = SayCanFactory(scorer, config.kg)
+    model = lm.load()
+    require_scores(method, model)
+    factory = lm_factory(method.lm_planner, model, config)
     categories = {name: spread_subset(tasks, lm.limit)
                   for name, tasks in load_categories(Path(config.out) / "categories").items()}
     report = evaluate_categories(factory, categories, row_dir / "eval", seeds=list(config.train_seeds),
-                                 max_steps=config.max_steps, config={"policy": method.lm_planner, "lm": scorer.name,
+                                 max_steps=config.max_steps, config={"policy": method.lm_planner, "lm": model.name,
                                                                      "limit_per_category": lm.limit})
-    return report, factory, scorer.name
+    return report, factory, model.name
 
 
 @dataclass(frozen=True)
 class LMSettings:
-    """The LM of the language-planner rows: ``model`` (a model directory or ``.gguf``; "" = SmolLM2) and
-    the tasks per category they play (an LM on a CPU is slow)."""
+    """The LM of the language-planner rows: ``model`` (a model directory or ``.gguf``, "" = SmolLM2, or
+    ``openai:URL[#MODEL]`` for an OpenAI-compatible endpoint) and the tasks per category they play (an LM
+    on a CPU is slow)."""
 
     model: str = ""
     limit: int = 10
     threads: int = 1
 
-    def load(self, cls: Callable) -> Any:
-        return cls(self.model, threads=self.threads)
+    def load(self) -> Any:
+        """The LM, ``lm.LocalLM`` or ``openai_lm.OpenAILM``: loaded once per process, shared by the rows."""
+        return _load_lm(self.model, self.threads)
+
+
+@functools.cache
+def _load_lm(model: str, threads: int) -> Any:
+    from deder_training.compare.openai_lm import load_lm
+
+    return load_lm(model, threads=threads)
 
 
 def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_tasks: int = 3,
@@ -141,6 +184,7 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
     """Run (or resume) every row; returns ``{name: row}`` with each row's results and config hash."""
     from deder_training.evaluation.harness import evaluate_checkpoints
 
+    check_teacher(list(methods), base.teacher.kind)
     rows: dict[str, dict] = {}
     configs: dict[str, PipelineConfig] = {}
     owner: PipelineConfig | None = None
@@ -158,6 +202,8 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
                 raise ValueError(f"row {method.name!r} plays {method.policy_of!r}'s policy: run that row too")
             config, ref_key = configs[method.policy_of], rows[method.policy_of]["config_sha256"]
         plain = {k: v for k, v in config.to_dict().items() if k != "out"}
+        if not config.rationales.changed():  # the section came later: the rows of before keep their hash
+            plain.pop("rationales")
         key = config_hash({"method": method.name, "overrides": method.overrides, "config": plain,
                            "view": method.view.name, "policy_of": ref_key, "timing_tasks": timing_tasks})
         configs[method.name] = config

@@ -16,6 +16,8 @@ from deder_msgs_py.prompts import M_RATIONALES, QUERY_NAMES
 
 from deder_training.evaluation.rationale_views import RationaleView
 
+#: The teachers that are LLMs (the construction rows' prompts mean nothing to the oracle).
+LLM_TEACHERS = ("local", "openai")
 TABLES = {
     "table1": "Table 1: embodied task planning, DeDer against the baselines",
     "table2": "Table 2: rationale dataset construction",
@@ -37,7 +39,11 @@ class Method:
     policy_of: str | None = None
     view: RationaleView = RationaleView()
     lm_planner: str | None = None
-    """A language planner on an LM (``saycan``): not trained, played on the first trained row's tasks."""
+    """A language planner on an LM (``saycan``, ``zsp``, ``llm-planner``): not trained, played on the first
+    trained row's tasks."""
+    teachers: tuple[str, ...] = ()
+    """The teacher kinds the row's switch needs (none: any): the dataset construction rows need an LLM,
+    since the oracle answers from ground truth whatever the prompt says."""
 
     @property
     def trains(self) -> bool:
@@ -54,12 +60,24 @@ def _figure4() -> list[Method]:
 
 #: Every row the harness has, by name. ``deder`` is the reference of every table.
 METHODS: dict[str, Method] = {m.name: m for m in [
-    Method("deder", "DeDer", ("table1", "table3", "table4", "figure4")),
+    Method("deder", "DeDer", ("table1", "table2", "table3", "table4", "figure4")),
     # End2End: one GPT-2 from the task and the raw observation history straight to the plan (no Φ_R: it is
     # given no steps and not run); the same Φ_P size and budget as DeDer's.
     Method("end2end", "End2End", ("table1",), {"train.planner.inputs": "observations", "kg.reasoner_input": "history",
                                                "train.reasoner_steps": 0, "train.copy_pretrain_steps": 0}),
     Method("saycan", "SayCan", ("table1",), lm_planner="saycan"),
+    Method("zsp", "ZSP", ("table1",), lm_planner="zsp"),
+    Method("llm-planner", "LLM-Planner", ("table1",), lm_planner="llm-planner"),
+    # SCoTD: plain few-shot prompting (fixed examples, no critic), 3 rationale sets sampled per state at
+    # temperature 0.7, every one a D_Rtn row; Φ_R then Φ_P as DeDer's, same sizes and steps.
+    Method("scotd", "SCoTD", ("table1",), {"rationales.mode": "few-shot", "rationales.samples": 3,
+                                           "rationales.temperature": 0.7}, teachers=LLM_TEACHERS),
+    # SCOTT: few-shot prompting with contrastive decoding against a perturbed plan, and counterfactual
+    # rows (rationales for the perturbed plan) that only Φ_P trains on: it learns to follow its rationales.
+    Method("scott", "SCOTT", ("table1",), {"rationales.mode": "few-shot", "rationales.decoding": "contrastive",
+                                           "rationales.counterfactual": True}, teachers=("local",)),
+    # Table 2's Few-shot: a fixed set of examples, no MDP-featured retrieval, no critic.
+    Method("few-shot", "Few-shot", ("table2",), {"rationales.mode": "few-shot"}, teachers=LLM_TEACHERS),
     Method("no-lcon", "− L_Con", ("table3",), {"train.reasoner.contrastive_weight": 0.0}),
     Method("no-kg", "− KG", ("table3",), {"kg.reasoner_input": "history"}),
     Method("no-kg-lcon", "− KG & L_Con", ("table3",), {"kg.reasoner_input": "history",
@@ -72,10 +90,14 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     *_figure4(),
 ]}
 #: Baseline methods of Table 1 the issue names that this harness does not have yet (a clear refusal).
-PLANNED = ("scotd", "scott", "zsp", "llm-planner", "few-shot")
+PLANNED: tuple[str, ...] = ()
 #: The baselines of Table 1 (``--methods``); ``--ablations all`` is every other row.
-BASELINES = ("end2end", "saycan")
-ABLATIONS = tuple(name for name in METHODS if name != "deder" and name not in BASELINES)
+BASELINES = ("end2end", "saycan", "zsp", "llm-planner")
+#: The distillation baselines of Table 1 (``--methods scotd scott``), with an LLM teacher.
+DISTILLATION = ("scotd", "scott")
+#: ``--ablations all``: every other row that runs on any teacher (``few-shot`` needs an LLM: name it).
+ABLATIONS = tuple(name for name in METHODS
+                  if name != "deder" and name not in (*BASELINES, *DISTILLATION) and not METHODS[name].teachers)
 
 
 def select(methods: list[str], ablations: list[str]) -> list[Method]:
@@ -94,3 +116,20 @@ def select(methods: list[str], ablations: list[str]) -> list[Method]:
         if method.lm_planner is not None:  # it plays the tasks of the first trained row
             chosen.setdefault("deder", METHODS["deder"])
     return sorted(chosen.values(), key=lambda m: list(METHODS).index(m.name))
+
+
+def check_teacher(methods: list[Method], teacher_kind: str) -> None:
+    """Refuse rows whose switch needs another teacher than the base recipe's (every row, DeDer's
+    included, uses the one teacher, so the rows differ by their switch alone).
+
+    Raises:
+        ValueError: naming the rows, the teacher they need and the --set that gives it.
+    """
+    refused = [m.name for m in methods if m.teachers and teacher_kind not in m.teachers]
+    if refused:
+        needs = sorted(set.intersection(*(set(m.teachers) for m in methods if m.name in refused)))
+        raise ValueError(
+            f"rows {refused} change how the teacher writes D_Rtn and need an LLM teacher ({' or '.join(needs)}), "
+            f"got teacher.kind={teacher_kind!r} (the oracle answers from ground truth whatever the prompt says; "
+            "contrastive decoding needs the local teacher's token log-probabilities): "
+            f"add --set teacher.kind={needs[0]} (SmolLM2 in-process: every row, deder's included, then uses it)")

@@ -12,55 +12,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
+from deder_kg_node.affordance import affordable
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
-from deder_kg_node.names import type_of
 from deder_planner_node.plan_grammar import admissible_plans
 
 HISTORY_STEPS = 6  # the plans and observations of the last steps the prompt shows
-SLICERS = ("Knife", "ButterKnife")
 
 
 class Scorer(Protocol):
     def score(self, prompt: str, continuations: Sequence[str]) -> list[float]: ...
-
-
-def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) -> list[str]:
-    """The plans the KG says can succeed now (type-level names, as plans use them)."""
-    facts = [(type_of(s), r, type_of(o)) for s, r, o in triples]
-    at = {o for s, r, o in facts if s == "Agent" and r == "At"}
-    at_instance = {o for s, r, o in triples if s == "Agent" and r == "At"}
-    places = {o for s, r, o in triples if (s == "Room" and r == "Has") or r in ("On", "In")}
-    elsewhere = {type_of(p) for p in places - at_instance}  # a receptacle type with an instance not here
-    held = {o for s, r, o in facts if s == "Agent" and r == "Holding"}
-    placed = {(s, o) for s, r, o in facts if r in ("On", "In")}
-    closed = {s for s, r, o in facts if r == "Is" and o == "Closed"}
-    opened = {s for s, r, o in facts if r == "Is" and o == "Open"}
-    here = {s for s, o in placed if o in at}  # objects at the agent's location
-
-    def ok(plan: str) -> bool:
-        verb, *args = plan.split()
-        if verb == "End":
-            return True
-        if verb == "GotoLocation":
-            return args[0] in elsewhere
-        if verb == "OpenObject":
-            return args[0] in at and args[0] in closed
-        if verb == "CloseObject":
-            return args[0] in at and args[0] in opened
-        if verb == "PickupObject":
-            return not held and args[1] in at and (args[0], args[1]) in placed
-        if verb == "PutObject":  # into the receptacle here, or into a movable one standing here (a box)
-            return args[0] in held and (args[1] in at or args[1] in here)
-        if verb in ("HeatObject", "CoolObject", "CleanObject"):
-            return args[0] in held and args[1] in at
-        if verb == "ToggleObject":
-            return args[0] in here
-        if verb == "SliceObject":
-            return args[0] in here and bool(held & set(SLICERS))
-        return False
-
-    return [p for p in plans if ok(p)]
 
 
 def prompt_text(task: str, history: Sequence[tuple[str, str]], observation: str) -> str:

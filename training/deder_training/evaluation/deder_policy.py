@@ -34,6 +34,7 @@ class Retrieved:
     subgraph: str | list[Triple]
     entities: frozenset[str]
     avoid: frozenset[str] = frozenset()  # plans that just made no progress (EpisodeKG.futile)
+    afford: frozenset[str] | None = None  # the plans the KG affords now (EpisodeKG.affordable_plans); None: any
 
 
 SubgraphFn = Callable[[str, str | None, str], "str | list[Triple] | Retrieved"]
@@ -48,7 +49,8 @@ def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observat
     if not isinstance(retrieved, Retrieved):
         retrieved = Retrieved(retrieved, frozenset(subgraph_entities(retrieved)))
     sub = retrieved.subgraph
-    return Retrieved(sub if isinstance(sub, str) else format_subgraph(sub), retrieved.entities, retrieved.avoid)
+    return Retrieved(sub if isinstance(sub, str) else format_subgraph(sub), retrieved.entities, retrieved.avoid,
+                     retrieved.afford)
 
 
 def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
@@ -57,9 +59,10 @@ def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: 
 
 
 def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None,
-                   avoid: Collection[str] = ()) -> str:  # fmt: skip
-    """Φ_P: the plan string (grammar-constrained to ``entities`` when given; ``avoid``: the guard's)."""
-    return planner.generate(list(rationales), entities, avoid)
+                   avoid: Collection[str] = (), afford: Collection[str] | None = None) -> str:  # fmt: skip
+    """Φ_P: the plan string (grammar-constrained to ``entities`` when given, and then to the plans in
+    ``afford`` when given; ``avoid``: the guard's)."""
+    return planner.generate(list(rationales), entities, avoid, afford=afford)
 
 
 def deder_kg_factory(config=None) -> KgFactory:
@@ -77,9 +80,10 @@ def deder_kg_factory(config=None) -> KgFactory:
             if kg.task != task:  # the first observation of an episode
                 kg.reset(task)
             if cfg.reasoner_input == "history":  # the "− KG" ablation: Φ_R reads the raw history
-                return Retrieved(kg.observe_text(observation, last_plan), frozenset(kg.entities()), frozenset(kg.futile))
-            triples = kg.observe(observation, last_plan)
-            return Retrieved(triples, frozenset(kg.entities()), frozenset(kg.futile))
+                text = kg.observe_text(observation, last_plan)
+            else:
+                text = kg.observe(observation, last_plan)
+            return Retrieved(text, frozenset(kg.entities()), frozenset(kg.futile), frozenset(kg.affordable_plans()))
 
         return subgraph
 
@@ -166,7 +170,8 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
     for p, kg, rationales in zip(policies, stages, rationale_sets, strict=True):
         if p.view is not None:
             rationales = p.view(rationales)
-        plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid)
+        plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid,
+                              kg.afford if p.constrained else None)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
         plans.append(plan)

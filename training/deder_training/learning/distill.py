@@ -378,12 +378,15 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
     ``init``: continue from this trained Φ_R (its tokenizer and config; no copy pretraining), as an
     aggregation round does (deder_training.data.dagger).
     """
+    # SCOTT's counterfactual rows teach Φ_P to follow its rationales; Φ_R learns only the expert's plans.
+    # (Their words are in the tokenizer all the same: Φ_P reads them through it.)
+    everything, records = records, [r for r in records if not r.get("counterfactual")]
     if init is not None:
         _validate(records, init.config.m)
         policy = init.train()
     else:
         _validate(records, config.reasoner.m)
-        tokenizer = tokenizer or tokenizer_from_records(records, ground=config.reasoner.ground_task)
+        tokenizer = tokenizer or tokenizer_from_records(everything, ground=config.reasoner.ground_task)
         policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
     data = {"records_sha256": records_hash(records), "n_records": str(len(records))}
     n = len(records)
@@ -442,9 +445,15 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
     if config.planner.inputs == "observations":  # End2End: no rationales, the task and the KG-stage text
         rationales = [observation_inputs(r["task"], r["subgraph"]) for r in records]
     elif config.planner_rationales == "generated":
+        # A counterfactual row (SCOTT) keeps the teacher's rationales for its perturbed plan: Φ_R would
+        # write the expert's, and the row is there to make Φ_P follow the rationales it is given.
+        factual = [i for i, r in enumerate(records) if not r.get("counterfactual")]
         reasoner.to(_worker_device(config))
-        rationales = generate_rationales(reasoner, records, progress=config.progress)
+        generated = generate_rationales(reasoner, [records[i] for i in factual], progress=config.progress)
         reasoner.cpu()
+        rationales = [list(r["rationales"]) for r in records]
+        for i, written in zip(factual, generated, strict=True):
+            rationales[i] = written
     else:
         rationales = [list(r["rationales"]) for r in records]
     if init is not None:

@@ -15,7 +15,7 @@ from tqdm import tqdm
 
 from deder_training import __version__
 from deder_training.rationales.config import RationaleConfig
-from deder_training.rationales.construction import RationaleBuilder, teacher_label
+from deder_training.rationales.construction import RationaleBuilder, perturbed_plans, teacher_label
 from deder_training.rationales.critic import make_critic
 from deder_training.rationales.dataset_io import JsonlWriter, read_expert_rows, write_json
 from deder_training.rationales.retriever import ExampleRetriever
@@ -86,7 +86,12 @@ def build_rationale_dataset(
     retriever = None
     if config.mode == "deder" and not inner.deterministic:
         retriever = ExampleRetriever(encoder if encoder is not None else config.encoder, SEED_EXAMPLES)
-    builder = RationaleBuilder(cached, critic, config, retriever, max_new_tokens=teacher_config.max_new_tokens)
+    perturbed = None
+    if config.decoding == "contrastive" or config.counterfactual:  # SCOTT: every transition's wrong plan
+        perturbed = perturbed_plans((row for _, row, _ in read_expert_rows(expert_jsonl, False) if row is not None),
+                                    seed=config.seed)
+    builder = RationaleBuilder(cached, critic, config, retriever, max_new_tokens=teacher_config.max_new_tokens,
+                               perturbed=perturbed)
 
     accepted_out = JsonlWriter(out_dir / RATIONALES_FILE)
     rejected_out = JsonlWriter(out_dir / REJECTED_FILE)
@@ -99,8 +104,8 @@ def build_rationale_dataset(
             if row is None:
                 rejected_out.write({**builder.reject_invalid(reason), "line": number})
             else:
-                out, ok = next(done)
-                (accepted_out if ok else rejected_out).write(out)
+                for out, ok in next(done):  # one per sample, and the counterfactual row where asked
+                    (accepted_out if ok else rejected_out).write(out)
         # The postfix waits for update()'s refresh (at most every 0.1 s): refreshing on every row wrote
         # tens of thousands of bar lines into a pipeline's log with the fast oracle teacher.
         bar.set_postfix(acc=builder.counts.accepted, rej=builder.counts.rejected,

@@ -8,6 +8,7 @@ from typing import Any
 from deder_training.rationales.critic import CRITIC_KINDS
 
 MODES = ("deder", "few-shot")
+DECODINGS = ("teacher", "contrastive")
 
 
 @dataclass
@@ -41,6 +42,22 @@ class RationaleConfig:
     """Circuit breaker: after this many transitions in a row end in a teacher error (its transport retries
     spent each time), the endpoint is taken to be unusable and the build stops with an error naming it;
     every reply already received stays in the call cache. 0 turns the breaker off."""
+    samples: int = 1
+    """Rationale sets drawn per transition, each its own D_Rtn row with its ``sample`` index (SCoTD: 3);
+    more than 1 needs ``temperature`` > 0."""
+    temperature: float = 0.0
+    """Sampling temperature of every query's first attempt (0: greedy; SCoTD: 0.7), seeded by ``seed``
+    and the sample index, so a rerun draws the same samples."""
+    decoding: str = "teacher"
+    """``teacher``: the teacher's own decoding; ``contrastive`` (SCOTT): each token by log p(t | prompt
+    with the expert's plan) - contrast_weight * log p(t | prompt with a perturbed plan), greedily (a local
+    teacher only: it needs the token log-probabilities)."""
+    contrast_weight: float = 1.0
+    """The perturbed prompt's weight in contrastive decoding (SCOTT's code calls it interpolation)."""
+    counterfactual: bool = False
+    """Also write, per transition, a ``counterfactual`` row: a perturbed plan (another plan of the
+    episode) with the rationales the teacher writes for it. Φ_P learns that plan from those rationales
+    (SCOTT's counterfactual objective: follow the rationale); Φ_R never trains on them."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -56,8 +73,18 @@ class RationaleConfig:
             raise ValueError(f"max_consecutive_failures must be >= 0, got {self.max_consecutive_failures}")
         if self.limit is not None and self.limit < 0:
             raise ValueError(f"limit must be >= 0 or None, got {self.limit}")
-        if self.retry_temperature < 0:
-            raise ValueError(f"retry_temperature must be >= 0, got {self.retry_temperature}")
+        if self.retry_temperature < 0 or self.temperature < 0:
+            raise ValueError(
+                f"retry_temperature and temperature must be >= 0, got {self.retry_temperature}, {self.temperature}"
+            )
+        if self.samples < 1:
+            raise ValueError(f"samples must be >= 1, got {self.samples}")
+        if self.samples > 1 and self.temperature == 0:
+            raise ValueError(f"samples={self.samples} needs temperature > 0 (greedy samples are all the same)")
+        if self.decoding not in DECODINGS:
+            raise ValueError(f"decoding must be one of {DECODINGS}, got {self.decoding!r}")
+        if self.decoding == "contrastive" and self.samples > 1:
+            raise ValueError("decoding 'contrastive' is greedy: it takes samples=1")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RationaleConfig:
@@ -76,6 +103,14 @@ class RationaleConfig:
         if self.critic != "auto":
             return self.critic
         return "rule" if teacher_kind == "oracle" and not self.critic_teacher else "llm"
+
+    def changed(self) -> dict[str, Any]:
+        """The fields set away from their defaults (the rationales stage's fingerprint adds these, so the
+        default construction keeps the fingerprint it had before the fields existed)."""
+        default = RationaleConfig()
+        return {
+            f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != getattr(default, f.name)
+        }
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready copy (a critic teacher's key is masked)."""

@@ -30,6 +30,13 @@ class TeacherRequest:
     """Sampling seed, part of the cache key so a sampled reply is reproducible."""
     purpose: str = ""
     """``query:<name>`` or ``critic:<i>``: which question this is (the oracle answers from it)."""
+    sample: int = 0
+    """Which of a transition's sampled rationale sets this call belongs to (SCoTD); part of the cache key."""
+    contrast: tuple[dict[str, str], ...] | None = None
+    """Contrastive decoding (SCOTT): the same prompt with a perturbed plan; each token is chosen by
+    log p(t | messages) - contrast_weight * log p(t | contrast). None: the teacher's own decoding."""
+    contrast_weight: float = 1.0
+    """The weight of ``contrast``'s log-probabilities."""
     context: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
     """Structured transition (D_exp row, earlier rationales, plan); read by non-LLM teachers only."""
 
@@ -41,6 +48,8 @@ class TeacherRequest:
         for i, message in enumerate(self.messages):
             if not isinstance(message, dict) or {"role", "content"} - set(message):
                 raise ValueError(f"message {i} must be a dict with 'role' and 'content', got {message!r}")
+        if self.sample < 0:
+            raise ValueError(f"sample must be >= 0, got {self.sample}")
 
 
 @dataclass(frozen=True)
@@ -61,6 +70,8 @@ class Teacher(ABC):
     concurrency: int = 1
     #: True when replies ignore the in-context examples and sampling, so a retry cannot change them.
     deterministic: bool = False
+    #: True when the teacher decodes ``TeacherRequest.contrast`` (it needs the token log-probabilities).
+    contrastive: bool = False
 
     @property
     @abstractmethod
@@ -76,14 +87,20 @@ class Teacher(ABC):
         """
 
     def cache_material(self, request: TeacherRequest) -> dict[str, Any]:
-        """What a reply depends on besides ``identity``: by default the prompt and decoding settings."""
-        return {
+        """What a reply depends on besides ``identity``: by default the prompt and decoding settings
+        (the sample index and the contrastive prompt only where set, so other keys stay as they were)."""
+        material = {
             "messages": list(request.messages),
             "max_new_tokens": request.max_new_tokens,
             "temperature": request.temperature,
             "seed": request.seed if request.temperature > 0 else 0,
             "purpose": request.purpose,
         }
+        if request.sample:
+            material["sample"] = request.sample
+        if request.contrast is not None:
+            material["contrast"] = {"messages": list(request.contrast), "weight": request.contrast_weight}
+        return material
 
     def cache_key(self, request: TeacherRequest) -> str:
         """sha256 of the teacher identity and the full request: the disk cache's key."""

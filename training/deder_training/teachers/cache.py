@@ -89,6 +89,7 @@ class CachedTeacher(Teacher):
         self.kind = inner.kind
         self.concurrency = inner.concurrency
         self.deterministic = inner.deterministic
+        self.contrastive = inner.contrastive
         self.stats = CallStats()
         self._lock = threading.Lock()
 

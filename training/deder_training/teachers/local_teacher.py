@@ -49,10 +49,42 @@ def _model_location(model: str) -> tuple[Path, str | None]:
     return path, None
 
 
+def contrastive_decode(
+    model: Any, prompt_ids: Any, contrast_ids: Any, weight: float, max_new_tokens: int, stop_ids: set[int]
+) -> list[int]:
+    """SCOTT's contrastive decoding: greedily, each token t maximises log p(t | prompt, t_<i) - weight *
+    log p(t | contrast, t_<i); stops where either the chosen token or the prompt's own greedy choice is a
+    stop token (SCOTT's code does the latter), or after ``max_new_tokens``.
+
+    Args:
+        prompt_ids, contrast_ids: (1, T) token ids of the prompt with the expert's plan and with the
+            perturbed one.
+    """
+    import torch
+
+    chosen: list[int] = []
+    past = {"prompt": None, "contrast": None}
+    feed = {"prompt": prompt_ids, "contrast": contrast_ids}
+    for _ in range(max_new_tokens):
+        logprobs = {}
+        for name in ("prompt", "contrast"):
+            out = model(input_ids=feed[name], cache=past[name], use_cache=True)  # transformers 5: `cache`
+            past[name] = out.cache
+            logprobs[name] = torch.log_softmax(out.logits[0, -1].float(), dim=-1)  # (V,)
+        token = int((logprobs["prompt"] - weight * logprobs["contrast"]).argmax())
+        if token in stop_ids or int(logprobs["prompt"].argmax()) in stop_ids:
+            break
+        chosen.append(token)
+        step = torch.tensor([[token]], device=prompt_ids.device)
+        feed = {"prompt": step, "contrast": step}
+    return chosen
+
+
 class LocalTeacher(Teacher):
-    """Greedy (or seeded sampling) chat generation with a local causal LM; one call at a time."""
+    """Greedy (or seeded sampling, or contrastive) chat generation with a local causal LM; one call at a time."""
 
     kind = "local"
+    contrastive = True
 
     def __init__(self, config: TeacherConfig) -> None:
         import torch
@@ -77,14 +109,39 @@ class LocalTeacher(Teacher):
         name = self.gguf_file or self.directory.name
         return {"kind": self.kind, "model": name, "weights": self._fingerprint}
 
-    def complete(self, request: TeacherRequest) -> TeacherReply:
-        torch = self._torch
+    def _encode(self, messages: tuple[dict[str, str], ...]) -> Any:
         try:
-            inputs = self.tokenizer.apply_chat_template(
-                list(request.messages), add_generation_prompt=True, return_tensors="pt", return_dict=True
+            return self.tokenizer.apply_chat_template(
+                list(messages), add_generation_prompt=True, return_tensors="pt", return_dict=True
             ).to(self.config.device)
         except Exception as err:  # a template error is a bad request, not a crash
             raise TeacherError(f"chat template failed: {err}") from err
+
+    def stop_ids(self) -> set[int]:
+        """The token ids that end a reply (the tokenizer's and the generation config's end of sequence)."""
+        ids = self.model.generation_config.eos_token_id
+        ids = set(ids if isinstance(ids, list) else [ids] if ids is not None else [])
+        return ids | ({self.tokenizer.eos_token_id} if self.tokenizer.eos_token_id is not None else set())
+
+    def complete(self, request: TeacherRequest) -> TeacherReply:
+        torch = self._torch
+        inputs = self._encode(request.messages)
+        n_prompt = int(inputs["input_ids"].shape[1])
+        if request.contrast is not None:
+            contrast = self._encode(request.contrast)
+            with self._lock, torch.inference_mode():
+                tokens = contrastive_decode(
+                    self.model,
+                    inputs["input_ids"],
+                    contrast["input_ids"],
+                    request.contrast_weight,
+                    request.max_new_tokens,
+                    self.stop_ids(),
+                )
+            text = self.tokenizer.decode(tokens, skip_special_tokens=True)
+            return TeacherReply(
+                text=text, prompt_tokens=n_prompt + int(contrast["input_ids"].shape[1]), completion_tokens=len(tokens)
+            )
         sample = request.temperature > 0
         gen_kwargs: dict[str, Any] = {"max_new_tokens": request.max_new_tokens, "do_sample": sample}
         if sample:
@@ -98,7 +155,6 @@ class LocalTeacher(Teacher):
             output = self.model.generate(
                 **inputs, pad_token_id=self.tokenizer.pad_token_id or self.tokenizer.eos_token_id, **gen_kwargs
             )
-        n_prompt = int(inputs["input_ids"].shape[1])
         new_tokens = output[0, n_prompt:]
         text = self.tokenizer.decode(new_tokens, skip_special_tokens=True)
         return TeacherReply(text=text, prompt_tokens=n_prompt, completion_tokens=int(new_tokens.shape[0]))

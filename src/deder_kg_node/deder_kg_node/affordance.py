@@ -1,0 +1,60 @@
+"""The KG's affordance of a plan: whether the embodied KG says a plan can succeed now (what is where, where
+the agent is, what it holds, what is open). Constrained decoding lets Φ_P write only such plans, and
+SayCan's affordance term is the same test (its row of ``deder compare``). Plain logic on triples.
+
+Every plan the expert issued in D_exp passes it (procedural and ALFRED-derived episodes, docs/RESULTS.md
+session 15): a plan it rules out would have failed in the simulator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+from deder_msgs_py.plans import admissible_plans
+
+from deder_kg_node.names import type_of
+
+SLICERS = ("Knife", "ButterKnife")
+
+
+def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) -> list[str]:
+    """The plans the KG says can succeed now (type-level names, as plans use them)."""
+    facts = [(type_of(s), r, type_of(o)) for s, r, o in triples]
+    at = {o for s, r, o in facts if s == "Agent" and r == "At"}
+    at_instance = {o for s, r, o in triples if s == "Agent" and r == "At"}
+    places = {o for s, r, o in triples if (s == "Room" and r == "Has") or r in ("On", "In")}
+    elsewhere = {type_of(p) for p in places - at_instance}  # a receptacle type with an instance not here
+    held = {o for s, r, o in facts if s == "Agent" and r == "Holding"}
+    placed = {(s, o) for s, r, o in facts if r in ("On", "In")}
+    closed = {s for s, r, o in facts if r == "Is" and o == "Closed"}
+    opened = {s for s, r, o in facts if r == "Is" and o == "Open"}
+    here = {s for s, o in placed if o in at}  # objects at the agent's location
+
+    def ok(plan: str) -> bool:
+        verb, *args = plan.split()
+        if verb == "End":
+            return True
+        if verb == "GotoLocation":
+            return args[0] in elsewhere
+        if verb == "OpenObject":
+            return args[0] in at and args[0] in closed
+        if verb == "CloseObject":
+            return args[0] in at and args[0] in opened
+        if verb == "PickupObject":
+            return not held and args[1] in at and (args[0], args[1]) in placed
+        if verb == "PutObject":  # into the receptacle here, or into a movable one standing here (a box)
+            return args[0] in held and (args[1] in at or args[1] in here)
+        if verb in ("HeatObject", "CoolObject", "CleanObject"):
+            return args[0] in held and args[1] in at
+        if verb == "ToggleObject":
+            return args[0] in here
+        if verb == "SliceObject":
+            return args[0] in here and bool(held & set(SLICERS))
+        return False
+
+    return [p for p in plans if ok(p)]
+
+
+def affordable_plans(entities: Iterable[str], triples: Sequence[tuple[str, str, str]]) -> list[str]:
+    """Every grammatical plan over ``entities`` (``admissible_plans``) that the KG ``triples`` afford."""
+    return affordable(admissible_plans(entities), triples)
