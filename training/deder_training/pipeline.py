@@ -197,7 +197,7 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
     from deder_training.evaluation import harness as evaluation
 
     tasks = dagger.round_tasks(paths.expert_tasks, config.dagger.fresh_tasks, config.seed, round_index)
-    factory = evaluation.checkpoint_factory(*student, config.kg, constrained=True)
+    factory = evaluation.checkpoint_factory(*student, config.kg, constrained=True, afford=config.eval.afford)
     dagger.build_round(out, factory, tasks, round_index, beta=config.dagger.beta, seed=seed,
                        max_steps=config.max_steps, teacher=config.teacher)
 
@@ -213,12 +213,12 @@ def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
         if ev.constrained in (constrained, "both"):
             evaluation.evaluate_checkpoints(checkpoints, paths.stage("categories"), where, max_steps=config.max_steps,
                                             kg_config=kg_config, limit=ev.limit,
-                                            constrained=constrained == "on", workers=ev.workers)
+                                            constrained=constrained == "on", workers=ev.workers, afford=ev.afford)
     for r in range(config.dagger.rounds if ev.rounds else 0):  # the earlier rounds' policies
         earlier = {s: policy_parts(paths.seed_dir(s), r) for s in config.train_seeds}
         evaluation.evaluate_checkpoints(earlier, paths.stage("categories"), out / "rounds" / f"round{r}",
                                         max_steps=config.max_steps, kg_config=kg_config,
-                                        limit=ev.limit, constrained=True, workers=ev.workers)
+                                        limit=ev.limit, constrained=True, workers=ev.workers, afford=ev.afford)
     # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
     cats = {name: evaluation.spread_subset(tasks, ev.limit)
             for name, tasks in categories.load_categories(paths.stage("categories")).items()}

@@ -113,6 +113,9 @@ class EvalConfig:
     rounds: bool = False
     """Also evaluate every earlier aggregation round's policy (constrained decoding), under
     eval/rounds/round<r>/."""
+    afford: bool = True
+    """Constrained decoding writes only the plans the KG affords now (what is where, where the agent is,
+    what it holds; not in the paper; docs/policies.md); false: any grammatical plan over the KG's objects."""
     workers: int = 1
     """Processes playing the evaluation's episodes (deder_training.evaluation.shards; the results of one
     process). Not part of the eval stage's fingerprint."""

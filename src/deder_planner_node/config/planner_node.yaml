@@ -10,4 +10,5 @@ planner_node:
     # num_beams: 3              # beam size of the plan decoder (paper: 3)
     # max_new_tokens: 40        # most tokens of one plan string (paper: 40)
     # constrained_decoding: true  # restrict decoding to Table A.6 plans over the objects in the KG
+    # afford: false             # with constrained decoding, any such plan, not only those the KG affords
     # avoid_futile_repeat: false  # no-progress guard off: the paper's plain beam argmax

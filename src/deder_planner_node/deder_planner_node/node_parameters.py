@@ -22,6 +22,7 @@ def decoding_specs(config: Any) -> dict[str, ParamSpec]:
                                     "most tokens of one plan string (default: the checkpoint's)"),
         # Off by default, as in DederPolicy; on, plans may only name the objects present in the KG.
         "constrained_decoding": ParamSpec(False, boolean, "restrict decoding to Table A.6 plans over the objects in the KG"),
+        "afford": ParamSpec(True, boolean, "with constrained_decoding, only the plans the KG affords (KnowledgeGraph.afford)"),
         "avoid_futile_repeat": ParamSpec(config.avoid_futile_repeat, boolean,
                                          "no-progress guard: skip KnowledgeGraph.avoid's plans, and End unless Φ_R's next action is End"),
     }

@@ -135,7 +135,8 @@ class PlannerNode(ManagedPolicyNode):
             allowed, avoid, afford = self._step_facts(rset.episode, rset.step)
             plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
                                    max_new_tokens=self.params["max_new_tokens"],
-                                   avoid_futile_repeat=self.params["avoid_futile_repeat"], afford=afford)
+                                   avoid_futile_repeat=self.params["avoid_futile_repeat"],
+                                   afford=afford if self.params["afford"] else None)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return

@@ -45,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a "
                         "cycle, never End unless Φ_R's next-action rationale says so); off is the paper's "
                         "plain beam argmax (default: the checkpoint's setting, on)")
+    add_afford_flag(p)
     p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     add_scale_out_flags(p)
@@ -80,9 +81,18 @@ def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
 
     shard = parse_shard(args.shard) if args.shard else None
     guard = None if args.guard is None else args.guard == "on"
-    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard)
+    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard,
+                                afford=args.afford == "on")
     factory = builder()  # loaded here even with workers, so that a bad policy fails at once
     return (factory if args.workers == 1 else None), {"workers": args.workers, "shard": shard, "builder": builder}
+
+
+def add_afford_flag(p: argparse.ArgumentParser) -> None:
+    """``--afford on|off`` (deder eval and deder games)."""
+    p.add_argument("--afford", choices=("on", "off"), default="on",
+                   help="with --constrained, Φ_P writes only the plans the KG affords now (what is where, where "
+                        "the agent is, what it holds; not in the paper); off: any grammatical plan over the "
+                        "KG's objects (default: on)")
 
 
 def run_merge(args: argparse.Namespace) -> int:

@@ -104,7 +104,8 @@ def _deder_factory(checkpoints: dict[int, tuple[Path, Path]], config: PipelineCo
     from deder_training.evaluation.harness import checkpoints_factory
 
     return checkpoints_factory(dict(list(checkpoints.items())[:1]), config.kg,
-                               constrained=config.eval.constrained != "off", view=method.view)
+                               constrained=config.eval.constrained != "off", view=method.view,
+                               afford=config.eval.afford)
 
 
 def lm_factory(planner: str, lm: Any, config: PipelineConfig) -> Callable:
@@ -231,7 +232,7 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             results = evaluate_checkpoints(checkpoints, Path(config.out) / "categories", row_dir / "eval",
                                            max_steps=config.max_steps, kg_config=config.kg, limit=config.eval.limit,
                                            constrained=config.eval.constrained != "off", workers=config.eval.workers,
-                                           view=method.view)
+                                           view=method.view, afford=config.eval.afford)
         row: dict[str, Any] = {"method": method.name, "label": method.label, "tables": list(method.tables),
                                "config_sha256": key, "overrides": method.overrides, "view": method.view.name,
                                "policy_of": method.policy_of, "config": plain, "seeds": list(config.train_seeds),

@@ -13,11 +13,13 @@ class DederFactory:
     independently trained policies, as the paper reports; with one pair it serves every seed.
     """
 
-    def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False, view=None) -> None:
+    def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False, view=None,
+                 afford: bool = True) -> None:
         if not models:
             raise ValueError("DederFactory: expected at least one (reasoner, planner) pair")
         self.models, self.kg_factory, self.constrained = dict(models), kg_factory, constrained
         self.view = view  # DederPolicy.view of every episode
+        self.afford = afford  # DederPolicy.afford of every episode
 
     def __call__(self, task, seed: int) -> DederPolicy:
         if seed in self.models:
@@ -26,6 +28,6 @@ class DederFactory:
             reasoner, planner = next(iter(self.models.values()))
         else:
             raise KeyError(f"DederFactory: no policy trained with seed {seed}; have {sorted(self.models)}")
-        return DederPolicy(reasoner, planner, self.kg_factory, self.constrained, self.view)
+        return DederPolicy(reasoner, planner, self.kg_factory, self.constrained, self.view, self.afford)
 
     act_batch = staticmethod(act_batch)

@@ -117,10 +117,13 @@ class DederPolicy:
 
     def __init__(
         self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False,
-        view: Callable[[Sequence[str]], list[str]] | None = None,
+        view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True,
     ) -> None:
         self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
         self.view = view  # what Φ_P is shown of the rationale set (rationale_views.RationaleView; None: all)
+        # Constrained decoding writes only the plans the KG affords (Retrieved.afford); False: any
+        # grammatical plan over the KG's objects, the decoding of before session 15.
+        self.afford = afford
         self.task = ""
         self.last_plan: str | None = None
         self.last_step = StepRecord()
@@ -171,7 +174,7 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
         if p.view is not None:
             rationales = p.view(rationales)
         plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid,
-                              kg.afford if p.constrained else None)
+                              kg.afford if p.constrained and p.afford else None)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
         plans.append(plan)

@@ -31,21 +31,23 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
     _REGISTRY[name] = builder
 
 
-def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None) -> PolicyFactory:
+def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None,
+                        afford: bool = True) -> PolicyFactory:  # fmt: skip
     """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.evaluation.policy_dir
     resolves), served with the KG config it was trained with."""
     from deder_training.evaluation.policy_dir import resolve
 
     parts = resolve(spec)
-    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, constrained, guard)
+    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, constrained, guard, afford)
 
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
-                       guard: bool | None = None) -> PolicyFactory:  # fmt: skip
+                       guard: bool | None = None, afford: bool = True) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
-    restricts Φ_P's decoding to the plan grammar and the objects in the KG; ``guard`` turns Φ_P's
-    no-progress guard on or off (None: the checkpoint's ``avoid_futile_repeat``)."""
-    return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard)
+    restricts Φ_P's decoding to the plan grammar and the objects in the KG, and with ``afford`` to the
+    plans the KG affords; ``guard`` turns Φ_P's no-progress guard on or off (None: the checkpoint's
+    ``avoid_futile_repeat``)."""
+    return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard, afford=afford)
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -53,14 +55,16 @@ register_policy("random", lambda spec: random_factory)
 register_policy("checkpoint", _checkpoint_builder)
 
 
-def make_policy_factory(spec: str, constrained: bool = False, guard: bool | None = None) -> PolicyFactory:
+def make_policy_factory(spec: str, constrained: bool = False, guard: bool | None = None,
+                        afford: bool = True) -> PolicyFactory:  # fmt: skip
     """``expert``, ``random``, any registered name, or a checkpoint directory (``constrained``: Φ_P's
-    decoding limited to the plan grammar and the KG's objects; ``guard``: Φ_P's no-progress guard on or
-    off, None for the checkpoint's setting; checkpoints only)."""
+    decoding limited to the plan grammar and the KG's objects, and with ``afford`` to the plans the KG
+    affords; ``guard``: Φ_P's no-progress guard on or off, None for the checkpoint's setting; checkpoints
+    only)."""
     if spec in _REGISTRY:
         return _REGISTRY[spec](spec)
     if Path(spec).is_dir():
-        return _checkpoint_builder(spec, constrained, guard)
+        return _checkpoint_builder(spec, constrained, guard, afford)
     raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
 
 
@@ -241,10 +245,11 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 
 
 def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
-                        constrained: bool = False, guard: bool | None = None, view=None) -> PolicyFactory:  # fmt: skip
+                        constrained: bool = False, guard: bool | None = None, view=None,
+                        afford: bool = True) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
-    evaluation seed plays); ``guard`` as in ``checkpoint_factory``; ``view``: what Φ_P is shown of each
-    rationale set (rationale_views.RationaleView; None: all of it)."""
+    evaluation seed plays); ``guard`` and ``afford`` as in ``checkpoint_factory``; ``view``: what Φ_P is
+    shown of each rationale set (rationale_views.RationaleView; None: all of it)."""
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
@@ -256,28 +261,31 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
     if guard is not None:
         for _, planner in models.values():
             planner.config.avoid_futile_repeat = guard
-    return DederFactory(models, deder_kg_factory(kg_config), constrained=constrained, view=view)
+    return DederFactory(models, deder_kg_factory(kg_config), constrained=constrained, view=view, afford=afford)
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
                          out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0,
-                         constrained: bool = False, workers: int = 1, view=None) -> dict:
+                         constrained: bool = False, workers: int = 1, view=None, afford: bool = True) -> dict:
     """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
 
     SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
     evaluates at most that many tasks per category, spread evenly over it; ``constrained`` restricts
     Φ_P's decoding to the plan grammar and the objects in the KG; ``workers`` processes play the episodes
-    (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it).
+    (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it);
+    ``afford``: constrained decoding writes only the plans the KG affords.
     """
     import functools
 
     from deder_training.data.categories import load_categories
 
-    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained, None, view)
+    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained, None, view, afford)
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
               "categories": str(categories_dir), "limit_per_category": limit, "constrained": constrained}
     if view is not None and not view.whole:  # results of the whole set keep the config they always had
         config["rationale_view"] = view.name
+    if constrained and not afford:
+        config["afford"] = False
     categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
     return evaluate_categories(builder() if workers == 1 else None, categories, out_dir, sorted(checkpoints),
                                max_steps, config, workers=workers, builder=builder)
