@@ -86,8 +86,9 @@ class PlanningPolicy(PretrainedPolicy):
         afford: Collection[str] | None = None,
     ) -> str:  # fmt: skip
         """Φ_P(R): beam search; with ``allowed_objects`` only grammatical plans over those names, and
-        with ``afford`` as well only those plans (the ones the KG says can succeed now,
-        ``deder_kg_node.affordance``; ignored without ``allowed_objects`` or when empty).
+        with ``afford`` only those plans (the ones the KG says can succeed now, ``deder_kg_node.affordance``;
+        ignored without ``allowed_objects`` or when empty): the best grammatical plan when it is one of
+        them, else the best of them.
 
         ``num_beams``, ``max_new_tokens``, ``avoid_futile_repeat``: this call's decoding settings (None:
         the config's), so a node can change them at run time without touching the policy.
@@ -108,25 +109,37 @@ class PlanningPolicy(PretrainedPolicy):
         was_training = self.training
         self.eval()
         try:
-            trie = None
-            if allowed_objects is not None:
-                trie = plans_trie(self.tokenizer, afford) if afford else build_trie(self.tokenizer, allowed_objects)
-            search = lambda beams, reject=None: ranked_beam_search(  # noqa: E731
-                self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
-                beams, budget, trie, reject,
-            )  # fmt: skip
-            decode = lambda ids: self.tokenizer.decode(ids, skip_special_tokens=True).strip()  # noqa: E731
-            if guard:
-                banned = {a.strip() for a in avoid}
-                if not _reasoned_end(rationales):
-                    banned.add("End")
-                beams = width
-                while beams <= GUARD_MAX_BEAMS:  # wider until a plan outside the banned ones is found
-                    ranked = search(beams, lambda ids: decode(ids) in banned)
-                    if ranked:
-                        return decode(ranked[0])
-                    beams *= 4
-            return decode(search(width)[0])
+            wide = build_trie(self.tokenizer, allowed_objects) if allowed_objects is not None else None
+            afforded = {a.strip() for a in afford or ()} if allowed_objects is not None else set()
+            if not afforded:
+                return self._search(rationales, wide, width, budget, guard, avoid)
+            # The plan Φ_P prefers over the whole grammar when the KG affords it; else the best afforded
+            # one. (A beam search over the afforded plans alone can lose the preferred plan: fewer short
+            # hypotheses finish first and stop the search before it.)
+            preferred = self._search(rationales, wide, width, budget, guard, avoid)
+            if preferred in afforded:
+                return preferred
+            return self._search(rationales, plans_trie(self.tokenizer, afforded), width, budget, guard, avoid)
         finally:
             self.train(was_training)
+
+    def _search(self, rationales: Sequence[str], trie, width: int, budget: int, guard: bool,
+                avoid: Collection[str]) -> str:  # fmt: skip
+        """One guarded beam search over ``trie`` (None: free decoding), as :meth:`generate` describes."""
+        search = lambda beams, reject=None: ranked_beam_search(  # noqa: E731
+            self.backbone, self.prompt_ids(rationales), self.tokenizer.eos_token_id,
+            beams, budget, trie, reject,
+        )  # fmt: skip
+        decode = lambda ids: self.tokenizer.decode(ids, skip_special_tokens=True).strip()  # noqa: E731
+        if guard:
+            banned = {a.strip() for a in avoid}
+            if not _reasoned_end(rationales):
+                banned.add("End")
+            beams = width
+            while beams <= GUARD_MAX_BEAMS:  # wider until a plan outside the banned ones is found
+                ranked = search(beams, lambda ids: decode(ids) in banned)
+                if ranked:
+                    return decode(ranked[0])
+                beams *= 4
+        return decode(search(width)[0])
 
