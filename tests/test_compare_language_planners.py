@@ -21,7 +21,7 @@ def test_zsp_and_llm_planner_rows_run_on_a_tiny_budget(tmp_path) -> None:
     torch.set_num_threads(1)
     rows = methods.select(["zsp", "llm-planner"], [])
     assert [m.name for m in rows] == ["deder", "zsp", "llm-planner"]  # they play deder's tasks
-    recipe = {**TINY, "max_steps": 2}  # an LM step costs seconds here
+    recipe = {**TINY, "max_steps": 1}  # an LM step costs seconds here: one step per episode
     done = harness.run_rows(rows, base_config("default", recipe, [0]), tmp_path, timing_tasks=1,
                             lm=harness.LMSettings(limit=1))
     deder_tasks = load_categories(tmp_path / "rows" / "deder" / "categories")

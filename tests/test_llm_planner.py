@@ -1,10 +1,10 @@
 """LLM-Planner over the embodied KG: an expert-scripted LM (it writes the expert's whole remaining plan)
 wins every procedural task with one plan per episode, a failed step makes it re-plan from the current
-observation, a step cut off by the token limit is dropped, and a real SmolLM2 plays through the same code."""
+observation and a step cut off by the token limit is dropped (SmolLM2 plays the row in
+test_compare_language_planners.py)."""
 
 from __future__ import annotations
 
-import pytest
 from test_zsp import bank, expert_plans
 
 from deder_training.compare import llm_planner
@@ -77,13 +77,3 @@ def test_a_step_cut_off_by_the_token_limit_is_dropped() -> None:
         "open the fridge",
         "End",
     ]
-
-
-@pytest.mark.slow
-def test_smollm2_plays_llm_planner_through_the_same_code(smollm2_lm) -> None:
-    policy = llm_planner.LLMPlannerPolicy(smollm2_lm, bank())
-    tasks, _ = solvable_tasks(1, seed=5)
-    result = evaluate(lambda task, seed: policy, tasks, seeds=[0], max_steps=2)
-    episode = result.episodes[0]
-    assert episode.policy_errors == 0 and 1 <= len(episode.plans) <= 2
-    assert policy.replans >= 1 and all(p in llm_planner.kg_plans(policy.kg.entities()) for p in episode.plans)

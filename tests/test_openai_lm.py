@@ -10,12 +10,10 @@ import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
-import test_teachers_openai_server
 
 from deder_training.compare import harness, methods
 from deder_training.compare.openai_lm import LMError, OpenAILM, parse_spec
 
-served_smollm2 = test_teachers_openai_server.served_smollm2  # transformers serve on SmolLM2, per module
 PROMPT = "A household robot plans one step at a time.\nTask: put a cold apple in the fridge.\nNext plan:"
 PLANS = ["GotoLocation Fridge", "PickupObject Apple CounterTop", "CoolObject Apple Fridge", "End"]
 

@@ -4,13 +4,6 @@ the SmolLM2 GGUF, started and stopped by a fixture, checked at /health before us
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
 import requests
@@ -18,51 +11,8 @@ from test_rationales_data import fixture_rows, write_rows
 
 from deder_training.rationales import build_rationale_dataset
 from deder_training.teachers import TeacherRequest, make_teacher
-from deder_training.teachers.local_teacher import smollm2_gguf_path
 
 pytestmark = pytest.mark.slow
-HEALTH_TIMEOUT_S = 240.0
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def served_smollm2(tmp_path_factory):
-    """``transformers serve --host 127.0.0.1 --port P "<dir>:<file>.gguf"``; yields (base_url, model)."""
-    gguf = smollm2_gguf_path()
-    model = f"{gguf.parent}:{gguf.name}"
-    port = _free_port()
-    cli = Path(sys.executable).with_name("transformers")
-    log = tmp_path_factory.mktemp("serve") / "serve.log"
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "TRANSFORMERS_VERBOSITY": "error"}
-    with open(log, "w") as sink:
-        proc = subprocess.Popen([str(cli), "serve", "--host", "127.0.0.1", "--port", str(port), model],
-                                stdout=sink, stderr=subprocess.STDOUT, env=env, start_new_session=True)
-    try:
-        deadline = time.monotonic() + HEALTH_TIMEOUT_S
-        while True:
-            if proc.poll() is not None:
-                pytest.fail(f"transformers serve exited with {proc.returncode}:\n{log.read_text()[-2000:]}")
-            try:
-                if requests.get(f"http://127.0.0.1:{port}/health", timeout=2).status_code == 200:
-                    break
-            except requests.RequestException:
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"/health not ready after {HEALTH_TIMEOUT_S} s:\n{log.read_text()[-2000:]}")
-            time.sleep(0.5)  # polling interval while waiting on a condition, not a fixed wait
-        yield f"http://127.0.0.1:{port}/v1", model
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
 
 
 def test_served_model_answers_through_the_openai_teacher(served_smollm2):

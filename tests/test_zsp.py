@@ -1,6 +1,7 @@
 """ZSP over the embodied KG: an expert-scripted LM (its beam is the expert's next plan, its scores prefer
 it) wins every procedural task through the translation to admissible plans, a best score under the cutoff
-ends the episode, free text is translated by MiniLM, and a real SmolLM2 plays through the same code."""
+ends the episode and free text is translated by MiniLM (SmolLM2 plays the row in
+test_compare_language_planners.py)."""
 
 from __future__ import annotations
 
@@ -100,15 +101,3 @@ def test_examples_are_the_most_similar_tasks() -> None:
     prompt = zsp.prompt_text(nearest, "put a mug in the fridge.", ["GotoLocation Fridge"])
     assert prompt.endswith("Task: put a mug in the fridge.\nStep 1: GotoLocation Fridge\nStep 2:")
     assert prompt.index(nearest[0].task) > prompt.index(nearest[1].task)  # most similar nearest the query
-
-
-@pytest.mark.slow
-def test_smollm2_plays_zsp_through_the_same_code(smollm2_lm) -> None:
-    policy = zsp.ZSPPolicy(smollm2_lm, bank())
-    tasks, _ = solvable_tasks(1, seed=5)
-    result = evaluate(lambda task, seed: policy, tasks, seeds=[0], max_steps=2)
-    episode = result.episodes[0]
-    assert episode.policy_errors == 0 and 1 <= len(episode.plans) <= 2
-    assert policy.last_scores and all(score <= 1.0 for score in policy.last_scores.values())
-    best = max(policy.last_scores.values())
-    assert policy.last_plan == ("End" if best < zsp.CUTOFF else max(policy.last_scores, key=policy.last_scores.get))
