@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 from deder_kg_node.embeddings import Encoder, make_encoder
-from deder_kg_node.graph import AGENT, ROOM
+from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.graph import AGENT, ROOM, KGConfig
 from deder_planner_node.plan_grammar import admissible_plans
 
 #: In-context examples per prompt: the paper's "Number of Prompts: 4 (LLM-Planner, ZSP)".
@@ -105,6 +106,17 @@ def is_plan(text: str, plans: Sequence[str]) -> bool:
 def kg_plans(entities: Iterable[str]) -> list[str]:
     """Every Table A.6 plan over the KG's objects (``End`` included)."""
     return admissible_plans(plan_entities(entities))
+
+
+class InContextPolicy:
+    """What ZSP and LLM-Planner share: an LM, the example bank (and its encoder), how many examples a
+    prompt shows, the beam width, and the episode's embodied KG."""
+
+    def __init__(self, lm, bank: ExampleBank, kg_config: KGConfig | None, n_examples: int, num_beams: int) -> None:
+        self.lm, self.bank, self.n_examples, self.num_beams = lm, bank, n_examples, num_beams
+        self.kg_config = kg_config or KGConfig()
+        self.encoder: Encoder = bank.encoder
+        self.kg = EpisodeKG(self.kg_config)
 
 
 class BankedFactory:

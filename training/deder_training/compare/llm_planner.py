@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from deder_kg_node.embeddings import Encoder
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
 from deder_planner_node.plan_grammar import PLAN_GRAMMAR
@@ -27,6 +26,7 @@ from deder_training.compare.incontext import (
     N_EXAMPLES,
     Example,
     ExampleBank,
+    InContextPolicy,
     is_plan,
     kg_plans,
     plan_entities,
@@ -69,7 +69,7 @@ def split_plan(text: str, plans: Sequence[str], complete: bool) -> list[str]:
     return steps
 
 
-class LLMPlannerPolicy:
+class LLMPlannerPolicy(InContextPolicy):
     """The Policy interface (reset / act) of LLM-Planner over an LM, the example bank and the embodied KG."""
 
     def __init__(
@@ -80,10 +80,7 @@ class LLMPlannerPolicy:
         n_examples: int = N_EXAMPLES,
         num_beams: int = NUM_BEAMS,
     ) -> None:
-        self.lm, self.bank, self.n_examples, self.num_beams = lm, bank, n_examples, num_beams
-        self.kg_config = kg_config or KGConfig()
-        self.encoder: Encoder = bank.encoder
-        self.kg = EpisodeKG(self.kg_config)
+        super().__init__(lm, bank, kg_config, n_examples, num_beams)
         self._example_objects: dict[int, list[str]] = {}
         self.reset("")
 

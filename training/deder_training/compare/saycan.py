@@ -12,10 +12,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
-from deder_kg_node.affordance import affordable
+from deder_kg_node.affordance import affordable  # noqa: F401 - re-exported: tests and callers import it here
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
-from deder_planner_node.plan_grammar import admissible_plans
 
 HISTORY_STEPS = 6  # the plans and observations of the last steps the prompt shows
 
@@ -53,7 +52,7 @@ class SayCanPolicy:
         self.kg.observe(observation, self.last_plan)
         if self.last_plan is not None:
             self.history.append((self.last_plan, observation.strip()))
-        candidates = affordable(admissible_plans(self.kg.entities()), self.kg.kg.triples())
+        candidates = self.kg.affordable_plans()
         scores = self.scorer.score(prompt_text(self.task, self.history, observation.strip()), candidates)
         self.last_scores = dict(zip(candidates, scores, strict=True))
         self.last_plan = max(self.last_scores, key=self.last_scores.get) if candidates else "End"

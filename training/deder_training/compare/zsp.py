@@ -18,11 +18,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
-from deder_kg_node.embeddings import Encoder
-from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
 
-from deder_training.compare.incontext import N_EXAMPLES, Example, ExampleBank, kg_plans, translate
+from deder_training.compare.incontext import N_EXAMPLES, Example, ExampleBank, InContextPolicy, kg_plans, translate
 from deder_training.compare.lm import MAX_NEW_TOKENS, NUM_BEAMS
 
 BETA = 0.3  # weight of the LM's mean token log-probability against the translation's cosine
@@ -49,7 +47,7 @@ def prompt_text(examples: Sequence[Example], task: str, steps: Sequence[str]) ->
     return "\n\n".join([*(example_text(e) for e in reversed(examples)), "\n".join(query)])
 
 
-class ZSPPolicy:
+class ZSPPolicy(InContextPolicy):
     """The Policy interface (reset / act) of ZSP over an LM, the example bank and the embodied KG."""
 
     def __init__(
@@ -60,9 +58,7 @@ class ZSPPolicy:
         n_examples: int = N_EXAMPLES,
         num_beams: int = NUM_BEAMS,
     ) -> None:
-        self.lm, self.bank, self.n_examples, self.num_beams = lm, bank, n_examples, num_beams
-        self.encoder: Encoder = bank.encoder
-        self.kg = EpisodeKG(kg_config or KGConfig())
+        super().__init__(lm, bank, kg_config, n_examples, num_beams)
         self.task = ""
         self.examples: list[Example] = []
         self.steps: list[str] = []
