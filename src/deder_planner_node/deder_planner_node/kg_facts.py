@@ -1,6 +1,6 @@
 """The KG facts planner_node keeps for Φ_P, by (episode, step): the entity names a step's plan may use
-and the plans the KG affords (constrained decoding), and the plans the no-progress guard avoids. Plain
-logic, no rclpy.
+and the plans the KG affords (constrained decoding), the sub-goals the retrieved triples show done (End's
+affordance, ``deder_msgs_py.subgoals``), and the plans the no-progress guard avoids. Plain logic, no rclpy.
 
 kg_node publishes a step's KG before the reasoner even starts on it, so the facts normally wait here for
 the step's rationales; a short wait covers a slow hop.
@@ -13,10 +13,12 @@ from collections import OrderedDict
 
 from deder_msgs_py.prompts import subgraph_entities
 from deder_msgs_py.schemas import KnowledgeGraph
+from deder_msgs_py.subgoals import achieved_subgoals
 
 KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans, afforded plans) kept for Φ_P
 
-StepFacts = tuple[set[str], list[str], list[str]]  # (entity names, plans to avoid, plans afforded; [] = any)
+# (entity names, plans to avoid, plans afforded ([] = any), sub-goals shown done (None = End unchecked))
+StepFacts = tuple[set[str], list[str], list[str], frozenset[str] | None]
 
 
 class KgFacts:
@@ -31,33 +33,37 @@ class KgFacts:
     def __len__(self) -> int:
         return len(self._facts)
 
-    def add(self, episode: int, step: int, entities: set[str], avoid: list[str], afford: list[str] = ()) -> None:
+    def add(self, episode: int, step: int, entities: set[str], avoid: list[str], afford: list[str] = (),
+            achieved: frozenset[str] | None = None) -> None:
         """Remember one step's facts (the oldest step goes beyond ``capacity``) and wake a waiting step."""
         with self._cond:
-            self._facts[(episode, step)] = (entities, avoid, list(afford))
+            self._facts[(episode, step)] = (entities, avoid, list(afford), achieved)
             while len(self._facts) > self.capacity:
                 self._facts.popitem(last=False)
             self._cond.notify_all()
 
     def add_kg(self, kg: KnowledgeGraph) -> None:
         """Remember the facts of one KG: the entity names of the whole KG (``entities``), or, from a
-        publisher that does not send them, the subjects and objects of the retrieved triples."""
+        publisher that does not send them, the subjects and objects of the retrieved triples; End is
+        checked only where the KG also says what it affords."""
         self.add(kg.episode, kg.step, set(kg.entities) or subgraph_entities(kg.triples), list(kg.avoid),
-                 list(kg.afford))
+                 list(kg.afford), achieved_subgoals(kg.triples) if kg.afford else None)
 
     def for_step(self, episode: int, step: int, constrained: bool, guarded: bool,
-                 timeout_s: float) -> tuple[set[str] | None, list[str], list[str] | None] | None:
+                 timeout_s: float) -> StepFacts | None:
         """(entity set for constrained decoding or None, plans the guard avoids, plans the KG affords for
-        constrained decoding or None) of one step; None when they were needed and did not come within
-        ``timeout_s``."""
+        constrained decoding or None, sub-goals shown done or None) of one step; None when they were
+        needed and did not come within ``timeout_s``."""
         # The guard only needs to wait once a KG publisher exists: a planner fed rationales alone (no
         # kg_node on the graph) must not stall on every step for facts that never come.
         if not (constrained or (guarded and len(self))):
-            return None, [], None
+            return None, [], None, None
         facts = self.wait(episode, step, timeout_s)
         if facts is None:
             return None
-        return (facts[0] if constrained else None), facts[1], (facts[2] or None if constrained else None)
+        if not constrained:
+            return None, facts[1], None, None
+        return facts[0], facts[1], facts[2] or None, facts[3]
 
     def wait(self, episode: int, step: int, timeout_s: float) -> StepFacts | None:
         """The facts of (episode, step), waiting up to ``timeout_s`` for them; None if they never came."""

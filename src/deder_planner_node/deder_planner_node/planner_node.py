@@ -14,6 +14,7 @@ import sys
 import time
 
 from deder_msgs_py.schemas import PayloadError
+from deder_msgs_py.subgoals import afford_end
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.managed_node import ManagedPolicyNode
@@ -26,7 +27,7 @@ from std_msgs.msg import String
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import RationaleSet as RationaleSetMsg
 from deder_msgs_py import typed
-from deder_planner_node.kg_facts import KgFacts
+from deder_planner_node.kg_facts import KgFacts, StepFacts
 from deder_planner_node.node_parameters import KG_WAIT_S, PARAMETERS, decoding_specs
 from deder_planner_node.plan_outputs import PlanOutputs
 from deder_planner_node.plan_record import plan_record, waited_ms
@@ -111,14 +112,15 @@ class PlannerNode(ManagedPolicyNode):
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
         self.lane.kick()
 
-    def _step_facts(self, episode: int, step: int) -> tuple[set[str] | None, list[str], list[str] | None]:
-        """(entity set for constrained decoding or None, plans the guard avoids, afforded plans or None)."""
+    def _step_facts(self, episode: int, step: int) -> StepFacts:
+        """(entity set for constrained decoding or None, plans the guard avoids, afforded plans or None,
+        sub-goals the KG shows done or None)."""
         constrained = self.params["constrained_decoding"]
         # The KG callback runs in another group, so waiting here cannot deadlock.
         facts = self.kg_facts.for_step(episode, step, constrained, self.params["avoid_futile_repeat"], KG_WAIT_S)
         if facts is None:
             self.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
-            return None, [], None
+            return None, [], None, None
         return facts
 
     def infer(self) -> None:
@@ -132,11 +134,11 @@ class PlannerNode(ManagedPolicyNode):
         if policy is None:
             return
         try:
-            allowed, avoid, afford = self._step_facts(rset.episode, rset.step)
+            allowed, avoid, afford, achieved = self._step_facts(rset.episode, rset.step)
+            afford = afford_end(afford, rset.rationales, achieved) if self.params["afford"] else None
             plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
                                    max_new_tokens=self.params["max_new_tokens"],
-                                   avoid_futile_repeat=self.params["avoid_futile_repeat"],
-                                   afford=afford if self.params["afford"] else None)
+                                   avoid_futile_repeat=self.params["avoid_futile_repeat"], afford=afford)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, observation_inputs, subgraph_entities
 from deder_msgs_py.schemas import MAX_TEXT_CHARS
+from deder_msgs_py.subgoals import achieved_subgoals, afford_end
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
@@ -35,6 +36,7 @@ class Retrieved:
     entities: frozenset[str]
     avoid: frozenset[str] = frozenset()  # plans that just made no progress (EpisodeKG.futile)
     afford: frozenset[str] | None = None  # the plans the KG affords now (EpisodeKG.affordable_plans); None: any
+    achieved: frozenset[str] | None = None  # sub-goals the subgraph shows done (subgoals.achieved_subgoals); None: no End check
 
 
 SubgraphFn = Callable[[str, str | None, str], "str | list[Triple] | Retrieved"]
@@ -50,7 +52,7 @@ def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observat
         retrieved = Retrieved(retrieved, frozenset(subgraph_entities(retrieved)))
     sub = retrieved.subgraph
     return Retrieved(sub if isinstance(sub, str) else format_subgraph(sub), retrieved.entities, retrieved.avoid,
-                     retrieved.afford)
+                     retrieved.afford, retrieved.achieved)
 
 
 def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
@@ -59,10 +61,12 @@ def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: 
 
 
 def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None,
-                   avoid: Collection[str] = (), afford: Collection[str] | None = None) -> str:  # fmt: skip
+                   avoid: Collection[str] = (), afford: Collection[str] | None = None,
+                   achieved: Collection[str] | None = None) -> str:  # fmt: skip
     """Φ_P: the plan string (grammar-constrained to ``entities`` when given, and then to the plans in
-    ``afford`` when given; ``avoid``: the guard's)."""
-    return planner.generate(list(rationales), entities, avoid, afford=afford)
+    ``afford`` when given, less ``End`` while the KG does not show Φ_R's sub-goal in ``achieved`` done,
+    ``deder_msgs_py.subgoals``; ``avoid``: the guard's)."""
+    return planner.generate(list(rationales), entities, avoid, afford=afford_end(afford, rationales, achieved))
 
 
 def deder_kg_factory(config=None) -> KgFactory:
@@ -79,11 +83,11 @@ def deder_kg_factory(config=None) -> KgFactory:
         def subgraph(task: str, last_plan: str | None, observation: str) -> Retrieved:
             if kg.task != task:  # the first observation of an episode
                 kg.reset(task)
-            if cfg.reasoner_input == "history":  # the "− KG" ablation: Φ_R reads the raw history
-                text = kg.observe_text(observation, last_plan)
-            else:
-                text = kg.observe(observation, last_plan)
-            return Retrieved(text, frozenset(kg.entities()), frozenset(kg.futile), frozenset(kg.affordable_plans()))
+            triples = kg.observe(observation, last_plan)
+            # The "− KG" ablation: Φ_R reads the raw history (EpisodeKG.observe_text), End is checked on V's triples.
+            text = kg.history_text() if cfg.reasoner_input == "history" else triples
+            return Retrieved(text, frozenset(kg.entities()), frozenset(kg.futile), frozenset(kg.affordable_plans()),
+                             achieved_subgoals(triples))
 
         return subgraph
 
@@ -174,7 +178,7 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
         if p.view is not None:
             rationales = p.view(rationales)
         plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid,
-                              kg.afford if p.constrained and p.afford else None)
+                              kg.afford if p.constrained and p.afford else None, kg.achieved)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
         plans.append(plan)
