@@ -19,7 +19,7 @@ from deder_training.rationales.queries import query_messages, transition_text
 from deder_training.rationales.seed_examples import SEED_EXAMPLES
 from deder_training.teachers import Teacher, TeacherReply, TeacherRequest, make_teacher
 
-TEACHER = {"kind": "local", "max_new_tokens": 4, "threads": 1}
+TEACHER = {"kind": "local", "max_new_tokens": 4, "threads": 2}  # both cores: the suite runs one test at a time
 
 
 class Recording(Teacher):
@@ -40,10 +40,10 @@ class Recording(Teacher):
 
 @pytest.fixture(scope="module")
 def smollm2():
-    torch.set_num_threads(1)
-    teacher = make_teacher(TEACHER)
+    teacher = make_teacher(TEACHER)  # sets torch's threads; inference repeats itself at one count
     yield teacher
     teacher.close()
+    torch.set_num_threads(1)
 
 
 def _read(path) -> list[dict]:

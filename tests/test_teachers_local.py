@@ -15,16 +15,16 @@ from deder_training.teachers.local_teacher import SMOLLM2_GGUF
 
 pytestmark = pytest.mark.slow
 # Few examples, short answers: SmolLM2 runs at about a second per call on this shared CPU.
-TEACHER = {"kind": "local", "max_new_tokens": 8, "critic_max_new_tokens": 3, "threads": 1}
+TEACHER = {"kind": "local", "max_new_tokens": 8, "critic_max_new_tokens": 3, "threads": 2}  # both cores: the suite runs one test at a time
 CONFIG = {"k": 1, "max_retries": 1, "critic": "llm", "critic_votes": 3}
 
 
 @pytest.fixture(scope="module")
 def smollm2():
-    torch.set_num_threads(1)
-    teacher = make_teacher(TEACHER)
+    teacher = make_teacher(TEACHER)  # sets torch's threads; inference repeats itself at one count
     yield teacher
     teacher.close()
+    torch.set_num_threads(1)
 
 
 def test_smollm2_answers_a_chat_request(smollm2):
