@@ -1,5 +1,5 @@
-"""PlannerNode's use of the KG facts (entities, avoided and afforded plans), driven by calling its callbacks
-directly."""
+"""PlannerNode's use of the KG facts (entities, avoided and afforded plans, the sub-goals the triples show
+done), driven by calling its callbacks directly."""
 
 from __future__ import annotations
 
@@ -23,18 +23,18 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
         assert lifecycle_state(node) == "active"  # autostart (the default): configured and activated at once
         assert node.params["avoid_futile_repeat"] is True  # the checkpoint's default
         started = time.monotonic()
-        assert node._step_facts(0, 0) == (None, [], None)
+        assert node._step_facts(0, 0) == (None, [], None, None)
         assert time.monotonic() - started < KG_WAIT_S / 2
         kg = KnowledgeGraph(episode=0, step=1, triples=[("Pen", "On", "Desk")], task="put a pen on desk.",
                             entities=["Desk", "Pen", "Shelf"], avoid=["GotoLocation Desk"],
                             afford=["GotoLocation Shelf", "PickupObject Pen Desk", "End"])
         node.on_kg(to_msg(kg))
-        assert node._step_facts(0, 1) == (None, ["GotoLocation Desk"], None)  # unconstrained: no entity set
+        assert node._step_facts(0, 1) == (None, ["GotoLocation Desk"], None, None)  # unconstrained: no entity set
         node.params["constrained_decoding"] = True
         assert node._step_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"],
-                                          ["GotoLocation Shelf", "PickupObject Pen Desk", "End"])
+                                          ["GotoLocation Shelf", "PickupObject Pen Desk", "End"], {"put pen in desk"})
         started = time.monotonic()
-        assert node._step_facts(0, 2) == (None, [], None)  # its KG never came: waited once, then counted
+        assert node._step_facts(0, 2) == (None, [], None, None)  # its KG never came: waited once, then counted
         assert time.monotonic() - started >= KG_WAIT_S * 0.9
         assert node.health.status().dropped == 1
     finally:
