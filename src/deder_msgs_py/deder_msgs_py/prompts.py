@@ -43,12 +43,17 @@ def format_subgraph(triples: Iterable[Sequence[str]]) -> str:
     return TRIPLE_SEP.join(format_triple(t) for t in triples)
 
 
+def is_count_suffix(word: str) -> bool:
+    """``x2``, ``x10``: the count a formatted triple of repeated instances ends with, not a name."""
+    return word.startswith("x") and word[1:].isdigit()
+
+
 def subgraph_entities(subgraph: str | Iterable[Sequence[str]]) -> set[str]:
     """The names a constrained plan may mention: subject and object of every retrieved triple (from the
     triples, or from their :func:`format_subgraph` text, where an ``xN`` count suffix is not a name)."""
     if isinstance(subgraph, str):
         triples = [t.split() for t in subgraph.split(TRIPLE_SEP.strip()) if t.split()]
-        triples = [[w for w in t if not (w.startswith("x") and w[1:].isdigit())] for t in triples]
+        triples = [[w for w in t if not is_count_suffix(w)] for t in triples]
         return {w for t in triples if t for w in (t[0], t[-1])}
     return {name for t in subgraph for name in (t[0], t[-1])}
 

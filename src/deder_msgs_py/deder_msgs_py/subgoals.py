@@ -17,14 +17,10 @@ from __future__ import annotations
 import re
 from collections.abc import Collection, Iterable, Sequence
 
-from deder_msgs_py.prompts import QUERY_NAMES
+from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
 SUBGOAL = QUERY_NAMES.index("subgoal")
 _CHECKED = (re.compile(r"put \S+ in \S+"), re.compile(r"turn on \S+"))
-
-
-def _is_count(word: str) -> bool:
-    return word.startswith("x") and word[1:].isdigit()
 
 
 def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
@@ -32,7 +28,7 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
     ``X On Y``, ``turn on l`` for every ``L Is On`` (a count suffix ``x2`` on the object is dropped)."""
     done = set()
     for subject, relation, obj in triples:
-        words = [w for w in str(obj).split() if not _is_count(w)]
+        words = [w for w in str(obj).split() if not is_count_suffix(w)]
         if len(words) != 1:
             continue
         s, r, o = str(subject).lower(), str(relation).lower(), words[0].lower()
