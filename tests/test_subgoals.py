@@ -1,23 +1,34 @@
-"""End's affordance (deder_msgs_py.subgoals): End only while the KG shows Φ_R's sub-goal done; never
-against an End the expert wrote; the same rule in process (DederPolicy) and in planner_node's facts."""
+"""End's affordance (deder_msgs_py.subgoals): End only while the KG shows Φ_R's sub-goal and its templated
+goal done; never against an End the expert wrote; the same rule in process (DederPolicy) and in
+planner_node's facts."""
 
 from __future__ import annotations
 
 import collections
 
-from deder_msgs_py.subgoals import SUBGOAL, achieved_subgoals, afford_end, shows_done
+import pytest
+from deder_msgs_py.subgoals import (
+    GOAL,
+    SUBGOAL,
+    achieved_subgoals,
+    afford_end,
+    goal_conditions,
+    shows_done,
+    shows_goal,
+)
 
 TRIPLES = [("Agent", "At", "CounterTop"), ("Egg", "In", "Fridge"), ("Apple", "On", "CounterTop x2"),
            ("FloorLamp", "Is", "On"), ("Fridge", "Is", "Open"), ("Agent", "Did", "PutObject Egg Fridge")]
 
 
-def _rationales(subgoal: str) -> list[str]:
-    return ["put a cool egg in countertop", "Agent At CounterTop", "none", subgoal, "none", "none", "End"]
+def _rationales(subgoal: str, goal: str = "free text of a goal") -> list[str]:
+    return [goal, "Agent At CounterTop", "none", subgoal, "none", "none", "End"]
 
 
 def test_the_triples_name_the_sub_goals_they_show_done() -> None:
     done = achieved_subgoals(TRIPLES)
-    assert done == {"put egg in fridge", "put apple in countertop", "turn on floorlamp"}
+    assert done == {"put egg in fridge", "put apple in countertop", "put two apple in countertop",
+                    "turn on floorlamp", "fridge is open"}
     assert shows_done("put Egg in  Fridge", done) and not shows_done("put egg in countertop", done)
     assert not shows_done("turn on desklamp", done) and shows_done("turn on floorlamp", done)
     for unchecked in ("heat egg", "pick up egg", "", "put down knife", "free text of a teacher"):
@@ -33,7 +44,57 @@ def test_end_leaves_the_afforded_plans_while_the_sub_goal_is_not_shown() -> None
     assert afford_end(afford, _rationales("put egg in countertop"), None) == afford  # no facts: no check
     assert afford_end(None, _rationales("put egg in countertop"), done) is None  # no restriction at all
     assert afford_end(afford, ["only", "three", "slots"], done) == afford  # no sub-goal slot
-    assert SUBGOAL == 3
+    assert (GOAL, SUBGOAL) == (0, 3)
+
+
+@pytest.mark.parametrize(("goal", "needs"), [
+    ("put a pen in desk.", {"put pen in desk"}),
+    ("put some pen on desk", {"put pen in desk"}),
+    ("put two apple in fridge", {"put two apple in fridge"}),
+    ("find two sliced bread and put them in countertop.", {"put two bread in countertop", "bread is sliced"}),
+    ("examine the keychain with the floorlamp", {"holding keychain", "turn on floorlamp"}),
+    ("look at sliced apple under the desklamp", {"holding apple", "turn on desklamp", "apple is sliced"}),
+    ("heat some egg and put it in countertop", {"egg is hot", "put egg in countertop"}),
+    ("put a hot slice of potato in sinkbasin", {"potato is hot", "potato is sliced", "put potato in sinkbasin"}),
+    ("put a clean cloth in countertop", {"cloth is clean", "put cloth in countertop"}),
+    ("cool some sliced lettuce and put it in diningtable", {"lettuce is cool", "lettuce is sliced",
+                                                           "put lettuce in diningtable"}),
+    ("put remotecontrol in a box and then put them in armchair", {"put remotecontrol in box", "put box in armchair"}),
+    ("put a plate of egg in fridge", {"put egg in plate", "put plate in fridge"}),
+    ("put tissuebox box in armchair", {"put tissuebox in box", "put box in armchair"}),
+    ("slice apple and put in diningtable", {"apple is sliced", "put apple in diningtable"}),
+    ("put sliced apple in diningtable", {"apple is sliced", "put apple in diningtable"}),
+])
+def test_a_templated_goal_gives_its_conditions(goal: str, needs: set[str]) -> None:
+    assert goal_conditions(goal) == needs
+
+
+def test_every_template_of_every_task_type_parses() -> None:
+    """Each of ALFWorld's templates (procgen's, plain and sliced) gives the goal's own conditions."""
+    from deder_training.sim.procgen import describe_goal, template_count
+    from deder_training.sim.task import TASK_TYPES, Goal
+
+    for task_type in TASK_TYPES:
+        for sliced in (False, True):
+            goal = Goal(task_type, "Apple", "CounterTop", "Bowl", "DeskLamp", sliced)
+            for variant in range(template_count(goal)):
+                needs = goal_conditions(describe_goal(goal, variant))
+                assert needs is not None and ("apple is sliced" in needs) == sliced, (task_type, variant, needs)
+                assert any("apple" in n for n in needs)
+
+
+def test_end_waits_for_every_condition_of_the_goal() -> None:
+    afford = ["GotoLocation Fridge", "End"]
+    goal = "heat some egg and put it in fridge"
+    rationales = _rationales("pick up apple", goal)  # an unchecked sub-goal: only the goal decides
+    assert afford_end(afford, rationales, achieved_subgoals(TRIPLES)) == afford[:1]  # the egg is not hot
+    hot = achieved_subgoals([*TRIPLES, ("Egg", "Is", "Hot")])
+    assert shows_goal(goal, hot) and afford_end(afford, rationales, hot) == afford
+    for unchecked in ("", "free text of a teacher", "put the keys on the couch"):
+        assert shows_goal(unchecked, set())
+    two = "put two apple in countertop"
+    assert shows_goal(two, achieved_subgoals(TRIPLES))
+    assert not shows_goal(two, achieved_subgoals([("Apple", "On", "CounterTop")]))
 
 
 def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> None:
@@ -46,20 +107,26 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
     from deder_training.teachers.oracle_teacher import oracle_rationales
 
     tasks, _ = solvable_tasks(14, seed=4)
-    ends, blocked = collections.Counter(), 0
+    ends, blocked, goal_blocked, mid = collections.Counter(), 0, 0, 0
     for task in tasks:
         kg = EpisodeKG(KGConfig())
         kg.reset(task.description)
         for row in run_expert_episode(task).rows:
             done = achieved_subgoals(kg.observe(row["observation"], row["prev_plan"] or None))
-            subgoal = oracle_rationales(row)[SUBGOAL]
+            rationales = oracle_rationales(row)
+            subgoal, goal = rationales[SUBGOAL], rationales[GOAL]
+            assert goal_conditions(goal) is not None, goal  # the oracle writes the templated goal
             if row["plan"] == "End":
                 assert shows_done(subgoal, done), (task.task_id, subgoal, sorted(done))
+                assert shows_goal(goal, done), (task.task_id, goal, sorted(goal_conditions(goal) - done))
                 ends[task.task_type] += 1
-            elif row["step"] > 0 and not shows_done(subgoal, done):
-                blocked += 1
+            elif row["step"] > 0:
+                blocked += not shows_done(subgoal, done)
+                goal_blocked += not shows_goal(goal, done)
+                mid += 1
     assert sum(ends.values()) == len(tasks) and len(ends) >= 5, ends
     assert blocked > len(tasks)  # the check is no tautology: mid-task, End would be refused
+    assert goal_blocked == mid  # before the expert's End, no step shows the whole goal done
 
 
 def test_the_in_process_policy_checks_end_on_its_subgraph() -> None:
@@ -83,7 +150,11 @@ def test_the_in_process_policy_checks_end_on_its_subgraph() -> None:
             return "End"
 
     planner = Planner()
-    planning_stage(planner, _rationales("put pen in desk"), {"Pen", "Desk"}, (), held.afford, held.achieved)
+    rationales = _rationales("put pen in desk", "put some pen on desk")
+    planning_stage(planner, rationales, {"Pen", "Desk"}, (), held.afford, held.achieved)
     assert "End" not in planner.afford and set(planner.afford) == set(held.afford) - {"End"}
-    planning_stage(planner, _rationales("put pen in desk"), {"Pen", "Desk"}, (), placed.afford, placed.achieved)
+    planning_stage(planner, rationales, {"Pen", "Desk"}, (), placed.afford, placed.achieved)
     assert "End" in planner.afford
+    wrong_goal = _rationales("put pen in desk", "put two pen in desk")  # one pen on the desk
+    planning_stage(planner, wrong_goal, {"Pen", "Desk"}, (), placed.afford, placed.achieved)
+    assert "End" not in planner.afford

@@ -1,15 +1,26 @@
-"""End's affordance: whether the KG shows Φ_R's sub-goal rationale done. Plain logic, no rclpy.
+"""End's affordance: whether the KG shows Φ_R's sub-goal and goal rationales done. Plain logic, no rclpy.
 
-Every task of the oracle's sub-goal vocabulary (``QUERIES``' sub-goal rationale) ends with one of two
-forms: ``put X in Y`` (an X in or on a Y) and ``turn on L`` (the lamp L on). While Φ_R names one of these
-as the current sub-goal and the step's retrieved triples do not show it (``X In Y`` / ``X On Y``,
-``L Is On``, type names compared case-blind), ``End`` is not afforded: the agent would declare done on
-what it has not seen. Any other sub-goal text (``heat apple``, a blanked slot, free text) leaves ``End``
-as it was. Not in the paper: the simulator, like ALFWorld, wins an episode the moment its goal holds, so an
-End written before that only ends the episode early; on a robot End is the agent's own "done".
+Two checks, both on what Φ_R itself wrote, so they work the same for a templated goal and a human
+instruction (Φ_R answers the goal query with the templated goal either way):
 
-Checked against the expert: every End in a procedural D_exp has its sub-goal shown in the step's
-retrieved subgraph (``tests/test_subgoals.py``).
+* **The sub-goal.** Every task of the oracle's sub-goal vocabulary (``QUERIES``' sub-goal rationale) ends
+  with one of two forms: ``put X in Y`` (an X in or on a Y) and ``turn on L`` (the lamp L on). While Φ_R
+  names one of these as the current sub-goal and the step's retrieved triples do not show it (``X In Y``
+  / ``X On Y``, ``L Is On``, type names compared case-blind), ``End`` is not afforded.
+* **The goal.** When Φ_R's goal rationale is one of ALFWorld's goal templates (``alfworld/agents/
+  environment/goal_library``'s ``templates``, plain and sliced, the ones ``deder_training.sim.procgen``
+  writes), every condition of that goal must be shown: ``heat some egg and put it in countertop`` needs
+  ``Egg Is Hot`` and ``Egg In/On CounterTop``; ``put two X in Y`` a count of at least two (``X On Y x2``);
+  a movable receptacle ``X In M`` and ``M In Y``; ``look at X under the L`` ``Agent Holding X`` and
+  ``L Is On``; a sliced object also ``X Is Sliced``. A goal text that matches no template (a blanked
+  slot, free text) is not checked.
+
+Any other text leaves ``End`` as it was. Not in the paper: the simulator, like ALFWorld, wins an episode the
+moment its goal holds, so an End written before that only ends the episode early; on a robot End is the
+agent's own "done", and these checks keep it from declaring done on what it has not seen.
+
+Checked against the expert: every End in a procedural D_exp passes both checks on the step's retrieved
+subgraph (``tests/test_subgoals.py``).
 """
 
 from __future__ import annotations
@@ -19,40 +30,105 @@ from collections.abc import Collection, Iterable, Sequence
 
 from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
+GOAL = QUERY_NAMES.index("goal")
 SUBGOAL = QUERY_NAMES.index("subgoal")
 _CHECKED = (re.compile(r"put \S+ in \S+"), re.compile(r"turn on \S+"))
+_STATES = {"clean": "clean", "heat": "hot", "hot": "hot", "cool": "cool"}
+
+# ALFWorld's goal templates as patterns over the normalised goal text, the more specific first (``put a hot
+# x in y`` before ``put a x in y``; ``put sliced x in y`` before the movable ``put x m in y``). Named
+# groups: o object, r receptacle, m movable receptacle, l lamp, s a state word, sl "sliced"/"slice of".
+_GOALS: tuple[tuple[str, re.Pattern[str]], ...] = tuple((kind, re.compile(pattern)) for kind, pattern in (
+    ("two", r"put two (?P<sl>sliced )?(?P<o>\S+) in (?P<r>\S+)"),
+    ("two", r"find two (?P<sl>sliced )?(?P<o>\S+) and put them in (?P<r>\S+)"),
+    ("look", r"look at (?P<sl>sliced )?(?P<o>\S+) under the (?P<l>\S+)"),
+    ("look", r"examine the (?P<sl>sliced )?(?P<o>\S+) with the (?P<l>\S+)"),
+    ("state", r"put a (?P<s>clean|hot|cool) (?P<sl>slice of )?(?P<o>\S+) in (?P<r>\S+)"),
+    ("state", r"(?P<s>clean|heat|cool) some (?P<sl>sliced )?(?P<o>\S+) and put it in (?P<r>\S+)"),
+    ("movable", r"put (?P<sl>sliced )?(?P<o>\S+) in a (?P<m>\S+) and then put them in (?P<r>\S+)"),
+    ("movable", r"put a (?P<m>\S+) of (?P<sl>sliced )?(?P<o>\S+) in (?P<r>\S+)"),
+    ("simple", r"put (?:a|some) (?P<o>\S+) (?:in|on) (?P<r>\S+)"),
+    ("simple", r"(?P<sl>slice) (?P<o>\S+) and put in (?P<r>\S+)"),
+    ("simple", r"put (?P<sl>sliced )(?P<o>\S+) in (?P<r>\S+)"),
+    ("movable", r"put (?P<sl>sliced )?(?P<o>\S+) (?P<m>\S+) in (?P<r>\S+)"),
+))
+
+
+def _normal(text: str) -> str:
+    return " ".join(str(text).lower().split()).rstrip(".").strip()
 
 
 def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
-    """The checkable sub-goals the triples show done, lower case: ``put x in y`` for every ``X In Y`` or
-    ``X On Y``, ``turn on l`` for every ``L Is On`` (a count suffix ``x2`` on the object is dropped)."""
+    """What the triples show done, lower case: ``put x in y`` for every ``X In Y`` or ``X On Y`` (and
+    ``put two x in y`` where its count suffix is 2 or more), ``turn on l`` for every ``L Is On``, ``x is
+    s`` for every other ``X Is S`` (hot, cool, clean, sliced, open), ``holding x`` for ``Agent Holding X``."""
     done = set()
     for subject, relation, obj in triples:
-        words = [w for w in str(obj).split() if not is_count_suffix(w)]
-        if len(words) != 1:
+        words = str(obj).split()
+        names = [w for w in words if not is_count_suffix(w)]
+        if len(names) != 1:
             continue
-        s, r, o = str(subject).lower(), str(relation).lower(), words[0].lower()
+        count = max([int(w[1:]) for w in words if is_count_suffix(w)], default=1)
+        s, r, o = str(subject).lower(), str(relation).lower(), names[0].lower()
         if r in ("in", "on"):
             done.add(f"put {s} in {o}")
-        elif r == "is" and o == "on":
-            done.add(f"turn on {s}")
+            if count >= 2:
+                done.add(f"put two {s} in {o}")
+        elif r == "is":
+            done.add(f"turn on {s}" if o == "on" else f"{s} is {o}")
+        elif r == "holding" and s == "agent":
+            done.add(f"holding {o}")
     return frozenset(done)
+
+
+def goal_conditions(goal: str) -> frozenset[str] | None:
+    """The conditions (in ``achieved_subgoals``' words) of a templated goal text, or None for any other
+    text: ``heat some egg and put it in countertop`` -> {``egg is hot``, ``put egg in countertop``}."""
+    text = _normal(goal)
+    for kind, pattern in _GOALS:
+        found = pattern.fullmatch(text)
+        if found is None:
+            continue
+        g = found.groupdict()
+        o = g["o"]
+        needs = {f"{o} is sliced"} if g.get("sl") else set()
+        if kind == "two":
+            needs.add(f"put two {o} in {g['r']}")
+        elif kind == "look":
+            needs |= {f"holding {o}", f"turn on {g['l']}"}
+        elif kind == "state":
+            needs |= {f"{o} is {_STATES[g['s']]}", f"put {o} in {g['r']}"}
+        elif kind == "movable":
+            needs |= {f"put {o} in {g['m']}", f"put {g['m']} in {g['r']}"}
+        else:
+            needs.add(f"put {o} in {g['r']}")
+        return frozenset(needs)
+    return None
 
 
 def shows_done(subgoal: str, achieved: Collection[str]) -> bool:
     """False only for a checkable sub-goal (``put X in Y``, ``turn on L``) that ``achieved`` lacks."""
-    text = " ".join(str(subgoal).lower().split())
+    text = _normal(subgoal)
     if any(form.fullmatch(text) for form in _CHECKED):
         return text in achieved
     return True
 
 
+def shows_goal(goal: str, achieved: Collection[str]) -> bool:
+    """False only for a templated goal (``goal_conditions``) with a condition that ``achieved`` lacks."""
+    needs = goal_conditions(goal)
+    return needs is None or needs <= set(achieved)
+
+
 def afford_end(afford: Collection[str] | None, rationales: Sequence[str],
                achieved: Collection[str] | None) -> list[str] | None:
-    """``afford`` without ``End`` when the sub-goal rationale of ``rationales`` is not shown done in
-    ``achieved``; unchanged when either is None (no restriction, no check) or the set has no sub-goal."""
-    if afford is None or achieved is None or len(rationales) <= SUBGOAL:
+    """``afford`` without ``End`` when the sub-goal or the goal rationale of ``rationales`` is not shown
+    done in ``achieved``; unchanged when either is None (no restriction, no check) or the set has
+    neither slot."""
+    if afford is None or achieved is None:
         return None if afford is None else list(afford)
-    if shows_done(rationales[SUBGOAL], achieved):
+    subgoal_ok = len(rationales) <= SUBGOAL or shows_done(rationales[SUBGOAL], achieved)
+    goal_ok = len(rationales) <= SUBGOAL or shows_goal(rationales[GOAL], achieved)
+    if subgoal_ok and goal_ok:
         return list(afford)
     return [plan for plan in afford if plan.strip() != "End"]
