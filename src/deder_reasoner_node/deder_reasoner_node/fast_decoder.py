@@ -1,4 +1,4 @@
-"""A compact T5 decoder for greedy inference: HF's weights, fewer tensor ops per step.
+"""A compact T5 decoder for greedy inference and teacher forcing: HF's weights, fewer tensor ops.
 
 On the tiny model one HF ``T5Stack`` decoder step is mostly overhead, not arithmetic: per-call mask
 construction, cache bookkeeping and module dispatch (figures: docs/RESULTS.md, "Where the figures left
@@ -7,6 +7,12 @@ computation (RMS norm, self-attention with T5's relative position bias, cross-at
 tied LM head with its d^-0.5 rescale) on preallocated key/value buffers: the relative-position bias and
 causal mask are built once per call, the cross-attention keys/values once per call, and rows that emit
 EOS leave the batch. ``decoding.greedy_decode`` (HF modules) is the reference it is tested against.
+
+``teacher_forced_layers`` is the same computation over whole target sequences (Φ_R's L_Rtn): one
+causal pass with autograd instead of HF's ``T5Stack`` call, which builds its masks and cache objects per
+call and runs the norm as five elementwise ops (figures: docs/RESULTS.md). It has no dropout, like
+``packed_encoder.t5_encoder_layers``, so Φ_R falls back to HF's stack for a backbone whose config
+asks for dropout in training (pretrained t5-small).
 """
 
 from __future__ import annotations
@@ -20,6 +26,51 @@ def _heads(x: torch.Tensor, heads: int) -> torch.Tensor:
     """(N, S, H*dk) -> (N, H, S, dk)."""
     n, s, _ = x.shape
     return x.view(n, s, heads, -1).transpose(1, 2)
+
+
+def _norm(ln: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """T5LayerNorm (RMS norm without mean or bias) as one kernel."""
+    return F.rms_norm(x, (x.shape[-1],), ln.weight, ln.variance_epsilon)
+
+
+def teacher_forced_layers(
+    backbone: T5ForConditionalGeneration, inputs: torch.Tensor, encoder_hidden: torch.Tensor,
+    encoder_mask: torch.Tensor,
+) -> torch.Tensor:  # fmt: skip
+    """T5's decoder blocks + final norm on ``inputs`` (N, S, d), causal, cross-attending to
+    ``encoder_hidden`` (N, T, d) where ``encoder_mask`` (N, T) is true: HF's ``backbone.decoder(...)
+    .last_hidden_state`` without dropout, differentiable."""
+    cfg = backbone.config
+    blocks = backbone.decoder.block
+    heads = cfg.num_heads
+    n, s, _ = inputs.shape
+    dtype = inputs.dtype
+    neg = torch.finfo(dtype).min
+    self_attn0 = blocks[0].layer[0].SelfAttention
+    bias = self_attn0.compute_bias(s, s, device=inputs.device).to(dtype)  # (1, H, S, S), learned
+    bias = bias + torch.full((s, s), neg, device=inputs.device, dtype=dtype).triu(1)
+    cross_bias = torch.zeros(encoder_mask.shape, dtype=dtype, device=inputs.device).masked_fill(
+        ~encoder_mask.bool(), neg)[:, None, None, :]  # (N, 1, 1, T)
+    scaling = float(getattr(self_attn0, "scaling", 1.0) or 1.0)
+    x = inputs
+    for block in blocks:
+        sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
+        att = sa.SelfAttention
+        h = _norm(sa.layer_norm, x)
+        o = F.scaled_dot_product_attention(
+            _heads(att.q(h), heads), _heads(att.k(h), heads), _heads(att.v(h), heads), attn_mask=bias, scale=scaling
+        )  # fmt: skip
+        x = x + att.o(o.transpose(1, 2).reshape(n, s, -1))
+        att = ca.EncDecAttention
+        o = F.scaled_dot_product_attention(
+            _heads(att.q(_norm(ca.layer_norm, x)), heads), _heads(att.k(encoder_hidden), heads),
+            _heads(att.v(encoder_hidden), heads), attn_mask=cross_bias, scale=scaling,
+        )  # fmt: skip
+        x = x + att.o(o.transpose(1, 2).reshape(n, s, -1))
+        dense = ff.DenseReluDense
+        h = _norm(ff.layer_norm, x)
+        x = x + (dense.wo(dense.act(dense.wi(h))) if hasattr(dense, "wi") else dense(h))
+    return _norm(backbone.decoder.final_layer_norm, x)
 
 
 @torch.no_grad()
@@ -57,9 +108,7 @@ def fast_greedy_decode(
                       b.layer[0].SelfAttention.v.weight]) for b in blocks]  # fmt: skip
     inner = heads * dk
 
-    def norm(ln: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
-        return F.rms_norm(x, (x.shape[-1],), ln.weight, ln.variance_epsilon)
-
+    norm = _norm
     def run(x: torch.Tensor, start: int) -> torch.Tensor:
         """Positions [start, start + q) of every live row through the decoder -> (N, q, d)."""
         n_live, q_len = x.shape[0], x.shape[1]

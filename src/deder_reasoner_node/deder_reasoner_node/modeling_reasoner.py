@@ -21,7 +21,7 @@ from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 from deder_pretrained import checkpoint as ckpt
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 from deder_reasoner_node.decoding import _lm_logits, greedy_decode
-from deder_reasoner_node.fast_decoder import fast_greedy_decode
+from deder_reasoner_node.fast_decoder import fast_greedy_decode, teacher_forced_layers
 from deder_reasoner_node.packed_encoder import packed_encode
 from deder_reasoner_node.prompt_attention import PromptedAttention
 
@@ -87,7 +87,8 @@ class ReasoningPolicy(PretrainedPolicy):
         self.postfix = nn.Parameter(torch.randn(m, p, d) * std)  # (m, P, d) random, as in the paper
         self.decoder_prompt = nn.Parameter(torch.randn(m, p, d) * std)  # (m, P, d)
         self.psi = PromptedAttention(d, config.psi_heads, config.psi, config.alpha)
-        # "fast": fast_decoder's loop; "hf": the HF-module loop it is tested against (same tokens).
+        # "fast": fast_decoder's loops (greedy decoding and teacher forcing); "hf": the HF-module loops
+        # they are tested against (same tokens, same log-likelihoods).
         self.decode_impl = "fast"
 
     @torch.no_grad()
@@ -210,11 +211,15 @@ class ReasoningPolicy(PretrainedPolicy):
             dec_in[row, : len(ids)] = torch.tensor([start] + ids[:-1])
         index = torch.tensor(rows, device=device)
         embeds = torch.cat([self.decoder_prompt[index % m], self.backbone.get_input_embeddings()(dec_in)], dim=1)
-        hidden = self.backbone.decoder(
-            inputs_embeds=embeds,
-            encoder_hidden_states=z_rows[index],
-            encoder_attention_mask=mask_rows[index].long(),
-        ).last_hidden_state[:, self.config.prompt_length :]  # drop the prompt positions
+        if self.decode_impl == "fast" and not (self.training and self.backbone.config.dropout_rate > 0):
+            hidden = teacher_forced_layers(self.backbone, embeds, z_rows[index], mask_rows[index])
+        else:  # HF's stack: the reference, and dropout where the backbone's config has it
+            hidden = self.backbone.decoder(
+                inputs_embeds=embeds,
+                encoder_hidden_states=z_rows[index],
+                encoder_attention_mask=mask_rows[index].long(),
+            ).last_hidden_state
+        hidden = hidden[:, self.config.prompt_length :]  # drop the prompt positions
         return sequence_log_likelihood(_lm_logits(self.backbone, hidden), labels)
 
     def _decode(self, z_hat: torch.Tensor, mask: torch.Tensor, slots: list[int], max_new_tokens: int) -> list[str]:

@@ -69,6 +69,24 @@ def packed_layout(lengths: list[int], m: int, p: int, device: torch.device) -> d
     return {k: v.to(device) for k, v in dict(src=src, vpos=vpos, group=group, gather=gather, mask=mask).items()}
 
 
+class _BucketLookup(torch.autograd.Function):
+    """``weight[buckets]`` whose backward sums the gradient into the buckets with one ``index_add_``:
+    the same gradient as ``F.embedding``'s, whose CPU backward is several times slower over the
+    B x S x S positions of a packed batch (a few buckets, hundreds of thousands of indices)."""
+
+    @staticmethod
+    def forward(ctx, weight: torch.Tensor, buckets: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(buckets)
+        ctx.rows = weight.shape[0]
+        return weight[buckets]
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
+        (buckets,) = ctx.saved_tensors
+        out = grad.new_zeros(ctx.rows, grad.shape[-1])
+        return out.index_add_(0, buckets.reshape(-1), grad.reshape(-1, grad.shape[-1])), None
+
+
 def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Tensor]) -> torch.Tensor:
     """Relative position bias in slot-layout positions + the block mask -> (B, H, S, S)."""
     att = backbone.encoder.block[0].layer[0].SelfAttention
@@ -78,7 +96,7 @@ def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Te
         rel, bidirectional=True, num_buckets=att.relative_attention_num_buckets,
         max_distance=att.relative_attention_max_distance,
     )  # fmt: skip
-    bias = att.relative_attention_bias(buckets).permute(0, 3, 1, 2)  # (B, H, S, S)
+    bias = _BucketLookup.apply(att.relative_attention_bias.weight, buckets).permute(0, 3, 1, 2)  # (B, H, S, S)
     gq, gk = group[:, :, None], group[:, None, :]
     allowed = (gk != -2) & ((gk == -1) | (gk == gq))  # text sees text; slot i sees text + slot i
     allowed = allowed | torch.eye(group.shape[1], dtype=torch.bool, device=group.device)  # padding: itself

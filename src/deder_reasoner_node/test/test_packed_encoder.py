@@ -36,3 +36,25 @@ def test_packed_and_per_slot_layouts_agree_on_shapes_and_padding(make_reasoner, 
         z_a, m_a = packed.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
         z_b, m_b = copied.prompted_encodings([r["task"] for r in rows], [r["subgraph"] for r in rows])
     assert z_a.shape == z_b.shape and torch.equal(m_a, m_b)
+
+
+def test_the_packed_bias_has_the_embedding_gradient(make_reasoner) -> None:
+    """The bucket lookup's index_add backward gives the relative-position weights F.embedding's gradient."""
+    from deder_reasoner_node.packed_encoder import packed_bias, packed_layout
+
+    backbone = make_reasoner().backbone
+    att = backbone.encoder.block[0].layer[0].SelfAttention
+    weight = att.relative_attention_bias.weight
+    layout = packed_layout([9, 5, 12], m=3, p=2, device=weight.device)
+    upstream = torch.randn(packed_bias(backbone, layout).shape)
+    weight.grad = None
+    (packed_bias(backbone, layout) * upstream).sum().backward()
+    ours = weight.grad.clone()
+    vpos = layout["vpos"]
+    buckets = att._relative_position_bucket(vpos[:, None, :] - vpos[:, :, None], bidirectional=True,
+                                            num_buckets=att.relative_attention_num_buckets,
+                                            max_distance=att.relative_attention_max_distance)
+    weight.grad = None
+    (torch.nn.functional.embedding(buckets, weight).permute(0, 3, 1, 2) * upstream).sum().backward()
+    assert ours.abs().sum() > 0
+    torch.testing.assert_close(ours, weight.grad, atol=1e-4, rtol=1e-5)
