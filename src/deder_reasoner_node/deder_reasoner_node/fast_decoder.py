@@ -108,14 +108,13 @@ def fast_greedy_decode(
                       b.layer[0].SelfAttention.v.weight]) for b in blocks]  # fmt: skip
     inner = heads * dk
 
-    norm = _norm
     def run(x: torch.Tensor, start: int) -> torch.Tensor:
         """Positions [start, start + q) of every live row through the decoder -> (N, q, d)."""
         n_live, q_len = x.shape[0], x.shape[1]
         end = start + q_len
         for i, block in enumerate(blocks):
             sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
-            q, k, v = F.linear(norm(sa.layer_norm, x), qkv[i]).split(inner, dim=-1)
+            q, k, v = F.linear(_norm(sa.layer_norm, x), qkv[i]).split(inner, dim=-1)
             self_k[i][:, :, start:end] = _heads(k, heads)
             self_v[i][:, :, start:end] = _heads(v, heads)
             o = F.scaled_dot_product_attention(
@@ -125,13 +124,13 @@ def fast_greedy_decode(
             x = x + sa.SelfAttention.o(o.transpose(1, 2).reshape(n_live, q_len, inner))
             att = ca.EncDecAttention
             o = F.scaled_dot_product_attention(
-                _heads(att.q(norm(ca.layer_norm, x)), heads), cross_k[i], cross_v[i], attn_mask=cross_bias, scale=scaling
+                _heads(att.q(_norm(ca.layer_norm, x)), heads), cross_k[i], cross_v[i], attn_mask=cross_bias, scale=scaling
             )
             x = x + att.o(o.transpose(1, 2).reshape(n_live, q_len, inner))
             dense = ff.DenseReluDense
-            h = norm(ff.layer_norm, x)
+            h = _norm(ff.layer_norm, x)
             x = x + (dense.wo(dense.act(dense.wi(h))) if hasattr(dense, "wi") else dense(h))
-        return norm(backbone.decoder.final_layer_norm, x[:, -1])
+        return _norm(backbone.decoder.final_layer_norm, x[:, -1])
 
     def logits(hidden: torch.Tensor) -> torch.Tensor:
         if cfg.tie_word_embeddings:
