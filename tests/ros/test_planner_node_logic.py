@@ -40,3 +40,35 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_planner_publishes_no_end_until_the_kg_shows_the_goal(tiny_checkpoint: Path) -> None:
+    """End's affordance in the node itself: with the KG affording End and another plan, a published plan
+    is the other one while the triples do not show Φ_R's goal (a pen on the shelf), and End once the KG
+    affords only End and shows the goal done."""
+    from deder_msgs_py.schemas import RationaleSet
+    from deder_planner_node.planner_node import PlannerNode
+
+    rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tiny_checkpoint / 'planner'}",
+                     "-p", "constrained_decoding:=true"])
+    node = PlannerNode()
+    published: list[str] = []
+    node.outputs.publish = lambda plan, info: published.append(plan) or True  # the plan the node would send
+    offered: list[list[str]] = []  # the afforded plans Φ_P chooses among (the real policy still decodes)
+    generate = node.policy.generate
+    node.policy.generate = lambda *args, **kw: offered.append(sorted(kw["afford"])) or generate(*args, **kw)
+    rationales = ["put a pen in shelf", "Agent At Desk", "none", "put pen in shelf", "none", "Pen Shelf", "End"]
+    try:
+        for step, triples, afford in (
+            (1, [("Pen", "On", "Desk"), ("Agent", "At", "Desk")], ["GotoLocation Shelf", "End"]),
+            (2, [("Pen", "On", "Shelf"), ("Agent", "At", "Shelf")], ["End"]),
+        ):
+            node.on_kg(to_msg(KnowledgeGraph(episode=0, step=step, triples=triples, task="put a pen in shelf.",
+                                             entities=["Desk", "Pen", "Shelf"], afford=afford)))
+            node.slot.offer(0, step, RationaleSet(episode=0, step=step, rationales=rationales, task="put a pen in shelf."))
+            node.infer()
+        assert offered == [["GotoLocation Shelf"], ["End"]]
+        assert published == ["GotoLocation Shelf", "End"]
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
