@@ -312,6 +312,33 @@ def test_no_progress_guard_avoids_undoing_the_last_plan() -> None:
     assert "PutObject Cd Desk" not in kg.futile and "PickupObject Cd Desk" in kg.futile  # it failed: nothing to undo
 
 
+def test_a_heat_cool_or_clean_in_place_keeps_the_undo_of_the_pickup() -> None:
+    """Taking an apple from the microwave, heating it there and putting it back is the same cycle as an
+    undone pickup: the put stays futile through the heat, and leaves once the agent moves. Replayed
+    through the KG, no plan the expert wrote is ever futile, and the kept undo is used."""
+    from deder_kg_node.episode import EpisodeKG, kept_undo
+    from deder_kg_node.graph import KGConfig
+
+    from deder_training.data.expert_dataset import run_expert_episode, solvable_tasks
+
+    assert kept_undo("PutObject Apple Microwave", "HeatObject Apple Microwave") == "PutObject Apple Microwave"
+    assert kept_undo("PutObject Apple Microwave", "HeatObject Egg Microwave") is None  # another object
+    assert kept_undo("PutObject Apple Microwave", "GotoLocation Fridge") is None
+    assert kept_undo(None, "CoolObject Apple Fridge") is None
+    tasks, _ = solvable_tasks(40, seed=11)
+    kept = 0
+    for task in [t for t in tasks if t.task_type.startswith(("pick_heat", "pick_cool", "pick_clean"))]:
+        kg = EpisodeKG(KGConfig(encoder="lexical"))
+        kg.reset(task.description)
+        for row in run_expert_episode(task).rows:
+            kg.observe(row["observation"], row["prev_plan"] or None)
+            assert row["plan"] not in kg.futile, (task.task_id, row["step"], row["plan"], sorted(kg.futile))
+            verb = (row["prev_plan"] or "").split()[:1]
+            kept += verb in (["HeatObject"], ["CoolObject"], ["CleanObject"]) and any(
+                p.startswith("PutObject") for p in kg.futile)
+    assert kept >= 1  # some expert took the object from where it changed its state
+
+
 def test_the_kg_affords_only_plans_that_can_succeed_now() -> None:
     """EpisodeKG.affordable_plans: what the agent can do where it is with what it holds (every expert
     plan of D_exp passes this test, docs/RESULTS.md session 15)."""

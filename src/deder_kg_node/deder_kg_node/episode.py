@@ -25,13 +25,14 @@ class EpisodeKG:
         self._situation: tuple | None = None  # (o_t, what the agent holds): where a_t is issued
         self._tried: dict[tuple, set[str]] = {}  # situation -> plans issued in it this episode
         self._history: list[str] = []  # "a_{t-1} -> o_t" per step, for KGConfig.reasoner_input == "history"
+        self._undo: str | None = None  # the plan that would undo the last pickup or put (:func:`undoing`)
 
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
         self.kg.reset()
         self.task = task
         self.futile, self._last_observation = set(), None
-        self._situation, self._tried, self._history = None, {}, []
+        self._situation, self._tried, self._history, self._undo = None, {}, [], None
         set_task(self.kg, task)
 
     def observe(self, observation: str, last_action: str | None) -> list[Triple]:
@@ -44,7 +45,9 @@ class EpisodeKG:
         the episode came back here after it, so issuing it again closes a cycle (``GotoLocation
         ArmChair`` grounded to armchair 1, 2, 1, ... until the step cap). And the plan that would undo
         a_{t-1} when a_{t-1} worked (:func:`undoing`): putting an object back where it was just picked
-        up returns the world to the state before, a cycle the observation text does not show.
+        up returns the world to the state before, a cycle the observation text does not show. A heat,
+        cool or clean of the held object in place keeps that undo: putting the heated apple back into
+        the microwave it was taken from is the same cycle, with the next search for an apple after it.
         """
         events = parse_observation(observation)
         text = observation.strip()
@@ -60,8 +63,9 @@ class EpisodeKG:
         if not unchanged or self._situation is None:  # "Nothing happens." names no situation: it is the last one
             self._situation = (text, self._holding())
         self.futile = ({action} if action and unchanged else set()) | self._tried.get(self._situation, set())
-        if action and not unchanged and (undo := undoing(action)):
-            self.futile.add(undo)
+        self._undo = (undoing(action) or kept_undo(self._undo, action)) if action and not unchanged else None
+        if self._undo:
+            self.futile.add(self._undo)
         return retrieve_with_config(self.kg, observation, self.task, self.config)
 
     def _holding(self) -> frozenset[Triple]:
@@ -91,6 +95,21 @@ class EpisodeKG:
         """The last ``history_steps`` steps as ``a_{t-1} -> o_t``, newest first (what a truncated encoder
         input keeps is the present): the "− KG" ablation's input in place of the subgraph."""
         return " || ".join(reversed(self._history[-self.config.history_steps:]))
+
+
+#: Plans that change the held object's state where the agent stands (it neither moves nor lets go).
+IN_PLACE_STATE_PLANS = ("HeatObject", "CoolObject", "CleanObject")
+
+
+def kept_undo(undo: str | None, plan: str) -> str | None:
+    """``undo`` still undoes the last pickup after ``plan`` worked when ``plan`` heated, cooled or cleaned
+    the object that pickup took (``PutObject Apple Microwave`` after ``PickupObject Apple Microwave``,
+    ``HeatObject Apple Microwave``); None otherwise."""
+    verb, *args = plan.split()
+    if undo is None or verb not in IN_PLACE_STATE_PLANS or not args:
+        return None
+    undo_verb, *undo_args = undo.split()
+    return undo if undo_verb == "PutObject" and undo_args[:1] == args[:1] else None
 
 
 def undoing(plan: str) -> str | None:
