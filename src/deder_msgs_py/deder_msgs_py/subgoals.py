@@ -127,8 +127,8 @@ def afford_end(afford: Collection[str] | None, rationales: Sequence[str],
     neither slot."""
     if afford is None or achieved is None:
         return None if afford is None else list(afford)
-    subgoal_ok = len(rationales) <= SUBGOAL or shows_done(rationales[SUBGOAL], achieved)
-    goal_ok = len(rationales) <= SUBGOAL or shows_goal(rationales[GOAL], achieved)
-    if subgoal_ok and goal_ok:
+    if len(rationales) <= SUBGOAL:  # not a whole rationale set: neither slot is checked
+        return list(afford)
+    if shows_done(rationales[SUBGOAL], achieved) and shows_goal(rationales[GOAL], achieved):
         return list(afford)
     return [plan for plan in afford if plan.strip() != "End"]
