@@ -5,7 +5,7 @@
 - ``teacher``: who writes D_Rtn (``teachers.config.TeacherConfig``);
 - ``rationales``: how D_Rtn is built from D_exp (``rationales.config.RationaleConfig``);
 - ``kg``: the knowledge graph and its retriever (``deder_kg_node.graph.KGConfig``);
-- ``train``: Φ_R and Φ_P's distillation (``learning.distill.DistillConfig``, with the pipeline's CPU budget;
+- ``train``: Φ_R and Φ_P's distillation (``learning.distill_config.DistillConfig``, with the pipeline's CPU budget;
   its ``seed`` and ``output_dir`` are set per training stage);
 - ``dagger``: on-policy rationale aggregation rounds (AggregationConfig; our extension);
 - ``eval``: the evaluation categories and how they are played (EvalConfig).
@@ -24,7 +24,7 @@ from deder_training.rationales.config import RationaleConfig
 from deder_training.teachers.config import TeacherConfig
 
 if TYPE_CHECKING:
-    from deder_training.learning.distill import DistillConfig
+    from deder_training.learning.distill_config import DistillConfig
 
 CATEGORY_NAMES = ("train", "seen", "unseen_spatial", "unseen_environment")
 
@@ -142,7 +142,7 @@ def default_train() -> DistillConfig:
     """The pipeline's CPU budget of Φ_R and Φ_P (DistillConfig's own defaults are a library's)."""
     from deder_reasoner_node.configuration_reasoner import ReasonerConfig
 
-    from deder_training.learning.distill import DistillConfig
+    from deder_training.learning.distill_config import DistillConfig
 
     # P = 8, not the paper's 20: a Φ_R step is much cheaper at the tiny size (docs/RESULTS.md). Φ_P's 1,500
     # steps of batch 32: fewer, smaller steps left Φ_P copying the wrong object out of right rationales.

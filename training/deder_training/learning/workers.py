@@ -19,7 +19,6 @@ from datetime import timedelta
 
 import torch
 
-PRECISIONS = ("no", "bf16", "fp16")
 #: How long a worker waits at a barrier for the main process (which alone runs the data stages,
 #: an aggregation round's rollouts and evaluation): longer than any of those on a slow machine.
 BARRIER_TIMEOUT = timedelta(hours=12)
@@ -149,14 +148,6 @@ def finish() -> None:
 def split(items: Sequence, parts: int) -> list[list]:
     """``items`` in ``parts`` round-robin parts (part k holds items k, k + parts, ...); some may be empty."""
     return [list(items[k::parts]) for k in range(parts)]
-
-
-def check_precision(precision: str, device: str) -> None:
-    """A clear error for an unknown precision or fp16 without a GPU."""
-    if precision not in PRECISIONS:
-        raise ValueError(f"mixed precision must be one of {PRECISIONS}, got {precision!r}")
-    if precision == "fp16" and torch.device(device).type != "cuda":
-        raise ValueError("mixed precision fp16 needs a CUDA device (--device cuda); on a CPU use bf16 or no")
 
 
 def autocast(precision: str, device: torch.device) -> torch.autocast:
