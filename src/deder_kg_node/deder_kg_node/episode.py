@@ -10,6 +10,7 @@ from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig, Triple
 from deder_kg_node.names import type_of
 from deder_kg_node.parsing import parse_observation
 from deder_kg_node.retrieval import retrieve_with_config
+from deder_kg_node.search_memory import looked_into, needless_revisits, task_types
 from deder_kg_node.update import apply_events, set_task
 
 
@@ -26,6 +27,8 @@ class EpisodeKG:
         self._tried: dict[tuple, set[str]] = {}  # situation -> plans issued in it this episode
         self._history: list[str] = []  # "a_{t-1} -> o_t" per step, for KGConfig.reasoner_input == "history"
         self._undo: str | None = None  # the plan that would undo the last pickup or put (:func:`undoing`)
+        self._explored: set[str] = set()  # receptacle instances looked into (``search_memory``)
+        self._named: frozenset[str] = frozenset()  # the types the task makes worth going back for
 
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
@@ -33,6 +36,7 @@ class EpisodeKG:
         self.task = task
         self.futile, self._last_observation = set(), None
         self._situation, self._tried, self._history, self._undo = None, {}, [], None
+        self._explored, self._named = set(), task_types(task)
         set_task(self.kg, task)
 
     def observe(self, observation: str, last_action: str | None) -> list[Triple]:
@@ -48,6 +52,8 @@ class EpisodeKG:
         up returns the world to the state before, a cycle the observation text does not show. A heat,
         cool or clean of the held object in place keeps that undo: putting the heated apple back into
         the microwave it was taken from is the same cycle, with the next search for an apple after it.
+        And every ``GotoLocation`` that can only go back to receptacles already looked into for nothing the
+        task names (``deder_kg_node.search_memory``).
         """
         events = parse_observation(observation)
         text = observation.strip()
@@ -66,7 +72,14 @@ class EpisodeKG:
         self._undo = (undoing(action) or kept_undo(self._undo, action)) if action and not unchanged else None
         if self._undo:
             self.futile.add(self._undo)
+        self._explored |= looked_into(self.kg.triples())
+        self.futile |= self.needless_revisits()
         return retrieve_with_config(self.kg, observation, self.task, self.config)
+
+    def needless_revisits(self) -> set[str]:
+        """The ``GotoLocation`` plans that can only go back to receptacles looked into earlier for nothing
+        the task names (``deder_kg_node.search_memory``); part of :attr:`futile`."""
+        return needless_revisits(self.kg.triples(), self._explored, self._named)
 
     def _holding(self) -> frozenset[Triple]:
         """What the agent holds and the held objects' own facts (states such as ``Apple Is Hot``)."""
