@@ -12,7 +12,10 @@ from deder_msgs_py.subgoals import (
     SUBGOAL,
     achieved_subgoals,
     afford_end,
+    afford_goal_pickups,
+    goal_afford,
     goal_conditions,
+    goal_objects,
     shows_done,
     shows_goal,
 )
@@ -97,6 +100,23 @@ def test_end_waits_for_every_condition_of_the_goal() -> None:
     assert not shows_goal(two, achieved_subgoals([("Apple", "On", "CounterTop")]))
 
 
+def test_only_what_the_goal_uses_is_picked_up() -> None:
+    """A templated goal names what the agent picks up: the object, a movable receptacle, a slicer for a
+    sliced goal. Any other pickup leaves the afforded plans; free text restricts nothing."""
+    assert goal_objects("put a pen in desk.") == {"pen"}
+    assert goal_objects("put a mug of sliced apple in fridge") == {"mug", "apple", "knife", "butterknife"}
+    assert goal_objects("put pencil in a bowl and then put them in shelf") == {"pencil", "bowl"}
+    assert goal_objects("look at keychain under the floorlamp") == {"keychain"}
+    assert goal_objects("tidy the room") is None
+    afford = ["PickupObject KeyChain Sofa", "PickupObject CreditCard Sofa", "GotoLocation Desk", "End"]
+    look = ["look at keychain under the floorlamp", "", "", "pick up keychain", "", "", "PickupObject"]
+    assert afford_goal_pickups(afford, look) == ["PickupObject KeyChain Sofa", "GotoLocation Desk", "End"]
+    assert afford_goal_pickups(afford, ["tidy the room", *look[1:]]) == afford
+    assert afford_goal_pickups(afford, look[:0]) == afford and afford_goal_pickups(None, look) is None
+    # both rules at once: the wrong pickup goes, and End waits for the lamp
+    assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa", "GotoLocation Desk"]
+
+
 def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> None:
     """Replayed through the KG stage (EpisodeKG, the default retrieval), the expert's End rows of
     procedural tasks of every type pass the check, and other steps with the same sub-goal do not."""
@@ -107,7 +127,7 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
     from deder_training.teachers.oracle_teacher import oracle_rationales
 
     tasks, _ = solvable_tasks(14, seed=4)
-    ends, blocked, goal_blocked, mid = collections.Counter(), 0, 0, 0
+    ends, blocked, goal_blocked, mid, pickups = collections.Counter(), 0, 0, 0, 0
     for task in tasks:
         kg = EpisodeKG(KGConfig())
         kg.reset(task.description)
@@ -116,6 +136,9 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
             rationales = oracle_rationales(row)
             subgoal, goal = rationales[SUBGOAL], rationales[GOAL]
             assert goal_conditions(goal) is not None, goal  # the oracle writes the templated goal
+            if row["plan"].startswith("PickupObject"):  # every pickup of the expert is one the goal uses
+                assert row["plan"].split()[1].lower() in goal_objects(goal), (task.task_id, row["plan"], goal)
+                pickups += 1
             if row["plan"] == "End":
                 assert shows_done(subgoal, done), (task.task_id, subgoal, sorted(done))
                 assert shows_goal(goal, done), (task.task_id, goal, sorted(goal_conditions(goal) - done))
@@ -127,6 +150,7 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
     assert sum(ends.values()) == len(tasks) and len(ends) >= 5, ends
     assert blocked > len(tasks)  # the check is no tautology: mid-task, End would be refused
     assert goal_blocked == mid  # before the expert's End, no step shows the whole goal done
+    assert pickups >= len(tasks)
 
 
 def test_the_in_process_policy_checks_end_on_its_subgraph() -> None:

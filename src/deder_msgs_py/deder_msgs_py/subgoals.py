@@ -34,6 +34,7 @@ GOAL = QUERY_NAMES.index("goal")
 SUBGOAL = QUERY_NAMES.index("subgoal")
 _CHECKED = (re.compile(r"put \S+ in \S+"), re.compile(r"turn on \S+"))
 _STATES = {"clean": "clean", "heat": "hot", "hot": "hot", "cool": "cool"}
+SLICERS = ("knife", "butterknife")  # what a sliced goal has the agent pick up to slice with
 
 # ALFWorld's goal templates as patterns over the normalised goal text, the more specific first (``put a hot
 # x in y`` before ``put a x in y``; ``put sliced x in y`` before the movable ``put x m in y``). Named
@@ -81,29 +82,47 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
     return frozenset(done)
 
 
-def goal_conditions(goal: str) -> frozenset[str] | None:
-    """The conditions (in ``achieved_subgoals``' words) of a templated goal text, or None for any other
-    text: ``heat some egg and put it in countertop`` -> {``egg is hot``, ``put egg in countertop``}."""
+def _goal_match(goal: str) -> tuple[str, dict[str, str]] | None:
+    """(kind, named groups) of the first goal template ``goal`` matches, or None."""
     text = _normal(goal)
     for kind, pattern in _GOALS:
         found = pattern.fullmatch(text)
-        if found is None:
-            continue
-        g = found.groupdict()
-        o = g["o"]
-        needs = {f"{o} is sliced"} if g.get("sl") else set()
-        if kind == "two":
-            needs.add(f"put two {o} in {g['r']}")
-        elif kind == "look":
-            needs |= {f"holding {o}", f"turn on {g['l']}"}
-        elif kind == "state":
-            needs |= {f"{o} is {_STATES[g['s']]}", f"put {o} in {g['r']}"}
-        elif kind == "movable":
-            needs |= {f"put {o} in {g['m']}", f"put {g['m']} in {g['r']}"}
-        else:
-            needs.add(f"put {o} in {g['r']}")
-        return frozenset(needs)
+        if found is not None:
+            return kind, found.groupdict()
     return None
+
+
+def goal_conditions(goal: str) -> frozenset[str] | None:
+    """The conditions (in ``achieved_subgoals``' words) of a templated goal text, or None for any other
+    text: ``heat some egg and put it in countertop`` -> {``egg is hot``, ``put egg in countertop``}."""
+    matched = _goal_match(goal)
+    if matched is None:
+        return None
+    kind, g = matched
+    o = g["o"]
+    needs = {f"{o} is sliced"} if g.get("sl") else set()
+    if kind == "two":
+        needs.add(f"put two {o} in {g['r']}")
+    elif kind == "look":
+        needs |= {f"holding {o}", f"turn on {g['l']}"}
+    elif kind == "state":
+        needs |= {f"{o} is {_STATES[g['s']]}", f"put {o} in {g['r']}"}
+    elif kind == "movable":
+        needs |= {f"put {o} in {g['m']}", f"put {g['m']} in {g['r']}"}
+    else:
+        needs.add(f"put {o} in {g['r']}")
+    return frozenset(needs)
+
+
+def goal_objects(goal: str) -> frozenset[str] | None:
+    """What a templated goal has the agent pick up, lower case: the object, the movable receptacle, and
+    for a sliced goal the slicers (``SLICERS``); None for a goal text that matches no template."""
+    matched = _goal_match(goal)
+    if matched is None:
+        return None
+    _, g = matched
+    objects = {g["o"], *([g["m"]] if g.get("m") else []), *(SLICERS if g.get("sl") else ())}
+    return frozenset(objects)
 
 
 def shows_done(subgoal: str, achieved: Collection[str]) -> bool:
@@ -132,3 +151,23 @@ def afford_end(afford: Collection[str] | None, rationales: Sequence[str],
     if shows_done(rationales[SUBGOAL], achieved) and shows_goal(rationales[GOAL], achieved):
         return list(afford)
     return [plan for plan in afford if plan.strip() != "End"]
+
+
+def afford_goal_pickups(afford: Collection[str] | None, rationales: Sequence[str]) -> list[str] | None:
+    """``afford`` without the ``PickupObject X R`` plans whose X the templated goal rationale of
+    ``rationales`` does not use (``goal_objects``); unchanged for a goal that matches no template, a
+    partial rationale set or no restriction (None)."""
+    if afford is None or len(rationales) <= GOAL:
+        return None if afford is None else list(afford)
+    wanted = goal_objects(rationales[GOAL])
+    if wanted is None:
+        return list(afford)
+    return [plan for plan in afford if not (plan.startswith("PickupObject ") and len(plan.split()) > 1
+                                             and plan.split()[1].lower() not in wanted)]
+
+
+def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
+                achieved: Collection[str] | None) -> list[str] | None:
+    """The afforded plans that fit Φ_R's goal: no ``End`` before the KG shows it done (``afford_end``), and
+    no pickup of an object it does not use (``afford_goal_pickups``). What the planner decodes over."""
+    return afford_end(afford_goal_pickups(afford, rationales), rationales, achieved)

@@ -14,7 +14,7 @@ import sys
 import time
 
 from deder_msgs_py.schemas import PayloadError
-from deder_msgs_py.subgoals import afford_end
+from deder_msgs_py.subgoals import goal_afford
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.managed_node import ManagedPolicyNode
@@ -135,7 +135,7 @@ class PlannerNode(ManagedPolicyNode):
             return
         try:
             allowed, avoid, afford, achieved = self._step_facts(rset.episode, rset.step)
-            afford = afford_end(afford, rset.rationales, achieved) if self.params["afford"] else None
+            afford = goal_afford(afford, rset.rationales, achieved) if self.params["afford"] else None
             plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
                                    max_new_tokens=self.params["max_new_tokens"],
                                    avoid_futile_repeat=self.params["avoid_futile_repeat"], afford=afford)

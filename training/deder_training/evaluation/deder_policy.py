@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, observation_inputs, subgraph_entities
 from deder_msgs_py.schemas import MAX_TEXT_CHARS
-from deder_msgs_py.subgoals import achieved_subgoals, afford_end
+from deder_msgs_py.subgoals import achieved_subgoals, goal_afford
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
@@ -66,7 +66,7 @@ def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities:
     """Φ_P: the plan string (grammar-constrained to ``entities`` when given, and then to the plans in
     ``afford`` when given, less ``End`` while the KG does not show Φ_R's sub-goal in ``achieved`` done,
     ``deder_msgs_py.subgoals``; ``avoid``: the guard's)."""
-    return planner.generate(list(rationales), entities, avoid, afford=afford_end(afford, rationales, achieved))
+    return planner.generate(list(rationales), entities, avoid, afford=goal_afford(afford, rationales, achieved))
 
 
 def deder_kg_factory(config=None) -> KgFactory:
