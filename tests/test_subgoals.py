@@ -12,10 +12,11 @@ from deder_msgs_py.subgoals import (
     SUBGOAL,
     achieved_subgoals,
     afford_end,
-    afford_goal_pickups,
+    afford_goal_objects,
     goal_afford,
     goal_conditions,
     goal_objects,
+    goal_places,
     shows_done,
     shows_goal,
 )
@@ -100,19 +101,28 @@ def test_end_waits_for_every_condition_of_the_goal() -> None:
     assert not shows_goal(two, achieved_subgoals([("Apple", "On", "CounterTop")]))
 
 
-def test_only_what_the_goal_uses_is_picked_up() -> None:
-    """A templated goal names what the agent picks up: the object, a movable receptacle, a slicer for a
-    sliced goal. Any other pickup leaves the afforded plans; free text restricts nothing."""
+def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
+    """A templated goal names what the agent picks up (the object, a movable receptacle, a slicer for a
+    sliced goal) and where each goes. Any other pickup, and a put of those elsewhere, leaves the afforded
+    plans; what the goal does not name may be put down anywhere; free text restricts nothing."""
     assert goal_objects("put a pen in desk.") == {"pen"}
     assert goal_objects("put a mug of sliced apple in fridge") == {"mug", "apple", "knife", "butterknife"}
     assert goal_objects("put pencil in a bowl and then put them in shelf") == {"pencil", "bowl"}
     assert goal_objects("look at keychain under the floorlamp") == {"keychain"}
-    assert goal_objects("tidy the room") is None
+    assert goal_objects("tidy the room") is None and goal_places("tidy the room") is None
+    assert goal_places("put pencil in a bowl and then put them in shelf") == {"pencil": {"bowl"}, "bowl": {"shelf"}}
+    assert goal_places("heat some egg and put it in countertop") == {"egg": {"countertop"}}
+    assert goal_places("examine the keychain with the floorlamp") == {"keychain": set()}
     afford = ["PickupObject KeyChain Sofa", "PickupObject CreditCard Sofa", "GotoLocation Desk", "End"]
     look = ["look at keychain under the floorlamp", "", "", "pick up keychain", "", "", "PickupObject"]
-    assert afford_goal_pickups(afford, look) == ["PickupObject KeyChain Sofa", "GotoLocation Desk", "End"]
-    assert afford_goal_pickups(afford, ["tidy the room", *look[1:]]) == afford
-    assert afford_goal_pickups(afford, look[:0]) == afford and afford_goal_pickups(None, look) is None
+    assert afford_goal_objects(afford, look) == ["PickupObject KeyChain Sofa", "GotoLocation Desk", "End"]
+    assert afford_goal_objects(["PutObject KeyChain Sofa", "End"], look) == ["End"]  # a look goal carries it
+    movable = ["put pencil in a mug and then put them in shelf", *look[1:]]
+    puts = ["PutObject Pencil Shelf", "PutObject Pencil Mug", "PutObject CD Shelf", "PutObject Mug Shelf",
+            "PutObject Mug Desk"]
+    assert afford_goal_objects(puts, movable) == ["PutObject Pencil Mug", "PutObject CD Shelf", "PutObject Mug Shelf"]
+    assert afford_goal_objects(afford, ["tidy the room", *look[1:]]) == afford
+    assert afford_goal_objects(afford, look[:0]) == afford and afford_goal_objects(None, look) is None
     # both rules at once: the wrong pickup goes, and End waits for the lamp
     assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa", "GotoLocation Desk"]
 
@@ -136,8 +146,8 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
             rationales = oracle_rationales(row)
             subgoal, goal = rationales[SUBGOAL], rationales[GOAL]
             assert goal_conditions(goal) is not None, goal  # the oracle writes the templated goal
-            if row["plan"].startswith("PickupObject"):  # every pickup of the expert is one the goal uses
-                assert row["plan"].split()[1].lower() in goal_objects(goal), (task.task_id, row["plan"], goal)
+            if row["plan"].startswith(("PickupObject", "PutObject")):  # every one of the expert fits the goal
+                assert afford_goal_objects([row["plan"]], rationales) == [row["plan"]], (task.task_id, row["plan"], goal)
                 pickups += 1
             if row["plan"] == "End":
                 assert shows_done(subgoal, done), (task.task_id, subgoal, sorted(done))
@@ -176,7 +186,8 @@ def test_the_in_process_policy_checks_end_on_its_subgraph() -> None:
     planner = Planner()
     rationales = _rationales("put pen in desk", "put some pen on desk")
     planning_stage(planner, rationales, {"Pen", "Desk"}, (), held.afford, held.achieved)
-    assert "End" not in planner.afford and set(planner.afford) == set(held.afford) - {"End"}
+    # no End yet, and the pen goes nowhere but the desk
+    assert "End" not in planner.afford and set(planner.afford) == set(held.afford) - {"End", "PutObject Pen GarbageCan"}
     planning_stage(planner, rationales, {"Pen", "Desk"}, (), placed.afford, placed.achieved)
     assert "End" in planner.afford
     wrong_goal = _rationales("put pen in desk", "put two pen in desk")  # one pen on the desk

@@ -1,6 +1,7 @@
-"""End's affordance: whether the KG shows Φ_R's sub-goal and goal rationales done. Plain logic, no rclpy.
+"""The affordance of Φ_R's goal: End only once the KG shows Φ_R's sub-goal and goal rationales done, and
+no pickup of an object the goal does not use. Plain logic, no rclpy.
 
-Two checks, both on what Φ_R itself wrote, so they work the same for a templated goal and a human
+Two End checks, both on what Φ_R itself wrote, so they work the same for a templated goal and a human
 instruction (Φ_R answers the goal query with the templated goal either way):
 
 * **The sub-goal.** Every task of the oracle's sub-goal vocabulary (``QUERIES``' sub-goal rationale) ends
@@ -15,7 +16,10 @@ instruction (Φ_R answers the goal query with the templated goal either way):
   ``L Is On``; a sliced object also ``X Is Sliced``. A goal text that matches no template (a blanked
   slot, free text) is not checked.
 
-Any other text leaves ``End`` as it was. Not in the paper: the simulator, like ALFWorld, wins an episode the
+Any other text leaves ``End`` as it was. A templated goal also names what the agent picks up
+(``goal_objects``: the object, the movable receptacle, a slicer for a sliced goal) and where each goes
+(``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject`` and every ``PutObject``
+of those elsewhere; ``goal_afford`` applies the End checks and these. Not in the paper: the simulator, like ALFWorld, wins an episode the
 moment its goal holds, so an End written before that only ends the episode early; on a robot End is the
 agent's own "done", and these checks keep it from declaring done on what it has not seen.
 
@@ -153,21 +157,46 @@ def afford_end(afford: Collection[str] | None, rationales: Sequence[str],
     return [plan for plan in afford if plan.strip() != "End"]
 
 
-def afford_goal_pickups(afford: Collection[str] | None, rationales: Sequence[str]) -> list[str] | None:
-    """``afford`` without the ``PickupObject X R`` plans whose X the templated goal rationale of
-    ``rationales`` does not use (``goal_objects``); unchanged for a goal that matches no template, a
-    partial rationale set or no restriction (None)."""
+def goal_places(goal: str) -> dict[str, frozenset[str]] | None:
+    """Where a templated goal has the agent put what it carries, lower case: the object into the movable
+    receptacle (movable goals) or the target, the movable receptacle into the target, and the object of
+    a ``look at`` goal nowhere; None for a goal text that matches no template."""
+    matched = _goal_match(goal)
+    if matched is None:
+        return None
+    kind, g = matched
+    if kind == "look":
+        return {g["o"]: frozenset()}
+    if kind == "movable":
+        return {g["o"]: frozenset({g["m"]}), g["m"]: frozenset({g["r"]})}
+    return {g["o"]: frozenset({g["r"]})}
+
+
+def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str]) -> list[str] | None:
+    """``afford`` without the pickups and puts the templated goal rationale of ``rationales`` does not
+    use: ``PickupObject X R`` of an X it does not name (``goal_objects``), and ``PutObject X R`` of an X
+    it names somewhere else than where it goes (``goal_places``; what it does not name may be put down
+    anywhere). Unchanged for a goal that matches no template, a partial rationale set or no restriction
+    (None)."""
     if afford is None or len(rationales) <= GOAL:
         return None if afford is None else list(afford)
-    wanted = goal_objects(rationales[GOAL])
-    if wanted is None:
+    wanted, places = goal_objects(rationales[GOAL]), goal_places(rationales[GOAL])
+    if wanted is None or places is None:
         return list(afford)
-    return [plan for plan in afford if not (plan.startswith("PickupObject ") and len(plan.split()) > 1
-                                             and plan.split()[1].lower() not in wanted)]
+
+    def fits(plan: str) -> bool:
+        verb, *args = plan.split()
+        if verb == "PickupObject" and args:
+            return args[0].lower() in wanted
+        if verb == "PutObject" and len(args) == 2 and args[0].lower() in places:
+            return args[1].lower() in places[args[0].lower()]
+        return True
+
+    return [plan for plan in afford if fits(plan)]
 
 
 def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
                 achieved: Collection[str] | None) -> list[str] | None:
     """The afforded plans that fit Φ_R's goal: no ``End`` before the KG shows it done (``afford_end``), and
-    no pickup of an object it does not use (``afford_goal_pickups``). What the planner decodes over."""
-    return afford_end(afford_goal_pickups(afford, rationales), rationales, achieved)
+    no pickup or put it does not use (``afford_goal_objects``). What the planner decodes over."""
+    return afford_end(afford_goal_objects(afford, rationales), rationales, achieved)
