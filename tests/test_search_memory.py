@@ -50,8 +50,9 @@ def test_a_search_does_not_go_back_to_drawers_it_found_empty() -> None:
 
 
 def test_what_the_agent_holds_decides_the_exceptions() -> None:
-    """The task's receptacle and a station stay reachable while holding; a slicer may go back anywhere;
-    a task that names no receptacle of the room leaves the carried object's place open."""
+    """The task's receptacle and a station stay reachable while holding (not with empty hands); a slicer
+    may go back anywhere; a task that names no receptacle of the room leaves the carried object's place
+    open."""
     triples = [("Room", "Has", r) for r in ("Shelf 1", "Microwave 1", "Desk 1", "Drawer 1")]
     explored = {"Shelf 1", "Microwave 1", "Desk 1", "Drawer 1"}
     holding = [*triples, ("Agent", "At", "Drawer 1"), ("Agent", "Holding", "Pen 1")]
@@ -60,8 +61,11 @@ def test_what_the_agent_holds_decides_the_exceptions() -> None:
     knife = [*triples, ("Agent", "At", "Drawer 1"), ("Agent", "Holding", "Knife 1")]
     assert needless_revisits(knife, explored, {"Apple", "Desk", "Knife"}) == set()
     empty = [*triples, ("Agent", "At", "Drawer 1")]
-    assert needless_revisits(empty, explored, {"Pen", "Desk"}) == {"GotoLocation Shelf", "GotoLocation Microwave"}
-    assert needless_revisits(empty, explored - {"Shelf 1"}, {"Pen", "Desk"}) == {"GotoLocation Microwave"}
+    # empty-handed, only what lies there counts: the desk the pen goes to is no reason to go back
+    assert needless_revisits(empty, explored, {"Pen", "Desk"}) == {"GotoLocation Shelf", "GotoLocation Microwave",
+                                                                   "GotoLocation Desk"}
+    assert needless_revisits([*empty, ("Pen 2", "On", "Desk 1")], explored - {"Shelf 1"}, {"Pen", "Desk"}) == {
+        "GotoLocation Microwave"}
 
 
 @pytest.mark.parametrize("seed", [11, 12])

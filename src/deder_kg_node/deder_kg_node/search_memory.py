@@ -3,12 +3,12 @@
 ``GotoLocation R`` grounds to an instance of R the agent has not looked into, while there is one (the
 simulator's rule, as ALFWorld's own expert searches). Once the agent has looked into every other R, the
 plan can only take it back to one of them, and that is worth a step only for what is there: an object
-the task names (the apple it wants, the lamp, a knife to slice with), or R itself when the task names
-it (the receptacle to put into) or when R is a station to heat, cool or clean what is held. Any other
-return repeats a search that already failed; the lost episodes of the session-17 default policies spent
-18 % of their steps on such returns (docs/RESULTS.md, session 18), against one step in the 3,034 of the
-default D_exp's expert, a knife carried back to the table it came from, which the rule lets through:
-with a slicer in hand any return is allowed.
+the task names (the apple it wants, the lamp, a knife to slice with), or, while it carries something, R
+itself when the task names it (the receptacle to put into) or when R is a station to heat, cool or
+clean what is held. Any other return repeats a search that already failed; such returns took a
+large share of the steps of the episodes the session-17 default policies lost; the expert's
+one return of that kind, a knife carried back to the table it came from, is let through: with a
+slicer in hand any return is allowed (figures in docs/RESULTS.md, session 18).
 
 Plain logic on triples (instance level, as stored); :class:`deder_kg_node.episode.EpisodeKG` keeps the
 set of receptacles looked into and adds these plans to the guard's ``futile`` set.
@@ -48,9 +48,9 @@ def looked_into(triples: Iterable[Sequence[str]]) -> set[str]:
 
 def needless_revisits(triples: Sequence[Sequence[str]], explored: Collection[str], named: Collection[str]) -> set[str]:
     """The ``GotoLocation R`` plans that can only repeat a search: every instance of R other than the one
-    the agent stands at is in ``explored``, R is not in ``named`` (nor a station while the agent holds
-    something), no object of a ``named`` type is in or on those instances, and the agent does not hold a
-    slicer (which it may carry back anywhere)."""
+    the agent stands at is in ``explored``, no object of a ``named`` type is in or on those instances,
+    and, while the agent holds something, R is neither in ``named`` nor a station. Holding a slicer
+    (which it may carry back anywhere) rules nothing out."""
     at = {o for s, r, o in triples if s == "Agent" and r == "At"}
     held = {type_of(o) for s, r, o in triples if s == "Agent" and r == "Holding"}
     if held & set(SLICERS):
@@ -64,7 +64,7 @@ def needless_revisits(triples: Sequence[Sequence[str]], explored: Collection[str
     wanted_at = {o for s, r, o in triples if r in ("In", "On") and s != "Agent" and type_of(s) in named}
     out = set()
     for rtype, places in instances.items():
-        if rtype in named or (held and rtype in STATIONS):
+        if held and (rtype in named or rtype in STATIONS):  # where it goes, or where its state changes
             continue
         if places <= set(explored) and not places & wanted_at:
             out.add(f"GotoLocation {rtype}")
