@@ -123,6 +123,11 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     assert afford_goal_objects(puts, movable) == ["PutObject Pencil Mug", "PutObject CD Shelf", "PutObject Mug Shelf"]
     assert afford_goal_objects(afford, ["tidy the room", *look[1:]]) == afford
     assert afford_goal_objects(afford, look[:0]) == afford and afford_goal_objects(None, look) is None
+    # a templated task is the goal, whatever Φ_R wrote; a human instruction leaves Φ_R's goal rationale
+    wrong = ["put a creditcard in sofa", *look[1:]]
+    assert goal_afford(afford, wrong, None, "look at keychain under the floorlamp.") == afford_goal_objects(afford, look)
+    assert goal_afford(afford, wrong, None, "Grab the keys and turn on the lamp") == [
+        "PickupObject CreditCard Sofa", "GotoLocation Desk", "End"]
     # both rules at once: the wrong pickup goes, and End waits for the lamp
     assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa", "GotoLocation Desk"]
 

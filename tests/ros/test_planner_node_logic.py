@@ -43,9 +43,10 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
 
 
 def test_planner_publishes_no_end_until_the_kg_shows_the_goal(tiny_checkpoint: Path) -> None:
-    """End's affordance in the node itself: with the KG affording End and another plan, a published plan
-    is the other one while the triples do not show Φ_R's goal (a pen on the shelf), and End once the KG
-    affords only End and shows the goal done."""
+    """The goal's affordance in the node itself: with the KG affording End and another plan, a published
+    plan is the other one while the triples do not show the goal (a pen on the shelf), and End once the KG
+    affords only End and shows the goal done; the templated task decides what is picked up even when Φ_R
+    misreads it."""
     from deder_msgs_py.schemas import RationaleSet
     from deder_planner_node.planner_node import PlannerNode
 
@@ -58,17 +59,20 @@ def test_planner_publishes_no_end_until_the_kg_shows_the_goal(tiny_checkpoint: P
     generate = node.policy.generate
     node.policy.generate = lambda *args, **kw: offered.append(sorted(kw["afford"])) or generate(*args, **kw)
     rationales = ["put a pen in shelf", "Agent At Desk", "none", "put pen in shelf", "none", "Pen Shelf", "End"]
+    misread = ["put a cd in shelf", *rationales[1:]]  # the templated task, not Φ_R's goal, says what to take
     try:
-        for step, triples, afford in (
-            (1, [("Pen", "On", "Desk"), ("Agent", "At", "Desk")], ["GotoLocation Shelf", "End"]),
-            (2, [("Pen", "On", "Shelf"), ("Agent", "At", "Shelf")], ["End"]),
+        for step, triples, afford, rset in (
+            (1, [("Pen", "On", "Desk"), ("Cd", "On", "Desk"), ("Agent", "At", "Desk")],
+             ["PickupObject Cd Desk", "PickupObject Pen Desk", "End"], misread),
+            (2, [("Pen", "On", "Desk"), ("Agent", "At", "Desk")], ["GotoLocation Shelf", "End"], rationales),
+            (3, [("Pen", "On", "Shelf"), ("Agent", "At", "Shelf")], ["End"], rationales),
         ):
             node.on_kg(to_msg(KnowledgeGraph(episode=0, step=step, triples=triples, task="put a pen in shelf.",
-                                             entities=["Desk", "Pen", "Shelf"], afford=afford)))
-            node.slot.offer(0, step, RationaleSet(episode=0, step=step, rationales=rationales, task="put a pen in shelf."))
+                                             entities=["Cd", "Desk", "Pen", "Shelf"], afford=afford)))
+            node.slot.offer(0, step, RationaleSet(episode=0, step=step, rationales=rset, task="put a pen in shelf."))
             node.infer()
-        assert offered == [["GotoLocation Shelf"], ["End"]]
-        assert published == ["GotoLocation Shelf", "End"]
+        assert offered == [["PickupObject Pen Desk"], ["GotoLocation Shelf"], ["End"]]
+        assert published == ["PickupObject Pen Desk", "GotoLocation Shelf", "End"]
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -19,7 +19,8 @@ instruction (Φ_R answers the goal query with the templated goal either way):
 Any other text leaves ``End`` as it was. A templated goal also names what the agent picks up
 (``goal_objects``: the object, the movable receptacle, a slicer for a sliced goal) and where each goes
 (``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject`` and every ``PutObject``
-of those elsewhere; ``goal_afford`` applies the End checks and these. Not in the paper: the simulator, like ALFWorld, wins an episode the
+of those elsewhere; ``goal_afford`` applies the End checks and these, on the task itself when it is a
+goal template and on Φ_R's goal rationale otherwise. Not in the paper: the simulator, like ALFWorld, wins an episode the
 moment its goal holds, so an End written before that only ends the episode early; on a robot End is the
 agent's own "done", and these checks keep it from declaring done on what it has not seen.
 
@@ -196,7 +197,14 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
 
 
 def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
-                achieved: Collection[str] | None) -> list[str] | None:
-    """The afforded plans that fit Φ_R's goal: no ``End`` before the KG shows it done (``afford_end``), and
-    no pickup or put it does not use (``afford_goal_objects``). What the planner decodes over."""
+                achieved: Collection[str] | None, task: str | None = None) -> list[str] | None:
+    """The afforded plans that fit the goal: no ``End`` before the KG shows it done (``afford_end``), and
+    no pickup or put it does not use (``afford_goal_objects``). What the planner decodes over.
+
+    The goal is Φ_R's goal rationale, or ``task`` itself when the task is one of the goal templates (an
+    ALFWorld templated goal says exactly what is to be done; a human instruction does not, and Φ_R's
+    rationale stands in for it)."""
+    if task is not None and len(rationales) > GOAL and _goal_match(task) is not None:
+        rationales = [*rationales]
+        rationales[GOAL] = task
     return afford_end(afford_goal_objects(afford, rationales), rationales, achieved)

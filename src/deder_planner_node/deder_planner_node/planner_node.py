@@ -135,7 +135,7 @@ class PlannerNode(ManagedPolicyNode):
             return
         try:
             allowed, avoid, afford, achieved = self._step_facts(rset.episode, rset.step)
-            afford = goal_afford(afford, rset.rationales, achieved) if self.params["afford"] else None
+            afford = goal_afford(afford, rset.rationales, achieved, rset.task) if self.params["afford"] else None
             plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
                                    max_new_tokens=self.params["max_new_tokens"],
                                    avoid_futile_repeat=self.params["avoid_futile_repeat"], afford=afford)

@@ -62,11 +62,12 @@ def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: 
 
 def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None,
                    avoid: Collection[str] = (), afford: Collection[str] | None = None,
-                   achieved: Collection[str] | None = None) -> str:  # fmt: skip
+                   achieved: Collection[str] | None = None, task: str | None = None) -> str:  # fmt: skip
     """Φ_P: the plan string (grammar-constrained to ``entities`` when given, and then to the plans in
-    ``afford`` when given, less ``End`` while the KG does not show Φ_R's sub-goal in ``achieved`` done,
-    ``deder_msgs_py.subgoals``; ``avoid``: the guard's)."""
-    return planner.generate(list(rationales), entities, avoid, afford=goal_afford(afford, rationales, achieved))
+    ``afford`` when given that fit the goal: ``task`` when it is a goal template, else Φ_R's goal
+    rationale; no ``End`` before ``achieved`` shows it done, ``deder_msgs_py.subgoals.goal_afford``;
+    ``avoid``: the guard's)."""
+    return planner.generate(list(rationales), entities, avoid, afford=goal_afford(afford, rationales, achieved, task))
 
 
 def deder_kg_factory(config=None) -> KgFactory:
@@ -178,7 +179,7 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
         if p.view is not None:
             rationales = p.view(rationales)
         plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid,
-                              kg.afford if p.constrained and p.afford else None, kg.achieved)
+                              kg.afford if p.constrained and p.afford else None, kg.achieved, p.task)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
         plans.append(plan)
