@@ -21,6 +21,7 @@ from deder_msgs_py.subgoals import (
     shows_goal,
 )
 
+OBJECT_VERBS = ("PickupObject", "PutObject", "HeatObject", "CoolObject", "CleanObject", "SliceObject", "ToggleObject")
 TRIPLES = [("Agent", "At", "CounterTop"), ("Egg", "In", "Fridge"), ("Apple", "On", "CounterTop x2"),
            ("FloorLamp", "Is", "On"), ("Fridge", "Is", "Open"), ("Agent", "Did", "PutObject Egg Fridge")]
 
@@ -103,8 +104,9 @@ def test_end_waits_for_every_condition_of_the_goal() -> None:
 
 def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     """A templated goal names what the agent picks up (the object, a movable receptacle, a slicer for a
-    sliced goal) and where each goes. Any other pickup, and a put of those elsewhere, leaves the afforded
-    plans; what the goal does not name may be put down anywhere; free text restricts nothing."""
+    sliced goal), where each goes, and what is heated, cooled, cleaned, sliced or switched on. Any other
+    such plan, and a put of those elsewhere or before the goal's state shows, leaves the afforded plans;
+    what the goal does not name may be put down anywhere; free text restricts nothing."""
     assert goal_objects("put a pen in desk.") == {"pen"}
     assert goal_objects("put a mug of sliced apple in fridge") == {"mug", "apple", "knife", "butterknife"}
     assert goal_objects("put pencil in a bowl and then put them in shelf") == {"pencil", "bowl"}
@@ -121,6 +123,15 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     puts = ["PutObject Pencil Shelf", "PutObject Pencil Mug", "PutObject CD Shelf", "PutObject Mug Shelf",
             "PutObject Mug Desk"]
     assert afford_goal_objects(puts, movable) == ["PutObject Pencil Mug", "PutObject CD Shelf", "PutObject Mug Shelf"]
+    assert afford_goal_objects(["ToggleObject FloorLamp", "ToggleObject DeskLamp", "SliceObject KeyChain",
+                                "HeatObject KeyChain Microwave"], look) == ["ToggleObject FloorLamp"]
+    heat = ["put a hot slice of apple in fridge", *look[1:]]
+    steps = ["HeatObject Apple Microwave", "CoolObject Apple Fridge", "HeatObject Mug Microwave",
+             "SliceObject Apple", "SliceObject Bread", "ToggleObject DeskLamp", "PutObject Apple Fridge"]
+    assert afford_goal_objects(steps, heat) == ["HeatObject Apple Microwave", "SliceObject Apple", "PutObject Apple Fridge"]
+    # with the KG's facts, the apple goes into the fridge only once it shows hot and sliced
+    assert "PutObject Apple Fridge" not in afford_goal_objects(steps, heat, {"apple is hot"})
+    assert "PutObject Apple Fridge" in afford_goal_objects(steps, heat, {"apple is hot", "apple is sliced"})
     assert afford_goal_objects(afford, ["tidy the room", *look[1:]]) == afford
     assert afford_goal_objects(afford, look[:0]) == afford and afford_goal_objects(None, look) is None
     # a templated task is the goal, whatever Φ_R wrote; a human instruction leaves Φ_R's goal rationale
@@ -151,8 +162,8 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
             rationales = oracle_rationales(row)
             subgoal, goal = rationales[SUBGOAL], rationales[GOAL]
             assert goal_conditions(goal) is not None, goal  # the oracle writes the templated goal
-            if row["plan"].startswith(("PickupObject", "PutObject")):  # every one of the expert fits the goal
-                assert afford_goal_objects([row["plan"]], rationales) == [row["plan"]], (task.task_id, row["plan"], goal)
+            if row["plan"].split()[0] in OBJECT_VERBS:  # every such plan of the expert fits the goal
+                assert afford_goal_objects([row["plan"]], rationales, done) == [row["plan"]], (task.task_id, row["plan"], goal)
                 pickups += 1
             if row["plan"] == "End":
                 assert shows_done(subgoal, done), (task.task_id, subgoal, sorted(done))

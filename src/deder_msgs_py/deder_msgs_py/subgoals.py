@@ -173,24 +173,45 @@ def goal_places(goal: str) -> dict[str, frozenset[str]] | None:
     return {g["o"]: frozenset({g["r"]})}
 
 
-def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str]) -> list[str] | None:
-    """``afford`` without the pickups and puts the templated goal rationale of ``rationales`` does not
-    use: ``PickupObject X R`` of an X it does not name (``goal_objects``), and ``PutObject X R`` of an X
+_STATE_VERBS = {"HeatObject": "hot", "CoolObject": "cool", "CleanObject": "clean"}
+
+
+def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str],
+                        achieved: Collection[str] | None = None) -> list[str] | None:
+    """``afford`` without the plans on objects that the templated goal rationale of ``rationales`` does not
+    call for: ``PickupObject X R`` of an X it does not name (``goal_objects``); ``PutObject X R`` of an X
     it names somewhere else than where it goes (``goal_places``; what it does not name may be put down
-    anywhere). Unchanged for a goal that matches no template, a partial rationale set or no restriction
-    (None)."""
+    anywhere), and, with ``achieved``, the goal object's put before the KG shows the state or the slicing
+    the goal asks for; a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
+    anything but a sliced goal's object; ``ToggleObject`` of anything but a ``look at`` goal's lamp.
+    Unchanged for a goal that matches no template, a partial rationale set or no restriction (None)."""
     if afford is None or len(rationales) <= GOAL:
         return None if afford is None else list(afford)
-    wanted, places = goal_objects(rationales[GOAL]), goal_places(rationales[GOAL])
-    if wanted is None or places is None:
+    matched = _goal_match(rationales[GOAL])
+    if matched is None:
         return list(afford)
+    kind, g = matched
+    wanted, places = goal_objects(rationales[GOAL]), goal_places(rationales[GOAL])
+    o, state = g["o"], _STATES.get(g.get("s") or "")
+    ready = {f"{o} is {state}"} if state else set()
+    if g.get("sl"):
+        ready.add(f"{o} is sliced")
 
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
-        if verb == "PickupObject" and args:
-            return args[0].lower() in wanted
-        if verb == "PutObject" and len(args) == 2 and args[0].lower() in places:
-            return args[1].lower() in places[args[0].lower()]
+        x = args[0].lower() if args else ""
+        if verb == "PickupObject":
+            return x in wanted
+        if verb == "PutObject" and len(args) == 2 and x in places:
+            if x == o and achieved is not None and not ready <= set(achieved):
+                return False
+            return args[1].lower() in places[x]
+        if verb in _STATE_VERBS:
+            return x == o and _STATE_VERBS[verb] == state
+        if verb == "SliceObject":
+            return x == o and bool(g.get("sl"))
+        if verb == "ToggleObject":
+            return kind == "look" and x == g["l"]
         return True
 
     return [plan for plan in afford if fits(plan)]
@@ -207,4 +228,4 @@ def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
     if task is not None and len(rationales) > GOAL and _goal_match(task) is not None:
         rationales = [*rationales]
         rationales[GOAL] = task
-    return afford_end(afford_goal_objects(afford, rationales), rationales, achieved)
+    return afford_end(afford_goal_objects(afford, rationales, achieved), rationales, achieved)
