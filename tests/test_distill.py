@@ -297,7 +297,7 @@ def test_no_progress_guard_avoids_undoing_the_last_plan() -> None:
     assert undoing("PickupObject Pen GarbageCan") == "PutObject Pen GarbageCan"
     assert undoing("PutObject Pen Desk") == "PickupObject Pen Desk"
     assert undoing("GotoLocation Desk") is None and undoing("OpenObject Fridge") is None and undoing("End") is None
-    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg = EpisodeKG(KGConfig(encoder="lexical"), search_memory=False)  # its own test
     kg.reset("put some pen on desk.")
     kg.observe("You are in the middle of a room. Looking quickly around you, you see a desk 1, a garbagecan 1.", None)
     kg.observe("You arrive at loc 6. On the garbagecan 1, you see a pen 2.", "GotoLocation GarbageCan")
@@ -385,7 +385,7 @@ def test_no_progress_guard_closes_cycles_back_to_an_earlier_situation() -> None:
     from deder_kg_node.episode import EpisodeKG
     from deder_kg_node.graph import KGConfig
 
-    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg = EpisodeKG(KGConfig(encoder="lexical"), search_memory=False)  # its own test
     kg.reset("put a laptop in armchair.")
     one = "You arrive at loc 10. On the armchair 1, you see a pillow 1."
     two = "You arrive at loc 5. On the armchair 2, you see a keychain 3."

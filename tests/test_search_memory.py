@@ -12,8 +12,8 @@ ROOM = ("You are in the middle of a room. Looking quickly around you, you see a 
         "a garbagecan 1, a microwave 1, and a shelf 1.")
 
 
-def _episode(task: str, *steps: tuple[str, str]) -> EpisodeKG:
-    kg = EpisodeKG(KGConfig(encoder="lexical"))
+def _episode(task: str, *steps: tuple[str, str], search_memory: bool = True) -> EpisodeKG:
+    kg = EpisodeKG(KGConfig(encoder="lexical"), search_memory=search_memory)
     kg.reset(task)
     kg.observe(f"{ROOM}\n\nYour task is to: {task}", None)
     for plan, observation in steps:
@@ -34,12 +34,14 @@ def test_a_search_does_not_go_back_to_drawers_it_found_empty() -> None:
     closed_one = _episode(task, ("GotoLocation Drawer", "You arrive at loc 3. The drawer 1 is closed."),
                           ("GotoLocation Drawer", "You arrive at loc 4. The drawer 2 is closed."))
     assert "GotoLocation Drawer" not in closed_one.futile  # drawer 1 was never opened
-    kg = _episode(task,
-                  ("GotoLocation Drawer", "You arrive at loc 3. The drawer 1 is closed."),
-                  ("OpenObject Drawer", "You open the drawer 1. The drawer 1 is open. In it, you see nothing."),
-                  ("GotoLocation Drawer", "You arrive at loc 4. The drawer 2 is closed."),
-                  ("OpenObject Drawer", "You open the drawer 2. The drawer 2 is open. In it, you see nothing."))
+    searched = (("GotoLocation Drawer", "You arrive at loc 3. The drawer 1 is closed."),
+                ("OpenObject Drawer", "You open the drawer 1. The drawer 1 is open. In it, you see nothing."),
+                ("GotoLocation Drawer", "You arrive at loc 4. The drawer 2 is closed."),
+                ("OpenObject Drawer", "You open the drawer 2. The drawer 2 is open. In it, you see nothing."))
+    kg = _episode(task, *searched)
     assert "GotoLocation Drawer" in kg.futile
+    off = _episode(task, *searched, search_memory=False)
+    assert "GotoLocation Drawer" not in off.futile and "GotoLocation Drawer" in off.needless_revisits()
     assert not {"GotoLocation Desk", "GotoLocation GarbageCan", "GotoLocation Shelf"} & kg.futile
     kg.observe("You arrive at loc 6. On the shelf 1, you see a cd 1.", "GotoLocation Shelf")
     assert "GotoLocation Shelf" not in kg.futile  # the only shelf is where the agent stands: nothing to go back to

@@ -10,11 +10,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from deder_msgs_py.plans import admissible_plans
+from deder_msgs_py.plans import SLICERS, admissible_plans
 
 from deder_kg_node.names import type_of
-
-SLICERS = ("Knife", "ButterKnife")
 
 
 def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) -> list[str]:

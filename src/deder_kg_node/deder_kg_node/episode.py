@@ -17,8 +17,9 @@ from deder_kg_node.update import apply_events, set_task
 class EpisodeKG:
     """g_t for one episode: ``reset(h)`` starts it, ``observe(o_t, a_{t-1})`` returns V(o_t, h; U(...))."""
 
-    def __init__(self, config: KGConfig | None = None) -> None:
+    def __init__(self, config: KGConfig | None = None, search_memory: bool = True) -> None:
         self.config = config or KGConfig()
+        self.search_memory = search_memory  # False: the guard leaves out needless revisits (tests of its other rules)
         self.kg = EmbodiedKG(self.config.max_triples)
         self.task = ""
         self.futile: set[str] = set()
@@ -73,7 +74,8 @@ class EpisodeKG:
         if self._undo:
             self.futile.add(self._undo)
         self._explored |= looked_into(self.kg.triples())
-        self.futile |= self.needless_revisits()
+        if self.search_memory:
+            self.futile |= self.needless_revisits()
         return retrieve_with_config(self.kg, observation, self.task, self.config)
 
     def needless_revisits(self) -> set[str]:

@@ -20,9 +20,8 @@ import re
 from collections.abc import Collection, Iterable, Sequence
 
 from deder_msgs_py.grounding import ground_task
-from deder_msgs_py.plans import PLAN_GRAMMAR
+from deder_msgs_py.plans import PLAN_GRAMMAR, SLICERS
 
-from deder_kg_node.affordance import SLICERS
 from deder_kg_node.names import type_of
 
 #: The receptacles Table A.6's Heat/Cool/Clean plans name (their fixed second argument).

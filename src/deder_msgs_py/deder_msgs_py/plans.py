@@ -23,6 +23,10 @@ PLAN_GRAMMAR: dict[str, tuple[str, ...]] = {
 }
 
 
+#: What SliceObject needs in hand (ALFRED's knives).
+SLICERS = ("Knife", "ButterKnife")
+
+
 def admissible_plans(entities: Iterable[str]) -> list[str]:
     """Every grammatical plan whose arguments are entities of the KG (object ≠ receptacle)."""
     names = sorted({e.strip() for e in entities if e and e.strip() and " " not in e.strip()})

@@ -33,13 +33,13 @@ from __future__ import annotations
 import re
 from collections.abc import Collection, Iterable, Sequence
 
+from deder_msgs_py.plans import SLICERS
 from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
 GOAL = QUERY_NAMES.index("goal")
 SUBGOAL = QUERY_NAMES.index("subgoal")
 _CHECKED = (re.compile(r"put \S+ in \S+"), re.compile(r"turn on \S+"))
 _STATES = {"clean": "clean", "heat": "hot", "hot": "hot", "cool": "cool"}
-SLICERS = ("knife", "butterknife")  # what a sliced goal has the agent pick up to slice with
 
 # ALFWorld's goal templates as patterns over the normalised goal text, the more specific first (``put a hot
 # x in y`` before ``put a x in y``; ``put sliced x in y`` before the movable ``put x m in y``). Named
@@ -126,7 +126,7 @@ def goal_objects(goal: str) -> frozenset[str] | None:
     if matched is None:
         return None
     _, g = matched
-    objects = {g["o"], *([g["m"]] if g.get("m") else []), *(SLICERS if g.get("sl") else ())}
+    objects = {g["o"], *([g["m"]] if g.get("m") else []), *(k.lower() for k in SLICERS if g.get("sl"))}
     return frozenset(objects)
 
 
