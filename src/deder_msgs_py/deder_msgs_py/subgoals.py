@@ -1,5 +1,5 @@
-"""The affordance of Φ_R's goal: End only once the KG shows Φ_R's sub-goal and goal rationales done, and
-no pickup of an object the goal does not use. Plain logic, no rclpy.
+"""The affordance of the goal: End only once the KG shows Φ_R's sub-goal and the goal done, and the plans
+on objects only as the goal calls for them. Plain logic, no rclpy.
 
 Two End checks, both on what Φ_R itself wrote, so they work the same for a templated goal and a human
 instruction (Φ_R answers the goal query with the templated goal either way):
@@ -18,9 +18,10 @@ instruction (Φ_R answers the goal query with the templated goal either way):
 
 Any other text leaves ``End`` as it was. A templated goal also names what the agent picks up
 (``goal_objects``: the object, the movable receptacle, a slicer for a sliced goal) and where each goes
-(``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject`` and every ``PutObject``
-of those elsewhere; ``goal_afford`` applies the End checks and these, on the task itself when it is a
-goal template and on Φ_R's goal rationale otherwise. Not in the paper: the simulator, like ALFWorld, wins an episode the
+(``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject``, every ``PutObject`` of
+those elsewhere (and the object's before its state and slicing show), and any heat, cool, clean, slice
+or toggle the goal does not ask for; ``goal_afford`` applies the End checks and these, on the task
+itself when it is a goal template and on Φ_R's goal rationale otherwise. Not in the paper: the simulator, like ALFWorld, wins an episode the
 moment its goal holds, so an End written before that only ends the episode early; on a robot End is the
 agent's own "done", and these checks keep it from declaring done on what it has not seen.
 
