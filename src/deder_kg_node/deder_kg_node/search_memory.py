@@ -54,11 +54,14 @@ def needless_revisits(triples: Sequence[Sequence[str]], explored: Collection[str
     held = {type_of(o) for s, r, o in triples if s == "Agent" and r == "Holding"}
     if held & set(SLICERS):
         return set()
-    instances: dict[str, set[str]] = {}
+    instances: dict[str, set[str]] = {}  # receptacle type -> its instances other than the one here
+    room_types = set()
     for s, r, o in triples:
-        if s == "Room" and r == "Has" and o not in at:
-            instances.setdefault(type_of(o), set()).add(o)
-    if held and not set(named) & {type_of(o) for s, r, o in triples if s == "Room" and r == "Has"}:
+        if s == "Room" and r == "Has":
+            room_types.add(type_of(o))
+            if o not in at:
+                instances.setdefault(type_of(o), set()).add(o)
+    if held and not set(named) & room_types:
         return set()  # carrying something for a task that names no receptacle here: any place may be the one
     wanted_at = {o for s, r, o in triples if r in ("In", "On") and s != "Agent" and type_of(s) in named}
     out = set()

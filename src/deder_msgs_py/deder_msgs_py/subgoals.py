@@ -124,11 +124,11 @@ def goal_objects(goal: str) -> frozenset[str] | None:
     """What a templated goal has the agent pick up, lower case: the object, the movable receptacle, and
     for a sliced goal the slicers (``SLICERS``); None for a goal text that matches no template."""
     matched = _goal_match(goal)
-    if matched is None:
-        return None
-    _, g = matched
-    objects = {g["o"], *([g["m"]] if g.get("m") else []), *(k.lower() for k in SLICERS if g.get("sl"))}
-    return frozenset(objects)
+    return None if matched is None else _objects(matched[1])
+
+
+def _objects(g: dict[str, str]) -> frozenset[str]:
+    return frozenset({g["o"], *([g["m"]] if g.get("m") else []), *(k.lower() for k in SLICERS if g.get("sl"))})
 
 
 def shows_done(subgoal: str, achieved: Collection[str]) -> bool:
@@ -164,9 +164,10 @@ def goal_places(goal: str) -> dict[str, frozenset[str]] | None:
     receptacle (movable goals) or the target, the movable receptacle into the target, and the object of
     a ``look at`` goal nowhere; None for a goal text that matches no template."""
     matched = _goal_match(goal)
-    if matched is None:
-        return None
-    kind, g = matched
+    return None if matched is None else _places(*matched)
+
+
+def _places(kind: str, g: dict[str, str]) -> dict[str, frozenset[str]]:
     if kind == "look":
         return {g["o"]: frozenset()}
     if kind == "movable":
@@ -192,7 +193,7 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     if matched is None:
         return list(afford)
     kind, g = matched
-    wanted, places = goal_objects(rationales[GOAL]), goal_places(rationales[GOAL])
+    wanted, places = _objects(g), _places(kind, g)
     o, state = g["o"], _STATES.get(g.get("s") or "")
     ready = {f"{o} is {state}"} if state else set()
     if g.get("sl"):
