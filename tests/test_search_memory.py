@@ -88,3 +88,20 @@ def test_no_plan_of_the_expert_is_a_needless_revisit(seed: int) -> None:
             assert row["plan"] not in kg.futile, (task.task_id, row["step"], row["plan"], sorted(kg.futile))
             ruled_out += bool(revisits)
     assert ruled_out >= 1
+
+
+@pytest.mark.parametrize("search_memory", [True, False])
+def test_the_switch_reaches_the_in_process_kg_stage(search_memory: bool) -> None:
+    """``deder eval/games --search-memory off`` builds its policies' KG stage with the memory off: the same
+    searched drawers, and only with it on does the step's avoid set name the way back."""
+    from deder_training.evaluation.deder_policy import deder_kg_factory
+
+    task = "put some pen on desk."
+    kg_fn = deder_kg_factory(KGConfig(encoder="lexical"), search_memory=search_memory)()
+    kg_fn(task, None, f"{ROOM}\n\nYour task is to: {task}")
+    for plan, observation in (("GotoLocation Drawer", "You arrive at loc 3. The drawer 1 is closed."),
+                              ("OpenObject Drawer", "You open the drawer 1. The drawer 1 is open. In it, you see nothing."),
+                              ("GotoLocation Drawer", "You arrive at loc 4. The drawer 2 is closed."),
+                              ("OpenObject Drawer", "You open the drawer 2. The drawer 2 is open. In it, you see nothing.")):
+        step = kg_fn(task, plan, observation)
+    assert ("GotoLocation Drawer" in step.avoid) is search_memory

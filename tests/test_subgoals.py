@@ -132,10 +132,18 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     # with the KG's facts, the apple goes into the fridge only once it shows hot and sliced
     assert "PutObject Apple Fridge" not in afford_goal_objects(steps, heat, {"apple is hot"})
     assert "PutObject Apple Fridge" in afford_goal_objects(steps, heat, {"apple is hot", "apple is sliced"})
+    # what already lies where the goal puts it stays there: the first of two pens, a mug on its shelf; an
+    # apple in the fridge still comes out while the KG does not show it hot and sliced
+    two = ["put two pen in drawer", *look[1:]]
+    assert afford_goal_objects(["PickupObject Pen Drawer", "PickupObject Pen Desk"], two) == ["PickupObject Pen Desk"]
+    assert afford_goal_objects(["PickupObject Mug Shelf", "PickupObject Pencil Shelf"], movable) == [
+        "PickupObject Pencil Shelf"]
+    assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is hot"}) == ["PickupObject Apple Fridge"]
+    assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is hot", "apple is sliced"}) == []
     assert afford_goal_objects(afford, ["tidy the room", *look[1:]]) == afford
     assert afford_goal_objects(afford, look[:0]) == afford and afford_goal_objects(None, look) is None
     # a templated task is the goal, whatever Φ_R wrote; a human instruction leaves Φ_R's goal rationale
-    wrong = ["put a creditcard in sofa", *look[1:]]
+    wrong = ["put a creditcard in desk", *look[1:]]
     assert goal_afford(afford, wrong, None, "look at keychain under the floorlamp.") == afford_goal_objects(afford, look)
     assert goal_afford(afford, wrong, None, "Grab the keys and turn on the lamp") == [
         "PickupObject CreditCard Sofa", "GotoLocation Desk", "End"]

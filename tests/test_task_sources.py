@@ -71,8 +71,14 @@ def test_deder_data_build_tasks_alfred_writes_d_exp_with_human_descriptions(tmp_
     assert len(by_episode) == 6  # 3 trials x (templated + 1 human)
     human = [eps for eps in by_episode.values() if "#human" in eps[0]["task_id"]]
     assert len(human) == 3
+    templated = {eps[0]["task_id"]: eps[0]["task"] for eps in by_episode.values() if "#human" not in eps[0]["task_id"]}
     for eps in human:
         assert eps[-1]["plan"] == "End" and f"Your task is to: {eps[0]['task']}" in eps[0]["observation"]
+        # the oracle's goal is the trial's templated goal, not the annotator's words
+        own = templated[eps[0]["task_id"].split("#human")[0]]
+        assert {r["oracle"]["goal_text"] for r in eps} == {own.rstrip(".")} != {eps[0]["task"].rstrip(".")}
+    assert all(r["oracle"]["goal_text"] == r["task"].rstrip(".") for eps in by_episode.values() for r in eps
+               if "#human" not in r["task_id"])
     manifest = json.loads((tmp_path / "expert" / "manifest.json").read_text())
     assert manifest["config"]["source"] == "alfred"
     bad = subprocess.run([str(deder), "data", "build", "--out", str(tmp_path), "--tasks", "alfred:/no/such"],

@@ -90,7 +90,7 @@ class KgNode(Node):
         if problem:
             self.health.reject(source, problem)
             return problem
-        self._count(self.server.begin(task, self.config()))
+        self._count(self.server.begin(task, self.config(), self.params["search_memory"]))
         self.health.extra["episode"] = str(self.episode)
         self.health.publish()  # an immediate report tells drivers the episode has started
         self.tasks.wake()  # a running goal of the previous episode is superseded

@@ -7,7 +7,7 @@ import hashlib
 from dataclasses import replace
 from pathlib import Path
 
-from deder_ros_common.param_spec import ParamSpec, positive_float, positive_int
+from deder_ros_common.param_spec import ParamSpec, boolean, positive_float, positive_int
 
 from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from deder_kg_node.retrieval import DEFAULT_DELTA
@@ -22,6 +22,9 @@ PARAMETERS = {
     "max_episode_steps": ParamSpec(50, positive_int, "plans a /deder/run_task goal issues at most when it sets no max_steps"),
     "outcome_grace_s": ParamSpec(2.0, positive_float,
                                  "after End or the last allowed plan, how long a /deder/run_task goal waits for /deder/report_outcome"),
+    "search_memory": ParamSpec(True, boolean,
+                               "the guard's search memory: KnowledgeGraph.avoid also names the GotoLocation plans that "
+                               "can only go back to receptacles looked into for nothing the task names (from the next episode on)"),
 }
 
 

@@ -31,10 +31,11 @@ class StepServer:
         self.task = ""
         self.graph: EpisodeKG | None = None
 
-    def begin(self, task: str, config: KGConfig) -> list[Drop]:
-        """A new episode: an empty graph for ``task``, step 0, no previous plan."""
+    def begin(self, task: str, config: KGConfig, search_memory: bool = True) -> list[Drop]:
+        """A new episode: an empty graph for ``task``, step 0, no previous plan (``search_memory``: as
+        EpisodeKG's)."""
         self.task = task
-        self.graph = EpisodeKG(config)
+        self.graph = EpisodeKG(config, search_memory)
         self.graph.reset(task)
         return self.steps.begin()
 

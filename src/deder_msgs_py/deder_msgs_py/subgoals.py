@@ -2,7 +2,7 @@
 on objects only as the goal calls for them. Plain logic, no rclpy.
 
 Two End checks, both on what Φ_R itself wrote, so they work the same for a templated goal and a human
-instruction (Φ_R answers the goal query with the templated goal either way):
+instruction (the oracle answers the goal query with the goal's template either way, so Φ_R learns to):
 
 * **The sub-goal.** Every task of the oracle's sub-goal vocabulary (``QUERIES``' sub-goal rationale) ends
   with one of two forms: ``put X in Y`` (an X in or on a Y) and ``turn on L`` (the lamp L on). While Φ_R
@@ -18,8 +18,8 @@ instruction (Φ_R answers the goal query with the templated goal either way):
 
 Any other text leaves ``End`` as it was. A templated goal also names what the agent picks up
 (``goal_objects``: the object, the movable receptacle, a slicer for a sliced goal) and where each goes
-(``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject``, every ``PutObject`` of
-those elsewhere (and the object's before its state and slicing show), and any heat, cool, clean, slice
+(``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject`` and the pickup of what
+already lies where it goes, every ``PutObject`` of those elsewhere (and the object's before its state and slicing show), and any heat, cool, clean, slice
 or toggle the goal does not ask for; ``goal_afford`` applies the End checks and these, on the task
 itself when it is a goal template and on Φ_R's goal rationale otherwise. Not in the paper: the simulator, like ALFWorld, wins an episode the
 moment its goal holds, so an End written before that only ends the episode early; on a robot End is the
@@ -181,7 +181,9 @@ _STATE_VERBS = {"HeatObject": "hot", "CoolObject": "cool", "CleanObject": "clean
 def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str],
                         achieved: Collection[str] | None = None) -> list[str] | None:
     """``afford`` without the plans on objects that the templated goal rationale of ``rationales`` does not
-    call for: ``PickupObject X R`` of an X it does not name (``goal_objects``); ``PutObject X R`` of an X
+    call for: ``PickupObject X R`` of an X it does not name (``goal_objects``), or of an X already where
+    the goal puts it (the first pen of ``put two pen in drawer`` back out of the drawer) unless the goal
+    still asks for a state or a slicing the KG does not show; ``PutObject X R`` of an X
     it names somewhere else than where it goes (``goal_places``; what it does not name may be put down
     anywhere), and, with ``achieved``, the goal object's put before the KG shows the state or the slicing
     the goal asks for; a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
@@ -199,11 +201,16 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     if g.get("sl"):
         ready.add(f"{o} is sliced")
 
+    def settled(x: str) -> bool:
+        """Whether an X lying where the goal puts it is done with: the movable receptacle always, the object
+        once the KG shows the state and slicing the goal asks for (with none asked, at once)."""
+        return x != o or not ready or (achieved is not None and ready <= set(achieved))
+
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
         x = args[0].lower() if args else ""
         if verb == "PickupObject":
-            return x in wanted
+            return x in wanted and not (len(args) == 2 and args[1].lower() in places.get(x, ()) and settled(x))
         if verb == "PutObject" and len(args) == 2 and x in places:
             if x == o and achieved is not None and not ready <= set(achieved):
                 return False

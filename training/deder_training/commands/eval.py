@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a "
                         "cycle, never End unless Φ_R's next-action rationale says so); off is the paper's "
                         "plain beam argmax (default: the checkpoint's setting, on)")
-    add_afford_flag(p)
+    add_rule_flags(p)
     p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default 50)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     add_scale_out_flags(p)
@@ -82,17 +82,26 @@ def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
     shard = parse_shard(args.shard) if args.shard else None
     guard = None if args.guard is None else args.guard == "on"
     builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard,
-                                afford=args.afford == "on")
+                                afford=args.afford == "on", search_memory=args.search_memory == "on")
     factory = builder()  # loaded here even with workers, so that a bad policy fails at once
     return (factory if args.workers == 1 else None), {"workers": args.workers, "shard": shard, "builder": builder}
 
 
-def add_afford_flag(p: argparse.ArgumentParser) -> None:
-    """``--afford on|off`` (deder eval and deder games)."""
+def add_rule_flags(p: argparse.ArgumentParser) -> None:
+    """``--afford on|off`` and ``--search-memory on|off`` (deder eval and deder games)."""
     p.add_argument("--afford", choices=("on", "off"), default="on",
                    help="with --constrained, Φ_P writes only the plans the KG affords now (what is where, where "
                         "the agent is, what it holds; not in the paper); off: any grammatical plan over the "
                         "KG's objects (default: on)")
+    p.add_argument("--search-memory", choices=("on", "off"), default="on",
+                   help="the guard's search memory: no GotoLocation that can only go back to receptacles already "
+                        "looked into for nothing the task names (not in the paper; default: on)")
+
+
+def rule_config(args: argparse.Namespace) -> dict:
+    """The run-time rules switched off, for results.json (nothing when both are on, as before the switches)."""
+    return {**({"afford": False} if args.afford == "off" else {}),
+            **({"search_memory": False} if args.search_memory == "off" else {})}
 
 
 def run_merge(args: argparse.Namespace) -> int:
@@ -126,7 +135,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.limit:
         cats = {k: spread_subset(v, args.limit) for k, v in cats.items()}
     config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained,
-              "guard": args.guard or "checkpoint"}
+              "guard": args.guard or "checkpoint", **rule_config(args)}
     evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config, **scale)
     if not args.shard:
         print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from deder_training.arg_types import distinct, positive_int
-from deder_training.commands.eval import add_afford_flag, add_scale_out_flags, policy_and_scale_out
+from deder_training.commands.eval import add_rule_flags, add_scale_out_flags, policy_and_scale_out, rule_config
 
 DESCRIPTION = """\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
     p.add_argument("--guard", choices=("on", "off"),
                    help="Φ_P's no-progress guard; off is the paper's plain beam argmax (default: the checkpoint's, on)")
-    add_afford_flag(p)
+    add_rule_flags(p)
     p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default: ALFWorld's 50)")
     p.add_argument("--out", type=Path, default=Path("games_out"), help="output folder (default: %(default)s)")
     add_scale_out_flags(p)
@@ -44,6 +44,6 @@ def run(args: argparse.Namespace) -> int:
     factory, scale = policy_and_scale_out(args)  # a bad policy fails here, before any game is loaded
     evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), args.max_steps,
                    {"policy": args.policy, "constrained": args.constrained, "guard": args.guard or "checkpoint",
-                    **({"afford": False} if args.afford == "off" else {})},
+                    **rule_config(args)},
                    **scale)
     return 0

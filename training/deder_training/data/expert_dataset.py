@@ -26,7 +26,7 @@ from deder_training.data.expert_belief import name_type
 from deder_training.data.task_io import write_tasks
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.lockstep import run_lockstep
-from deder_training.sim.procgen import generate_tasks
+from deder_training.sim.procgen import describe_goal, generate_tasks, template_count
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import Task
 
@@ -54,6 +54,17 @@ def code_version() -> str:
     return f"{__version__}+{rev}" if rev else __version__
 
 
+def goal_text(task: Task) -> str:
+    """The goal in ALFWorld's templated words: the task description when it is one of its goal's templates,
+    else the goal's first template. A human instruction (``Move two credit cards to the seat of a chair``)
+    gets the goal it stands for (``put two creditcard in armchair``), so the goal rationale says what is to
+    be done in the same words for every task, and the run-time goal rules (``deder_msgs_py.subgoals``) can
+    read it whoever wrote the task."""
+    own = task.description.strip().rstrip(".")
+    templates = {describe_goal(task.goal, v).rstrip(".") for v in range(template_count(task.goal))}
+    return own if own.lower() in templates else describe_goal(task.goal).rstrip(".")
+
+
 def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
     """The ground-truth dict of one transition (read only by the oracle teacher)."""
     w, intent = env.state, expert.last
@@ -76,7 +87,7 @@ def _oracle(env: AlfredEnv, expert: RuleExpert, task: Task) -> dict:
     if len(words) == 3:  # an object-and-receptacle plan acts on exactly its own arguments
         target_object, target_receptacle = words[1], words[2]
     return {
-        "goal_text": task.description.rstrip("."), "location": here, "holding": holding,
+        "goal_text": goal_text(task), "location": here, "holding": holding,
         "relevant": [list(r) for r in sorted(relevant)], "subgoal": intent.subgoal, "remaining": intent.remaining,
         "target_object": target_object, "target_receptacle": target_receptacle,
         "action_type": intent.plan.split()[0] if intent.plan else "",

@@ -70,16 +70,16 @@ def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities:
     return planner.generate(list(rationales), entities, avoid, afford=goal_afford(afford, rationales, achieved, task))
 
 
-def deder_kg_factory(config=None) -> KgFactory:
+def deder_kg_factory(config=None, search_memory: bool = True) -> KgFactory:
     """Per-episode subgraph functions over deder_kg_node's ``EpisodeKG`` (U = update_graph, V = retrieve):
-    the same KG stage KgNode runs and the pipeline trained on."""
+    the same KG stage KgNode runs and the pipeline trained on (``search_memory``: as EpisodeKG's)."""
     from deder_kg_node.episode import EpisodeKG
     from deder_kg_node.graph import KGConfig
 
     cfg = config or KGConfig()
 
     def factory() -> SubgraphFn:
-        kg = EpisodeKG(cfg)
+        kg = EpisodeKG(cfg, search_memory)
 
         def subgraph(task: str, last_plan: str | None, observation: str) -> Retrieved:
             if kg.task != task:  # the first observation of an episode
