@@ -63,6 +63,11 @@ def test_the_affordance_rules_out_what_the_kg_says_cannot_work() -> None:
     plans = ["PickupObject Apple CounterTop", "PickupObject Apple Fridge", "PutObject Apple Fridge",
              "GotoLocation Fridge", "GotoLocation CounterTop", "OpenObject Fridge", "End"]
     assert affordable(plans, triples) == ["PickupObject Apple CounterTop", "GotoLocation Fridge", "End"]
+    # what lies on another countertop is not at hand at this one
+    two = [("Agent", "At", "CounterTop 1"), ("Apple 1", "On", "CounterTop 2"), ("DeskLamp 1", "On", "CounterTop 2"),
+           ("Room", "Has", "CounterTop 1"), ("Room", "Has", "CounterTop 2")]
+    assert affordable(["PickupObject Apple CounterTop", "ToggleObject DeskLamp", "GotoLocation CounterTop"], two) == [
+        "GotoLocation CounterTop"]
     holding = [("Agent", "At", "Fridge 1"), ("Agent", "Holding", "Apple 1"), ("Fridge 1", "Is", "Closed")]
     assert affordable(["PickupObject Apple CounterTop", "CoolObject Apple Fridge", "OpenObject Fridge",
                        "PutObject Apple Fridge"], holding) == ["CoolObject Apple Fridge", "OpenObject Fridge",

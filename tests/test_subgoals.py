@@ -33,7 +33,7 @@ def _rationales(subgoal: str, goal: str = "free text of a goal") -> list[str]:
 def test_the_triples_name_the_sub_goals_they_show_done() -> None:
     done = achieved_subgoals(TRIPLES)
     assert done == {"put egg in fridge", "put apple in countertop", "put two apple in countertop",
-                    "turn on floorlamp", "fridge is open"}
+                    "turn on floorlamp", "fridge is open", "near apple"}  # the apples lie where the agent is
     assert shows_done("put Egg in  Fridge", done) and not shows_done("put egg in countertop", done)
     assert not shows_done("turn on desklamp", done) and shows_done("turn on floorlamp", done)
     for unchecked in ("heat egg", "pick up egg", "", "put down knife", "free text of a teacher"):
@@ -57,8 +57,8 @@ def test_end_leaves_the_afforded_plans_while_the_sub_goal_is_not_shown() -> None
     ("put some pen on desk", {"put pen in desk"}),
     ("put two apple in fridge", {"put two apple in fridge"}),
     ("find two sliced bread and put them in countertop.", {"put two bread in countertop", "bread is sliced"}),
-    ("examine the keychain with the floorlamp", {"holding keychain", "turn on floorlamp"}),
-    ("look at sliced apple under the desklamp", {"holding apple", "turn on desklamp", "apple is sliced"}),
+    ("examine the keychain with the floorlamp", {"holding keychain", "turn on floorlamp", "near floorlamp"}),
+    ("look at sliced apple under the desklamp", {"holding apple", "turn on desklamp", "near desklamp", "apple is sliced"}),
     ("heat some egg and put it in countertop", {"egg is hot", "put egg in countertop"}),
     ("put a hot slice of potato in sinkbasin", {"potato is hot", "potato is sliced", "put potato in sinkbasin"}),
     ("put a clean cloth in countertop", {"cloth is clean", "put cloth in countertop"}),
@@ -100,6 +100,11 @@ def test_end_waits_for_every_condition_of_the_goal() -> None:
     two = "put two apple in countertop"
     assert shows_goal(two, achieved_subgoals(TRIPLES))
     assert not shows_goal(two, achieved_subgoals([("Apple", "On", "CounterTop")]))
+    # a look goal wants the lamp on where the agent stands, holding the object
+    look = "look at book under the desklamp"
+    lit = [("Agent", "Holding", "Book"), ("DeskLamp", "Is", "On"), ("DeskLamp", "On", "SideTable")]
+    assert not shows_goal(look, achieved_subgoals([*lit, ("Agent", "At", "DiningTable")]))
+    assert shows_goal(look, achieved_subgoals([*lit, ("Agent", "At", "SideTable")]))
 
 
 def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
@@ -132,10 +137,11 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     # with the KG's facts, the apple goes into the fridge only once it shows hot and sliced
     assert "PutObject Apple Fridge" not in afford_goal_objects(steps, heat, {"apple is hot"})
     assert "PutObject Apple Fridge" in afford_goal_objects(steps, heat, {"apple is hot", "apple is sliced"})
-    # what already lies where the goal puts it stays there: the first of two pens, a mug on its shelf; an
-    # apple in the fridge still comes out while the KG does not show it hot and sliced
+    # what already lies where the goal puts it stays there: a mug on its shelf; an apple in the fridge still
+    # comes out while the KG does not show it hot and sliced; a pen in a drawer may have to join the other
     two = ["put two pen in drawer", *look[1:]]
-    assert afford_goal_objects(["PickupObject Pen Drawer", "PickupObject Pen Desk"], two) == ["PickupObject Pen Desk"]
+    assert afford_goal_objects(["PickupObject Pen Drawer", "PickupObject Pen Desk"], two) == [
+        "PickupObject Pen Drawer", "PickupObject Pen Desk"]
     assert afford_goal_objects(["PickupObject Mug Shelf", "PickupObject Pencil Shelf"], movable) == [
         "PickupObject Pencil Shelf"]
     assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is hot"}) == ["PickupObject Apple Fridge"]

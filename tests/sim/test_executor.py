@@ -59,6 +59,23 @@ def test_goto_prefers_receptacle_where_the_target_was_last_seen():
     assert env.step("GotoLocation Shelf").command == "go to shelf 3"  # where the book was seen
 
 
+def test_a_state_goals_object_on_its_target_is_still_to_fetch():
+    """For ``put a clean butterknife in countertop`` a dirty butter knife on a countertop is not in place:
+    GotoLocation goes back to the countertop where one was seen, not to the lowest-numbered one."""
+    objects = (R("CounterTop_1", "CounterTop"), R("CounterTop_2", "CounterTop"), R("SinkBasin_1", "SinkBasin"),
+               O("ButterKnife_1", "ButterKnife", "CounterTop_1"))
+    env = AlfredEnv(make_task("pick_clean_then_place_in_recep", "ButterKnife", "CounterTop", objects=objects))
+    env.reset()
+    assert name(env, "CounterTop_1") == "countertop 2"
+    assert [env.step("GotoLocation CounterTop").command for _ in range(2)] == ["go to countertop 1", "go to countertop 2"]
+    env.step("GotoLocation SinkBasin")
+    assert env.step("GotoLocation CounterTop").command == "go to countertop 2"  # where the knife lies
+    env.step("PickupObject ButterKnife CounterTop")
+    env.step("GotoLocation SinkBasin")
+    assert env.step("CleanObject ButterKnife SinkBasin").accepted
+    assert env.step("GotoLocation CounterTop").accepted and env.step("PutObject ButterKnife CounterTop").won
+
+
 def test_pick_two_puts_the_second_object_where_the_first_is():
     env = new_env("pick_two_obj_and_place", "Mug", "CounterTop")
     for plan in ("GotoLocation DiningTable", "PickupObject Mug DiningTable", "GotoLocation CounterTop",

@@ -16,17 +16,21 @@ from deder_kg_node.names import type_of
 
 
 def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) -> list[str]:
-    """The plans the KG says can succeed now (type-level names, as plans use them)."""
+    """The plans the KG says can succeed now (type-level names, as plans use them). What the agent can
+    pick up, switch on or slice is what lies at the receptacle instance it stands at (since session 19:
+    before, any receptacle of the same type, so a second countertop's butter knife made ``PickupObject
+    ButterKnife CounterTop`` look possible at the first, where it fails)."""
     facts = [(type_of(s), r, type_of(o)) for s, r, o in triples]
     at = {o for s, r, o in facts if s == "Agent" and r == "At"}
     at_instance = {o for s, r, o in triples if s == "Agent" and r == "At"}
     places = {o for s, r, o in triples if (s == "Room" and r == "Has") or r in ("On", "In")}
     elsewhere = {type_of(p) for p in places - at_instance}  # a receptacle type with an instance not here
     held = {o for s, r, o in facts if s == "Agent" and r == "Holding"}
-    placed = {(s, o) for s, r, o in facts if r in ("On", "In")}
+    # what lies in or on the very receptacle the agent stands at (another countertop's knife is not here)
+    placed = {(type_of(s), type_of(o)) for s, r, o in triples if r in ("On", "In") and o in at_instance}
     closed = {s for s, r, o in facts if r == "Is" and o == "Closed"}
     opened = {s for s, r, o in facts if r == "Is" and o == "Open"}
-    here = {s for s, o in placed if o in at}  # objects at the agent's location
+    here = {s for s, _ in placed}  # objects at the agent's location
 
     def ok(plan: str) -> bool:
         verb, *args = plan.split()
@@ -39,7 +43,7 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
         if verb == "CloseObject":
             return args[0] in at and args[0] in opened
         if verb == "PickupObject":
-            return not held and args[1] in at and (args[0], args[1]) in placed
+            return not held and (args[0], args[1]) in placed
         if verb == "PutObject":  # into the receptacle here, or into a movable one standing here (a box)
             return args[0] in held and (args[1] in at or args[1] in here)
         if verb in ("HeatObject", "CoolObject", "CleanObject"):

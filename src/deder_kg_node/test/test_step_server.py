@@ -73,3 +73,12 @@ def test_a_new_episode_starts_an_empty_graph() -> None:
     (out,) = list(server.serve(CONFIG))
     assert (out.episode, out.step, out.task) == (1, 0, "heat some egg and put it in garbagecan.")
     assert not any("apple" in " ".join(t).lower() for t in out.triples)
+
+
+def test_the_search_memory_parameter_reaches_the_episode_graph() -> None:
+    """kg_node's ``search_memory`` parameter: each episode's graph is built with it (on by default)."""
+    server = StepServer(StepSequencer({"max_pending": 8, "plan_timeout_s": 5.0}))
+    server.begin(TASK, CONFIG)
+    assert server.graph.search_memory
+    server.begin(TASK, CONFIG, search_memory=False)
+    assert not server.graph.search_memory

@@ -12,8 +12,9 @@ instruction (the oracle answers the goal query with the goal's template either w
   environment/goal_library``'s ``templates``, plain and sliced, the ones ``deder_training.sim.procgen``
   writes), every condition of that goal must be shown: ``heat some egg and put it in countertop`` needs
   ``Egg Is Hot`` and ``Egg In/On CounterTop``; ``put two X in Y`` a count of at least two (``X On Y x2``);
-  a movable receptacle ``X In M`` and ``M In Y``; ``look at X under the L`` ``Agent Holding X`` and
-  ``L Is On``; a sliced object also ``X Is Sliced``. A goal text that matches no template (a blanked
+  a movable receptacle ``X In M`` and ``M In Y``; ``look at X under the L`` ``Agent Holding X``,
+  ``L Is On`` and L at the agent's receptacle (ALFWorld's goal wants the lamp where the agent
+  stands); a sliced object also ``X Is Sliced``. A goal text that matches no template (a blanked
   slot, free text) is not checked.
 
 Any other text leaves ``End`` as it was. A templated goal also names what the agent picks up
@@ -68,7 +69,10 @@ def _normal(text: str) -> str:
 def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
     """What the triples show done, lower case: ``put x in y`` for every ``X In Y`` or ``X On Y`` (and
     ``put two x in y`` where its count suffix is 2 or more), ``turn on l`` for every ``L Is On``, ``x is
-    s`` for every other ``X Is S`` (hot, cool, clean, sliced, open), ``holding x`` for ``Agent Holding X``."""
+    s`` for every other ``X Is S`` (hot, cool, clean, sliced, open), ``holding x`` for ``Agent Holding X``,
+    ``near x`` for an X in or on the receptacle the agent is at."""
+    triples = list(triples)
+    at = {str(o).lower() for s, r, o in triples if str(s) == "Agent" and str(r) == "At"}
     done = set()
     for subject, relation, obj in triples:
         words = str(obj).split()
@@ -79,6 +83,8 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
         s, r, o = str(subject).lower(), str(relation).lower(), names[0].lower()
         if r in ("in", "on"):
             done.add(f"put {s} in {o}")
+            if o in at:
+                done.add(f"near {s}")
             if count >= 2:
                 done.add(f"put two {s} in {o}")
         elif r == "is":
@@ -110,7 +116,7 @@ def goal_conditions(goal: str) -> frozenset[str] | None:
     if kind == "two":
         needs.add(f"put two {o} in {g['r']}")
     elif kind == "look":
-        needs |= {f"holding {o}", f"turn on {g['l']}"}
+        needs |= {f"holding {o}", f"turn on {g['l']}", f"near {g['l']}"}  # ALFWorld: the lamp where the agent is
     elif kind == "state":
         needs |= {f"{o} is {_STATES[g['s']]}", f"put {o} in {g['r']}"}
     elif kind == "movable":
@@ -182,8 +188,8 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
                         achieved: Collection[str] | None = None) -> list[str] | None:
     """``afford`` without the plans on objects that the templated goal rationale of ``rationales`` does not
     call for: ``PickupObject X R`` of an X it does not name (``goal_objects``), or of an X already where
-    the goal puts it (the first pen of ``put two pen in drawer`` back out of the drawer) unless the goal
-    still asks for a state or a slicing the KG does not show; ``PutObject X R`` of an X
+    the goal puts it (the mug of a movable goal off its shelf, the pencil out of the mug) unless the goal
+    still asks for a state or a slicing the KG does not show (not for two objects); ``PutObject X R`` of an X
     it names somewhere else than where it goes (``goal_places``; what it does not name may be put down
     anywhere), and, with ``achieved``, the goal object's put before the KG shows the state or the slicing
     the goal asks for; a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
@@ -203,7 +209,11 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
 
     def settled(x: str) -> bool:
         """Whether an X lying where the goal puts it is done with: the movable receptacle always, the object
-        once the KG shows the state and slicing the goal asks for (with none asked, at once)."""
+        once the KG shows the state and slicing the goal asks for (with none asked, at once). Not for two
+        objects: the pair must share one receptacle, and the type-level plan cannot tell the countertop the
+        first went to from another countertop whose X has to join it (the expert does that)."""
+        if kind == "two":
+            return False
         return x != o or not ready or (achieved is not None and ready <= set(achieved))
 
     def fits(plan: str) -> bool:

@@ -7,7 +7,8 @@ smallest display number, ``drawer 1`` before ``drawer 2``):
 * ``GotoLocation R`` — (1) holding a goal object and ``R`` is the goal receptacle type: an instance that
   already holds a goal object (pick_two needs both in one), (2) an instance other than the one the agent
   stands at where it last saw a goal-relevant object (target, lamp, movable receptacle, knife for sliced
-  goals) not yet in place, (3) the lowest-numbered instance the agent has not looked into yet, (4) else
+  goals) not yet in place (the goal's object also counts as out of place until it shows the state and
+  slicing the goal asks for), (3) the lowest-numbered instance the agent has not looked into yet, (4) else
   the lowest-numbered one that is not where the agent stands. ``R`` may be an object type, as in ALFRED's
   own plans (``GotoLocation DeskLamp``): the receptacle where the agent last saw one, else where one is.
 * Receptacle arguments of other plans (``OpenObject R``, ``PickupObject O R``, ``PutObject O R``,
@@ -31,6 +32,8 @@ PLAN_ARITY: dict[str, tuple[int, int]] = {  # action -> (min, max) type argument
 }
 _ACTIONS = {a.lower(): a for a in PLAN_ARITY}
 _DEFAULT_TOOL = {"HeatObject": "Microwave", "CoolObject": "Fridge", "CleanObject": "SinkBasin"}
+_GOAL_STATE = {"pick_clean_then_place_in_recep": "clean", "pick_heat_then_place_in_recep": "hot",
+               "pick_cool_then_place_in_recep": "cool"}  # the Entity flag a goal's object must show
 
 
 class PlanError(ValueError):
@@ -97,8 +100,16 @@ class Executor:
         return wanted
 
     def _in_place(self, obj_id: str) -> bool:
-        ents = self.world.entities
-        return any(ents[p].type == self.goal.parent_target for p in ents[obj_id].parents)
+        """In or on a goal receptacle, and for the goal's object in the state and slicing the goal asks for
+        (a dirty butter knife on the counter of ``put a clean butterknife in countertop`` is still to fetch)."""
+        ents, g = self.world.entities, self.goal
+        obj = ents[obj_id]
+        if not any(ents[p].type == g.parent_target for p in obj.parents):
+            return False
+        if obj.type != g.object_target:
+            return True
+        state = _GOAL_STATE.get(g.task_type)
+        return (state is None or getattr(obj, state)) and (not g.object_sliced or obj.sliced)
 
     def _ground_GotoLocation(self, rtype: str) -> str:  # noqa: N802 - named after the plan action
         w, ents = self.world, self.world.entities
