@@ -17,6 +17,7 @@ from deder_msgs_py.subgoals import (
     goal_conditions,
     goal_objects,
     goal_places,
+    named_by,
     shows_done,
     shows_goal,
 )
@@ -151,8 +152,11 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     # a templated task is the goal, whatever Φ_R wrote; a human instruction leaves Φ_R's goal rationale
     wrong = ["put a creditcard in desk", *look[1:]]
     assert goal_afford(afford, wrong, None, "look at keychain under the floorlamp.") == afford_goal_objects(afford, look)
-    assert goal_afford(afford, wrong, None, "Grab the keys and turn on the lamp") == [
-        "PickupObject CreditCard Sofa", "GotoLocation Desk", "End"]
+    assert goal_afford(afford, ["put a keychain in desk", *look[1:]], None, "Grab the keys and turn on the lamp") == [
+        "PickupObject KeyChain Sofa", "GotoLocation Desk", "End"]
+    # a templated goal rationale about an object the instruction does not name is not trusted: no goal rule
+    assert goal_afford(afford, wrong, None, "Grab the keys and turn on the lamp") == afford
+    assert named_by("put a keychain in sofa", "Put the keys on the couch") and named_by("tidy up", "anything")
     # both rules at once: the wrong pickup goes, and End waits for the lamp
     assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa", "GotoLocation Desk"]
 

@@ -243,8 +243,25 @@ def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
 
     The goal is Φ_R's goal rationale, or ``task`` itself when the task is one of the goal templates (an
     ALFWorld templated goal says exactly what is to be done; a human instruction does not, and Φ_R's
-    rationale stands in for it)."""
-    if task is not None and len(rationales) > GOAL and _goal_match(task) is not None:
-        rationales = [*rationales]
-        rationales[GOAL] = task
+    rationale stands in for it). A rationale whose object the instruction's words do not name
+    (``named_by``: ``put a keychain in sofa`` for ``Place a newspaper on a couch``) is not trusted: no
+    goal rule applies then, as for free text."""
+    if task is not None and len(rationales) > GOAL:
+        if _goal_match(task) is not None:
+            rationales = [*rationales]
+            rationales[GOAL] = task
+        elif not named_by(rationales[GOAL], task):
+            rationales = [*rationales]
+            rationales[GOAL] = ""  # a goal about something the instruction does not name: no goal rule
     return afford_end(afford_goal_objects(afford, rationales, achieved), rationales, achieved)
+
+
+def named_by(goal: str, task: str) -> bool:
+    """Whether the object of the templated ``goal`` is one the words of ``task`` may name
+    (``deder_msgs_py.grounding.ground_task``; ``keys`` names KeyChain); True for a goal of no template."""
+    matched = _goal_match(goal)
+    if matched is None:
+        return True
+    from deder_msgs_py.grounding import ground_task
+
+    return matched[1]["o"] in {t.lower() for t in ground_task(task)}
