@@ -220,8 +220,9 @@ def test_no_progress_guard_skips_a_plan_that_changed_nothing(trained, rows) -> N
     assert guarded and guarded != plain
     assert planner.generate(rationales, None, {"not the plan"}) == plain  # avoiding anything else: no change
     planner.config.avoid_futile_repeat = False
-    try:
-        assert planner.generate(rationales, None, {plain}) == plain
+    try:  # guard off: the plain beam argmax (End included), whatever is avoided
+        argmax = planner.generate(rationales)
+        assert planner.generate(rationales, None, {argmax}) == argmax
     finally:
         planner.config.avoid_futile_repeat = True
 
