@@ -17,7 +17,7 @@ from deder_msgs_py.subgoals import (
     goal_conditions,
     goal_objects,
     goal_places,
-    named_by,
+    ground_goal,
     shows_done,
     shows_goal,
 )
@@ -154,11 +154,47 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     assert goal_afford(afford, wrong, None, "look at keychain under the floorlamp.") == afford_goal_objects(afford, look)
     assert goal_afford(afford, ["put a keychain in desk", *look[1:]], None, "Grab the keys and turn on the lamp") == [
         "PickupObject KeyChain Sofa", "GotoLocation Desk", "End"]
-    # a templated goal rationale about an object the instruction does not name is not trusted: no goal rule
-    assert goal_afford(afford, wrong, None, "Grab the keys and turn on the lamp") == afford
-    assert named_by("put a keychain in sofa", "Put the keys on the couch") and named_by("tidy up", "anything")
+    # a templated goal rationale about an object the instruction does not name is about the one it names
+    assert goal_afford(afford, wrong, None, "Grab the keys and turn on the lamp") == goal_afford(
+        afford, ["put a keychain in desk", *look[1:]], None, "Grab the keys and turn on the lamp")
+    # ... and when the instruction names nothing carriable, no goal rule applies
+    assert goal_afford(afford, wrong, None, "Turn on the lamp by the desk") == afford
     # both rules at once: the wrong pickup goes, and End waits for the lamp
     assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa", "GotoLocation Desk"]
+
+
+@pytest.mark.parametrize(("goal", "task", "grounded"), [
+    ("put a keychain in sofa", "Put the keys on the couch", "put a keychain in sofa"),  # named: kept
+    ("put a keychain in sofa", "Place a newspaper on a couch", "put a newspaper in sofa"),
+    ("heat some egg and put it in countertop.", "Put a heated potato on the counter",
+     "put a hot potato in countertop"),  # a changed goal is written in its template's first form
+    ("put two cd in drawer", "Move two pencils from the desk to the drawer", "put two pencil in drawer"),
+    # the receptacle, the movable receptacle and the lamp are never the object, nor are static receptacles
+    ("put pencil in a mug and then put them in desk", "Put a mug with a pen in it on the desk",
+     "put pen in a mug and then put them in desk"),
+    ("look at cd under the desklamp", "Turn on the desk lamp while holding a watch", "look at watch under the desklamp"),
+    # the state the words name, and a plain put becomes a state goal when they name one
+    ("put a hot egg in microwave", "Put a cold egg in the microwave.", "put a cool egg in microwave"),
+    ("put a apple in diningtable", "Put a heated apple on the table.", "put a hot apple in diningtable"),
+    ("put a hot potato in countertop", "Heat and chill a potato.", "put a hot potato in countertop"),  # two: Φ_R's
+    # the receptacle the words put the object to, not the one it comes from, nor one that says where
+    ("put a cellphone in dresser", "Take the blue cell phone from the dresser, put it on the bed",
+     "put a cellphone in bed"),
+    ("put two cd in shelf", "Move two CDs to the bottom drawer of the desk.", "put two cd in drawer"),
+    ("put a cool plate in diningtable", "Chill the plate, then store it in the cabinet under the sink.",
+     "put a cool plate in cabinet"),
+    ("put a cellphone in dresser", "Put the phone on the dresser", "put a cellphone in dresser"),  # agrees: kept
+    # a slice only when the words ask for one; two when they count two
+    ("put a cool slice of lettuce in countertop", "Place a chilled head of lettuce on a counter.",
+     "put a cool lettuce in countertop"),
+    ("put a hot slice of bread in fridge", "Put a cooked slice of bread in the fridge.",
+     "put a hot slice of bread in fridge"),
+    ("put a cellphone in armchair", "Put both phones on the chair", "put two cellphone in armchair"),
+    ("put a apple in fridge", "Open the fridge and close the microwave", ""),  # nothing carriable: no goal
+    ("tidy up the room", "Place a newspaper on a couch", "tidy up the room"),  # no template: as it is
+])
+def test_a_goal_rationale_is_grounded_on_what_the_instruction_says(goal: str, task: str, grounded: str) -> None:
+    assert ground_goal(goal, task) == grounded
 
 
 def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> None:

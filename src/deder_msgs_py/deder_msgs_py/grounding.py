@@ -62,7 +62,39 @@ def alfred_types() -> tuple[str, ...]:
         return tuple(sorted({t for types in ALIASES.values() for t in types}))
 
 
-def _words(text: str) -> list[str]:
+# ALFRED's receptacles that are never picked up (``alfworld`` wheel, ``gen/constants.py``
+# ``STATIC_RECEPTACLES``), and its lamps: what a goal's object can never be.
+_STATIC_RECEPTACLES = (
+    "ArmChair", "Bathtub", "BathtubBasin", "Bed", "Cabinet", "Cart", "CoffeeMachine", "CoffeeTable", "CounterTop",
+    "Desk", "DiningTable", "Drawer", "Dresser", "Fridge", "GarbageCan", "HandTowelHolder", "LaundryHamper",
+    "Microwave", "Ottoman", "PaintingHanger", "Safe", "Shelf", "SideTable", "Sink", "SinkBasin", "Sofa",
+    "StoveBurner", "Toaster", "Toilet", "ToiletPaperHanger", "TowelHolder", "TVStand",
+)
+LAMPS = ("DeskLamp", "FloorLamp")
+# the receptacles that are carried too (``MOVABLE_RECEPTACLES``)
+MOVABLE_RECEPTACLES = ("Bowl", "Box", "Cup", "Mug", "Pan", "Plate", "Pot")
+
+
+@functools.cache
+def static_receptacles() -> frozenset[str]:
+    """The receptacle types no goal picks up (CamelCase), the wheel's list when installed."""
+    try:
+        from alfworld.gen import constants
+
+        return frozenset(constants.STATIC_RECEPTACLES)
+    except (ImportError, AttributeError):
+        return frozenset(_STATIC_RECEPTACLES)
+
+
+def named_objects(task: str) -> list[str]:
+    """The types ``task`` names that a goal could have the agent carry (no static receptacle, no lamp), in
+    the order it names them: ``Move a tomato from the table to the fridge`` -> [Tomato]."""
+    fixed = static_receptacles() | set(LAMPS)
+    return [t for t in ground_task(task) if t not in fixed]
+
+
+def task_words(text: str) -> list[str]:
+    """``text``'s words, lower case, punctuation dropped."""
     return re.sub(r"[^a-z0-9]+", " ", text.lower()).split()
 
 
@@ -95,17 +127,26 @@ def ground_task(task: str, present: Iterable[str] = ()) -> list[str]:
     ``present``: KG node names (types or ``Type N`` instances) that resolve an ambiguous word: its
     candidates the subgraph holds come first and, if any is held, alone.
     """
+    out: list[str] = []
+    for _, _, candidates in ground_phrases(task, present):
+        out += [c for c in candidates if c not in out]
+    return out
+
+
+def ground_phrases(task: str, present: Iterable[str] = ()) -> list[tuple[int, int, tuple[str, ...]]]:
+    """Each phrase of ``task`` that names types: (the index of its first word in ``task_words(task)``,
+    the index after its last, the types it may name), in order; ``present`` as in ``ground_task``."""
     held = {_INSTANCE_SUFFIX.sub("", name) for name in present}
     types = tuple(sorted(set(alfred_types()) | {h for h in held if h[:1].isupper() and " " not in h}))
     table = _phrase_table(types)
-    words, out, i = _words(task), [], 0
+    words, out, i = task_words(task), [], 0
     while i < len(words):
         for n in range(min(_LONGEST, len(words) - i), 0, -1):
             candidates = table.get(tuple(words[i : i + n]))
             if candidates:
                 if len(candidates) > 1 and any(c in held for c in candidates):
                     candidates = tuple(c for c in candidates if c in held)
-                out += [c for c in candidates if c not in out]
+                out.append((i, i + n, candidates))
                 i += n
                 break
         else:

@@ -32,9 +32,12 @@ subgraph (``tests/test_subgoals.py``).
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Collection, Iterable, Sequence
 
+from deder_msgs_py import instruction
+from deder_msgs_py.grounding import ground_task, named_objects
 from deder_msgs_py.plans import SLICERS
 from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
@@ -96,11 +99,16 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
 
 def _goal_match(goal: str) -> tuple[str, dict[str, str]] | None:
     """(kind, named groups) of the first goal template ``goal`` matches, or None."""
+    found = _goal_found(goal)
+    return None if found is None else (found[0], found[1].groupdict())
+
+
+def _goal_found(goal: str) -> tuple[str, re.Match[str]] | None:
     text = _normal(goal)
     for kind, pattern in _GOALS:
         found = pattern.fullmatch(text)
         if found is not None:
-            return kind, found.groupdict()
+            return kind, found
     return None
 
 
@@ -243,25 +251,84 @@ def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
 
     The goal is Φ_R's goal rationale, or ``task`` itself when the task is one of the goal templates (an
     ALFWorld templated goal says exactly what is to be done; a human instruction does not, and Φ_R's
-    rationale stands in for it). A rationale whose object the instruction's words do not name
-    (``named_by``: ``put a keychain in sofa`` for ``Place a newspaper on a couch``) is not trusted: no
-    goal rule applies then, as for free text."""
+    rationale stands in for it, about the object the instruction names (``ground_goal``)."""
     if task is not None and len(rationales) > GOAL:
         if _goal_match(task) is not None:
             rationales = [*rationales]
             rationales[GOAL] = task
-        elif not named_by(rationales[GOAL], task):
+        elif (grounded := ground_goal(rationales[GOAL], task)) != rationales[GOAL]:
             rationales = [*rationales]
-            rationales[GOAL] = ""  # a goal about something the instruction does not name: no goal rule
+            rationales[GOAL] = grounded
     return afford_end(afford_goal_objects(afford, rationales, achieved), rationales, achieved)
 
 
-def named_by(goal: str, task: str) -> bool:
-    """Whether the object of the templated ``goal`` is one the words of ``task`` may name
-    (``deder_msgs_py.grounding.ground_task``; ``keys`` names KeyChain); True for a goal of no template."""
+def ground_goal(goal: str, task: str) -> str:
+    """Φ_R's templated ``goal`` made to agree with what ``task``'s words say (``deder_msgs_py.instruction``).
+
+    Each slot is Φ_R's where the words agree with it or say nothing, and the words' otherwise:
+    the object, when the words do not name Φ_R's, is the first carriable type they name
+    (``grounding.named_objects``: ``put a keychain in sofa`` for ``Place a newspaper on a couch`` ->
+    ``put a newspaper in sofa``), and with none the goal is "" (no goal rule applies, as for free text);
+    the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot), and a plain
+    put becomes a state goal when they name one; the receptacle, when the words do not name Φ_R's, is
+    the one they put the object to; a slice only when they ask for one; a plain put of two when they count
+    two. A goal of no template is returned as it is."""
     matched = _goal_match(goal)
     if matched is None:
-        return True
-    from deder_msgs_py.grounding import ground_task
+        return goal
+    kind, g = matched[0], dict(matched[1])
+    named = _named_types(task)
+    if g["o"] not in named:
+        others = {g.get(k) for k in ("r", "m", "l")}
+        candidates = [t for t in _carriable(task) if t not in others]
+        if not candidates:
+            return ""
+        g["o"] = candidates[0]
+    state = instruction.said_state(task)
+    if state is not None and kind in ("state", "simple"):
+        kind, g["s"] = "state", state
+    places = {t.lower() for c in instruction.destinations(task, g["o"]) for t in c}
+    if g.get("r") and g["r"] not in places:
+        target = instruction.said_target(task, _STATES.get(g.get("s") or ""), g["o"])
+        if target:
+            g["r"] = target[0].lower()
+    if g.get("sl") and not instruction.says_slice(task):
+        g["sl"] = None
+    if kind == "simple" and instruction.says_two(task):
+        kind = "two"
+    grounded = render_goal(kind, g)
+    return goal if _slots(_goal_match(grounded)) == _slots(matched) else grounded
 
-    return matched[1]["o"] in {t.lower() for t in ground_task(task)}
+
+def _slots(matched: tuple[str, dict[str, str]] | None) -> tuple | None:
+    """A match's kind and slots, with the spellings of one goal made the same (``heat``: hot)."""
+    if matched is None:
+        return None
+    kind, g = matched
+    return kind, g["o"], g.get("r"), g.get("m"), g.get("l"), _STATES.get(g.get("s") or ""), bool(g.get("sl"))
+
+
+def render_goal(kind: str, g: dict[str, str | None]) -> str:
+    """The goal text of ``kind`` with the slots ``g`` (``_goal_match``'s groups), in the first form
+    ``_GOALS`` lists for it: ("state", o=egg, s=hot, r=fridge) -> ``put a hot egg in fridge``."""
+    sliced = "sliced " if g.get("sl") else ""
+    if kind == "two":
+        return f"put two {sliced}{g['o']} in {g['r']}"
+    if kind == "look":
+        return f"look at {sliced}{g['o']} under the {g['l']}"
+    if kind == "state":
+        return f"put a {_STATES[g['s']]} {'slice of ' if g.get('sl') else ''}{g['o']} in {g['r']}"
+    if kind == "movable":
+        return f"put {sliced}{g['o']} in a {g['m']} and then put them in {g['r']}"
+    return f"put {sliced}{g['o']} in {g['r']}" if sliced else f"put a {g['o']} in {g['r']}"
+
+
+@functools.lru_cache(maxsize=256)
+def _carriable(task: str) -> tuple[str, ...]:
+    return tuple(t.lower() for t in named_objects(task))
+
+
+@functools.lru_cache(maxsize=256)
+def _named_types(task: str) -> frozenset[str]:
+    """The lower-cased types ``task``'s words name: one per episode, asked at every step."""
+    return frozenset(t.lower() for t in ground_task(task))

@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
-from deder_msgs_py.grounding import ground_task, grounded_task
+from deder_msgs_py.grounding import ground_task, grounded_task, named_objects
 
 from deder_msgs_py import prompts
 
@@ -63,3 +63,21 @@ def test_human_annotations_of_alfred_valid_seen_are_mostly_grounded() -> None:
             wanted += len(goal)
     assert wanted > 500
     assert found / wanted >= 0.85
+
+
+@pytest.mark.parametrize(("task", "objects"), [
+    ("Move a tomato from the table to the fridge", ["Tomato"]),
+    ("Put a mug with a pen in it on the desk", ["Mug", "Pen"]),  # a movable receptacle is carriable
+    ("Turn on the desk lamp while holding a yellow disc", ["CD"]),  # the lamp is not
+    ("Open the fridge and close the microwave", []),
+])
+def test_named_objects_leave_out_static_receptacles_and_lamps(task: str, objects: list[str]) -> None:
+    assert named_objects(task) == objects
+
+
+def test_the_embedded_static_receptacles_are_the_wheels() -> None:
+    constants = pytest.importorskip("alfworld.gen.constants")
+    from deder_msgs_py import grounding
+
+    assert set(grounding._STATIC_RECEPTACLES) == set(constants.STATIC_RECEPTACLES)
+    assert grounding.static_receptacles() == frozenset(constants.STATIC_RECEPTACLES)

@@ -1,0 +1,92 @@
+"""What a human instruction's words say about its goal: the state asked for, the receptacle the object
+goes to, a count of two, a slice. Plain logic over ``grounding``'s words, no model.
+
+Φ_R translates an instruction into one of ALFWorld's goal templates (``subgoals``), and a small Φ_R gets
+the slots of that template wrong more often than the words themselves leave any doubt about:
+``Put a cold egg in the microwave`` written as ``put a hot egg in microwave``. These readers give each slot
+only when the words are plain about it and None otherwise, so ``subgoals.ground_goal`` corrects Φ_R's
+goal where they speak and keeps it where they do not (not in the paper; our extension).
+
+The word lists were chosen by counting, over the human annotations of ALFRED's train trials, the words
+that occur for one goal kind and rarely for any other (``heated``, ``cooked``, ``warm``, ``microwaved`` for
+a hot goal; ``chilled``, ``cold`` for a cool one; ``rinsed``, ``washed``, ``wet`` for a clean one), with their
+other inflections.
+"""
+
+from __future__ import annotations
+
+from deder_msgs_py.grounding import MOVABLE_RECEPTACLES, ground_phrases, static_receptacles, task_words
+
+STATE_WORDS: dict[str, frozenset[str]] = {
+    "hot": frozenset({"heat", "heated", "heating", "heats", "hot", "warm", "warmed", "warming", "cook", "cooked",
+                      "cooking", "microwaved", "microwaving"}),
+    "cool": frozenset({"cool", "cooled", "cooling", "cold", "chill", "chilled", "chilling", "frozen", "freeze",
+                       "refrigerated", "refrigerate"}),
+    "clean": frozenset({"clean", "cleaned", "cleaning", "wash", "washed", "washing", "rinse", "rinsed", "rinsing",
+                        "wet", "scrub", "scrubbed"}),
+}
+# where each state is made: a receptacle named only for that is not where the object goes
+STATIONS: dict[str, frozenset[str]] = {"hot": frozenset({"Microwave"}), "cool": frozenset({"Fridge"}),
+                                       "clean": frozenset({"SinkBasin", "Sink"})}
+SLICE_WORDS = frozenset({"slice", "sliced", "slices", "slicing", "cut", "piece", "pieces", "chopped", "chop",
+                         "wedge", "half"})
+TWO_WORDS = frozenset({"two", "2", "both", "pair"})
+_FROM = frozenset({"from", "off"})
+# the words between two receptacle phrases when the second only says where the first is
+_WHERE = frozenset({"of", "under", "below", "beneath", "underneath", "above", "by", "near", "beside", "next",
+                    "behind", "left", "right", "front", "side", "the", "a", "an", "that", "is"})
+
+
+def said_state(task: str) -> str | None:
+    """``hot``, ``cool`` or ``clean`` when the words name that state and no other, else None
+    (``Heat and chill a potato`` names two)."""
+    words = set(task_words(task))
+    said = [state for state, vocabulary in STATE_WORDS.items() if words & vocabulary]
+    return said[0] if len(said) == 1 else None
+
+
+def says_slice(task: str) -> bool:
+    """Whether the words ask for a slice (``a slice of apple``, ``cut bread``)."""
+    return bool(set(task_words(task)) & SLICE_WORDS)
+
+
+def says_two(task: str) -> bool:
+    """Whether the words count two things (``two``, ``2``, ``both``, ``a pair``)."""
+    return bool(set(task_words(task)) & TWO_WORDS)
+
+
+def said_target(task: str, state: str | None = None, carried: str | None = None) -> tuple[str, ...] | None:
+    """The receptacle types the object goes to: the last receptacle phrase not introduced by ``from``
+    (``Move a tomato from the table to the fridge`` -> (Fridge,)), passing over the station of
+    ``state`` when another is named (``heat a mug, put it in the cabinet``) and the ``carried`` type
+    itself; every candidate of an ambiguous word (``table``); None when the words name no receptacle."""
+    phrases = destinations(task, carried)
+    skip: frozenset[str] = STATIONS.get(state or "", frozenset())
+    phrases = [c for c in phrases if not set(c) <= skip] or phrases
+    return phrases[-1] if phrases else None
+
+
+def destinations(task: str, carried: str | None = None) -> list[tuple[str, ...]]:
+    """The receptacle phrases of ``task`` the object may go to, each as the types it may name: not one
+    introduced by ``from``, nor one that only says where the one before it is (``the drawer of the desk``,
+    ``the cabinet under the sink``); a carried receptacle (``the plate``) counts, a phrase that may name
+    the ``carried`` type (compared case-blind) does not."""
+    words = task_words(task)
+    places = static_receptacles() | set(MOVABLE_RECEPTACLES)
+    out, last_end = [], None
+    for start, end, candidates in ground_phrases(task):
+        kept = tuple(c for c in candidates if c in places)
+        if not kept or (carried or "").lower() in {c.lower() for c in candidates}:
+            continue
+        modifier = last_end is not None and 0 < start - last_end <= 4 and set(words[last_end:start]) <= _WHERE
+        if not modifier and not _after_from(words, start):
+            out.append(kept)
+        last_end = end
+    return out
+
+
+def _after_from(words: list[str], i: int) -> bool:
+    """Whether the phrase at word ``i`` is introduced by ``from`` (``from the table``, ``off a shelf``)."""
+    before = words[max(0, i - 2):i]
+    return bool(before) and (before[-1] in _FROM or (len(before) == 2 and before[0] in _FROM
+                                                     and before[1] in ("the", "a", "an", "that", "this")))

@@ -1,0 +1,86 @@
+"""What an instruction's words say about its goal: state, target receptacle, slice, two (plain logic)."""
+
+import json
+from pathlib import Path
+
+import pytest
+from deder_msgs_py.instruction import destinations, said_state, said_target, says_slice, says_two
+
+ALFRED_VALID_SEEN = Path(__file__).resolve().parents[3].parent / "shared/data/alfred/json_2.1.0/valid_seen"
+STATE_OF_TASK_TYPE = {"pick_heat_then_place_in_recep": "hot", "pick_cool_then_place_in_recep": "cool",
+                      "pick_clean_then_place_in_recep": "clean"}
+
+
+@pytest.mark.parametrize(("task", "state"), [
+    ("Put a heated apple on the table.", "hot"),
+    ("Place a chilled head of lettuce on a counter.", "cool"),
+    ("Put a cold egg in the microwave.", "cool"),  # the microwave is where, not what
+    ("Place a rinsed knife inside a drawer.", "clean"),
+    ("Heat and chill a potato.", None),  # two states named: no answer
+    ("Move a bowl from a dining table to a coffee table.", None),
+])
+def test_the_state_is_read_only_when_one_is_named(task: str, state: str | None) -> None:
+    assert said_state(task) == state
+
+
+@pytest.mark.parametrize(("task", "target"), [
+    ("Move a tomato from the table to the fridge", ("Fridge",)),
+    ("Take the blue cell phone from the dresser, put it on the bed", ("Bed",)),
+    ("Move two CDs to the bottom drawer of the desk.", ("Drawer",)),  # "of the desk" says where the drawer is
+    ("Put the plate in the cabinet under the sink.", ("Cabinet",)),
+    ("Put an apple on the plate", ("Plate",)),  # a carried receptacle may be the target
+    ("Put a spatula on the table.", ("DiningTable", "SideTable", "CoffeeTable", "Desk")),  # ambiguous: all
+    ("Pick up the watch", None),
+])
+def test_the_target_is_the_last_receptacle_the_object_is_put_to(task: str, target: tuple | None) -> None:
+    assert said_target(task) == target
+
+
+def test_the_state_station_and_the_carried_type_are_passed_over() -> None:
+    task = "Heat the mug in the microwave, then put it in the cabinet by the fridge"
+    assert said_target(task, "hot") == ("Cabinet",)
+    assert said_target("Warm a mug in the microwave", "hot", "mug") == ("Microwave",)  # the only one: kept
+    assert destinations("Put the mug with a pen in it on the desk", "mug") == [("Desk",)]
+    assert destinations("Put the mug with a pen in it on the desk") == [("Mug",), ("Desk",)]
+
+
+def test_slices_and_counts() -> None:
+    assert says_slice("Put a slice of apple in the fridge") and says_slice("cut the bread, chill a piece")
+    assert not says_slice("Put an apple in the fridge")
+    assert says_two("Put two pens on the desk") and says_two("Place both knives in a drawer")
+    assert not says_two("Put the pens on the desk")
+
+
+@pytest.mark.skipif(not ALFRED_VALID_SEEN.is_dir(), reason="needs ../shared/data (ALFRED valid_seen)")
+def test_over_alfred_valid_seen_the_readers_are_right_when_they_speak() -> None:
+    """Over ALFRED's valid_seen human annotations (the goal from each trial's task_type and pddl_params):
+    the state is read for most state goals and is rarely wrong; hardly any other goal gets one; the target
+    is mostly the goal's receptacle; a slice and a count of two are rarely read where there is none."""
+    n = {"state": 0, "state_right": 0, "state_wrong": 0, "other": 0, "other_state": 0, "target": 0,
+         "target_right": 0, "plain": 0, "false_slice": 0, "false_two": 0}
+    for path in sorted(ALFRED_VALID_SEEN.glob("*/*/traj_data.json")):
+        trial = json.loads(path.read_text())
+        params, state = trial["pddl_params"], STATE_OF_TASK_TYPE.get(trial["task_type"])
+        for ann in trial["turk_annotations"]["anns"]:
+            text = ann["task_desc"]
+            read = said_state(text)
+            if state:
+                n["state"] += 1
+                n["state_right"] += read == state
+                n["state_wrong"] += read not in (None, state)
+            else:
+                n["other"] += 1
+                n["other_state"] += read is not None
+            if params.get("parent_target"):
+                found = said_target(text, read, params["object_target"])
+                n["target"] += 1
+                n["target_right"] += found is not None and params["parent_target"] in found
+            if not params.get("object_sliced") and trial["task_type"] != "pick_two_obj_and_place":
+                n["plain"] += 1
+                n["false_slice"] += says_slice(text)
+                n["false_two"] += says_two(text)
+    assert n["state"] > 200 and n["target"] > 500
+    assert n["state_right"] / n["state"] >= 0.75 and n["state_wrong"] / n["state"] <= 0.05
+    assert n["other_state"] / n["other"] <= 0.06
+    assert n["target_right"] / n["target"] >= 0.7
+    assert n["false_slice"] / n["plain"] <= 0.02 and n["false_two"] / n["plain"] <= 0.02
