@@ -40,6 +40,11 @@ class EpisodeKG:
         self._explored, self._named = set(), task_types(task)
         set_task(self.kg, task)
 
+    def retask(self, task: str) -> None:
+        """Go on with the episode under the task description ``task`` (the graph is kept)."""
+        self.task, self._named = task, task_types(task)
+        set_task(self.kg, task)
+
     def observe(self, observation: str, last_action: str | None) -> list[Triple]:
         """Apply U(g_{t-1}, a_{t-1}, o_t) and return the retrieved subgraph g (deterministic order).
 

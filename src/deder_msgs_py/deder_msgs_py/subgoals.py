@@ -262,6 +262,16 @@ def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
     return afford_end(afford_goal_objects(afford, rationales, achieved), rationales, achieved)
 
 
+def instruction_goal(task: str, rationales: Sequence[str]) -> str | None:
+    """The goal template a human instruction ``task`` reads as: Φ_R's goal rationale grounded on its
+    words (``ground_goal``), when that is a templated goal; None for a task that is a template itself
+    or a goal rationale that grounds to none."""
+    if _goal_match(task) is not None or len(rationales) <= GOAL:
+        return None
+    goal = ground_goal(rationales[GOAL], task)
+    return _normal(goal) if _goal_match(goal) is not None else None
+
+
 def ground_goal(goal: str, task: str) -> str:
     """Φ_R's templated ``goal`` made to agree with what ``task``'s words say (``deder_msgs_py.instruction``).
 

@@ -82,13 +82,15 @@ def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
     shard = parse_shard(args.shard) if args.shard else None
     guard = None if args.guard is None else args.guard == "on"
     builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard,
-                                afford=args.afford == "on", search_memory=args.search_memory == "on")
+                                afford=args.afford == "on", search_memory=args.search_memory == "on",
+                                translate_goal=args.translate_goal == "on")
     factory = builder()  # loaded here even with workers, so that a bad policy fails at once
     return (factory if args.workers == 1 else None), {"workers": args.workers, "shard": shard, "builder": builder}
 
 
 def add_rule_flags(p: argparse.ArgumentParser) -> None:
-    """``--afford on|off`` and ``--search-memory on|off`` (deder eval and deder games)."""
+    """``--afford on|off``, ``--search-memory on|off`` and ``--translate-goal on|off`` (deder eval and deder
+    games)."""
     p.add_argument("--afford", choices=("on", "off"), default="on",
                    help="with --constrained, Φ_P writes only the plans the KG affords now (what is where, where "
                         "the agent is, what it holds; not in the paper); off: any grammatical plan over the "
@@ -96,12 +98,18 @@ def add_rule_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search-memory", choices=("on", "off"), default="on",
                    help="the guard's search memory: no GotoLocation that can only go back to receptacles already "
                         "looked into for nothing the task names (not in the paper; default: on)")
+    p.add_argument("--translate-goal", choices=("on", "off"), default="off",
+                   help="a human instruction is read as the goal template Φ_R's first goal rationale grounds to "
+                        "on its words, and the episode goes on with that goal as its task (not in the paper; "
+                        "in-process only, the ROS nodes do not yet; default: off)")
 
 
 def rule_config(args: argparse.Namespace) -> dict:
-    """The run-time rules switched off, for results.json (nothing when both are on, as before the switches)."""
+    """The run-time rules away from their defaults, for results.json (nothing at the defaults, as before the
+    switches)."""
     return {**({"afford": False} if args.afford == "off" else {}),
-            **({"search_memory": False} if args.search_memory == "off" else {})}
+            **({"search_memory": False} if args.search_memory == "off" else {}),
+            **({"translate_goal": True} if args.translate_goal == "on" else {})}
 
 
 def run_merge(args: argparse.Namespace) -> int:

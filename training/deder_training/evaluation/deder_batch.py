@@ -14,12 +14,13 @@ class DederFactory:
     """
 
     def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False, view=None,
-                 afford: bool = True) -> None:
+                 afford: bool = True, translate_goal: bool = False) -> None:
         if not models:
             raise ValueError("DederFactory: expected at least one (reasoner, planner) pair")
         self.models, self.kg_factory, self.constrained = dict(models), kg_factory, constrained
         self.view = view  # DederPolicy.view of every episode
         self.afford = afford  # DederPolicy.afford of every episode
+        self.translate_goal = translate_goal  # DederPolicy.translate_goal of every episode
 
     def __call__(self, task, seed: int) -> DederPolicy:
         if seed in self.models:
@@ -28,6 +29,7 @@ class DederFactory:
             reasoner, planner = next(iter(self.models.values()))
         else:
             raise KeyError(f"DederFactory: no policy trained with seed {seed}; have {sorted(self.models)}")
-        return DederPolicy(reasoner, planner, self.kg_factory, self.constrained, self.view, self.afford)
+        return DederPolicy(reasoner, planner, self.kg_factory, self.constrained, self.view, self.afford,
+                           self.translate_goal)
 
     act_batch = staticmethod(act_batch)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, observation_inputs, subgraph_entities
 from deder_msgs_py.schemas import MAX_TEXT_CHARS
-from deder_msgs_py.subgoals import achieved_subgoals, goal_afford
+from deder_msgs_py.subgoals import achieved_subgoals, goal_afford, instruction_goal
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
@@ -80,10 +80,15 @@ def deder_kg_factory(config=None, search_memory: bool = True) -> KgFactory:
 
     def factory() -> SubgraphFn:
         kg = EpisodeKG(cfg, search_memory)
+        started = False
 
         def subgraph(task: str, last_plan: str | None, observation: str) -> Retrieved:
-            if kg.task != task:  # the first observation of an episode
+            nonlocal started
+            if not started:  # the first observation of an episode
                 kg.reset(task)
+                started = True
+            elif kg.task != task:  # the policy read the instruction as a goal (DederPolicy.translate_goal)
+                kg.retask(task)
             triples = kg.observe(observation, last_plan)
             # The "− KG" ablation: Φ_R reads the raw history (EpisodeKG.observe_text), End is checked on V's triples.
             text = kg.history_text() if cfg.reasoner_input == "history" else triples
@@ -122,14 +127,18 @@ class DederPolicy:
 
     def __init__(
         self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False,
-        view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True,
+        view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True, translate_goal: bool = False,
     ) -> None:
         self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
         self.view = view  # what Φ_P is shown of the rationale set (rationale_views.RationaleView; None: all)
         # Constrained decoding writes only the plans the KG affords (Retrieved.afford); False: any
         # grammatical plan over the KG's objects, the decoding of before session 15.
         self.afford = afford
+        # A human instruction is read as the templated goal Φ_R's first goal rationale grounds to
+        # (subgoals.instruction_goal), and the episode goes on with that goal as its task (not in the paper).
+        self.translate_goal = translate_goal
         self.task = ""
+        self._first_step = True
         self.last_plan: str | None = None
         self.last_step = StepRecord()
         self._kg_fn: SubgraphFn | None = None
@@ -138,6 +147,7 @@ class DederPolicy:
         """Start an episode: a fresh KG, no previous plan (TypeError / ValueError: see check_text)."""
         self.task = check_text("task description", task_description)
         self.last_plan = None
+        self._first_step = True
         self._kg_fn = self.kg_factory()
 
     def act(self, observation: str) -> str:
@@ -182,6 +192,9 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
                               kg.afford if p.constrained and p.afford else None, kg.achieved, p.task)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
+        if p._first_step and p.translate_goal:
+            p.task = instruction_goal(p.task, rationales) or p.task  # the KG goes on under it (EpisodeKG.retask)
+        p._first_step = False
         plans.append(plan)
     t3 = time.perf_counter()
     share = {"kg": t1 - t0, "reasoner": t2 - t1, "planner": t3 - t2}

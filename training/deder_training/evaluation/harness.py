@@ -32,25 +32,27 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
 
 
 def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None,
-                        afford: bool = True, search_memory: bool = True) -> PolicyFactory:  # fmt: skip
+                        afford: bool = True, search_memory: bool = True,
+                        translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
     """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.evaluation.policy_dir
     resolves), served with the KG config it was trained with."""
     from deder_training.evaluation.policy_dir import resolve
 
     parts = resolve(spec)
     return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, constrained, guard, afford,
-                              search_memory)
+                              search_memory, translate_goal)
 
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
                        guard: bool | None = None, afford: bool = True,
-                       search_memory: bool = True) -> PolicyFactory:  # fmt: skip
+                       search_memory: bool = True, translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
     restricts Φ_P's decoding to the plan grammar and the objects in the KG, and with ``afford`` to the
     plans the KG affords; ``guard`` turns Φ_P's no-progress guard on or off (None: the checkpoint's
-    ``avoid_futile_repeat``), ``search_memory`` the guard's search memory (EpisodeKG's)."""
+    ``avoid_futile_repeat``), ``search_memory`` the guard's search memory (EpisodeKG's), ``translate_goal``
+    a human instruction read as a templated goal (DederPolicy's)."""
     return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard, afford=afford,
-                               search_memory=search_memory)
+                               search_memory=search_memory, translate_goal=translate_goal)
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -59,15 +61,17 @@ register_policy("checkpoint", _checkpoint_builder)
 
 
 def make_policy_factory(spec: str, constrained: bool = False, guard: bool | None = None,
-                        afford: bool = True, search_memory: bool = True) -> PolicyFactory:  # fmt: skip
+                        afford: bool = True, search_memory: bool = True,
+                        translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
     """``expert``, ``random``, any registered name, or a checkpoint directory (``constrained``: Φ_P's
     decoding limited to the plan grammar and the KG's objects, and with ``afford`` to the plans the KG
     affords; ``guard``: Φ_P's no-progress guard on or off, None for the checkpoint's setting;
-    ``search_memory``: the guard's search memory; checkpoints only)."""
+    ``search_memory``: the guard's search memory; ``translate_goal``: a human instruction read as a
+    templated goal; checkpoints only)."""
     if spec in _REGISTRY:
         return _REGISTRY[spec](spec)
     if Path(spec).is_dir():
-        return _checkpoint_builder(spec, constrained, guard, afford, search_memory)
+        return _checkpoint_builder(spec, constrained, guard, afford, search_memory, translate_goal)
     raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
 
 
@@ -249,7 +253,8 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 
 def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
                         constrained: bool = False, guard: bool | None = None, view=None,
-                        afford: bool = True, search_memory: bool = True) -> PolicyFactory:  # fmt: skip
+                        afford: bool = True, search_memory: bool = True,
+                        translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
     evaluation seed plays); ``guard``, ``afford`` and ``search_memory`` as in ``checkpoint_factory``; ``view``: what Φ_P is
     shown of each rationale set (rationale_views.RationaleView; None: all of it)."""
@@ -265,7 +270,7 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
         for _, planner in models.values():
             planner.config.avoid_futile_repeat = guard
     return DederFactory(models, deder_kg_factory(kg_config, search_memory), constrained=constrained, view=view,
-                        afford=afford)
+                        afford=afford, translate_goal=translate_goal)
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,

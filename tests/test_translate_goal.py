@@ -1,0 +1,69 @@
+"""``--translate-goal``: a human instruction read as the templated goal Φ_R's first goal rationale grounds
+to, and the episode going on under that goal with the KG it has built so far."""
+
+import argparse
+
+from deder_kg_node.graph import KGConfig
+from deder_msgs_py.subgoals import GOAL, instruction_goal
+
+from deder_training.commands.eval import rule_config
+from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory
+
+ROOM = "You are in the middle of a room. Looking quickly around you, you see a countertop 1, a fridge 1, and a microwave 1."
+RATIONALES = ["put a hot egg in microwave", "Agent At CounterTop", "none", "put egg in microwave", "none", "none",
+              "GotoLocation Fridge"]
+
+
+def test_an_instruction_reads_as_the_grounded_template() -> None:
+    assert instruction_goal("Put a cold egg in the microwave.", RATIONALES) == "put a cool egg in microwave"
+    assert instruction_goal("put a hot egg in microwave.", RATIONALES) is None  # a templated task is its own goal
+    assert instruction_goal("Open the fridge", RATIONALES) is None  # nothing carriable named: no goal
+    free = ["tidy the kitchen", *RATIONALES[1:]]
+    assert instruction_goal("Put a cold egg in the microwave.", free) is None  # no template to ground
+    assert instruction_goal("Put a cold egg in the microwave.", RATIONALES[:GOAL]) is None
+
+
+def test_the_kg_goes_on_under_the_new_task() -> None:
+    kg_fn = deder_kg_factory(KGConfig(encoder="lexical"))()
+    human, goal = "Put a cold egg in the microwave.", "put a cool egg in microwave"
+    kg_fn(human, None, f"{ROOM}\n\nYour task is to: {human}")
+    kg_fn(human, "GotoLocation Fridge", "You arrive at loc 3. The fridge 1 is closed.")
+    step = kg_fn(goal, "OpenObject Fridge", "You open the fridge 1. The fridge 1 is open. In it, you see a egg 1.")
+    assert {"Fridge", "Microwave", "CounterTop", "Egg"} <= step.entities  # the graph of the steps before is kept
+    assert ("Agent", "Task", goal) in step.subgraph and ("Agent", "Task", human.rstrip(".")) not in step.subgraph
+
+
+class _Reasoner:
+    def generate_batch(self, tasks, subgraphs):
+        self.tasks = list(tasks)
+        return [list(RATIONALES) for _ in tasks]
+
+
+class _Planner:
+    class config:  # noqa: N801 - the attribute the policy reads
+        inputs = "rationales"
+
+    def generate(self, rationales, entities, avoid, afford=None):
+        return "GotoLocation Fridge"
+
+
+def test_the_policy_goes_on_under_the_goal_only_when_asked() -> None:
+    human = "Put a cold egg in the microwave."
+    for translate, task, after in ((True, human, "put a cool egg in microwave"), (False, human, human),
+                                   (True, "put a hot egg in microwave.", "put a hot egg in microwave.")):
+        reasoner = _Reasoner()
+        policy = DederPolicy(reasoner, _Planner(), deder_kg_factory(KGConfig(encoder="lexical")),
+                             translate_goal=translate)
+        policy.reset(task)
+        policy.act(f"{ROOM}\n\nYour task is to: {task}")
+        assert reasoner.tasks == [task] and policy.task == after
+        policy.act("You arrive at loc 3. The fridge 1 is closed.")
+        assert reasoner.tasks == [after]  # Φ_R reads the goal from the second step on
+        policy.reset(task)  # a new episode starts from its own instruction
+        assert policy.task == task
+
+
+def test_results_json_records_the_switch() -> None:
+    on = argparse.Namespace(afford="on", search_memory="on", translate_goal="on")
+    assert rule_config(on) == {"translate_goal": True}
+    assert rule_config(argparse.Namespace(afford="on", search_memory="on", translate_goal="off")) == {}
