@@ -99,16 +99,11 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
 
 def _goal_match(goal: str) -> tuple[str, dict[str, str]] | None:
     """(kind, named groups) of the first goal template ``goal`` matches, or None."""
-    found = _goal_found(goal)
-    return None if found is None else (found[0], found[1].groupdict())
-
-
-def _goal_found(goal: str) -> tuple[str, re.Match[str]] | None:
     text = _normal(goal)
     for kind, pattern in _GOALS:
         found = pattern.fullmatch(text)
         if found is not None:
-            return kind, found
+            return kind, found.groupdict()
     return None
 
 
@@ -251,7 +246,7 @@ def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
 
     The goal is Φ_R's goal rationale, or ``task`` itself when the task is one of the goal templates (an
     ALFWorld templated goal says exactly what is to be done; a human instruction does not, and Φ_R's
-    rationale stands in for it, about the object the instruction names (``ground_goal``)."""
+    rationale stands in for it, made to agree with what the instruction's words say (``ground_goal``)."""
     if task is not None and len(rationales) > GOAL:
         if _goal_match(task) is not None:
             rationales = [*rationales]
