@@ -34,11 +34,10 @@ class EpisodeKG:
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
         self.kg.reset()
-        self.task = task
         self.futile, self._last_observation = set(), None
         self._situation, self._tried, self._history, self._undo = None, {}, [], None
-        self._explored, self._named = set(), task_types(task)
-        set_task(self.kg, task)
+        self._explored = set()
+        self.retask(task)
 
     def retask(self, task: str) -> None:
         """Go on with the episode under the task description ``task`` (the graph is kept)."""

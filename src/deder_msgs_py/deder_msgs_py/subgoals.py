@@ -267,6 +267,7 @@ def instruction_goal(task: str, rationales: Sequence[str]) -> str | None:
     return _normal(goal) if _goal_match(goal) is not None else None
 
 
+@functools.lru_cache(maxsize=1024)
 def ground_goal(goal: str, task: str) -> str:
     """Φ_R's templated ``goal`` made to agree with what ``task``'s words say (``deder_msgs_py.instruction``).
 
@@ -277,15 +278,15 @@ def ground_goal(goal: str, task: str) -> str:
     the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot), and a plain
     put becomes a state goal when they name one; the receptacle, when the words do not name Φ_R's, is
     the one they put the object to; a slice only when they ask for one; a plain put of two when they count
-    two. A goal of no template is returned as it is."""
+    two. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
+    instruction does not change and whose goal rationale seldom does."""
     matched = _goal_match(goal)
     if matched is None:
         return goal
     kind, g = matched[0], dict(matched[1])
-    named = _named_types(task)
-    if g["o"] not in named:
+    if g["o"] not in {t.lower() for t in ground_task(task)}:
         others = {g.get(k) for k in ("r", "m", "l")}
-        candidates = [t for t in _carriable(task) if t not in others]
+        candidates = [t.lower() for t in named_objects(task) if t.lower() not in others]
         if not candidates:
             return ""
         g["o"] = candidates[0]
@@ -326,14 +327,3 @@ def render_goal(kind: str, g: dict[str, str | None]) -> str:
     if kind == "movable":
         return f"put {sliced}{g['o']} in a {g['m']} and then put them in {g['r']}"
     return f"put {sliced}{g['o']} in {g['r']}" if sliced else f"put a {g['o']} in {g['r']}"
-
-
-@functools.lru_cache(maxsize=256)
-def _carriable(task: str) -> tuple[str, ...]:
-    return tuple(t.lower() for t in named_objects(task))
-
-
-@functools.lru_cache(maxsize=256)
-def _named_types(task: str) -> frozenset[str]:
-    """The lower-cased types ``task``'s words name: one per episode, asked at every step."""
-    return frozenset(t.lower() for t in ground_task(task))

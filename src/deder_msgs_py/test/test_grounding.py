@@ -81,3 +81,4 @@ def test_the_embedded_static_receptacles_are_the_wheels() -> None:
 
     assert set(grounding._STATIC_RECEPTACLES) == set(constants.STATIC_RECEPTACLES)
     assert grounding.static_receptacles() == frozenset(constants.STATIC_RECEPTACLES)
+    assert set(grounding.MOVABLE_RECEPTACLES) == set(constants.MOVABLE_RECEPTACLES)
