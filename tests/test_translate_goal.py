@@ -47,7 +47,7 @@ class _Planner:
         return "GotoLocation Fridge"
 
 
-def test_the_policy_goes_on_under_the_goal_only_when_asked() -> None:
+def test_the_policy_goes_on_under_the_goal_only_when_set() -> None:
     human = "Put a cold egg in the microwave."
     for translate, task, after in ((True, human, "put a cool egg in microwave"), (False, human, human),
                                    (True, "put a hot egg in microwave.", "put a hot egg in microwave.")):
@@ -66,4 +66,14 @@ def test_the_policy_goes_on_under_the_goal_only_when_asked() -> None:
 def test_results_json_records_the_switch() -> None:
     on = argparse.Namespace(afford="on", search_memory="on", translate_goal="on")
     assert rule_config(on) == {"translate_goal": True}
-    assert rule_config(argparse.Namespace(afford="on", search_memory="on", translate_goal="off")) == {}
+    assert rule_config(argparse.Namespace(afford="on", search_memory="on", translate_goal="off")) == {"translate_goal": False}
+
+
+def test_the_switch_is_on_by_default() -> None:
+    from deder_training.cli import build_parser
+
+    for command in ("eval", "games"):
+        args = build_parser().parse_args([command, "--policy", "expert", *(["--split", "x"] if command == "games" else [])])
+        assert args.translate_goal == "on"
+    policy = DederPolicy(_Reasoner(), _Planner(), deder_kg_factory(KGConfig(encoder="lexical")))
+    assert policy.translate_goal

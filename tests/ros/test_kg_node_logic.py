@@ -37,8 +37,8 @@ def node(tmp_path: Path):
         rclpy.try_shutdown()
 
 
-def plan(node, episode: int, step: int, text: str) -> None:
-    node.on_plan_info(to_msg(Plan(episode=episode, step=step, plan=text)))
+def plan(node, episode: int, step: int, text: str, rationales: list[str] | None = None) -> None:
+    node.on_plan_info(to_msg(Plan(episode=episode, step=step, plan=text, rationales=rationales or [])))
 
 
 def test_observation_before_the_task_waits_for_it(node) -> None:
@@ -103,3 +103,37 @@ def test_kg_payload_names_the_whole_graph_and_the_plan_that_changed_nothing(node
     assert {"Fridge", "CounterTop"} <= set(steps[0].entities) and "Apple" in steps[1].entities
     assert steps[0].avoid == [] and steps[1].avoid == []
     assert steps[2].avoid == ["GotoLocation CounterTop"]
+
+
+HUMAN = "Put a cold apple in the fridge."
+# Φ_R's rationale set for the first step (goal, state, plan history, sub-goal, return-to-go, target, next action):
+# its goal says hot where the instruction says cold.
+FIRST = ["put a hot apple in fridge", "Agent At Room", "none", "find apple", "none", "apple", "GotoLocation CounterTop"]
+GOAL = "put a cool apple in fridge"
+
+
+def test_the_first_plan_reads_a_human_instruction_as_its_goal(node) -> None:
+    """translate_goal (on by default): from the step after the first plan, the payloads carry the goal
+    template the instruction reads as, the graph built so far is kept, and later plans change nothing."""
+    from rclpy.parameter import Parameter
+
+    node.on_task(String(data=HUMAN))
+    node.on_observation(String(data=OBS0.replace(TASK, HUMAN)))
+    node.on_observation(String(data=OBS1))
+    plan(node, 0, 0, "GotoLocation CounterTop", FIRST)
+    node.on_observation(String(data=OBS2))
+    plan(node, 0, 1, "PickupObject Apple CounterTop", ["put a apple in countertop", *FIRST[1:]])
+    assert [(k.step, k.task) for k in node.sent] == [(0, HUMAN), (1, GOAL), (2, GOAL)]
+    assert ("Agent", "Task", GOAL) in node.sent[1].triples and "Fridge" in node.sent[2].entities
+    assert node.health.extra["goal"] == GOAL
+    node.on_task(String(data=TASK))  # a templated task is its own goal
+    node.on_observation(String(data=OBS0))
+    plan(node, 1, 0, "GotoLocation CounterTop", FIRST)
+    node.on_observation(String(data=OBS1))
+    assert node.sent[-1].task == TASK and "goal" not in node.health.extra
+    node.set_parameters([Parameter("translate_goal", value=False)])
+    node.on_task(String(data=HUMAN))
+    node.on_observation(String(data=OBS0.replace(TASK, HUMAN)))
+    plan(node, 2, 0, "GotoLocation CounterTop", FIRST)
+    node.on_observation(String(data=OBS1))
+    assert [k.task for k in node.sent[-2:]] == [HUMAN, HUMAN]  # off: the instruction throughout

@@ -6,6 +6,7 @@ kg_node:
     max_pending: 64             # queued observations before the oldest are dropped
     diagnostics_period_s: 1.0   # period of /diagnostics reports
     search_memory: true         # the guard's search memory (KnowledgeGraph.avoid); false leaves it out
+    translate_goal: true        # a human instruction read as the goal template Φ_R's first goal rationale grounds to
     # V's knobs default to the checkpoint's kg_config.json (what training used); uncomment to override.
     # delta: 0.3                # retrieval threshold δ, a cosine in [-1, 1]
     # top_k: 32                 # most triples retrieved

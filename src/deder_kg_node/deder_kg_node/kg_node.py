@@ -5,7 +5,9 @@ Topics: ``/deder/task`` and ``/deder/observation`` in (``std_msgs/String``), ``/
 (``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out. The plain logic is elsewhere: the ordering
 rules (o_t waits for a_{t-1}; older queued observations are folded in, not published) in ``sequencer``,
 U and V over the ready steps in ``step_server``; the episode services in ``episode_services`` and the
-``/deder/run_task`` action in ``task_action`` start and end episodes beside ``/deder/task``.
+``/deder/run_task`` action in ``task_action`` start and end episodes beside ``/deder/task``. With
+``translate_goal``, the first plan of an episode turns a human instruction into the goal template it
+reads as (``StepServer.first_plan``), which the later payloads carry as their task.
 """
 
 from __future__ import annotations
@@ -92,6 +94,7 @@ class KgNode(Node):
             return problem
         self._count(self.server.begin(task, self.config(), self.params["search_memory"]))
         self.health.extra["episode"] = str(self.episode)
+        self.health.extra.pop("goal", None)  # the goal an instruction of the last episode read as
         self.health.publish()  # an immediate report tells drivers the episode has started
         self.tasks.wake()  # a running goal of the previous episode is superseded
         self.pump()
@@ -123,6 +126,10 @@ class KgNode(Node):
         drops = self.steps.add_plan(plan.episode, plan.step, plan.plan)
         self._count(drops)
         if not drops:
+            goal = self.server.first_plan(plan.rationales, self.params["translate_goal"])
+            if goal is not None:
+                self.health.extra["goal"] = goal
+                self.get_logger().info(f"episode {self.episode}: the instruction reads as {goal!r}; going on under it")
             self.tasks.on_plan(plan)
             self.pump()
 

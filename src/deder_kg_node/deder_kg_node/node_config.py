@@ -25,6 +25,9 @@ PARAMETERS = {
     "search_memory": ParamSpec(True, boolean,
                                "the guard's search memory: KnowledgeGraph.avoid also names the GotoLocation plans that "
                                "can only go back to receptacles looked into for nothing the task names (from the next episode on)"),
+    "translate_goal": ParamSpec(True, boolean,
+                                "read a human instruction as the goal template the first plan's goal rationale grounds "
+                                "to, and go on under it (the task of later payloads; false: the instruction throughout)"),
 }
 
 

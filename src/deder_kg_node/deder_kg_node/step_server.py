@@ -6,10 +6,11 @@ on ``/diagnostics`` and publishes the payloads."""
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 from deder_msgs_py.schemas import KnowledgeGraph
+from deder_msgs_py.subgoals import instruction_goal
 
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
@@ -30,6 +31,7 @@ class StepServer:
         self.steps = steps
         self.task = ""
         self.graph: EpisodeKG | None = None
+        self._first_plan = True  # no plan of this episode has come yet (:meth:`first_plan`)
 
     def begin(self, task: str, config: KGConfig, search_memory: bool = True) -> list[Drop]:
         """A new episode: an empty graph for ``task``, step 0, no previous plan (``search_memory``: as
@@ -37,7 +39,25 @@ class StepServer:
         self.task = task
         self.graph = EpisodeKG(config, search_memory)
         self.graph.reset(task)
+        self._first_plan = True
         return self.steps.begin()
+
+    def first_plan(self, rationales: Sequence[str], translate_goal: bool) -> str | None:
+        """Note a plan of the current episode; for its first, with ``translate_goal``, read a human
+        instruction as the goal template that plan's goal rationale grounds to
+        (``deder_msgs_py.subgoals.instruction_goal``) and go on under it: from the next step the
+        payloads carry it as the task, and the graph is kept (``EpisodeKG.retask``). What
+        ``DederPolicy(translate_goal=True)`` does after its first step. Returns the goal taken, or None
+        (a later plan, the switch off, a templated task, a goal rationale that grounds to none)."""
+        if not self._first_plan or self.graph is None:
+            return None
+        self._first_plan = False
+        goal = instruction_goal(self.task, rationales) if translate_goal else None
+        if goal is None or goal == self.task:
+            return None
+        self.task = goal
+        self.graph.retask(goal)
+        return goal
 
     def serve(self, config: KGConfig) -> Iterator[KnowledgeGraph | Drop | Rejection]:
         """Every observation ready to serve, in order, with ``config`` in force (δ / top_k set at run

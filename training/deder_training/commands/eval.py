@@ -98,18 +98,20 @@ def add_rule_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search-memory", choices=("on", "off"), default="on",
                    help="the guard's search memory: no GotoLocation that can only go back to receptacles already "
                         "looked into for nothing the task names (not in the paper; default: on)")
-    p.add_argument("--translate-goal", choices=("on", "off"), default="off",
+    p.add_argument("--translate-goal", choices=("on", "off"), default="on",
                    help="a human instruction is read as the goal template Φ_R's first goal rationale grounds to "
-                        "on its words, and the episode goes on with that goal as its task (not in the paper; "
-                        "in-process only, the ROS nodes do not yet; default: off)")
+                        "on its words, and the episode goes on with that goal as its task, as kg_node's "
+                        "translate_goal does (not in the paper; a templated task is its own goal and is not "
+                        "touched; default: on)")
 
 
 def rule_config(args: argparse.Namespace) -> dict:
-    """The run-time rules away from their defaults, for results.json (nothing at the defaults, as before the
-    switches)."""
+    """The run-time rules for results.json: afford and search memory only when off (nothing at their
+    defaults, as before those switches), translate_goal always (its default changed in session 21, so a
+    results.json without it is from a run with it off)."""
     return {**({"afford": False} if args.afford == "off" else {}),
             **({"search_memory": False} if args.search_memory == "off" else {}),
-            **({"translate_goal": True} if args.translate_goal == "on" else {})}
+            "translate_goal": args.translate_goal == "on"}
 
 
 def run_merge(args: argparse.Namespace) -> int:

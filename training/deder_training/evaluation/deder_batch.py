@@ -14,7 +14,7 @@ class DederFactory:
     """
 
     def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False, view=None,
-                 afford: bool = True, translate_goal: bool = False) -> None:
+                 afford: bool = True, translate_goal: bool = True) -> None:
         if not models:
             raise ValueError("DederFactory: expected at least one (reasoner, planner) pair")
         self.models, self.kg_factory, self.constrained = dict(models), kg_factory, constrained

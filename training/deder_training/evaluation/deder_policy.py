@@ -127,7 +127,7 @@ class DederPolicy:
 
     def __init__(
         self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False,
-        view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True, translate_goal: bool = False,
+        view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True, translate_goal: bool = True,
     ) -> None:
         self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
         self.view = view  # what Φ_P is shown of the rationale set (rationale_views.RationaleView; None: all)
@@ -135,7 +135,8 @@ class DederPolicy:
         # grammatical plan over the KG's objects, the decoding of before session 15.
         self.afford = afford
         # A human instruction is read as the templated goal Φ_R's first goal rationale grounds to
-        # (subgoals.instruction_goal), and the episode goes on with that goal as its task (not in the paper).
+        # (subgoals.instruction_goal), and the episode goes on with that goal as its task (not in the paper;
+        # kg_node's translate_goal, StepServer.first_plan, does the same). False: the instruction throughout.
         self.translate_goal = translate_goal
         self.task = ""
         self._first_step = True

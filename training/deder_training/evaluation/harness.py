@@ -33,7 +33,7 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
 
 def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None,
                         afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
+                        translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
     """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.evaluation.policy_dir
     resolves), served with the KG config it was trained with."""
     from deder_training.evaluation.policy_dir import resolve
@@ -45,7 +45,7 @@ def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
                        guard: bool | None = None, afford: bool = True,
-                       search_memory: bool = True, translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
+                       search_memory: bool = True, translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
     restricts Φ_P's decoding to the plan grammar and the objects in the KG, and with ``afford`` to the
     plans the KG affords; ``guard`` turns Φ_P's no-progress guard on or off (None: the checkpoint's
@@ -62,7 +62,7 @@ register_policy("checkpoint", _checkpoint_builder)
 
 def make_policy_factory(spec: str, constrained: bool = False, guard: bool | None = None,
                         afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
+                        translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
     """``expert``, ``random``, any registered name, or a checkpoint directory (``constrained``: Φ_P's
     decoding limited to the plan grammar and the KG's objects, and with ``afford`` to the plans the KG
     affords; ``guard``: Φ_P's no-progress guard on or off, None for the checkpoint's setting;
@@ -254,7 +254,7 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
                         constrained: bool = False, guard: bool | None = None, view=None,
                         afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = False) -> PolicyFactory:  # fmt: skip
+                        translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
     evaluation seed plays); ``guard``, ``afford`` and ``search_memory`` as in ``checkpoint_factory``; ``view``: what Φ_P is
     shown of each rationale set (rationale_views.RationaleView; None: all of it)."""
