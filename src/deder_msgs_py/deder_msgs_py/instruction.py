@@ -15,7 +15,7 @@ other inflections.
 
 from __future__ import annotations
 
-from deder_msgs_py.grounding import MOVABLE_RECEPTACLES, ground_phrases, static_receptacles, task_words
+from deder_msgs_py.grounding import ALIASES, MOVABLE_RECEPTACLES, ground_phrases, static_receptacles, task_words
 
 STATE_WORDS: dict[str, frozenset[str]] = {
     "hot": frozenset({"heat", "heated", "heating", "heats", "hot", "warm", "warmed", "warming", "cook", "cooked",
@@ -50,9 +50,28 @@ def says_slice(task: str) -> bool:
     return bool(set(task_words(task)) & SLICE_WORDS)
 
 
-def says_two(task: str) -> bool:
-    """Whether the words count two things (``two``, ``2``, ``both``, ``a pair``)."""
-    return bool(set(task_words(task)) & TWO_WORDS)
+def says_two(task: str, carried: str | None = None) -> bool:
+    """Whether the words count two things (``two``, ``2``, ``both``, ``a pair``), or name the ``carried``
+    type (compared case-blind) in the plural (``Put the pencils in a drawer``, ``move remote's to the
+    chair``), but not as one of many (``Heat one of the apples``). Over ALFRED's train annotations, the
+    plural alone reads 540 of the 884 two-object goals, and 3 of the 3,890 others."""
+    words = task_words(task)
+    if set(words) & TWO_WORDS:
+        return True
+    if carried is None:
+        return False
+    return any(carried.lower() in {c.lower() for c in candidates} and _plural(words, start, end)
+               for start, end, candidates in ground_phrases(task))
+
+
+def _plural(words: list[str], start: int, end: int) -> bool:
+    """Whether the phrase ``words[start:end]`` is plural: its last word ends in ``s`` (not ``ss``, and not
+    a word that names one thing, ``keys`` for a key chain) or an apostrophe ``s`` follows it; not after
+    ``one of``."""
+    last = words[end - 1]
+    plural = (end < len(words) and words[end] == "s") or (
+        last.endswith("s") and not last.endswith("ss") and last not in ALIASES)
+    return plural and not {"one", "of"} <= set(words[max(0, start - 3):start])
 
 
 def said_target(task: str, state: str | None = None, carried: str | None = None) -> tuple[str, ...] | None:

@@ -278,7 +278,7 @@ def ground_goal(goal: str, task: str) -> str:
     the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot), and a plain
     put becomes a state goal when they name one; the receptacle, when the words do not name Φ_R's, is
     the one they put the object to; a slice only when they ask for one; a plain put of two when they count
-    two. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
+    two or name the object in the plural. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
     instruction does not change and whose goal rationale seldom does."""
     matched = _goal_match(goal)
     if matched is None:
@@ -300,7 +300,7 @@ def ground_goal(goal: str, task: str) -> str:
             g["r"] = target[0].lower()
     if g.get("sl") and not instruction.says_slice(task):
         g["sl"] = None
-    if kind == "simple" and instruction.says_two(task):
+    if kind == "simple" and instruction.says_two(task, g["o"]):
         kind = "two"
     grounded = render_goal(kind, g)
     return goal if _slots(_goal_match(grounded)) == _slots(matched) else grounded

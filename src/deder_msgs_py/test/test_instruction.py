@@ -48,16 +48,21 @@ def test_slices_and_counts() -> None:
     assert says_slice("Put a slice of apple in the fridge") and says_slice("cut the bread, chill a piece")
     assert not says_slice("Put an apple in the fridge")
     assert says_two("Put two pens on the desk") and says_two("Place both knives in a drawer")
-    assert not says_two("Put the pens on the desk")
+    assert not says_two("Put the pens on the desk")  # no object to count: a count word only
+    assert says_two("Put the pens on the desk", "Pen") and says_two("move remote's to the chair", "remotecontrol")
+    assert not says_two("Put the pens on the desk", "Desk")  # the plural names another type
+    assert not says_two("Heat one of the apples, put it on the table", "Apple")
+    assert not says_two("Put the keys on the couch", "KeyChain")  # a word that names one thing
+    assert not says_two("Put a glass in the sink", "Cup")
 
 
 @pytest.mark.skipif(not ALFRED_VALID_SEEN.is_dir(), reason="needs ../shared/data (ALFRED valid_seen)")
 def test_over_alfred_valid_seen_the_readers_are_right_when_they_speak() -> None:
     """Over ALFRED's valid_seen human annotations (the goal from each trial's task_type and pddl_params):
     the state is read for most state goals and is rarely wrong; hardly any other goal gets one; the target
-    is mostly the goal's receptacle; a slice and a count of two are rarely read where there is none."""
+    is mostly the goal's receptacle; a slice and a count of two are rarely read where there is none, and two is read for most two-object goals."""
     n = {"state": 0, "state_right": 0, "state_wrong": 0, "other": 0, "other_state": 0, "target": 0,
-         "target_right": 0, "plain": 0, "false_slice": 0, "false_two": 0}
+         "target_right": 0, "plain": 0, "false_slice": 0, "false_two": 0, "two": 0, "two_right": 0}
     for path in sorted(ALFRED_VALID_SEEN.glob("*/*/traj_data.json")):
         trial = json.loads(path.read_text())
         params, state = trial["pddl_params"], STATE_OF_TASK_TYPE.get(trial["task_type"])
@@ -78,9 +83,13 @@ def test_over_alfred_valid_seen_the_readers_are_right_when_they_speak() -> None:
             if not params.get("object_sliced") and trial["task_type"] != "pick_two_obj_and_place":
                 n["plain"] += 1
                 n["false_slice"] += says_slice(text)
-                n["false_two"] += says_two(text)
+                n["false_two"] += says_two(text, params["object_target"])
+            elif trial["task_type"] == "pick_two_obj_and_place":
+                n["two"] += 1
+                n["two_right"] += says_two(text, params["object_target"])
     assert n["state"] > 200 and n["target"] > 500
     assert n["state_right"] / n["state"] >= 0.75 and n["state_wrong"] / n["state"] <= 0.05
     assert n["other_state"] / n["other"] <= 0.06
     assert n["target_right"] / n["target"] >= 0.7
     assert n["false_slice"] / n["plain"] <= 0.02 and n["false_two"] / n["plain"] <= 0.02
+    assert n["two"] > 50 and n["two_right"] / n["two"] >= 0.85
