@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 import torch
 from transformers import DynamicCache, GPT2LMHeadModel
 
+from deder_planner_node import fast_gpt2
 from deder_planner_node.plan_grammar import PlanTrie
 
 
@@ -57,11 +58,16 @@ def ranked_beam_search(
     accepts. The result is empty when the ``num_beams`` beams find none; a wider search may.
     """
     device = model.device
-    cache = DynamicCache()
-    out = model(
-        input_ids=torch.tensor([prompt_ids], device=device), cache=cache, use_cache=True, logits_to_keep=1
-    )
-    logp = out.logits[:, -1].float().log_softmax(-1)  # (1, V)
+    fast = fast_gpt2.supports(model) and len(prompt_ids) + max_new_tokens <= model.config.n_positions
+    if fast:
+        decoder = fast_gpt2.BeamDecoder(model, prompt_ids, max_new_tokens)
+        logits = decoder.first
+    else:  # HF's modules (the reference the compact loop is tested against)
+        cache = DynamicCache()
+        logits = model(
+            input_ids=torch.tensor([prompt_ids], device=device), cache=cache, use_cache=True, logits_to_keep=1
+        ).logits[:, -1]
+    logp = logits.float().log_softmax(-1)  # (1, V)
     beams: list[tuple[int, ...]] = [()]
     scores = torch.zeros(1, device=device)
     finished: list[tuple[float, tuple[int, ...]]] = []
@@ -91,17 +97,19 @@ def ranked_beam_search(
                 break
         if len(finished) >= num_beams or not keep_rows:
             break
-        rows = torch.tensor(keep_rows, device=device)
-        if step == 0:
-            cache.batch_repeat_interleave(len(keep_rows))  # all beams share the one prefilled prompt
-        else:
-            cache.reorder_cache(rows)
         beams = [(*beams[r], t) for r, t in zip(keep_rows, keep_tokens, strict=True)]
         scores = torch.tensor(keep_scores, device=device)
-        out = model(
-            input_ids=torch.tensor(keep_tokens, device=device)[:, None], cache=cache, use_cache=True
-        )
-        logp = out.logits[:, -1].float().log_softmax(-1)  # (k, V)
+        if fast:
+            logits = decoder.step(keep_rows, keep_tokens)
+        else:
+            if step == 0:
+                cache.batch_repeat_interleave(len(keep_rows))  # all beams share the one prefilled prompt
+            else:
+                cache.reorder_cache(torch.tensor(keep_rows, device=device))
+            logits = model(
+                input_ids=torch.tensor(keep_tokens, device=device)[:, None], cache=cache, use_cache=True
+            ).logits[:, -1]
+        logp = logits.float().log_softmax(-1)  # (k, V)
     if len(finished) < num_beams:
         # Budget spent: live beams compete with the finished ones, length-normalised, as generate() does.
         finished.extend((s / max(1, len(b)), b) for s, b in zip(scores.tolist(), beams, strict=True)

@@ -130,3 +130,87 @@ def test_decoding_settings_of_one_call_leave_the_config_alone(make_planner, plan
     assert planner.config.to_dict() == before
     with pytest.raises(ValueError, match="num_beams"):
         planner.generate(plan_records[0]["rationales"], num_beams=0)
+
+
+def _bpe_tokenizer():
+    """A small byte-level BPE (GPT-2's scheme) whose merges split names into several tokens, so that one
+    name's ids are a prefix of another's (``Apple`` / ``AppleSliced``)."""
+    from tokenizers import Tokenizer, models, pre_tokenizers, trainers
+    from transformers import PreTrainedTokenizerFast
+
+    words = sorted(set(PLAN_GRAMMAR) | {"Apple", "AppleSliced", "CounterTop", "Fridge", "Microwave", "SinkBasin"})
+    bpe = Tokenizer(models.BPE(unk_token="<unk>"))
+    bpe.pre_tokenizer = pre_tokenizers.ByteLevel(add_prefix_space=False)
+    trainer = trainers.BpeTrainer(vocab_size=300, special_tokens=["<pad>", "<unk>", "<eos>"],
+                                  initial_alphabet=pre_tokenizers.ByteLevel.alphabet())
+    bpe.train_from_iterator([" ".join(words)] * 4 + ["=> Apple", "Apple"] * 4, trainer)
+    return PreTrainedTokenizerFast(tokenizer_object=bpe, pad_token="<pad>", unk_token="<unk>", eos_token="<eos>")
+
+
+@pytest.mark.parametrize("kind", ["word", "bpe"])
+@pytest.mark.parametrize("entities", [
+    {"Apple", "AppleSliced", "CounterTop", "Fridge", "Microwave", "SinkBasin", "NotInVocab"},
+    {"Microwave"},  # no object for HeatObject, no second name for PickupObject: those verbs never start
+    {"Apple"},
+])  # fmt: skip
+def test_the_lazy_grammar_trie_allows_what_the_enumerated_trie_allows(plan_tokenizer, kind, entities) -> None:
+    """GrammarTrie (build_trie's, walked lazily) against PlanTrie over admissible_plans: the same ids
+    after every prefix of the grammar and after every one-token step out of it."""
+    from deder_planner_node.plan_grammar import GrammarTrie, PlanTrie, _plan_ids
+
+    tokenizer = plan_tokenizer if kind == "word" else _bpe_tokenizer()
+    unk = tokenizer.unk_token_id
+    plans = [ids for ids in _plan_ids(tokenizer, admissible_plans(entities)) if unk not in ids]
+    explicit = PlanTrie(plans, tokenizer.eos_token_id)
+    lazy = build_trie(tokenizer, entities)
+    assert isinstance(lazy, GrammarTrie)
+    if kind == "bpe" and "AppleSliced" in entities:  # the case the walk must branch on: a name ending where a longer one goes on
+        apple, sliced = (tuple(plan_token_ids(tokenizer, w)) for w in ("Apple", "AppleSliced"))
+        assert sliced[: len(apple)] == apple and len(sliced) > len(apple)
+    prefixes = set(explicit._next)
+    assert len(prefixes) > (100 if len(entities) > 2 else 3)
+    vocab = range(len(tokenizer))
+    for prefix in sorted(prefixes):
+        assert lazy.allowed(prefix) == explicit.allowed(prefix), prefix
+        for token in vocab:  # one step further: inside the grammar exactly where the explicit trie is
+            longer = (*prefix, token)
+            if longer not in prefixes and token != tokenizer.eos_token_id:
+                assert lazy.allowed(longer) == [], longer
+
+
+def test_the_compact_gpt2_loop_gives_hf_logits_and_the_same_search(make_planner, plan_records, monkeypatch) -> None:
+    """fast_gpt2.BeamDecoder against GPT2LMHeadModel with its cache: the same logits (1e-5) after the
+    prompt and after beams were repeated and reordered; and ranked_beam_search ranks the same plans
+    through either loop, constrained and free."""
+    from deder_planner_node.beam_search import ranked_beam_search
+    from transformers import DynamicCache
+
+    from deder_planner_node import fast_gpt2
+
+    planner = make_planner(seed=5)
+    _fit(planner, plan_records[:8], steps=10)
+    planner.eval()
+    model, prompt = planner.backbone, planner.prompt_ids(plan_records[0]["rationales"])
+    decoder = fast_gpt2.BeamDecoder(model, prompt, 4)
+    with torch.no_grad():
+        cache = DynamicCache()
+        ref = model(input_ids=torch.tensor([prompt]), cache=cache, use_cache=True).logits[:, -1]
+        torch.testing.assert_close(decoder.first, ref, atol=1e-5, rtol=1e-5)
+        cache.batch_repeat_interleave(3)
+        tokens = [5, 7, 9]
+        ref = model(input_ids=torch.tensor(tokens)[:, None], cache=cache, use_cache=True).logits[:, -1]
+        torch.testing.assert_close(decoder.step([0, 0, 0], tokens), ref, atol=1e-5, rtol=1e-5)
+        cache.reorder_cache(torch.tensor([2, 0]))
+        ref = model(input_ids=torch.tensor([[11], [13]]), cache=cache, use_cache=True).logits[:, -1]
+        torch.testing.assert_close(decoder.step([2, 0], [11, 13]), ref, atol=1e-5, rtol=1e-5)
+    trie = build_trie(planner.tokenizer, ENTITIES)
+    eos = planner.tokenizer.eos_token_id
+    for row in plan_records[:6]:
+        prompt = planner.prompt_ids(row["rationales"])
+        fast = [ranked_beam_search(model, prompt, eos, 3, 8, t) for t in (trie, None)]
+        with monkeypatch.context() as patch:
+            patch.setattr(fast_gpt2, "supports", lambda model: False)
+            assert [ranked_beam_search(model, prompt, eos, 3, 8, t) for t in (trie, None)] == fast
+    planner.train()
+    with pytest.raises(ValueError, match="HF's modules"):
+        fast_gpt2.BeamDecoder(model, prompt, 4)  # dropout in training mode: only HF's stack has it

@@ -17,6 +17,8 @@ asks for dropout in training (pretrained t5-small).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 import torch.nn.functional as F
 from transformers import T5ForConditionalGeneration
@@ -73,7 +75,38 @@ def teacher_forced_layers(
     return _norm(backbone.decoder.final_layer_norm, x)
 
 
-@torch.no_grad()
+class _BlockWeights(NamedTuple):
+    """One decoder block's tensors, read off the modules once per decode call: the loop then calls
+    ``F.linear`` on plain tensors instead of dispatching through ``nn.Module`` at every step."""
+
+    self_norm: tuple[torch.Tensor, float]
+    qkv: torch.Tensor  # (3 * inner, d): q, k, v stacked, one matmul
+    self_out: torch.Tensor
+    cross_norm: tuple[torch.Tensor, float]
+    cross_q: torch.Tensor
+    cross_out: torch.Tensor
+    ff_norm: tuple[torch.Tensor, float]
+    ff: torch.nn.Module
+
+
+def _block_weights(block: torch.nn.Module) -> _BlockWeights:
+    sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
+    att, cross = sa.SelfAttention, ca.EncDecAttention
+    norm = lambda ln: (ln.weight, ln.variance_epsilon)  # noqa: E731
+    return _BlockWeights(
+        norm(sa.layer_norm), torch.cat([att.q.weight, att.k.weight, att.v.weight]), att.o.weight,
+        norm(ca.layer_norm), cross.q.weight, cross.o.weight, norm(ff.layer_norm), ff.DenseReluDense,
+    )  # fmt: skip
+
+
+def _feed_forward(dense: torch.nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """T5DenseActDense without dropout on plain tensors; any other variant (gated) through its module."""
+    if hasattr(dense, "wi"):
+        return F.linear(dense.act(F.linear(h, dense.wi.weight)), dense.wo.weight)
+    return dense(h)
+
+
+@torch.inference_mode()
 def fast_greedy_decode(
     backbone: T5ForConditionalGeneration,
     encoder_hidden: torch.Tensor,
@@ -81,11 +114,17 @@ def fast_greedy_decode(
     decoder_prompt: torch.Tensor,
     max_new_tokens: int,
 ) -> list[list[int]]:
-    """Same contract and result as decoding.greedy_decode: token ids per row, without start/EOS."""
+    """Same contract and result as decoding.greedy_decode: token ids per row, without start/EOS.
+
+    Cross-attention runs as two batched matmuls over (row, head) pairs on keys stored transposed once
+    per call, which on CPU beats ``scaled_dot_product_attention`` for a single query over the whole
+    encoding; inference mode spares every op autograd's version bookkeeping.
+    """
     cfg = backbone.config
     blocks = backbone.decoder.block
     heads = cfg.num_heads
     n, p = encoder_hidden.shape[0], decoder_prompt.shape[1]
+    t_enc = encoder_hidden.shape[1]
     total = p + 1 + max_new_tokens
     device, dtype = encoder_hidden.device, encoder_hidden.dtype
     neg = torch.finfo(dtype).min
@@ -93,44 +132,44 @@ def fast_greedy_decode(
     # (1, H, S, S): relative position bias of the whole budget plus the causal mask, built once.
     bias = self_attn0.compute_bias(total, total, device=device)
     bias = bias + torch.full((total, total), neg, device=device, dtype=dtype).triu(1)
-    cross_bias = torch.where(encoder_mask.bool(), 0.0, neg).to(dtype)[:, None, None, :]  # (N, 1, 1, T)
-    cross_k = [_heads(b.layer[1].EncDecAttention.k(encoder_hidden), heads) for b in blocks]  # (N, H, T, dk)
-    cross_v = [_heads(b.layer[1].EncDecAttention.v(encoder_hidden), heads) for b in blocks]
-    dk = cross_k[0].shape[-1]
-    self_k = [torch.empty(n, heads, total, dk, device=device, dtype=dtype) for _ in blocks]
-    self_v = [torch.empty(n, heads, total, dk, device=device, dtype=dtype) for _ in blocks]
+    weights = [_block_weights(b) for b in blocks]
+    inner = weights[0].cross_q.shape[0]
+    dk = inner // heads
+    # Per (row, head): the additive encoder mask (n*H, 1, T), keys transposed (n*H, dk, T), values (n*H, T, dk).
+    cross_bias = torch.where(encoder_mask.bool(), 0.0, neg).to(dtype)[:, None, None, :].expand(n, heads, 1, t_enc)
+    cross_bias = cross_bias.reshape(n * heads, 1, t_enc)
+    cross_kt, cross_v = [], []
+    for b in blocks:
+        att = b.layer[1].EncDecAttention
+        k, v = F.linear(encoder_hidden, torch.cat([att.k.weight, att.v.weight])).split(inner, dim=-1)
+        cross_kt.append(k.view(n, t_enc, heads, dk).permute(0, 2, 3, 1).reshape(n * heads, dk, t_enc))
+        cross_v.append(v.view(n, t_enc, heads, dk).transpose(1, 2).reshape(n * heads, t_enc, dk))
+    kv_cache = [torch.empty(2, n, heads, total, dk, device=device, dtype=dtype) for _ in blocks]  # self k, v
     scaling = float(getattr(self_attn0, "scaling", 1.0) or 1.0)
     embed = backbone.get_input_embeddings()
-
-    # Fewer ops per step, same arithmetic: one fused q/k/v matmul and one rms_norm kernel per norm
-    # (T5LayerNorm is five elementwise ops). Weights are concatenated once per call.
-    qkv = [torch.cat([b.layer[0].SelfAttention.q.weight, b.layer[0].SelfAttention.k.weight,
-                      b.layer[0].SelfAttention.v.weight]) for b in blocks]  # fmt: skip
-    inner = heads * dk
+    final_norm = backbone.decoder.final_layer_norm
 
     def run(x: torch.Tensor, start: int) -> torch.Tensor:
         """Positions [start, start + q) of every live row through the decoder -> (N, q, d)."""
         n_live, q_len = x.shape[0], x.shape[1]
         end = start + q_len
-        for i, block in enumerate(blocks):
-            sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
-            q, k, v = F.linear(_norm(sa.layer_norm, x), qkv[i]).split(inner, dim=-1)
-            self_k[i][:, :, start:end] = _heads(k, heads)
-            self_v[i][:, :, start:end] = _heads(v, heads)
+        x = x.reshape(n_live * q_len, -1)  # rows are (row, position); residual adds fused into addmm
+        for i, w in enumerate(weights):
+            qkv = F.linear(F.rms_norm(x, (x.shape[-1],), *w.self_norm), w.qkv).view(n_live, q_len, 3, heads, dk)
+            kv_cache[i][:, :, :, start:end] = qkv[:, :, 1:].permute(2, 0, 3, 1, 4)  # k and v in one copy
             o = F.scaled_dot_product_attention(
-                _heads(q, heads), self_k[i][:, :, :end], self_v[i][:, :, :end],
+                qkv[:, :, 0].transpose(1, 2), kv_cache[i][0, :, :, :end], kv_cache[i][1, :, :, :end],
                 attn_mask=bias[:, :, start:end, :end], scale=scaling,
             )  # fmt: skip
-            x = x + sa.SelfAttention.o(o.transpose(1, 2).reshape(n_live, q_len, inner))
-            att = ca.EncDecAttention
-            o = F.scaled_dot_product_attention(
-                _heads(att.q(_norm(ca.layer_norm, x)), heads), cross_k[i], cross_v[i], attn_mask=cross_bias, scale=scaling
-            )
-            x = x + att.o(o.transpose(1, 2).reshape(n_live, q_len, inner))
-            dense = ff.DenseReluDense
-            h = _norm(ff.layer_norm, x)
-            x = x + (dense.wo(dense.act(dense.wi(h))) if hasattr(dense, "wi") else dense(h))
-        return _norm(backbone.decoder.final_layer_norm, x[:, -1])
+            x = torch.addmm(x, o.transpose(1, 2).reshape(n_live * q_len, inner), w.self_out.t())
+            q = F.linear(F.rms_norm(x, (x.shape[-1],), *w.cross_norm), w.cross_q).view(n_live, q_len, heads, dk)
+            q = q.transpose(1, 2).reshape(n_live * heads, q_len, dk)
+            scores = torch.baddbmm(cross_bias, q, cross_kt[i], alpha=scaling)  # (n*H, q, T)
+            o = torch.bmm(torch.softmax(scores, dim=-1), cross_v[i]).view(n_live, heads, q_len, dk)
+            x = torch.addmm(x, o.transpose(1, 2).reshape(n_live * q_len, inner), w.cross_out.t())
+            x = x + _feed_forward(w.ff, F.rms_norm(x, (x.shape[-1],), *w.ff_norm))
+        last = x.view(n_live, q_len, -1)[:, -1]
+        return F.rms_norm(last, (x.shape[-1],), final_norm.weight, final_norm.variance_epsilon)
 
     def logits(hidden: torch.Tensor) -> torch.Tensor:
         if cfg.tie_word_embeddings:
@@ -142,20 +181,24 @@ def fast_greedy_decode(
     position = p + 1
     active = list(range(n))
     outputs: list[list[int]] = [[] for _ in range(n)]
+    eos = cfg.eos_token_id
     for step in range(max_new_tokens):
         tokens = logits(hidden).argmax(-1)  # (n_active,)
-        done = tokens == cfg.eos_token_id
-        for row, token, finished in zip(active, tokens.tolist(), done.tolist(), strict=True):
-            if not finished:
-                outputs[row].append(token)
-        if bool(done.all()) or step + 1 == max_new_tokens:
+        values = tokens.tolist()  # one read of the step's tokens; EOS is found in Python
+        keep = [j for j, token in enumerate(values) if token != eos]
+        for j in keep:
+            outputs[active[j]].append(values[j])
+        if not keep or step + 1 == max_new_tokens:
             break
-        if bool(done.any()):  # finished rows leave the batch: their buffers are dropped
-            keep = (~done).nonzero().squeeze(1)
-            active = [active[j] for j in keep.tolist()]
-            tokens, cross_bias = tokens[keep], cross_bias[keep]
-            for buffers in (self_k, self_v, cross_k, cross_v):
-                buffers[:] = [b[keep] for b in buffers]
+        if len(keep) < len(active):  # finished rows leave the batch: their buffers are dropped
+            rows = torch.tensor(keep, device=device)
+            per_head = (rows[:, None] * heads + torch.arange(heads, device=device)).flatten()
+            active = [active[j] for j in keep]
+            tokens = tokens[rows]
+            cross_bias = cross_bias[per_head]
+            kv_cache = [b[:, rows] for b in kv_cache]
+            for buffers in (cross_kt, cross_v):
+                buffers[:] = [b[per_head] for b in buffers]
         hidden = run(embed(tokens[:, None]), position)
         position += 1
     return outputs
