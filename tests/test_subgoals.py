@@ -190,6 +190,9 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     ("put a hot slice of bread in fridge", "Put a cooked slice of bread in the fridge.",
      "put a hot slice of bread in fridge"),
     ("put a cellphone in armchair", "Put both phones on the chair", "put two cellphone in armchair"),
+    # no two-object goal has a state: two counted and no state named read as a put of two
+    ("put a cool pan in countertop", "Place two pans on a counter.", "put two pan in countertop"),
+    ("put a hot apple in countertop", "Put two heated apples on the counter", "put a hot apple in countertop"),
     ("put a apple in fridge", "Open the fridge and close the microwave", ""),  # nothing carriable: no goal
     ("tidy up the room", "Place a newspaper on a couch", "tidy up the room"),  # no template: as it is
 ])

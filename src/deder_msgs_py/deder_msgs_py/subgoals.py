@@ -293,6 +293,10 @@ def ground_goal(goal: str, task: str) -> str:
     state = instruction.said_state(task)
     if state is not None and kind in ("state", "simple"):
         kind, g["s"] = "state", state
+    elif state is None and kind == "state" and instruction.says_two(task, g["o"]):
+        # ALFRED has no two-object goal with a state: words that count two and name no state read as a
+        # put of two (over ALFRED's train annotations, 15 of 8,729 state goals' count two).
+        kind, g["s"] = "simple", None
     places = {t.lower() for c in instruction.destinations(task, g["o"]) for t in c}
     if g.get("r") and g["r"] not in places:
         target = instruction.said_target(task, _STATES.get(g.get("s") or ""), g["o"])
