@@ -29,7 +29,8 @@ def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor
         sa, ff = block.layer[0], block.layer[1]
         h = norm(sa.layer_norm, hidden)
         att = sa.SelfAttention
-        q, k, v = (proj(h).view(n, s, heads, -1).transpose(1, 2) for proj in (att.q, att.k, att.v))
+        qkv = F.linear(h, torch.cat([att.q.weight, att.k.weight, att.v.weight]))  # one matmul for the three
+        q, k, v = (x.view(n, s, heads, -1).transpose(1, 2) for x in qkv.split(att.q.weight.shape[0], dim=-1))
         scale = float(getattr(att, "scaling", 1.0) or 1.0)
         o = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, scale=scale)  # (N, H, S, dk)
         hidden = hidden + att.o(o.transpose(1, 2).reshape(n, s, -1))
