@@ -27,9 +27,14 @@ PLAN_GRAMMAR: dict[str, tuple[str, ...]] = {
 SLICERS = ("Knife", "ButterKnife")
 
 
+def plan_names(entities: Iterable[str]) -> list[str]:
+    """The entity names a plan may take as arguments, sorted: stripped, one word each."""
+    return sorted({e.strip() for e in entities if e and e.strip() and " " not in e.strip()})
+
+
 def admissible_plans(entities: Iterable[str]) -> list[str]:
     """Every grammatical plan whose arguments are entities of the KG (object ≠ receptacle)."""
-    names = sorted({e.strip() for e in entities if e and e.strip() and " " not in e.strip()})
+    names = plan_names(entities)
     plans: list[str] = []
     for verb, pattern in PLAN_GRAMMAR.items():
         if not pattern:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from functools import lru_cache
 
-from deder_msgs_py.plans import PLAN_GRAMMAR, admissible_plans
+from deder_msgs_py.plans import PLAN_GRAMMAR, admissible_plans, plan_names
 from transformers import PreTrainedTokenizerBase
 
 __all__ = ["PLAN_GRAMMAR", "GrammarTrie", "PlanTrie", "admissible_plans", "build_trie", "plan_token_ids", "plans_trie"]
@@ -83,7 +83,7 @@ class GrammarTrie:
     def __init__(self, tokenizer: PreTrainedTokenizerBase, entities: Iterable[str]) -> None:
         unk, self._eos = tokenizer.unk_token_id, tokenizer.eos_token_id
         ok = lambda ids: bool(ids) and (unk is None or unk not in ids)  # noqa: E731
-        names = sorted({e.strip() for e in entities if e and e.strip() and " " not in e.strip()})
+        names = plan_names(entities)
         self._under: dict[tuple[int, ...], set[str]] = {}  # ids prefix -> the names whose ids start so
         self._next: dict[tuple[int, ...], set[int]] = {}  # ids prefix -> the ids that follow in a name
         self._ends: dict[tuple[int, ...], list[str]] = {}  # ids -> the names written so
