@@ -7,6 +7,7 @@ import json
 import random
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -336,3 +337,40 @@ def test_bag_cli_usage_mistakes_are_one_line(bag: Path, tmp_path: Path) -> None:
     assert again.returncode == 2 and "never overwritten" in again.stderr and "Traceback" not in again.stderr
     stray = _deder("bag", "record", "--out", str(tmp_path / "b"), "--duration", "5")
     assert stray.returncode == 2 and "only with --live" in stray.stderr
+
+
+@pytest.mark.ros
+def test_the_graph_recorder_writes_send_times_not_receive_times(tmp_path: Path) -> None:
+    # Messages of different publishers can reach the recorder out of the order they were sent in (kg_node's
+    # task announcement after the player's first observations); read_bag splits episodes by time order, so
+    # the recorder writes each message's send time. Hold the recorder's writer while two messages arrive:
+    # the second waits in the queue, and with receive times it would be stamped after the hold.
+    from std_msgs.msg import String
+
+    from deder_training.ros.graph import PrivateNode, wait_until
+    from deder_training.ros.graph_recorder import GraphRecorder, message_time
+
+    assert message_time({"source_timestamp": 1234}) == 1234
+    assert message_time({"source_timestamp": 0}) > 1234 and message_time(None) > 1234
+    domain = random.randint(101, 200)
+    talker = PrivateNode("deder_test_talker", domain)
+    try:
+        pub = talker.node.create_publisher(String, "/deder/observation", 10)
+        talker.spin_in_background()
+        with GraphRecorder(tmp_path / "rec", domain_id=domain) as recorder:
+            recorder.wait_for_publishers(10.0, topics=["/deder/observation"])
+            wait_until(lambda: pub.get_subscription_count() > 0, 10.0, "the recorder to match the talker")
+            hold_s = 0.5
+            with recorder._cond:
+                sent = time.time_ns()
+                pub.publish(String(data="first"))
+                pub.publish(String(data="second"))
+                time.sleep(hold_s)  # the hold itself, not a wait for discovery
+                released = time.time_ns()
+            assert recorder.wait_for_counts({"/deder/observation": 2}, 10.0)
+    finally:
+        talker.close()
+    payloads = read_payloads(tmp_path / "rec")["/deder/observation"]
+    assert [m.value for m in payloads] == ["first", "second"]
+    assert all(sent <= m.timestamp_ns < released - hold_s / 2 * 1e9 for m in payloads), \
+        [(m.timestamp_ns - sent) / 1e6 for m in payloads]

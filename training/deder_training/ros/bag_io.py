@@ -99,7 +99,7 @@ class BagEpisode:
 
 @dataclass(frozen=True)
 class BagMessage:
-    """One message as stored: receive time (ns), topic, the String payload."""
+    """One message as stored: its bag timestamp (ns), topic, the String payload."""
 
     timestamp_ns: int
     topic: str
@@ -195,7 +195,7 @@ def episodes_from_messages(messages: Sequence[BagMessage],
 
 @dataclass(frozen=True)
 class BagPayload:
-    """One DeDer message read from a bag: receive time (ns), topic, and its value: the text of a plain-text
+    """One DeDer message read from a bag: its bag timestamp (ns), topic, and its value: the text of a plain-text
     topic, or a schema object (``KnowledgeGraph``, ``RationaleSet``, ``Plan``) for the typed topics."""
 
     timestamp_ns: int

@@ -1,7 +1,12 @@
 """Record the live DeDer graph into a rosbag2 bag, as ``ros2 bag record`` would: raw (serialized CDR)
-subscriptions to the DeDer topics, each message written with its receive time, the topic's offered QoS
-and its message definition (``ros2msg``, from the ``deder_interfaces`` ``.msg`` files), so any rosbag2
+subscriptions to the DeDer topics, each message written with its send time (the publisher's source
+timestamp, which rosbag2 calls send_timestamp; the receive time where the middleware gives none), the
+topic's offered QoS and its message definition (``ros2msg``, from the ``deder_interfaces`` ``.msg`` files), so any rosbag2
 reader can decode the typed topics without this project's code.
+
+Send times, not receive times: messages of different publishers (kg_node's task announcement, the
+player's first observations) can reach the recorder out of the order they were sent in, and a bag's
+readers split episodes by time order (``bag_io.read_bag``).
 
 Subscriptions are volatile: the bag holds what was published while it recorded, not a latched task or
 plan from before it started (a replay of the bag would otherwise begin with a stale episode).
@@ -39,6 +44,13 @@ def _message_class(msg_type: str) -> type:
 
     package, _, name = msg_type.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def message_time(info: dict[str, Any] | None) -> int:
+    """The time a received message is written with: its source (send) timestamp from rclpy's message
+    info, else now (a middleware that stamps nothing)."""
+    source = (info or {}).get("source_timestamp") or 0
+    return int(source) if source > 0 else time.time_ns()
 
 
 class GraphRecorder:
@@ -84,19 +96,19 @@ class GraphRecorder:
                 qos.depth = max(qos.depth, RECORD_DEPTH)
                 self.subscriptions[spec.name] = self.node.create_subscription(
                     _message_class(spec.msg_type), spec.name,
-                    lambda data, topic=spec.name: self._on_message(topic, data), qos, raw=True)
+                    lambda data, info, topic=spec.name: self._on_message(topic, data, info), qos, raw=True)
         except BaseException:
             self._private.close()
             self.writer.close()
             raise
         self._private.spin_in_background()
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        received = time.time_ns()  # the receive time, as rosbag2 records it
+    def _on_message(self, topic: str, data: bytes, info: dict[str, Any] | None = None) -> None:
+        stamp = message_time(info)
         with self._cond:
             if self._closed:
                 return
-            self.writer.write(self.connections[topic], received, data)
+            self.writer.write(self.connections[topic], stamp, data)
             self.counts[topic] += 1
             self._cond.notify_all()
 
