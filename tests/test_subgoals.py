@@ -193,6 +193,18 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     # no two-object goal has a state: two counted and no state named read as a put of two
     ("put a cool pan in countertop", "Place two pans on a counter.", "put two pan in countertop"),
     ("put a hot apple in countertop", "Put two heated apples on the counter", "put a hot apple in countertop"),
+    # a state the words neither name nor imply is dropped; a station on the way implies its state
+    ("put a cool tomato in microwave", "Put a tomato in the microwave.", "put a tomato in microwave"),
+    ("put a hot fork in drawer", "Put a fork in the drawer.", "put a fork in drawer"),
+    ("put a clean plate in cabinet", "Put the plate from the table inside the refrigerator, and then store it "
+     "in the cabinet.", "put a cool plate in cabinet"),
+    ("put a plate in cabinet", "Move a plate from the fridge to the cupboard", "put a plate in cabinet"),  # a source
+    ("put a kettle in stoveburner", "Fill a tea kettle with water, put on stove top.",
+     "put a clean kettle in stoveburner"),  # filling with water is ALFRED's clean
+    # two only where the words do not name the object as one thing
+    ("put two alarmclock in desk", "Put an alarm clock on the large desk.", "put a alarmclock in desk"),
+    ("put two book in desk", "move the book from the bed to the desk", "put a book in desk"),
+    ("put two keychain in dresser", "Put the keys on the dresser", "put two keychain in dresser"),  # keys: either
     ("put a apple in fridge", "Open the fridge and close the microwave", ""),  # nothing carriable: no goal
     ("tidy up the room", "Place a newspaper on a couch", "tidy up the room"),  # no template: as it is
 ])

@@ -44,6 +44,13 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "toilet paper roll": ("ToiletPaper",), "toilet paper holder": ("ToiletPaperHanger",),
     "cushion": ("Pillow",), "racket": ("TennisRacket",), "bat": ("BaseballBat",), "card": ("CreditCard",),
     "bottle": ("SoapBottle", "SprayBottle", "WineBottle", "Glassbottle"), "pencil": ("Pencil",),
+    "disk": ("CD",), "dvd": ("CD",), "candlestick": ("Candle",), "grinder": ("PepperShaker",),
+    "pepper grinder": ("PepperShaker",), "spray": ("SprayBottle",), "cleaner": ("SprayBottle",),
+    "lotion": ("SoapBottle",), "soap dispenser": ("SoapBottle",), "soap container": ("SoapBottle",),
+    "dispenser": ("SoapBottle",), "toilet paper dispenser": ("ToiletPaperHanger",), "tube": ("ToiletPaper",),
+    "news paper": ("Newspaper",), "loveseat": ("Sofa",), "vault": ("Safe",), "foot stool": ("Ottoman",),
+    "footstool": ("Ottoman",), "rack": ("Cart", "Shelf"), "metal rack": ("Cart",), "wire rack": ("Cart",),
+    "bedside table": ("SideTable",),
 }
 _LONGEST = 4  # words in the longest phrase matched
 _CAMEL_WORD = re.compile(r"[A-Z]+(?![a-z])|[A-Z][a-z]*|[a-z]+|\d+")
@@ -117,7 +124,7 @@ def _phrase_table(types: tuple[str, ...]) -> dict[tuple[str, ...], tuple[str, ..
             table[form] = (*table.get(form, ()), camel) if camel not in table.get(form, ()) else table[form]
     for words, candidates in ALIASES.items():
         key = tuple(words.split())  # an everyday word wins over a type of the same spelling (sink -> SinkBasin)
-        table[key] = table[(*key[:-1], key[-1] + "s")] = candidates
+        table[key] = table[(*key[:-1], key[-1] + "s")] = table[(*key[:-1], key[-1] + "es")] = candidates
     return table
 
 

@@ -9,8 +9,8 @@ goal where they speak and keeps it where they do not (not in the paper; our exte
 
 The word lists were chosen by counting, over the human annotations of ALFRED's train trials, the words
 that occur for one goal kind and rarely for any other (``heated``, ``cooked``, ``warm``, ``microwaved`` for
-a hot goal; ``chilled``, ``cold`` for a cool one; ``rinsed``, ``washed``, ``wet`` for a clean one), with their
-other inflections.
+a hot goal; ``chilled``, ``cold`` for a cool one; ``rinsed``, ``washed``, ``wet`` for a clean one, and
+``water``, ``fill``, ``soak``: ALFRED's clean is often filling with water), with their other inflections.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ STATE_WORDS: dict[str, frozenset[str]] = {
     "cool": frozenset({"cool", "cooled", "cooling", "cold", "chill", "chilled", "chilling", "frozen", "freeze",
                        "refrigerated", "refrigerate"}),
     "clean": frozenset({"clean", "cleaned", "cleaning", "wash", "washed", "washing", "rinse", "rinsed", "rinsing",
-                        "wet", "scrub", "scrubbed"}),
+                        "wet", "scrub", "scrubbed", "water", "fill", "filled", "filling", "soak", "soaked",
+                        "soaking"}),
 }
 # where each state is made: a receptacle named only for that is not where the object goes
 STATIONS: dict[str, frozenset[str]] = {"hot": frozenset({"Microwave"}), "cool": frozenset({"Fridge"}),
@@ -31,18 +32,38 @@ STATIONS: dict[str, frozenset[str]] = {"hot": frozenset({"Microwave"}), "cool": 
 SLICE_WORDS = frozenset({"slice", "sliced", "slices", "slicing", "cut", "piece", "pieces", "chopped", "chop",
                          "wedge", "half"})
 TWO_WORDS = frozenset({"two", "2", "both", "pair"})
+_ONE = frozenset({"a", "an", "one", "the"})  # the determiners of one thing
 _FROM = frozenset({"from", "off"})
 # the words between two receptacle phrases when the second only says where the first is
 _WHERE = frozenset({"of", "under", "below", "beneath", "underneath", "above", "by", "near", "beside", "next",
                     "behind", "left", "right", "front", "side", "the", "a", "an", "that", "is"})
 
 
+def said_states(task: str) -> frozenset[str]:
+    """The states the words name: ``hot``, ``cool``, ``clean`` (``Heat and chill a potato``: two)."""
+    words = set(task_words(task))
+    return frozenset(state for state, vocabulary in STATE_WORDS.items() if words & vocabulary)
+
+
 def said_state(task: str) -> str | None:
     """``hot``, ``cool`` or ``clean`` when the words name that state and no other, else None
     (``Heat and chill a potato`` names two)."""
-    words = set(task_words(task))
-    said = [state for state, vocabulary in STATE_WORDS.items() if words & vocabulary]
-    return said[0] if len(said) == 1 else None
+    said = said_states(task)
+    return next(iter(said)) if len(said) == 1 else None
+
+
+def station_state(task: str, carried: str | None = None) -> str | None:
+    """The state a stop on the way implies when the words name none: ``hot``, ``cool`` or ``clean`` when
+    one of the places the object goes to is that state's station (``STATIONS``) and another place, not a
+    station, comes after it (``Put the plate inside the refrigerator, and then store it in the cabinet``:
+    cool); None otherwise, and for a station that is the only place (``Put a tomato in the microwave``)."""
+    phrases = destinations(task, carried)
+    for i, candidates in enumerate(phrases):
+        states = [state for state, station in STATIONS.items() if set(candidates) <= station]
+        later = [c for c in phrases[i + 1:] if not any(set(c) <= station for station in STATIONS.values())]
+        if len(states) == 1 and later:
+            return states[0]
+    return None
 
 
 def says_slice(task: str) -> bool:
@@ -62,6 +83,22 @@ def says_two(task: str, carried: str | None = None) -> bool:
         return False
     return any(carried.lower() in {c.lower() for c in candidates} and _plural(words, start, end)
                for start, end, candidates in ground_phrases(task))
+
+
+def says_one(task: str, carried: str) -> bool:
+    """Whether the words name the ``carried`` type (compared case-blind) as one thing: ``a``, ``an``,
+    ``one`` or ``the`` just before it or one word before it (``Put an alarm clock on the desk``, ``the
+    yellow disc``), and count two nowhere. Over ALFRED's train annotations that name the object so, 96 of
+    12,330 are two-object goals."""
+    words = task_words(task)
+    if says_two(task, carried):
+        return False
+    for start, end, candidates in ground_phrases(task):
+        if carried.lower() in {c.lower() for c in candidates}:
+            last = words[end - 1]
+            plural_like = last.endswith("s") and not last.endswith("ss")  # ``the keys``: one key chain, or two
+            return not plural_like and bool(set(words[max(0, start - 2):start]) & _ONE)
+    return False
 
 
 def _plural(words: list[str], start: int, end: int) -> bool:

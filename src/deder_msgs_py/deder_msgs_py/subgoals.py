@@ -275,10 +275,12 @@ def ground_goal(goal: str, task: str) -> str:
     the object, when the words do not name Φ_R's, is the first carriable type they name
     (``grounding.named_objects``: ``put a keychain in sofa`` for ``Place a newspaper on a couch`` ->
     ``put a newspaper in sofa``), and with none the goal is "" (no goal rule applies, as for free text);
-    the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot), and a plain
-    put becomes a state goal when they name one; the receptacle, when the words do not name Φ_R's, is
+    the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot) or a station on
+    the way implies (``instruction.station_state``), and a plain put becomes a state goal when they name
+    one; a state they neither name nor imply is dropped; the receptacle, when the words do not name Φ_R's, is
     the one they put the object to; a slice only when they ask for one; a plain put of two when they count
-    two or name the object in the plural. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
+    two or name the object in the plural, and a put of two a plain put when they name it as one thing. A
+    goal of no template is returned as it is. Cached: asked at every step of an episode, whose
     instruction does not change and whose goal rationale seldom does."""
     matched = _goal_match(goal)
     if matched is None:
@@ -290,12 +292,14 @@ def ground_goal(goal: str, task: str) -> str:
         if not candidates:
             return ""
         g["o"] = candidates[0]
-    state = instruction.said_state(task)
+    named = instruction.said_states(task)
+    state = next(iter(named)) if len(named) == 1 else None if named else instruction.station_state(task, g["o"])
     if state is not None and kind in ("state", "simple"):
         kind, g["s"] = "state", state
-    elif state is None and kind == "state" and instruction.says_two(task, g["o"]):
-        # ALFRED has no two-object goal with a state: words that count two and name no state read as a
-        # put of two (over ALFRED's train annotations, 15 of 8,729 state goals' count two).
+    elif not named and kind == "state":
+        # a state the words neither name nor imply is Φ_R's guess: over ALFRED's train annotations, 952 of
+        # the 8,729 of state goals name no state, against 12,121 of the 12,296 others; a put of two (no
+        # ALFRED goal of two has a state) follows below when the words count two
         kind, g["s"] = "simple", None
     places = {t.lower() for c in instruction.destinations(task, g["o"]) for t in c}
     if g.get("r") and g["r"] not in places:
@@ -304,6 +308,8 @@ def ground_goal(goal: str, task: str) -> str:
             g["r"] = target[0].lower()
     if g.get("sl") and not instruction.says_slice(task):
         g["sl"] = None
+    if kind == "two" and instruction.says_one(task, g["o"]):
+        kind = "simple"
     if kind == "simple" and instruction.says_two(task, g["o"]):
         kind = "two"
     grounded = render_goal(kind, g)

@@ -4,7 +4,15 @@ import json
 from pathlib import Path
 
 import pytest
-from deder_msgs_py.instruction import destinations, said_state, said_target, says_slice, says_two
+from deder_msgs_py.instruction import (
+    destinations,
+    said_state,
+    said_target,
+    says_one,
+    says_slice,
+    says_two,
+    station_state,
+)
 
 ALFRED_VALID_SEEN = Path(__file__).resolve().parents[3].parent / "shared/data/alfred/json_2.1.0/valid_seen"
 STATE_OF_TASK_TYPE = {"pick_heat_then_place_in_recep": "hot", "pick_cool_then_place_in_recep": "cool",
@@ -54,6 +62,16 @@ def test_slices_and_counts() -> None:
     assert not says_two("Heat one of the apples, put it on the table", "Apple")
     assert not says_two("Put the keys on the couch", "KeyChain")  # a word that names one thing
     assert not says_two("Put a glass in the sink", "Cup")
+    assert says_one("Put an alarm clock on the large desk", "AlarmClock") and says_one("move the book", "Book")
+    assert not says_one("Put two books on the desk", "Book") and not says_one("Put the keys on the desk", "KeyChain")
+    assert not says_one("Put an alarm clock on the desk", "Book")  # the object is not named
+
+
+def test_a_station_on_the_way_implies_its_state() -> None:
+    assert station_state("Put the plate inside the refrigerator, then store it in the cabinet", "plate") == "cool"
+    assert station_state("Microwave the mug: put it in the microwave, then on the coffee maker", "mug") == "hot"
+    assert station_state("Put a tomato in the microwave", "tomato") is None  # the only place: a plain put
+    assert station_state("Move a vase from the fridge to the cupboard", "vase") is None  # a source
 
 
 @pytest.mark.skipif(not ALFRED_VALID_SEEN.is_dir(), reason="needs ../shared/data (ALFRED valid_seen)")
@@ -62,7 +80,8 @@ def test_over_alfred_valid_seen_the_readers_are_right_when_they_speak() -> None:
     the state is read for most state goals and is rarely wrong; hardly any other goal gets one; the target
     is mostly the goal's receptacle; a slice and a count of two are rarely read where there is none, and two is read for most two-object goals."""
     n = {"state": 0, "state_right": 0, "state_wrong": 0, "other": 0, "other_state": 0, "target": 0,
-         "target_right": 0, "plain": 0, "false_slice": 0, "false_two": 0, "two": 0, "two_right": 0}
+         "target_right": 0, "plain": 0, "false_slice": 0, "false_two": 0, "two": 0, "two_right": 0,
+         "plain_one": 0, "two_one": 0}
     for path in sorted(ALFRED_VALID_SEEN.glob("*/*/traj_data.json")):
         trial = json.loads(path.read_text())
         params, state = trial["pddl_params"], STATE_OF_TASK_TYPE.get(trial["task_type"])
@@ -84,12 +103,15 @@ def test_over_alfred_valid_seen_the_readers_are_right_when_they_speak() -> None:
                 n["plain"] += 1
                 n["false_slice"] += says_slice(text)
                 n["false_two"] += says_two(text, params["object_target"])
+                n["plain_one"] += says_one(text, params["object_target"])
             elif trial["task_type"] == "pick_two_obj_and_place":
                 n["two"] += 1
                 n["two_right"] += says_two(text, params["object_target"])
+                n["two_one"] += says_one(text, params["object_target"])
     assert n["state"] > 200 and n["target"] > 500
     assert n["state_right"] / n["state"] >= 0.75 and n["state_wrong"] / n["state"] <= 0.05
     assert n["other_state"] / n["other"] <= 0.06
     assert n["target_right"] / n["target"] >= 0.7
     assert n["false_slice"] / n["plain"] <= 0.02 and n["false_two"] / n["plain"] <= 0.02
     assert n["two"] > 50 and n["two_right"] / n["two"] >= 0.85
+    assert n["two_one"] / n["two"] <= 0.03 and n["plain_one"] / n["plain"] >= 0.6
