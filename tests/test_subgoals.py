@@ -205,6 +205,12 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     ("put two alarmclock in desk", "Put an alarm clock on the large desk.", "put a alarmclock in desk"),
     ("put two book in desk", "move the book from the bed to the desk", "put a book in desk"),
     ("put two keychain in dresser", "Put the keys on the dresser", "put two keychain in dresser"),  # keys: either
+    # a movable receptacle only when the words name it
+    ("put watch in a box and then put them in coffeetable", "Move a watch to the coffee table",
+     "put a watch in coffeetable"),
+    ("put pencil in a mug and then put them in desk", "Put a mug with a pencil in it on the desk",
+     "put pencil in a mug and then put them in desk"),
+    ("put a spraybottle in countertop", "Place a cleaner on the sink counter", "put a spraybottle in countertop"),
     ("put a apple in fridge", "Open the fridge and close the microwave", ""),  # nothing carriable: no goal
     ("tidy up the room", "Place a newspaper on a couch", "tidy up the room"),  # no template: as it is
 ])

@@ -22,7 +22,7 @@ STATE_WORDS: dict[str, frozenset[str]] = {
                       "cooking", "microwaved", "microwaving"}),
     "cool": frozenset({"cool", "cooled", "cooling", "cold", "chill", "chilled", "chilling", "frozen", "freeze",
                        "refrigerated", "refrigerate"}),
-    "clean": frozenset({"clean", "cleaned", "cleaning", "wash", "washed", "washing", "rinse", "rinsed", "rinsing",
+    "clean": frozenset({"clean", "cleaned", "wash", "washed", "washing", "rinse", "rinsed", "rinsing",
                         "wet", "scrub", "scrubbed", "water", "fill", "filled", "filling", "soak", "soaked",
                         "soaking"}),
 }
@@ -129,20 +129,28 @@ def destinations(task: str, carried: str | None = None) -> list[tuple[str, ...]]
     the ``carried`` type (compared case-blind) does not."""
     words = task_words(task)
     places = static_receptacles() | set(MOVABLE_RECEPTACLES)
-    out, last_end = [], None
+    out, last_end, last_kept = [], None, False
     for start, end, candidates in ground_phrases(task):
         kept = tuple(c for c in candidates if c in places)
         if not kept or (carried or "").lower() in {c.lower() for c in candidates}:
             continue
+        if start == last_end:  # a compound (``the sink counter``): the last word names it, as the first went
+            if last_kept:
+                out[-1] = kept
+            last_end = end
+            continue
         modifier = last_end is not None and 0 < start - last_end <= 4 and set(words[last_end:start]) <= _WHERE
-        if not modifier and not _after_from(words, start):
+        last_kept = not modifier and not _after_from(words, start)
+        if last_kept:
             out.append(kept)
         last_end = end
     return out
 
 
 def _after_from(words: list[str], i: int) -> bool:
-    """Whether the phrase at word ``i`` is introduced by ``from`` (``from the table``, ``off a shelf``)."""
-    before = words[max(0, i - 2):i]
-    return bool(before) and (before[-1] in _FROM or (len(before) == 2 and before[0] in _FROM
-                                                     and before[1] in ("the", "a", "an", "that", "this")))
+    """Whether the phrase at word ``i`` is introduced by ``from`` (``from the table``, ``off a shelf``,
+    ``off of the dresser``)."""
+    j = i - 1
+    while j >= max(0, i - 3) and words[j] in ("the", "a", "an", "that", "this", "of"):
+        j -= 1
+    return j >= 0 and j >= i - 3 and words[j] in _FROM

@@ -279,8 +279,8 @@ def ground_goal(goal: str, task: str) -> str:
     the way implies (``instruction.station_state``), and a plain put becomes a state goal when they name
     one; a state they neither name nor imply is dropped; the receptacle, when the words do not name Φ_R's, is
     the one they put the object to; a slice only when they ask for one; a plain put of two when they count
-    two or name the object in the plural, and a put of two a plain put when they name it as one thing. A
-    goal of no template is returned as it is. Cached: asked at every step of an episode, whose
+    two or name the object in the plural, and a put of two a plain put when they name it as one thing; a
+    movable receptacle only when they name it. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
     instruction does not change and whose goal rationale seldom does."""
     matched = _goal_match(goal)
     if matched is None:
@@ -308,6 +308,10 @@ def ground_goal(goal: str, task: str) -> str:
             g["r"] = target[0].lower()
     if g.get("sl") and not instruction.says_slice(task):
         g["sl"] = None
+    if kind == "movable" and g.get("m") not in {t.lower() for t in ground_task(task)}:
+        # a movable receptacle the words do not name: 490 of ALFRED train's 3,244 movable-goal annotations
+        # do not name theirs, against 17,781 annotations of the other goals (and ALFWorld has none)
+        kind, g["m"] = "simple", None
     if kind == "two" and instruction.says_one(task, g["o"]):
         kind = "simple"
     if kind == "simple" and instruction.says_two(task, g["o"]):

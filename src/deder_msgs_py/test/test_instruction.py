@@ -50,6 +50,9 @@ def test_the_state_station_and_the_carried_type_are_passed_over() -> None:
     assert said_target("Warm a mug in the microwave", "hot", "mug") == ("Microwave",)  # the only one: kept
     assert destinations("Put the mug with a pen in it on the desk", "mug") == [("Desk",)]
     assert destinations("Put the mug with a pen in it on the desk") == [("Mug",), ("Desk",)]
+    assert destinations("Move a towel into the sink counter cabinet") == [("Cabinet",)]  # a compound: its last word
+    assert destinations("Move a towel from the sink counter to the toilet") == [("Toilet",)]
+    assert said_target("Grab a pen off of the dresser and place it on the bedside table", None, "pen") == ("SideTable",)
 
 
 def test_slices_and_counts() -> None:
