@@ -211,6 +211,9 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     ("put pencil in a mug and then put them in desk", "Put a mug with a pencil in it on the desk",
      "put pencil in a mug and then put them in desk"),
     ("put a spraybottle in countertop", "Place a cleaner on the sink counter", "put a spraybottle in countertop"),
+    # where the words put the object last wins over Φ_R's earlier one
+    ("put two book in bed", "Transfer two books on the bed to the desk.", "put two book in desk"),
+    ("put a spraybottle in cabinet", "Throw away the spray bottle.", "put a spraybottle in garbagecan"),
     ("put a apple in fridge", "Open the fridge and close the microwave", ""),  # nothing carriable: no goal
     ("tidy up the room", "Place a newspaper on a couch", "tidy up the room"),  # no template: as it is
 ])

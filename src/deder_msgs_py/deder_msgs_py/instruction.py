@@ -34,6 +34,8 @@ SLICE_WORDS = frozenset({"slice", "sliced", "slices", "slicing", "cut", "piece",
 TWO_WORDS = frozenset({"two", "2", "both", "pair"})
 _ONE = frozenset({"a", "an", "one", "the"})  # the determiners of one thing
 _FROM = frozenset({"from", "off"})
+# verbs whose place is the garbage can when the words name none (ALFRED train: 226 of 231 for ``throw``)
+_THROW = frozenset({"throw", "throws", "throwing", "threw", "thrown", "discard", "discarded", "toss", "tossed"})
 # the words between two receptacle phrases when the second only says where the first is
 _WHERE = frozenset({"of", "under", "below", "beneath", "underneath", "above", "by", "near", "beside", "next",
                     "behind", "left", "right", "front", "side", "the", "a", "an", "that", "is"})
@@ -117,6 +119,8 @@ def said_target(task: str, state: str | None = None, carried: str | None = None)
     ``state`` when another is named (``heat a mug, put it in the cabinet``) and the ``carried`` type
     itself; every candidate of an ambiguous word (``table``); None when the words name no receptacle."""
     phrases = destinations(task, carried)
+    if not phrases and set(task_words(task)) & _THROW:
+        return ("GarbageCan",)
     skip: frozenset[str] = STATIONS.get(state or "", frozenset())
     phrases = [c for c in phrases if not set(c) <= skip] or phrases
     return phrases[-1] if phrases else None
@@ -139,12 +143,28 @@ def destinations(task: str, carried: str | None = None) -> list[tuple[str, ...]]
                 out[-1] = kept
             last_end = end
             continue
-        modifier = last_end is not None and 0 < start - last_end <= 4 and set(words[last_end:start]) <= _WHERE
+        modifier = last_end is not None and (
+            (0 < start - last_end <= 4 and set(words[last_end:start]) <= _WHERE)
+            or "between" in words[max(0, start - 5):start])  # ``the cabinet between the microwave and the sink``
         last_kept = not modifier and not _after_from(words, start)
         if last_kept:
-            out.append(kept)
+            out.append(_beside_sink(words, start, kept))
         last_end = end
     return out
+
+
+def _beside_sink(words: list[str], i: int, kept: tuple[str, ...]) -> tuple[str, ...]:
+    """Where an object put "by" the sink goes: the counter for ``in front of`` / ``next to`` / ``by`` /
+    ``near`` / ``beside`` the sink (ALFRED train: CounterTop in 86 of 113 annotations), a cabinet
+    ``under`` it (99 of 126); ``kept`` itself for any other phrase."""
+    if not set(kept) <= STATIONS["clean"]:
+        return kept
+    before = set(words[max(0, i - 3):i])
+    if before & {"under", "beneath", "underneath", "below"}:
+        return ("Cabinet",)
+    if before & {"front", "next", "by", "near", "nearer", "beside", "close", "closer"}:
+        return ("CounterTop",)
+    return kept
 
 
 def _after_from(words: list[str], i: int) -> bool:

@@ -277,8 +277,8 @@ def ground_goal(goal: str, task: str) -> str:
     ``put a newspaper in sofa``), and with none the goal is "" (no goal rule applies, as for free text);
     the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot) or a station on
     the way implies (``instruction.station_state``), and a plain put becomes a state goal when they name
-    one; a state they neither name nor imply is dropped; the receptacle, when the words do not name Φ_R's, is
-    the one they put the object to; a slice only when they ask for one; a plain put of two when they count
+    one; a state they neither name nor imply is dropped; the receptacle, when the words put the object to
+    another one last (``instruction.said_target``), is that one; a slice only when they ask for one; a plain put of two when they count
     two or name the object in the plural, and a put of two a plain put when they name it as one thing; a
     movable receptacle only when they name it. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
     instruction does not change and whose goal rationale seldom does."""
@@ -301,11 +301,9 @@ def ground_goal(goal: str, task: str) -> str:
         # the 8,729 of state goals name no state, against 12,121 of the 12,296 others; a put of two (no
         # ALFRED goal of two has a state) follows below when the words count two
         kind, g["s"] = "simple", None
-    places = {t.lower() for c in instruction.destinations(task, g["o"]) for t in c}
-    if g.get("r") and g["r"] not in places:
-        target = instruction.said_target(task, _STATES.get(g.get("s") or ""), g["o"])
-        if target:
-            g["r"] = target[0].lower()
+    target = instruction.said_target(task, _STATES.get(g.get("s") or ""), g["o"])
+    if g.get("r") and target and g["r"] not in {t.lower() for t in target}:
+        g["r"] = target[0].lower()
     if g.get("sl") and not instruction.says_slice(task):
         g["sl"] = None
     if kind == "movable" and g.get("m") not in {t.lower() for t in ground_task(task)}:

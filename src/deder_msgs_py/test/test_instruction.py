@@ -53,6 +53,13 @@ def test_the_state_station_and_the_carried_type_are_passed_over() -> None:
     assert destinations("Move a towel into the sink counter cabinet") == [("Cabinet",)]  # a compound: its last word
     assert destinations("Move a towel from the sink counter to the toilet") == [("Toilet",)]
     assert said_target("Grab a pen off of the dresser and place it on the bedside table", None, "pen") == ("SideTable",)
+    assert said_target("Rinse a lettuce and throw it away", "clean", "lettuce") == ("GarbageCan",)
+    assert said_target("Throw the apple into the fridge", None, "apple") == ("Fridge",)  # a named place wins
+    assert said_target("Wash a fork and place it in front of the sink", "clean", "fork") == ("CounterTop",)
+    assert said_target("Store two soap dispensers under the sink", None, "soapbottle") == ("Cabinet",)
+    assert said_target("Put the soap in the sink", None, "soapbar") == ("SinkBasin", "Sink")
+    assert said_target("place a heated mug in the cabinet in between the microwave and sink", "hot", "mug") == (
+        "Cabinet",)
 
 
 def test_slices_and_counts() -> None:
