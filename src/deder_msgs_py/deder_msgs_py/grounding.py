@@ -36,7 +36,7 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "glass": ("Cup",), "cup": ("Cup", "Mug"), "coffee cup": ("Mug",), "sponge": ("DishSponge",),
     "knife": ("Knife", "ButterKnife"), "refrigerator": ("Fridge",), "remote": ("RemoteControl",),
     "coffee maker": ("CoffeeMachine",), "coffee pot": ("CoffeeMachine",), "rag": ("Cloth",),
-    "phone": ("CellPhone",), "towel": ("HandTowel", "Towel"), "stove": ("StoveBurner",),
+    "phone": ("CellPhone",), "stove": ("StoveBurner",),
     "burner": ("StoveBurner",), "cupboard": ("Cabinet",), "scoop": ("Ladle",), "clock": ("AlarmClock",),
     "tissues": ("TissueBox",), "tissue": ("TissueBox",), "skillet": ("Pan",), "container": ("Bowl",),
     "cabbage": ("Lettuce",), "trophy": ("Statue",), "figurine": ("Statue",), "computer": ("Laptop",),
@@ -50,7 +50,8 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "dispenser": ("SoapBottle",), "toilet paper dispenser": ("ToiletPaperHanger",), "tube": ("ToiletPaper",),
     "news paper": ("Newspaper",), "loveseat": ("Sofa",), "vault": ("Safe",), "foot stool": ("Ottoman",),
     "footstool": ("Ottoman",), "rack": ("Cart", "Shelf"), "metal rack": ("Cart",), "wire rack": ("Cart",),
-    "bedside table": ("SideTable",),
+    "bedside table": ("SideTable",), "large spoon": ("Ladle",),
+    "towel": ("HandTowel", "Towel", "Cloth"),
 }
 _LONGEST = 4  # words in the longest phrase matched
 _CAMEL_WORD = re.compile(r"[A-Z]+(?![a-z])|[A-Z][a-z]*|[a-z]+|\d+")
