@@ -275,30 +275,35 @@ def ground_goal(goal: str, task: str) -> str:
     the object, when the words do not name Φ_R's, is the first carriable type they name
     (``grounding.named_objects``: ``put a keychain in sofa`` for ``Place a newspaper on a couch`` ->
     ``put a newspaper in sofa``), and with none the goal is "" (no goal rule applies, as for free text);
-    the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot) or a station on
-    the way implies (``instruction.station_state``), and a plain put becomes a state goal when they name
-    one; a state they neither name nor imply is dropped; the receptacle, when the words put the object to
-    another one last (``instruction.said_target``), is that one; a slice only when they ask for one; a plain put of two when they count
-    two or name the object in the plural, and a put of two a plain put when they name it as one thing; a
-    movable receptacle only when they name it. A goal of no template is returned as it is. Cached: asked at every step of an episode, whose
+    the state is the one the words name (``Put a cold egg in the microwave``: cool, not hot) or a station
+    on the way implies (``instruction.station_state``), and a plain put becomes a state goal when they
+    name one; a state they neither name nor imply is dropped; the receptacle, when the words put the
+    object to another one last (``instruction.said_target``), is that one; a slice only when they ask for
+    one; a plain put of two when they count two or name the object in the plural, and a put of two a
+    plain put when they name it as one thing; a movable receptacle only when they name it. A goal of no
+    template is returned as it is. Cached: asked at every step of an episode, whose
     instruction does not change and whose goal rationale seldom does."""
     matched = _goal_match(goal)
     if matched is None:
         return goal
     kind, g = matched[0], dict(matched[1])
-    if g["o"] not in {t.lower() for t in ground_task(task)}:
+    named_types = {t.lower() for t in ground_task(task)}
+    if g["o"] not in named_types:
         others = {g.get(k) for k in ("r", "m", "l")}
         candidates = [t.lower() for t in named_objects(task) if t.lower() not in others]
         if not candidates:
             return ""
         g["o"] = candidates[0]
     named = instruction.said_states(task)
-    state = next(iter(named)) if len(named) == 1 else None if named else instruction.station_state(task, g["o"])
+    if named:
+        state = next(iter(named)) if len(named) == 1 else None  # two named: Φ_R's
+    else:
+        state = instruction.station_state(task, g["o"])
     if state is not None and kind in ("state", "simple"):
         kind, g["s"] = "state", state
     elif not named and kind == "state":
         # a state the words neither name nor imply is Φ_R's guess: over ALFRED's train annotations, 952 of
-        # the 8,729 of state goals name no state, against 12,121 of the 12,296 others; a put of two (no
+        # the 8,729 state goals name no state, against 12,121 of the 12,296 others; a put of two (no
         # ALFRED goal of two has a state) follows below when the words count two
         kind, g["s"] = "simple", None
     target = instruction.said_target(task, _STATES.get(g.get("s") or ""), g["o"])
@@ -306,7 +311,7 @@ def ground_goal(goal: str, task: str) -> str:
         g["r"] = target[0].lower()
     if g.get("sl") and not instruction.says_slice(task):
         g["sl"] = None
-    if kind == "movable" and g.get("m") not in {t.lower() for t in ground_task(task)}:
+    if kind == "movable" and g.get("m") not in named_types:
         # a movable receptacle the words do not name: 490 of ALFRED train's 3,244 movable-goal annotations
         # do not name theirs, against 17,781 annotations of the other goals (and ALFWorld has none)
         kind, g["m"] = "simple", None

@@ -1,8 +1,8 @@
 """Record the live DeDer graph into a rosbag2 bag, as ``ros2 bag record`` would: raw (serialized CDR)
 subscriptions to the DeDer topics, each message written with its send time (the publisher's source
 timestamp, which rosbag2 calls send_timestamp; the receive time where the middleware gives none), the
-topic's offered QoS and its message definition (``ros2msg``, from the ``deder_interfaces`` ``.msg`` files), so any rosbag2
-reader can decode the typed topics without this project's code.
+topic's offered QoS and its message definition (``ros2msg``, from the ``deder_interfaces`` ``.msg``
+files), so any rosbag2 reader can decode the typed topics without this project's code.
 
 Send times, not receive times: messages of different publishers (kg_node's task announcement, the
 player's first observations) can reach the recorder out of the order they were sent in, and a bag's
