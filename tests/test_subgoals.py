@@ -221,6 +221,26 @@ def test_a_goal_rationale_is_grounded_on_what_the_instruction_says(goal: str, ta
     assert ground_goal(goal, task) == grounded
 
 
+def test_a_movable_receptacle_is_carried_only_with_the_object_in_it() -> None:
+    """With the KG's facts, a movable goal's receptacle is neither picked up nor put before the object is
+    in it; once it is, no second object is picked up, and with empty hands beside such a receptacle its
+    pickup is the one plan left (the expert's next plan, where the policy walked off to an empty plate)."""
+    movable = ["put egg in a plate and then put them in microwave", *[""] * 6]
+    plans = ["PickupObject Plate CounterTop", "PutObject Plate Microwave", "PickupObject Egg SinkBasin",
+             "GotoLocation CounterTop", "PutObject Egg Plate"]
+    assert afford_goal_objects(plans, movable) == plans  # no KG facts: only the goal's places apply
+    assert afford_goal_objects(plans, movable, set()) == plans[2:]
+    packed = {"put egg in plate"}
+    carried = ["PickupObject Plate CounterTop", "PutObject Plate Microwave", "GotoLocation CounterTop",
+               "PutObject Egg Plate"]
+    assert afford_goal_objects(plans, movable, packed) == carried
+    assert afford_goal_objects(plans, movable, packed | {"near plate"}) == ["PickupObject Plate CounterTop"]
+    assert afford_goal_objects(plans, movable, packed | {"near plate", "holding plate"}) == carried
+    simple = ["put a egg in microwave", *[""] * 6]  # the other goals keep their pickups
+    assert afford_goal_objects(plans, simple, packed | {"near plate"}) == [
+        "PutObject Plate Microwave", "PickupObject Egg SinkBasin", "GotoLocation CounterTop"]
+
+
 def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> None:
     """Replayed through the KG stage (EpisodeKG, the default retrieval), the expert's End rows of
     procedural tasks of every type pass the check, and other steps with the same sub-goal do not."""

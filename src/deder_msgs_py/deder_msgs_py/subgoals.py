@@ -195,7 +195,10 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     still asks for a state or a slicing the KG does not show (not for two objects); ``PutObject X R`` of an X
     it names somewhere else than where it goes (``goal_places``; what it does not name may be put down
     anywhere), and, with ``achieved``, the goal object's put before the KG shows the state or the slicing
-    the goal asks for; a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
+    the goal asks for; for a movable goal, the receptacle's pickup or put before the KG shows the object in
+    it (carried empty, it could only go to the target, where the object cannot follow it with the agent's
+    one hand full), once it does the pickup of another object, and, while the agent's hands are empty at
+    such a receptacle, anything but its pickup; a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
     anything but a sliced goal's object; ``ToggleObject`` of anything but a ``look at`` goal's lamp.
     Unchanged for a goal that matches no template, a partial rationale set or no restriction (None)."""
     if afford is None or len(rationales) <= GOAL:
@@ -219,9 +222,20 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
             return False
         return x != o or not ready or (achieved is not None and ready <= set(achieved))
 
+    done = set(achieved) if achieved is not None else None
+    packed = kind == "movable" and done is not None and f"put {o} in {g['m']}" in done
+    # the object just went into the movable receptacle here: the agent takes that up at once (the expert's
+    # next plan), rather than walking off to another receptacle and an empty one of the same type
+    take_now = packed and f"near {g['m']}" in done and not any(f.startswith("holding ") for f in done)
+
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
         x = args[0].lower() if args else ""
+        if take_now:
+            return verb == "PickupObject" and x == g["m"]
+        if kind == "movable" and done is not None and verb in ("PickupObject", "PutObject") and (
+                (x == g["m"] and not packed) or (x == o and verb == "PickupObject" and packed)):
+            return False  # the receptacle is carried only with the object in it; then no second object
         if verb == "PickupObject":
             return x in wanted and not (len(args) == 2 and args[1].lower() in places.get(x, ()) and settled(x))
         if verb == "PutObject" and len(args) == 2 and x in places:
