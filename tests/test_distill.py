@@ -361,6 +361,12 @@ def test_the_kg_affords_only_plans_that_can_succeed_now() -> None:
     assert "PutObject Pen GarbageCan" in held and "PickupObject Pen GarbageCan" not in held
     kg.observe("You arrive at loc 2. On the desk 1, you see a cd 1.", "GotoLocation Desk")
     assert "PutObject Pen Desk" in set(kg.affordable_plans())
+    # nothing goes into a receptacle while it is shut (the simulator refuses it): open it first
+    kg.observe("You arrive at loc 3. The drawer 1 is closed.", "GotoLocation Drawer")
+    shut = set(kg.affordable_plans())
+    assert "OpenObject Drawer" in shut and "PutObject Pen Drawer" not in shut
+    kg.observe("You open the drawer 1. The drawer 1 is open. In it, you see nothing.", "OpenObject Drawer")
+    assert "PutObject Pen Drawer" in set(kg.affordable_plans())
 
 
 def test_constrained_decoding_writes_only_the_plans_the_kg_affords(trained, rows) -> None:

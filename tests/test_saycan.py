@@ -70,8 +70,10 @@ def test_the_affordance_rules_out_what_the_kg_says_cannot_work() -> None:
         "GotoLocation CounterTop"]
     holding = [("Agent", "At", "Fridge 1"), ("Agent", "Holding", "Apple 1"), ("Fridge 1", "Is", "Closed")]
     assert affordable(["PickupObject Apple CounterTop", "CoolObject Apple Fridge", "OpenObject Fridge",
-                       "PutObject Apple Fridge"], holding) == ["CoolObject Apple Fridge", "OpenObject Fridge",
-                                                               "PutObject Apple Fridge"]
+                       "PutObject Apple Fridge"], holding) == ["CoolObject Apple Fridge", "OpenObject Fridge"]
+    # nothing goes into the fridge while it is shut (the simulator refuses it); once open, it does
+    opened = [t if t[1] != "Is" else ("Fridge 1", "Is", "Open") for t in holding]
+    assert affordable(["OpenObject Fridge", "PutObject Apple Fridge"], opened) == ["PutObject Apple Fridge"]
 
 
 @pytest.mark.slow

@@ -235,10 +235,31 @@ def test_a_movable_receptacle_is_carried_only_with_the_object_in_it() -> None:
                "PutObject Egg Plate"]
     assert afford_goal_objects(plans, movable, packed) == carried
     assert afford_goal_objects(plans, movable, packed | {"near plate"}) == ["PickupObject Plate CounterTop"]
-    assert afford_goal_objects(plans, movable, packed | {"near plate", "holding plate"}) == carried
+    # carried with the egg in it, the plate goes into the microwave it is at (the rule below)
+    assert afford_goal_objects(plans, movable, packed | {"near plate", "holding plate"}) == ["PutObject Plate Microwave"]
     simple = ["put a egg in microwave", *[""] * 6]  # the other goals keep their pickups
     assert afford_goal_objects(plans, simple, packed | {"near plate"}) == [
         "PutObject Plate Microwave", "PickupObject Egg SinkBasin", "GotoLocation CounterTop"]
+
+
+def test_what_is_carried_ready_is_put_where_it_goes_once_there() -> None:
+    """Holding what is ready to go where the goal puts it, at that place: its put is the one plan left, or
+    the place's opening while the KG affords only that (shut); not before the goal's state shows."""
+    heat = ["heat some egg and put it in fridge", *[""] * 6]
+    here = ["PutObject Egg Fridge", "GotoLocation CounterTop", "CloseObject Fridge", "PickupObject Egg Fridge"]
+    shut = ["OpenObject Fridge", "GotoLocation CounterTop"]
+    assert afford_goal_objects(here, heat, {"holding egg", "egg is hot"}) == ["PutObject Egg Fridge"]
+    assert afford_goal_objects(shut, heat, {"holding egg", "egg is hot"}) == ["OpenObject Fridge"]
+    # not yet hot: the put waits (as before) and the agent is not kept at the fridge
+    assert afford_goal_objects(here, heat, {"holding egg"}) == here[1:]
+    assert afford_goal_objects(shut, heat, {"holding egg"}) == shut
+    # a movable goal: the box goes into the cabinet only with the statue in it
+    box = ["put a box of statue in cabinet", *[""] * 6]
+    plans = ["OpenObject Cabinet", "GotoLocation Dresser"]
+    assert afford_goal_objects(plans, box, {"holding box", "put statue in box"}) == ["OpenObject Cabinet"]
+    assert afford_goal_objects(plans, box, {"holding statue"}) == plans  # the statue goes into the box
+    assert afford_goal_objects(here, heat) == ["PutObject Egg Fridge", "GotoLocation CounterTop",
+                                                "CloseObject Fridge", "PickupObject Egg Fridge"]  # no KG facts
 
 
 def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> None:

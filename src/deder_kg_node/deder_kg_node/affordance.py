@@ -19,7 +19,8 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
     """The plans the KG says can succeed now (type-level names, as plans use them). What the agent can
     pick up, switch on or slice is what lies at the receptacle instance it stands at (since session 19:
     before, any receptacle of the same type, so a second countertop's butter knife made ``PickupObject
-    ButterKnife CounterTop`` look possible at the first, where it fails)."""
+    ButterKnife CounterTop`` look possible at the first, where it fails). Nothing is put into the
+    receptacle the agent stands at while the KG shows that one closed."""
     facts = [(type_of(s), r, type_of(o)) for s, r, o in triples]
     at = {o for s, r, o in facts if s == "Agent" and r == "At"}
     at_instance = {o for s, r, o in triples if s == "Agent" and r == "At"}
@@ -30,6 +31,8 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
     placed = {(type_of(s), type_of(o)) for s, r, o in triples if r in ("On", "In") and o in at_instance}
     closed = {s for s, r, o in facts if r == "Is" and o == "Closed"}
     opened = {s for s, r, o in facts if r == "Is" and o == "Open"}
+    # the receptacle here is closed: nothing goes into it before it is opened (the simulator refuses it)
+    shut_here = {type_of(s) for s, r, o in triples if r == "Is" and o == "Closed" and s in at_instance}
     here = {s for s, _ in placed}  # objects at the agent's location
 
     def ok(plan: str) -> bool:
@@ -45,7 +48,7 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
         if verb == "PickupObject":
             return not held and (args[0], args[1]) in placed
         if verb == "PutObject":  # into the receptacle here, or into a movable one standing here (a box)
-            return args[0] in held and (args[1] in at or args[1] in here)
+            return args[0] in held and ((args[1] in at and args[1] not in shut_here) or args[1] in here)
         if verb in ("HeatObject", "CoolObject", "CleanObject"):
             return args[0] in held and args[1] in at
         if verb == "ToggleObject":

@@ -198,7 +198,9 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     the goal asks for; for a movable goal, the receptacle's pickup or put before the KG shows the object in
     it (carried empty, it could only go to the target, where the object cannot follow it with the agent's
     one hand full), once it does the pickup of another object, and, while the agent's hands are empty at
-    such a receptacle, anything but its pickup; a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
+    such a receptacle, anything but its pickup; while the agent holds what is ready to go where it goes and
+    stands at that place, anything but putting it there, or opening the place first when the KG affords
+    only that (shut); a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
     anything but a sliced goal's object; ``ToggleObject`` of anything but a ``look at`` goal's lamp.
     Unchanged for a goal that matches no template, a partial rationale set or no restriction (None)."""
     if afford is None or len(rationales) <= GOAL:
@@ -228,9 +230,20 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     # next plan), rather than walking off to another receptacle and an empty one of the same type
     take_now = packed and f"near {g['m']}" in done and not any(f.startswith("holding ") for f in done)
 
+    # carrying what is ready to go where it goes, at that place: put it there, or open it first when it is
+    # shut (the expert's next plans; the policy walked off with the box from a cabinet it had just opened)
+    carried = next((x for x in places if done is not None and f"holding {x}" in done and places[x]
+                    and (x != o or not ready or ready <= done) and (x != g.get("m") or packed)), None)
+    deliver = [plan.split() for plan in afford if carried and len(plan.split()) >= 2
+               and plan.split()[0] in ("PutObject", "OpenObject") and plan.split()[-1].lower() in places[carried]]
+    open_now = [" ".join(a) for a in deliver if a[0] == "PutObject" and a[1].lower() == carried] or [
+        " ".join(a) for a in deliver if a[0] == "OpenObject"]
+
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
         x = args[0].lower() if args else ""
+        if open_now:
+            return plan in open_now
         if take_now:
             return verb == "PickupObject" and x == g["m"]
         if kind == "movable" and done is not None and verb in ("PickupObject", "PutObject") and (
