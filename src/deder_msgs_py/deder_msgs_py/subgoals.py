@@ -232,18 +232,21 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
 
     # carrying what is ready to go where it goes, at that place: put it there, or open it first when it is
     # shut (the expert's next plans; the policy walked off with the box from a cabinet it had just opened)
-    carried = next((x for x in places if done is not None and f"holding {x}" in done and places[x]
-                    and (x != o or not ready or ready <= done) and (x != g.get("m") or packed)), None)
-    deliver = [plan.split() for plan in afford if carried and len(plan.split()) >= 2
-               and plan.split()[0] in ("PutObject", "OpenObject") and plan.split()[-1].lower() in places[carried]]
-    open_now = [" ".join(a) for a in deliver if a[0] == "PutObject" and a[1].lower() == carried] or [
-        " ".join(a) for a in deliver if a[0] == "OpenObject"]
+    carried = None if done is None else next(
+        (x for x in places if f"holding {x}" in done and places[x] and (x != o or not ready or ready <= done)
+         and (x != g.get("m") or packed)), None)
+    deliver: list[str] = []
+    if carried is not None:
+        there = [(plan, plan.split()) for plan in afford]
+        there = [(plan, a) for plan, a in there if len(a) >= 2 and a[-1].lower() in places[carried]]
+        deliver = [plan for plan, a in there if a[0] == "PutObject" and a[1].lower() == carried] or [
+            plan for plan, a in there if a[0] == "OpenObject"]
 
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
         x = args[0].lower() if args else ""
-        if open_now:
-            return plan in open_now
+        if deliver:
+            return plan in deliver
         if take_now:
             return verb == "PickupObject" and x == g["m"]
         if kind == "movable" and done is not None and verb in ("PickupObject", "PutObject") and (
