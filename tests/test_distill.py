@@ -369,6 +369,24 @@ def test_the_kg_affords_only_plans_that_can_succeed_now() -> None:
     assert "PutObject Pen Drawer" in set(kg.affordable_plans())
 
 
+def test_once_an_object_is_cut_only_a_sliced_one_is_picked_up() -> None:
+    """After the KG shows a potato sliced, ``PickupObject Potato R`` is afforded only where a sliced potato
+    lies at the agent's receptacle: the whole one on the table looks the same in a type-level plan."""
+    from deder_kg_node.episode import EpisodeKG
+    from deder_kg_node.graph import KGConfig
+
+    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg.reset("clean some sliced potato and put it in fridge.")
+    kg.observe("You arrive at loc 1. On the diningtable 1, you see a potato 1.", "GotoLocation DiningTable")
+    assert "PickupObject Potato DiningTable" in kg.affordable_plans()  # nothing cut yet: any potato
+    kg.observe("You arrive at loc 2. On the garbagecan 1, you see a potato 2.", "GotoLocation GarbageCan")
+    kg.observe("You sliced the potato 2 with the knife 1.", "SliceObject Potato")
+    kg.observe("You put the knife 1 in/on the garbagecan 1.", "PutObject Knife GarbageCan")
+    assert "PickupObject Potato GarbageCan" in kg.affordable_plans()
+    kg.observe("You arrive at loc 1. On the diningtable 1, you see a potato 1.", "GotoLocation DiningTable")
+    assert "PickupObject Potato DiningTable" not in kg.affordable_plans()
+
+
 def test_constrained_decoding_writes_only_the_plans_the_kg_affords(trained, rows) -> None:
     """With ``afford`` the constrained search holds exactly those plans: Φ_P answers with one of them (not
     its unrestricted best, left out here), the guard still bans among them, and an empty list restricts

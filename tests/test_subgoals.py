@@ -34,7 +34,7 @@ def _rationales(subgoal: str, goal: str = "free text of a goal") -> list[str]:
 def test_the_triples_name_the_sub_goals_they_show_done() -> None:
     done = achieved_subgoals(TRIPLES)
     assert done == {"put egg in fridge", "put apple in countertop", "put two apple in countertop",
-                    "turn on floorlamp", "fridge is open", "near apple"}  # the apples lie where the agent is
+                    "turn on floorlamp", "fridge is open", "near apple", "at countertop"}  # the apples lie where the agent is
     assert shows_done("put Egg in  Fridge", done) and not shows_done("put egg in countertop", done)
     assert not shows_done("turn on desklamp", done) and shows_done("turn on floorlamp", done)
     for unchecked in ("heat egg", "pick up egg", "", "put down knife", "free text of a teacher"):
@@ -139,13 +139,18 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     assert "PutObject Apple Fridge" not in afford_goal_objects(steps, heat, {"apple is hot"})
     assert "PutObject Apple Fridge" in afford_goal_objects(steps, heat, {"apple is hot", "apple is sliced"})
     # what already lies where the goal puts it stays there: a mug on its shelf; an apple in the fridge still
-    # comes out while the KG does not show it hot and sliced; a pen in a drawer may have to join the other
+    # comes out while the KG does not show it hot; a pen in a drawer may have to join the other
     two = ["put two pen in drawer", *look[1:]]
     assert afford_goal_objects(["PickupObject Pen Drawer", "PickupObject Pen Desk"], two) == [
         "PickupObject Pen Drawer", "PickupObject Pen Desk"]
     assert afford_goal_objects(["PickupObject Mug Shelf", "PickupObject Pencil Shelf"], movable) == [
         "PickupObject Pencil Shelf"]
-    assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is hot"}) == ["PickupObject Apple Fridge"]
+    hot = ["put a hot apple in fridge", *look[1:]]
+    assert afford_goal_objects(["PickupObject Apple Fridge"], hot, set()) == ["PickupObject Apple Fridge"]
+    assert afford_goal_objects(["PickupObject Apple Fridge"], hot, {"apple is hot"}) == []
+    # a sliced goal: the whole apple stays where it lies until the cut
+    assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is hot"}) == []
+    assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is sliced"}) == ["PickupObject Apple Fridge"]
     assert afford_goal_objects(["PickupObject Apple Fridge"], heat, {"apple is hot", "apple is sliced"}) == []
     assert afford_goal_objects(afford, ["tidy the room", *look[1:]]) == afford
     assert afford_goal_objects(afford, look[:0]) == afford and afford_goal_objects(None, look) is None
@@ -160,7 +165,9 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     # ... and when the instruction names nothing carriable, no goal rule applies
     assert goal_afford(afford, wrong, None, "Turn on the lamp by the desk") == afford
     # both rules at once: the wrong pickup goes, and End waits for the lamp
-    assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa", "GotoLocation Desk"]
+    assert goal_afford(afford[1:], look, achieved_subgoals(TRIPLES)) == ["GotoLocation Desk"]
+    # and with empty hands where the keychain lies, its pickup is the one plan left
+    assert goal_afford(afford, look, achieved_subgoals(TRIPLES)) == ["PickupObject KeyChain Sofa"]
 
 
 @pytest.mark.parametrize(("goal", "task", "grounded"), [
@@ -229,7 +236,8 @@ def test_a_movable_receptacle_is_carried_only_with_the_object_in_it() -> None:
     plans = ["PickupObject Plate CounterTop", "PutObject Plate Microwave", "PickupObject Egg SinkBasin",
              "GotoLocation CounterTop", "PutObject Egg Plate"]
     assert afford_goal_objects(plans, movable) == plans  # no KG facts: only the goal's places apply
-    assert afford_goal_objects(plans, movable, set()) == plans[2:]
+    assert afford_goal_objects(plans, movable, {"holding cup"}) == plans[2:]
+    assert afford_goal_objects(plans, movable, set()) == ["PickupObject Egg SinkBasin"]  # hands empty: the egg first
     packed = {"put egg in plate"}
     carried = ["PickupObject Plate CounterTop", "PutObject Plate Microwave", "GotoLocation CounterTop",
                "PutObject Egg Plate"]
@@ -238,7 +246,7 @@ def test_a_movable_receptacle_is_carried_only_with_the_object_in_it() -> None:
     # carried with the egg in it, the plate goes into the microwave it is at (the rule below)
     assert afford_goal_objects(plans, movable, packed | {"near plate", "holding plate"}) == ["PutObject Plate Microwave"]
     simple = ["put a egg in microwave", *[""] * 6]  # the other goals keep their pickups
-    assert afford_goal_objects(plans, simple, packed | {"near plate"}) == [
+    assert afford_goal_objects(plans, simple, packed | {"near plate", "holding cup"}) == [
         "PutObject Plate Microwave", "PickupObject Egg SinkBasin", "GotoLocation CounterTop"]
 
 
@@ -262,6 +270,39 @@ def test_what_is_carried_ready_is_put_where_it_goes_once_there() -> None:
                                                 "CloseObject Fridge", "PickupObject Egg Fridge"]  # no KG facts
 
 
+def test_where_the_kg_pins_the_next_step_down_only_that_plan_is_left() -> None:
+    """With empty hands where the goal's object lies, its pickup (not one where it already goes); a sliced
+    goal's knife before the cut, the cut with it in hand, the whole object and the knife's put not
+    before; holding the object short of its state at the station, the heat (the expert's order)."""
+    simple = ["put a butterknife in fridge", *[""] * 6]
+    here = ["PickupObject ButterKnife CounterTop", "GotoLocation CounterTop", "OpenObject Drawer"]
+    assert afford_goal_objects(here, simple, set()) == ["PickupObject ButterKnife CounterTop"]
+    assert afford_goal_objects(here, simple, {"holding plate"}) == here  # hands full: not pinned
+    assert afford_goal_objects(here, simple) == here  # no KG facts: no next-step rule
+    two = ["put two butterknife in countertop", *[""] * 6]
+    assert afford_goal_objects(here, two, set()) == here  # the first of two, at its place: not taken back
+    sliced = ["put a hot slice of potato in sinkbasin", *[""] * 6]
+    plans = ["PickupObject Potato GarbageCan", "PickupObject Knife GarbageCan", "GotoLocation SinkBasin"]
+    assert afford_goal_objects(plans, sliced, set()) == ["PickupObject Knife GarbageCan"]
+    assert afford_goal_objects(plans[::2], sliced, set()) == ["GotoLocation SinkBasin"]  # no whole potato
+    cut = ["SliceObject Potato", "PutObject Knife GarbageCan", "GotoLocation SinkBasin"]
+    assert afford_goal_objects(cut, sliced, {"holding knife"}) == ["SliceObject Potato"]
+    assert afford_goal_objects(cut[1:], sliced, {"holding knife"}) == ["GotoLocation SinkBasin"]  # knife kept
+    after = {"holding knife", "potato is sliced"}
+    assert afford_goal_objects(cut, sliced, after) == cut[1:]  # no second cut; the knife goes down anywhere
+    # beside the cut potato, the knife goes down here where a knife may go; not into a garbage can
+    beside = after | {"near potato", "at garbagecan"}
+    assert afford_goal_objects(cut, sliced, beside) == cut[1:]
+    on_counter = ["PutObject Knife CounterTop", "GotoLocation SinkBasin"]
+    assert afford_goal_objects(on_counter, sliced, after | {"near potato", "at countertop"}) == on_counter[:1]
+    assert afford_goal_objects(plans, sliced, {"potato is sliced"}) == ["PickupObject Potato GarbageCan"]
+    station = ["HeatObject Potato Microwave", "GotoLocation SinkBasin", "CloseObject Microwave"]
+    assert afford_goal_objects(station, sliced, {"holding potato", "potato is sliced"}) == station[:1]
+    assert afford_goal_objects(station, sliced, {"holding potato", "potato is sliced", "potato is hot"}) == station
+    two_sliced = ["put two sliced potato in sinkbasin", *[""] * 6]  # one cut shows as both: no pin, cut again
+    assert afford_goal_objects(cut, two_sliced, after) == cut
+
+
 def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> None:
     """Replayed through the KG stage (EpisodeKG, the default retrieval), the expert's End rows of
     procedural tasks of every type pass the check, and other steps with the same sub-goal do not."""
@@ -272,7 +313,7 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
     from deder_training.teachers.oracle_teacher import oracle_rationales
 
     tasks, _ = solvable_tasks(14, seed=4)
-    ends, blocked, goal_blocked, mid, pickups = collections.Counter(), 0, 0, 0, 0
+    ends, blocked, goal_blocked, mid, pickups, pinned = collections.Counter(), 0, 0, 0, 0, 0
     for task in tasks:
         kg = EpisodeKG(KGConfig())
         kg.reset(task.description)
@@ -284,6 +325,10 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
             if row["plan"].split()[0] in OBJECT_VERBS:  # every such plan of the expert fits the goal
                 assert afford_goal_objects([row["plan"]], rationales, done) == [row["plan"]], (task.task_id, row["plan"], goal)
                 pickups += 1
+            if row["plan"] != "End":  # and it survives the rules over all the KG affords, the next-step ones too
+                kept = afford_goal_objects(kg.affordable_plans(), rationales, done)
+                assert row["plan"] in kept, (task.task_id, row["plan"], goal, kept)
+                pinned += len(kept) == 1
             if row["plan"] == "End":
                 assert shows_done(subgoal, done), (task.task_id, subgoal, sorted(done))
                 assert shows_goal(goal, done), (task.task_id, goal, sorted(goal_conditions(goal) - done))
@@ -296,6 +341,7 @@ def test_every_end_of_the_expert_has_its_sub_goal_shown_in_the_subgraph() -> Non
     assert blocked > len(tasks)  # the check is no tautology: mid-task, End would be refused
     assert goal_blocked == mid  # before the expert's End, no step shows the whole goal done
     assert pickups >= len(tasks)
+    assert pinned >= 2 * len(tasks)  # the next-step rules leave one plan at many of the expert's steps
 
 
 def test_the_in_process_policy_checks_end_on_its_subgraph() -> None:

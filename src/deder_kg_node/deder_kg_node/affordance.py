@@ -20,7 +20,8 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
     pick up, switch on or slice is what lies at the receptacle instance it stands at (since session 19:
     before, any receptacle of the same type, so a second countertop's butter knife made ``PickupObject
     ButterKnife CounterTop`` look possible at the first, where it fails). Nothing is put into the
-    receptacle the agent stands at while the KG shows that one closed."""
+    receptacle the agent stands at while the KG shows that one closed. Once the KG shows an object of a
+    type sliced, that type is picked up only where a sliced one lies."""
     facts = [(type_of(s), r, type_of(o)) for s, r, o in triples]
     at = {o for s, r, o in facts if s == "Agent" and r == "At"}
     at_instance = {o for s, r, o in triples if s == "Agent" and r == "At"}
@@ -34,6 +35,11 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
     # the receptacle here is closed: nothing goes into it before it is opened (the simulator refuses it)
     shut_here = {type_of(s) for s, r, o in triples if r == "Is" and o == "Closed" and s in at_instance}
     here = {s for s, _ in placed}  # objects at the agent's location
+    # once the KG shows an X sliced, a whole X is not what any goal wants: X is taken up only where a
+    # sliced one lies (the plan names the type, and the whole potato on the table looked the same)
+    cut = {s for s, r, o in triples if r == "Is" and o == "Sliced"}
+    cut_types = {type_of(s) for s in cut}
+    cut_here = {(type_of(s), type_of(o)) for s, r, o in triples if r in ("On", "In") and o in at_instance and s in cut}
 
     def ok(plan: str) -> bool:
         verb, *args = plan.split()
@@ -46,7 +52,7 @@ def affordable(plans: Sequence[str], triples: Sequence[tuple[str, str, str]]) ->
         if verb == "CloseObject":
             return args[0] in at and args[0] in opened
         if verb == "PickupObject":
-            return not held and (args[0], args[1]) in placed
+            return not held and (args[0], args[1]) in (cut_here if args[0] in cut_types else placed)
         if verb == "PutObject":  # into the receptacle here, or into a movable one standing here (a box)
             return args[0] in held and ((args[1] in at and args[1] not in shut_here) or args[1] in here)
         if verb in ("HeatObject", "CoolObject", "CleanObject"):

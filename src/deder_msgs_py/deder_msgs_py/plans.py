@@ -26,6 +26,16 @@ PLAN_GRAMMAR: dict[str, tuple[str, ...]] = {
 #: What SliceObject needs in hand (ALFRED's knives).
 SLICERS = ("Knife", "ButterKnife")
 
+#: The receptacle types each knife may be put in or on: ALFRED's compatibility table
+#: (``gen/constants.py``, ``VAL_RECEPTACLE_OBJECTS``), the one the simulator reads. Not the fridge, the
+#: microwave, a cabinet or the garbage can: a sliced goal's knife is put down where the cut was only there.
+SLICER_PLACES = {
+    "Knife": frozenset({"Bowl", "CoffeeTable", "CounterTop", "DiningTable", "Drawer", "Mug", "Pan", "Plate", "Pot",
+                        "SideTable", "SinkBasin"}),
+    "ButterKnife": frozenset({"Bowl", "CoffeeTable", "CounterTop", "Cup", "DiningTable", "Drawer", "Mug", "Pan",
+                              "Plate", "Pot", "SideTable", "SinkBasin"}),
+}
+
 
 def plan_names(entities: Iterable[str]) -> list[str]:
     """The entity names a plan may take as arguments, sorted: stripped, one word each."""

@@ -21,7 +21,9 @@ Any other text leaves ``End`` as it was. A templated goal also names what the ag
 (``goal_objects``: the object, the movable receptacle, a slicer for a sliced goal) and where each goes
 (``goal_places``); ``afford_goal_objects`` drops every other ``PickupObject`` and the pickup of what
 already lies where it goes, every ``PutObject`` of those elsewhere (and the object's before its state and slicing show), and any heat, cool, clean, slice
-or toggle the goal does not ask for; ``goal_afford`` applies the End checks and these, on the task
+or toggle the goal does not ask for, and where the KG pins the expert's next plan down (``_next_steps``:
+the put of what is carried ready at its place, a sliced goal's knife, cut and knife put, the pickup of
+the goal's object lying here, the heat at the station) keeps only that; ``goal_afford`` applies the End checks and these, on the task
 itself when it is a goal template and on Φ_R's goal rationale otherwise. Not in the paper: the simulator, like ALFWorld, wins an episode the
 moment its goal holds, so an End written before that only ends the episode early; on a robot End is the
 agent's own "done", and these checks keep it from declaring done on what it has not seen.
@@ -34,11 +36,11 @@ from __future__ import annotations
 
 import functools
 import re
-from collections.abc import Collection, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 
 from deder_msgs_py import instruction
 from deder_msgs_py.grounding import ground_task, named_objects
-from deder_msgs_py.plans import SLICERS
+from deder_msgs_py.plans import SLICER_PLACES, SLICERS
 from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
 GOAL = QUERY_NAMES.index("goal")
@@ -73,7 +75,7 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
     """What the triples show done, lower case: ``put x in y`` for every ``X In Y`` or ``X On Y`` (and
     ``put two x in y`` where its count suffix is 2 or more), ``turn on l`` for every ``L Is On``, ``x is
     s`` for every other ``X Is S`` (hot, cool, clean, sliced, open), ``holding x`` for ``Agent Holding X``,
-    ``near x`` for an X in or on the receptacle the agent is at."""
+    ``near x`` for an X in or on the receptacle the agent is at, ``at r`` for that receptacle."""
     triples = list(triples)
     at = {str(o).lower() for s, r, o in triples if str(s) == "Agent" and str(r) == "At"}
     done = set()
@@ -94,6 +96,8 @@ def achieved_subgoals(triples: Iterable[Sequence[str]]) -> frozenset[str]:
             done.add(f"turn on {s}" if o == "on" else f"{s} is {o}")
         elif r == "holding" and s == "agent":
             done.add(f"holding {o}")
+        elif r == "at" and s == "agent":
+            done.add(f"at {o}")
     return frozenset(done)
 
 
@@ -185,6 +189,8 @@ def _places(kind: str, g: dict[str, str]) -> dict[str, frozenset[str]]:
 
 
 _STATE_VERBS = {"HeatObject": "hot", "CoolObject": "cool", "CleanObject": "clean"}
+_SLICERS = frozenset(k.lower() for k in SLICERS)
+_SLICER_PLACES = {k.lower(): frozenset(r.lower() for r in rs) for k, rs in SLICER_PLACES.items()}
 
 
 def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str],
@@ -201,8 +207,10 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     such a receptacle, anything but its pickup; while the agent holds what is ready to go where it goes and
     stands at that place, anything but putting it there, or opening the place first when the KG affords
     only that (shut); a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
-    anything but a sliced goal's object; ``ToggleObject`` of anything but a ``look at`` goal's lamp.
-    Unchanged for a goal that matches no template, a partial rationale set or no restriction (None)."""
+    anything but a sliced goal's object, and once the KG shows it cut; before that, the object's pickup
+    and the knife's put; ``ToggleObject`` of anything but a ``look at`` goal's lamp. With ``achieved``,
+    where the KG pins the expert's next plan down, only that plan (``_next_steps``). Unchanged for a goal
+    that matches no template, a partial rationale set or no restriction (None)."""
     if afford is None or len(rationales) <= GOAL:
         return None if afford is None else list(afford)
     matched = _goal_match(rationales[GOAL])
@@ -226,32 +234,17 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
 
     done = set(achieved) if achieved is not None else None
     packed = kind == "movable" and done is not None and f"put {o} in {g['m']}" in done
-    # the object just went into the movable receptacle here: the agent takes that up at once (the expert's
-    # next plan), rather than walking off to another receptacle and an empty one of the same type
-    take_now = packed and f"near {g['m']}" in done and not any(f.startswith("holding ") for f in done)
-
-    # carrying what is ready to go where it goes, at that place: put it there, or open it first when it is
-    # shut (the expert's next plans; the policy walked off with the box from a cabinet it had just opened)
-    carried = None if done is None else next(
-        (x for x in places if f"holding {x}" in done and places[x] and (x != o or not ready or ready <= done)
-         and (x != g.get("m") or packed)), None)
-    deliver: list[str] = []
-    if carried is not None:
-        there = [(plan, plan.split()) for plan in afford]
-        there = [(plan, a) for plan, a in there if len(a) >= 2 and a[-1].lower() in places[carried]]
-        deliver = [plan for plan, a in there if a[0] == "PutObject" and a[1].lower() == carried] or [
-            plan for plan, a in there if a[0] == "OpenObject"]
+    # a sliced goal before the KG shows the cut: the knife stays in hand, the whole object where it lies
+    slicing = bool(g.get("sl")) and done is not None and f"{o} is sliced" not in done
 
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
         x = args[0].lower() if args else ""
-        if deliver:
-            return plan in deliver
-        if take_now:
-            return verb == "PickupObject" and x == g["m"]
         if kind == "movable" and done is not None and verb in ("PickupObject", "PutObject") and (
                 (x == g["m"] and not packed) or (x == o and verb == "PickupObject" and packed)):
             return False  # the receptacle is carried only with the object in it; then no second object
+        if slicing and (verb == "PickupObject" and x == o or verb == "PutObject" and x in _SLICERS):
+            return False  # a sliced goal: the knife stays in hand and the whole object where it lies until the cut
         if verb == "PickupObject":
             return x in wanted and not (len(args) == 2 and args[1].lower() in places.get(x, ()) and settled(x))
         if verb == "PutObject" and len(args) == 2 and x in places:
@@ -261,12 +254,63 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
         if verb in _STATE_VERBS:
             return x == o and _STATE_VERBS[verb] == state
         if verb == "SliceObject":
-            return x == o and bool(g.get("sl"))
+            return x == o and bool(g.get("sl")) and not (kind != "two" and done is not None and f"{o} is sliced" in done)
         if verb == "ToggleObject":
             return kind == "look" and x == g["l"]
         return True
 
-    return [plan for plan in afford if fits(plan)]
+    kept = [plan for plan in afford if fits(plan)]
+    if done is None:
+        return kept
+    for step in _next_steps(kind, g, done, packed, ready):
+        only = [plan for plan in kept if step(plan.split())]
+        if only:
+            return only
+    return kept
+
+
+def _next_steps(kind: str, g: dict[str, str], done: set[str], packed: bool,
+                ready: set[str]) -> list[Callable[[list[str]], bool]]:
+    """Where the KG pins the expert's next plan down (``RuleExpert.decide``'s order), tests of a split plan;
+    ``afford_goal_objects`` keeps only the plans of the first test that some afforded plan passes:
+
+    1. holding what is ready to go where it goes (the object in its state and slicing, the movable
+       receptacle packed), at that place: put it there, or open the place first (shut);
+    2. hands empty beside the packed movable receptacle: take it up (not off to an empty one elsewhere);
+    3. a sliced goal's knife in hand: before the cut, cut the object lying here; after it, beside the
+       object, put the knife down here where a knife may go (``SLICER_PLACES``; not into the fridge);
+    4. hands empty: a sliced goal's knife before the cut, else the goal's object lying here (not one
+       where it goes: the first of two, the object on its target);
+    5. holding the object short of its state, at the station: heat, cool or clean it.
+
+    Two sliced objects: the type-level KG shows one cut as both, so after the first nothing is pinned but
+    the pickup of the object."""
+    o, m, places = g["o"], g.get("m"), _places(kind, g)
+    held = {f[len("holding "):] for f in done if f.startswith("holding ")}
+    sliced_goal = bool(g.get("sl"))
+    cut = f"{o} is sliced" in done
+    steps: list[Callable[[list[str]], bool]] = []
+    carried = next((x for x in places if x in held and places[x] and (x != o or ready <= done)
+                    and (x != m or packed)), None)
+    if carried is not None:
+        steps += [lambda a: a[0] == "PutObject" and a[1].lower() == carried and a[-1].lower() in places[carried],
+                  lambda a: a[0] == "OpenObject" and a[-1].lower() in places[carried]]
+    if packed and not held and f"near {m}" in done:
+        steps.append(lambda a: a[0] == "PickupObject" and a[1].lower() == m)
+    if sliced_goal and held & _SLICERS and not cut:
+        steps.append(lambda a: a[0] == "SliceObject" and a[1].lower() == o)
+    elif sliced_goal and held & _SLICERS and kind != "two" and f"near {o}" in done:
+        at = {f[len("at "):] for f in done if f.startswith("at ")}
+        steps.append(lambda a: a[0] == "PutObject" and a[1].lower() in _SLICERS and len(a) == 3
+                     and a[2].lower() in at and a[2].lower() in _SLICER_PLACES.get(a[1].lower(), ()))
+    if not held and sliced_goal and not cut:
+        steps.append(lambda a: a[0] == "PickupObject" and a[1].lower() in _SLICERS)
+    elif not held and not packed and (cut or not sliced_goal):
+        steps.append(lambda a: a[0] == "PickupObject" and len(a) == 3 and a[1].lower() == o
+                     and a[2].lower() not in places.get(o, ()))
+    if o in held and not ready <= done:
+        steps.append(lambda a: a[0] in _STATE_VERBS and a[1].lower() == o)
+    return steps
 
 
 def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
