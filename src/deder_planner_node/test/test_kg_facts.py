@@ -40,6 +40,6 @@ def test_a_kg_message_brings_the_sub_goals_its_triples_show_done() -> None:
     triples = [("Agent", "At", "Desk"), ("Pen", "On", "Desk"), ("DeskLamp", "Is", "On")]
     facts.add_kg(KnowledgeGraph(episode=0, step=4, task="put some pen on desk", triples=triples, afford=["End"]))
     facts.add_kg(KnowledgeGraph(episode=0, step=5, task="put some pen on desk", triples=triples))
-    assert facts.for_step(0, 4, True, True, 0.0)[3] == {"put pen in desk", "turn on desklamp", "near pen"}
+    assert facts.for_step(0, 4, True, True, 0.0)[3] == {"put pen in desk", "turn on desklamp", "near pen", "at desk"}
     assert facts.for_step(0, 4, False, True, 0.0)[3] is None  # unconstrained: End unchecked
     assert facts.for_step(0, 5, True, True, 0.0)[3] is None  # a KG that affords nothing: End unchecked
