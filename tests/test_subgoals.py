@@ -270,6 +270,16 @@ def test_what_is_carried_ready_is_put_where_it_goes_once_there() -> None:
                                                 "CloseObject Fridge", "PickupObject Egg Fridge"]  # no KG facts
 
 
+def test_the_knives_go_where_the_simulators_alfred_table_lets_them() -> None:
+    """plans.SLICER_PLACES (robot side, no simulator) is ALFRED's table as the simulator reads it."""
+    from deder_msgs_py.plans import SLICER_PLACES, SLICERS
+
+    from deder_training.sim.scenes import default_catalog
+
+    catalog = default_catalog()
+    assert {k: catalog.compatible_receptacles(k) for k in SLICERS} == SLICER_PLACES
+
+
 def test_where_the_kg_pins_the_next_step_down_only_that_plan_is_left() -> None:
     """With empty hands where the goal's object lies, its pickup (not one where it already goes); a sliced
     goal's knife before the cut, the cut with it in hand, the whole object and the knife's put not

@@ -235,7 +235,8 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     done = set(achieved) if achieved is not None else None
     packed = kind == "movable" and done is not None and f"put {o} in {g['m']}" in done
     # a sliced goal before the KG shows the cut: the knife stays in hand, the whole object where it lies
-    slicing = bool(g.get("sl")) and done is not None and f"{o} is sliced" not in done
+    cut = done is not None and f"{o} is sliced" in done
+    slicing = bool(g.get("sl")) and done is not None and not cut
 
     def fits(plan: str) -> bool:
         verb, *args = plan.split()
@@ -254,7 +255,7 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
         if verb in _STATE_VERBS:
             return x == o and _STATE_VERBS[verb] == state
         if verb == "SliceObject":
-            return x == o and bool(g.get("sl")) and not (kind != "two" and done is not None and f"{o} is sliced" in done)
+            return x == o and bool(g.get("sl")) and not (kind != "two" and cut)
         if verb == "ToggleObject":
             return kind == "look" and x == g["l"]
         return True
@@ -262,15 +263,16 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     kept = [plan for plan in afford if fits(plan)]
     if done is None:
         return kept
-    for step in _next_steps(kind, g, done, packed, ready):
-        only = [plan for plan in kept if step(plan.split())]
+    split = [(plan, plan.split()) for plan in kept]
+    for step in _next_steps(kind, g, places, done, packed, ready, cut):
+        only = [plan for plan, a in split if step(a)]
         if only:
             return only
     return kept
 
 
-def _next_steps(kind: str, g: dict[str, str], done: set[str], packed: bool,
-                ready: set[str]) -> list[Callable[[list[str]], bool]]:
+def _next_steps(kind: str, g: dict[str, str], places: dict[str, frozenset[str]], done: set[str], packed: bool,
+                ready: set[str], cut: bool) -> list[Callable[[list[str]], bool]]:
     """Where the KG pins the expert's next plan down (``RuleExpert.decide``'s order), tests of a split plan;
     ``afford_goal_objects`` keeps only the plans of the first test that some afforded plan passes:
 
@@ -285,10 +287,9 @@ def _next_steps(kind: str, g: dict[str, str], done: set[str], packed: bool,
 
     Two sliced objects: the type-level KG shows one cut as both, so after the first nothing is pinned but
     the pickup of the object."""
-    o, m, places = g["o"], g.get("m"), _places(kind, g)
+    o, m = g["o"], g.get("m")
     held = {f[len("holding "):] for f in done if f.startswith("holding ")}
     sliced_goal = bool(g.get("sl"))
-    cut = f"{o} is sliced" in done
     steps: list[Callable[[list[str]], bool]] = []
     carried = next((x for x in places if x in held and places[x] and (x != o or ready <= done)
                     and (x != m or packed)), None)
