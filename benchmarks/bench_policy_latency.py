@@ -124,8 +124,20 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
     return result
 
 
+def trained_policy_dir(root: Path) -> Path:
+    """The policy folder of a `deder pipeline` run's first trained seed (``seed<N>/policy``, lowest N).
+
+    Raises:
+        FileNotFoundError: when the run has no trained policy.
+    """
+    seeds = sorted((int(d.name[4:]), d) for d in root.glob("seed*") if d.name[4:].isdigit() and (d / "policy").is_dir())
+    if not seeds:
+        raise FileNotFoundError(f"{str(root)!r} holds no seed<N>/policy folder: give the --out of a finished `deder pipeline` run")
+    return seeds[0][1] / "policy"
+
+
 def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
-    """Per-step latency of a `deder pipeline` run's trained seed-0 policy on its own recorded KG steps.
+    """Per-step latency of a `deder pipeline` run's trained policy (its lowest seed) on its own recorded KG steps.
 
     Single-step only (the run trains no Iterative Φ_R). Rationales end where the trained model ends
     them, and Φ_P decodes constrained to the objects of the step's subgraph (``deder eval --constrained``
@@ -135,8 +147,9 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
     root = Path(run_dir)
-    reasoner = ReasoningPolicy.from_pretrained(root / "seed0" / "policy" / "reasoner")
-    planner = PlanningPolicy.from_pretrained(root / "seed0" / "policy" / "planner")
+    policy = trained_policy_dir(root)
+    reasoner = ReasoningPolicy.from_pretrained(policy / "reasoner")
+    planner = PlanningPolicy.from_pretrained(policy / "planner")
     with open(root / "kg" / "records.jsonl") as handle:
         records = [json.loads(line) for line in handle if line.strip()]
     rows = random.Random(seed).sample(records, min(len(records), steps + warmup))
@@ -150,7 +163,7 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
             wall.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             phi_r.append(t1 - t0)
-    return {"run_dir": str(root), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
+    return {"run_dir": str(root), "policy": str(policy), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
             "single_step": _summary(wall), "single_step_reasoner": _summary(phi_r), "single_step_cpu": _summary(cpu)}
 
 
@@ -170,14 +183,19 @@ def main() -> None:
     parser.add_argument("--prompt-length", type=int, default=None,
                         help="soft prompt length P (default: the size's trained default, tiny 8 as `deder pipeline`, paper 20)")
     parser.add_argument("--trained", metavar="RUN_DIR",
-                        help="instead: the trained seed-0 policy of a `deder pipeline --out RUN_DIR` run on its recorded steps")
+                        help="instead: the trained policy (lowest seed) of a `deder pipeline --out RUN_DIR` run on its recorded steps")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     if args.trained:
-        r = bench_trained(args.trained, args.steps, args.warmup, args.seed)
-        print(f"trained policy of {r['run_dir']} (P = {r['prompt_length']}), {r['steps']} recorded steps: "
+        from deder_pretrained.checkpoint import CheckpointError
+
+        try:
+            r = bench_trained(args.trained, args.steps, args.warmup, args.seed)
+        except (CheckpointError, OSError) as err:
+            parser.error(str(err))
+        print(f"trained policy {r['policy']} (P = {r['prompt_length']}), {r['steps']} recorded steps: "
               f"median {r['single_step']['median_s'] * 1e3:.1f} ms (p99 {r['single_step']['p99_s'] * 1e3:.1f}), "
               f"Φ_R {r['single_step_reasoner']['median_s'] * 1e3:.1f} ms, CPU {r['single_step_cpu']['median_s'] * 1e3:.1f} ms")
         if args.json:
