@@ -124,18 +124,6 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
     return result
 
 
-def trained_policy_dir(root: Path) -> Path:
-    """The policy folder of a `deder pipeline` run's first trained seed (``seed<N>/policy``, lowest N).
-
-    Raises:
-        FileNotFoundError: when the run has no trained policy.
-    """
-    seeds = sorted((int(d.name[4:]), d) for d in root.glob("seed*") if d.name[4:].isdigit() and (d / "policy").is_dir())
-    if not seeds:
-        raise FileNotFoundError(f"{str(root)!r} holds no seed<N>/policy folder: give the --out of a finished `deder pipeline` run")
-    return seeds[0][1] / "policy"
-
-
 def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
     """Per-step latency of a `deder pipeline` run's trained policy (its lowest seed) on its own recorded KG steps.
 
@@ -146,10 +134,12 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
     from deder_planner_node.modeling_planner import PlanningPolicy
     from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 
+    from deder_training.evaluation.policy_dir import resolve
+
     root = Path(run_dir)
-    policy = trained_policy_dir(root)
-    reasoner = ReasoningPolicy.from_pretrained(policy / "reasoner")
-    planner = PlanningPolicy.from_pretrained(policy / "planner")
+    policy = resolve(root)
+    reasoner = ReasoningPolicy.from_pretrained(policy.reasoner_dir)
+    planner = PlanningPolicy.from_pretrained(policy.planner_dir)
     with open(root / "kg" / "records.jsonl") as handle:
         records = [json.loads(line) for line in handle if line.strip()]
     rows = random.Random(seed).sample(records, min(len(records), steps + warmup))
@@ -163,7 +153,7 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
             wall.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             phi_r.append(t1 - t0)
-    return {"run_dir": str(root), "policy": str(policy), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
+    return {"run_dir": str(root), "policy": str(policy.reasoner_dir.parent), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
             "single_step": _summary(wall), "single_step_reasoner": _summary(phi_r), "single_step_cpu": _summary(cpu)}
 
 
@@ -193,7 +183,7 @@ def main() -> None:
 
         try:
             r = bench_trained(args.trained, args.steps, args.warmup, args.seed)
-        except (CheckpointError, OSError) as err:
+        except (CheckpointError, OSError, ValueError) as err:
             parser.error(str(err))
         print(f"trained policy {r['policy']} (P = {r['prompt_length']}), {r['steps']} recorded steps: "
               f"median {r['single_step']['median_s'] * 1e3:.1f} ms (p99 {r['single_step']['p99_s'] * 1e3:.1f}), "
