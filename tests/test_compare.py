@@ -145,3 +145,14 @@ def test_end2end_overfits_a_three_task_set(tmp_path) -> None:
     reasoner.generate_batch = None  # End2End never asks Φ_R for a rationale: a call would be an error
     result = evaluate(factory, tasks, seeds=[0], max_steps=30)
     assert sum(e.policy_errors for e in result.episodes) == 0 and result.summary()["sr_mean"] >= 66.0
+
+
+def test_tables_print_the_median_and_the_mean_step_time():
+    # A planner that writes its whole plan on one step is fast on the rest: the mean tells it apart.
+    result = {"sr_mean": 50.0, "sr_std": 0.0, "gc_mean": 60.0, "gc_std": 0.0}
+    row = {"label": "LLM-Planner", "tables": ["table1"], "seeds": [0], "results": {"seen": result},
+           "inference_ms": {"median": 1.6, "mean": 5414.2, "steps": 40}, "lm": "SmolLM2", "limit_per_category": 2}
+    text = tables.markdown({"llm-planner": row}, "table1")
+    header, rule, line = text.splitlines()[2:5]
+    assert header.count("|") == rule.count("|") == line.count("|")
+    assert line.endswith("| 1.6 | 5414.2 |") and "– | –" in line  # categories without results stay blank

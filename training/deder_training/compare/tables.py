@@ -24,20 +24,23 @@ def table_rows(rows: Mapping[str, dict], table: str) -> list[dict]:
 
 
 def markdown(rows: Mapping[str, dict], table: str) -> str:
-    """One table: a row per method, SR and GC per category, the per-step time (ms, median of single steps)."""
-    head = "| Method | " + " | ".join(f"{h} SR | {h} GC" for h in HEADERS) + " | ms / step |"
-    lines = [f"### {TABLES[table]}", "", head, "|" + "---|" * (2 + 2 * len(CATEGORIES))]
+    """One table: a row per method, SR and GC per category, the per-step time (ms, median and mean of single steps)."""
+    head = "| Method | " + " | ".join(f"{h} SR | {h} GC" for h in HEADERS) + " | ms / step, median | mean |"
+    lines = [f"### {TABLES[table]}", "", head, "|" + "---|" * (3 + 2 * len(CATEGORIES))]
     for row in table_rows(rows, table):
         results = row["results"]
         cells = [f"{_cell(results[c], 'sr')} | {_cell(results[c], 'gc')}" if c in results else "– | –"
                  for c in CATEGORIES]
         label = row["label"] + (f" ({row['lm']}, {row['limit_per_category']} tasks per category)" if row.get("lm") else "")
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {row['inference_ms']['median']:.1f} |")
+        ms = row["inference_ms"]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {ms['median']:.1f} | {ms['mean']:.1f} |")
     members = table_rows(rows, table)
     seeds = sorted({s for row in members for s in row["seeds"]})
     limits = sorted({row.get("limit_per_category") for row in members if not row.get("lm")} - {None})
     lines += ["", f"Training seeds {seeds}; tasks per category {limits or 'all'} (0: all) unless a row says; "
-              "ms / step: median wall time of one act(); each row's config hash is in compare.json."]
+              "ms / step: the median and the mean wall time of one act() (a planner that writes a whole plan at once "
+              "is fast on most steps and slow on a few, so its mean is the fairer figure); "
+              "each row's config hash is in compare.json."]
     return "\n".join(lines) + "\n"
 
 
