@@ -153,7 +153,7 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
             wall.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             phi_r.append(t1 - t0)
-    return {"run_dir": str(root), "policy": str(policy.reasoner_dir.parent), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
+    return {"run_dir": str(root), "policy": str(policy.kg_dir or policy.reasoner_dir), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
             "single_step": _summary(wall), "single_step_reasoner": _summary(phi_r), "single_step_cpu": _summary(cpu)}
 
 
