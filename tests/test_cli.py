@@ -115,7 +115,11 @@ def test_nonsense_values_are_refused_before_any_work(tmp_path):
              (("eval", "--policy", "expert", "--limit", "-5"), "--limit: must be an integer >= 0"),
              (("games", "--policy", "expert", "--split", str(tmp_path), "--max-steps", "-1"), "--max-steps"),
              (("data", "build", "--out", str(tmp_path / "d"), "--n", "0"), "--n: must be a positive integer"),
-             (("bag", "record", "--out", str(tmp_path / "b"), "--tasks", "x"), "--tasks: must be an integer")]
+             (("bag", "record", "--out", str(tmp_path / "b"), "--tasks", "x"), "--tasks: must be an integer"),
+             (("compare", "--out", str(tmp_path / "c"), "--games", str(tmp_path / "nowhere")),
+              "is not a folder of ALFWorld games"),
+             (("compare", "--out", str(tmp_path / "c"), "--games", str(tmp_path), "--games-max-steps", "0"),
+              "--games-max-steps: must be a positive integer")]
     for argv, message in cases:
         out = _deder(*argv)
         assert out.returncode == 2, (argv, out.stderr)
@@ -126,7 +130,7 @@ def test_nonsense_values_are_refused_before_any_work(tmp_path):
         out = _deder(*argv)  # repeated seeds would report a fake spread over seeds
         assert out.returncode == 1 and "--seeds must name distinct values; [" in out.stderr, out.stderr
         assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr
-    assert not (tmp_path / "e").exists() and not (tmp_path / "d").exists()
+    assert not (tmp_path / "e").exists() and not (tmp_path / "d").exists() and not (tmp_path / "c").exists()
 
 
 def test_debug_flag_shows_the_traceback(tmp_path):

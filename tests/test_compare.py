@@ -4,6 +4,7 @@ it ablates, rows share their data, finished rows are never recomputed, and the t
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -156,3 +157,79 @@ def test_tables_print_the_median_and_the_mean_step_time():
     header, rule, line = text.splitlines()[2:5]
     assert header.count("|") == rule.count("|") == line.count("|")
     assert line.endswith("| 1.6 | 5414.2 |") and "– | –" in line  # categories without results stay blank
+
+
+GAMES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "alfworld" / "json_2.1.1" / "valid_seen"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not GAMES.is_dir(), reason="needs ../shared/data")
+def test_rows_play_alfworld_games_once_without_retraining(tmp_path) -> None:
+    """--games: a trained row, a run-time view row and a language planner play the games of a split with
+    the policy of their row (the same results as evaluate_games on that policy), into row.json and a table
+    under each paper table; a rerun plays nothing, another description plays only the games again."""
+    import shutil
+
+    from deder_training.compare.games import GamesSettings
+    from deder_training.evaluation.games import evaluate_games
+    from deder_training.evaluation.harness import checkpoints_factory
+    from deder_training.evaluation.rationale_views import RationaleView
+    from deder_training.sim.alfworld_games import load_split
+
+    torch.set_num_threads(1)
+    split = tmp_path / "valid_seen"
+    for i, game in enumerate(sorted(GAMES.glob("*/*/game.tw-pddl"))[:6]):
+        shutil.copytree(game.parent, split / f"task{i}" / "trial")
+    n_games = len(load_split(split)[0])
+    assert n_games >= 3
+    out = tmp_path / "cmp"
+    base = base_config("default", TINY, [0])
+    rows = methods.select(["deder", "saycan", "first-1"], [])
+    settings = GamesSettings((str(split),), ("human",), max_steps=4)
+    lm = harness.LMSettings(limit=1)
+    logs: list[str] = []
+    done = harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm, games=settings)
+    name = "valid_seen (human)"
+    for row, expected in (("deder", n_games), ("first-1", n_games), ("saycan", 1)):
+        played = done[row]["games"]["valid_seen"]
+        assert played["results"][name]["n_tasks"] == expected and played["n_games"] == expected, row
+        assert json.loads((out / "rows" / row / "row.json").read_text())["games"] == done[row]["games"]
+    # The view row played deder's policy with its view: the same figures as evaluate_games gives it.
+    parts = harness._policy_parts(harness.row_config(methods.METHODS["deder"], base, out))
+    for row, view in (("deder", None), ("first-1", RationaleView(first=1))):
+        factory = checkpoints_factory(parts, base.kg, constrained=True, view=view)
+        direct = evaluate_games(factory, split, tmp_path / f"direct-{row}", ("human",), (0,), 4)["results"][name]
+        assert done[row]["games"]["valid_seen"]["results"][name] == direct, row
+    written = tables.write_outputs(done, out)
+    table1 = written["table1"].read_text()
+    assert "On real ALFWorld games" in table1 and f"{name} SR" in table1 and f"{name}: 1 games (a row's limit)" in table1
+    assert json.loads(written["json"].read_text())["rows"]["deder"]["games"] == done["deder"]["games"]
+    # A rerun (in two processes: that changes no result) plays nothing; templated descriptions too replay
+    # the games of every row, and retrain nothing.
+    again: list[str] = []
+    workers = base_config("default", {**TINY, "eval.workers": 2}, [0])
+    harness.run_rows(rows, workers, out, timing_tasks=1, log=again.append, lm=lm, games=settings)
+    assert sum("finished already, skipping" in line for line in again) == 3
+    assert sum("games valid_seen finished already" in line for line in again) == 3
+    assert not any("playing" in line or "running ->" in line for line in again)
+    both = GamesSettings((str(split),), ("templated", "human"), max_steps=4)
+    third: list[str] = []
+    redone = harness.run_rows(rows, base, out, timing_tasks=1, log=third.append, lm=lm, games=both)
+    assert sum("playing the valid_seen games" in line for line in third) == 3
+    assert not any("running ->" in line for line in third)
+    assert set(redone["deder"]["games"]["valid_seen"]["results"]) == {"valid_seen (templated)", name}
+    assert redone["deder"]["games"]["valid_seen"]["results"][name] == done["deder"]["games"]["valid_seen"]["results"][name]
+
+
+def test_games_settings_refuse_a_bad_split_before_any_row_runs(tmp_path) -> None:
+    from deder_training.compare.games import GamesSettings
+
+    with pytest.raises(ValueError, match="not a folder of ALFWorld games"):
+        GamesSettings((str(tmp_path / "nowhere"),)).check()
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no loadable ALFWorld games"):
+        GamesSettings((str(tmp_path / "empty"),)).check()
+    with pytest.raises(ValueError, match="--games-descriptions"):
+        GamesSettings((), ("poetry",)).check()
+    with pytest.raises(ValueError, match="one folder name"):
+        GamesSettings((str(tmp_path / "a" / "x"), str(tmp_path / "b" / "x"))).check()

@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from deder_training.arg_types import positive_int
+
 DESCRIPTION = """\
 Rebuild the paper's tables (Table 1-4, Figure 4) as rows of one harness: every row is trained and
 evaluated on the same data, tasks and seeds, with the default recipe of `deder pipeline` unless --set
@@ -19,7 +21,11 @@ need an LLM teacher for every row (--set teacher.kind=local: SmolLM2 in process)
 no-kg, no-kg-lcon (Table 3),
 iterative, no-psi-c, no-psi-g, no-psi,
 psi-a (Table 4) and the run-time rationale views omit-<query> / first-<k> (Figure 4). `--list` prints
-them with the tables they belong to."""
+them with the tables they belong to.
+
+--games SPLIT also plays every row's policy on real ALFWorld games (human instructions by default), a
+harder split on which rows tied at the simulator's ceiling come apart:
+  deder compare --ablations no-kg no-psi --games ../shared/data/alfworld/json_2.1.1/valid_seen"""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,6 +52,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "does not)")
     p.add_argument("--lm-limit", type=int, default=10, metavar="N",
                    help="tasks per category the language-planner rows play, spread over each (default: %(default)s)")
+    p.add_argument("--games", nargs="+", default=[], metavar="SPLIT",
+                   help="also play every row's policy on the real ALFWorld games of these json_2.1.1 split "
+                        "folders, e.g. ../shared/data/alfworld/json_2.1.1/valid_seen (a harder split than the "
+                        "simulator's categories; each table gets a games table under it; a row's games are "
+                        "kept in its row.json and played again only when the row, the split or the settings "
+                        "change; the language planners play --lm-limit games of each)")
+    p.add_argument("--games-descriptions", nargs="+", choices=["templated", "human"], default=["human"],
+                   help="task descriptions of the games: ALFWorld's templated goal and/or a human ALFRED "
+                        "instruction (default: human)")
+    p.add_argument("--games-max-steps", type=positive_int, default=50, metavar="N",
+                   help="step cap of a game (default: ALFWorld's %(default)s)")
     p.add_argument("--list", action="store_true", help="print the rows and their tables, and exit")
     p.set_defaults(func=run)
 
@@ -82,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from deder_training.compare import harness, methods, tables
+    from deder_training.compare.games import GamesSettings
 
     if args.list:
         for method in methods.METHODS.values():
@@ -101,6 +119,9 @@ def run(args: argparse.Namespace) -> int:
             from deder_training.compare.openai_lm import parse_spec
 
             parse_spec(args.lm)
+        games = GamesSettings(tuple(args.games), tuple(dict.fromkeys(args.games_descriptions)),
+                              args.games_max_steps)
+        games.check()  # a bad split fails here, before any row trains
     except ValueError as err:
         print(f"deder compare: error: {err}", file=sys.stderr)
         return 2
@@ -109,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
     from deder_training.compare.openai_lm import LMError
 
     try:
-        done = harness.run_rows(rows, base, out, timing_tasks=args.timing_tasks, lm=lm)
+        done = harness.run_rows(rows, base, out, timing_tasks=args.timing_tasks, lm=lm, games=games)
     except LMError as err:  # the finished rows are kept: a rerun resumes after them
         print(f"deder compare: error: {err}", file=sys.stderr)
         return 1

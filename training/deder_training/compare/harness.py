@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from deder_training.compare.games import GamesSettings, play_games, write_row
 from deder_training.compare.methods import Method, check_teacher
 from deder_training.config_cli import with_values
 from deder_training.pipeline import PipelineConfig, build_stages, run_pipeline
@@ -181,8 +182,10 @@ def _load_lm(model: str, threads: int) -> Any:
 
 
 def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_tasks: int = 3,
-             log: Callable[[str], None] = print, lm: LMSettings = LMSettings()) -> dict[str, dict]:
-    """Run (or resume) every row; returns ``{name: row}`` with each row's results and config hash."""
+             log: Callable[[str], None] = print, lm: LMSettings = LMSettings(),
+             games: GamesSettings | None = None) -> dict[str, dict]:
+    """Run (or resume) every row; returns ``{name: row}`` with each row's results and config hash, and with
+    ``games``' splits its results on those ALFWorld games (compare/games.py)."""
     from deder_training.evaluation.harness import evaluate_checkpoints
 
     check_teacher(list(methods), base.teacher.kind)
@@ -205,7 +208,10 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
         plain = {k: v for k, v in config.to_dict().items() if k != "out"}
         if not config.rationales.changed():  # the section came later: the rows of before keep their hash
             plain.pop("rationales")
-        key = config_hash({"method": method.name, "overrides": method.overrides, "config": plain,
+        # The number of evaluation processes changes no result: the key holds the default, so that a rerun
+        # with --set eval.workers=N resumes the rows finished with one.
+        hashed = {**plain, "eval": {**plain["eval"], "workers": 1}}
+        key = config_hash({"method": method.name, "overrides": method.overrides, "config": hashed,
                            "view": method.view.name, "policy_of": ref_key, "timing_tasks": timing_tasks})
         configs[method.name] = config
         done = _read_row(row_dir / ROW_FILE, key)
@@ -213,6 +219,7 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             log(f"[compare] {method.name}: finished already, skipping ({row_dir})")
             rows[method.name] = done
             owner = owner or (config if method.trains else None)
+            _games(method, config, done, row_dir, games, lm, log)
             continue
         log(f"[compare] {method.name}: running -> {row_dir}")
         lm_name = None
@@ -240,7 +247,24 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
                                "lm": lm_name, "limit_per_category": lm.limit if lm_name else config.eval.limit,
                                "inference_ms": inference_ms(factory, Path(config.out) / "categories",
                                                             config.max_steps, timing_tasks)}
-        row_dir.mkdir(parents=True, exist_ok=True)
-        (row_dir / ROW_FILE).write_text(json.dumps(row, indent=2, sort_keys=True))
+        write_row(row, row_dir / ROW_FILE)
         rows[method.name] = row
+        _games(method, config, row, row_dir, games, lm, log)
     return rows
+
+
+def _games(method: Method, config: PipelineConfig, row: dict, row_dir: Path, games: GamesSettings | None,
+           lm: LMSettings, log: Callable[[str], None]) -> None:
+    """The row's policy on the ALFWorld games of ``games`` it has not played yet (``row.json`` rewritten)."""
+    if games is None or not games.splits:
+        return
+    if method.lm_planner is not None:  # in this process (the LM is loaded once), on --lm-limit games per split
+        builder, workers, limit = (lambda: lm_factory(method.lm_planner, lm.load(), config)), 1, lm.limit
+    else:
+        from deder_training.evaluation.harness import checkpoints_factory
+
+        builder = functools.partial(checkpoints_factory, _policy_parts(config), config.kg,
+                                    config.eval.constrained != "off", None, method.view, config.eval.afford)
+        workers, limit = config.eval.workers, 0
+    if play_games(row, row_dir, builder, games, workers=workers, limit=limit, log=log):
+        write_row(row, row_dir / ROW_FILE)

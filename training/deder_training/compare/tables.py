@@ -41,7 +41,38 @@ def markdown(rows: Mapping[str, dict], table: str) -> str:
               "ms / step: the median and the mean wall time of one act() (a planner that writes a whole plan at once "
               "is fast on most steps and slow on a few, so its mean is the fairer figure); "
               "each row's config hash is in compare.json."]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + games_markdown(members)) + "\n"
+
+
+def games_columns(members: list[dict]) -> list[tuple[str, str]]:
+    """``(split, evaluation name)`` of every games result the rows hold, in the order first met."""
+    columns: dict[tuple[str, str], None] = {}
+    for row in members:
+        for split, played in row.get("games", {}).items():
+            columns.update(dict.fromkeys((split, name) for name in played["results"]))
+    return list(columns)
+
+
+def games_markdown(members: list[dict]) -> list[str]:
+    """The lines of the table's rows on the ALFWorld games (``deder compare --games``); none without games."""
+    columns = games_columns(members)
+    if not columns:
+        return []
+    lines = ["", "On real ALFWorld games (`--games`):", "",
+             "| Method | " + " | ".join(f"{name} SR | {name} GC" for _, name in columns) + " |",
+             "|" + "---|" * (1 + 2 * len(columns))]
+    counts = set()
+    for row in members:
+        cells = []
+        for split, name in columns:
+            played = row.get("games", {}).get(split)
+            result = played["results"].get(name) if played else None
+            cells.append(f"{_cell(result, 'sr')} | {_cell(result, 'gc')}" if result else "– | –")
+            if result:
+                counts.add(f"{name}: {result['n_tasks']} games" + (" (a row's limit)" if played["limit"] else ""))
+        lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
+    lines += ["", "Games per column: " + "; ".join(sorted(counts)) + "."]
+    return lines
 
 
 def write_outputs(rows: Mapping[str, dict], out: Path) -> dict[str, Path]:
@@ -56,7 +87,7 @@ def write_outputs(rows: Mapping[str, dict], out: Path) -> dict[str, Path]:
     summary = {"tables": {t: [r["method"] for r in table_rows(rows, t)] for t in tables},
                "rows": {name: {k: row.get(k) for k in ("label", "config_sha256", "seeds", "results", "inference_ms",
                                                         "overrides", "view", "policy_of", "data_sha256", "lm",
-                                                        "limit_per_category")}
+                                                        "limit_per_category", "games")}
                         for name, row in rows.items()}}
     (out / "compare.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     written["json"] = out / "compare.json"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from deder_training.evaluation.harness import evaluate_categories
+from deder_training.evaluation.harness import evaluate_categories, spread_subset
 from deder_training.evaluation.policies import PolicyFactory
 from deder_training.sim.alfworld_games import load_split
 from deder_training.sim.task import Task
@@ -30,12 +30,16 @@ def with_description(tasks: list[Task], kind: str) -> list[Task]:
 
 def evaluate_games(policy_factory: PolicyFactory, split_dir: str | Path, out_dir: str | Path,
                    descriptions: tuple[str, ...] = DESCRIPTIONS, seeds: tuple[int, ...] = (0,),
-                   max_steps: int = 50, config: dict | None = None, **scale_out) -> dict:
-    """Evaluate on every solvable game under ``split_dir``, once per description kind (``scale_out``:
-    evaluate_categories' ``workers`` / ``shard`` / ``builder``)."""
+                   max_steps: int = 50, config: dict | None = None, limit: int = 0, **scale_out) -> dict:
+    """Evaluate on every solvable game under ``split_dir`` (``limit`` > 0: that many, spread over the
+    split), once per description kind (``scale_out``: evaluate_categories' ``workers`` / ``shard`` /
+    ``builder``)."""
     tasks, rejected = load_split(split_dir)
     if not tasks:
         raise FileNotFoundError(f"no loadable ALFWorld games under {split_dir}")
+    if limit > 0:
+        config = {**(config or {}), "limit": limit, "n_solvable": len(tasks)}
+        tasks = spread_subset(tasks, limit)
     runs = {f"{Path(split_dir).name} ({kind})": with_description(tasks, kind) for kind in descriptions}
     report = evaluate_categories(policy_factory, runs, out_dir, seeds, max_steps,
                                  {**(config or {}), "split": str(split_dir), "n_games": len(tasks),
