@@ -77,3 +77,45 @@ def test_the_switch_is_on_by_default() -> None:
         assert args.translate_goal == "on"
     policy = DederPolicy(_Reasoner(), _Planner(), deder_kg_factory(KGConfig(encoder="lexical")))
     assert policy.translate_goal
+
+
+LAMP_ROOM = ("You are in the middle of a room. Looking quickly around you, you see a bed 1, a desk 1, a drawer 1, "
+             "and a sidetable 1.")
+LAMP_DESK = "You arrive at loc 14. On the desk 1, you see a alarmclock 2, a desklamp 1, and a pen 1."
+FLOOR_GOAL = "look at alarmclock under the floorlamp"
+
+
+def test_a_lamp_the_words_leave_open_is_the_one_the_room_has() -> None:
+    from deder_msgs_py.subgoals import seen_lamp_goal
+
+    human = "look at the clock under the lamp"
+    assert seen_lamp_goal(FLOOR_GOAL, human, {"Desk", "DeskLamp"}) == "look at alarmclock under the desklamp"
+    assert seen_lamp_goal("examine the alarmclock with the floorlamp", "Turn on the light, holding the clock",
+                          {"DeskLamp"}) == "look at alarmclock under the desklamp"  # in the first form
+    assert seen_lamp_goal(FLOOR_GOAL, FLOOR_GOAL, {"DeskLamp"}) is None  # a templated task names its lamp
+    assert seen_lamp_goal(FLOOR_GOAL, "turn on the floor lamp holding the clock", {"DeskLamp"}) is None
+    assert seen_lamp_goal(FLOOR_GOAL, human, {"Desk"}) is None  # no lamp seen yet
+    assert seen_lamp_goal(FLOOR_GOAL, human, {"DeskLamp", "FloorLamp"}) is None  # the goal's lamp is there
+    assert seen_lamp_goal("put a mug in desk", human, {"DeskLamp"}) is None  # not a look goal
+
+
+class _LampReasoner:
+    def generate_batch(self, tasks, subgraphs):
+        self.tasks = list(tasks)
+        return [[FLOOR_GOAL, "Agent At Desk", "none", "turn on floorlamp", "none", "none", "ToggleObject"]
+                for _ in tasks]
+
+
+def test_the_episode_takes_the_lamp_it_sees_and_only_for_open_words() -> None:
+    """A human "lamp" read as FloorLamp (Φ_R's guess) becomes the DeskLamp on the desk once the KG has
+    seen it: Φ_R is asked under that goal and constrained decoding may toggle it; a templated task
+    naming the FloorLamp is never changed."""
+    for task, after in (("look at the clock under the lamp", "look at alarmclock under the desklamp"),
+                        (FLOOR_GOAL, FLOOR_GOAL)):
+        reasoner = _LampReasoner()
+        policy = DederPolicy(reasoner, _Planner(), deder_kg_factory(KGConfig(encoder="lexical")), constrained=True)
+        policy.reset(task)
+        policy.act(f"{LAMP_ROOM}\n\nYour task is to: {task}")
+        assert policy.task == FLOOR_GOAL  # the first goal rationale's reading (or the templated task itself)
+        policy.act(LAMP_DESK)
+        assert policy.task == after and reasoner.tasks == [after], task

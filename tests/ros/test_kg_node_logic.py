@@ -137,3 +137,24 @@ def test_the_first_plan_reads_a_human_instruction_as_its_goal(node) -> None:
     plan(node, 2, 0, "GotoLocation CounterTop", FIRST)
     node.on_observation(String(data=OBS1))
     assert [k.task for k in node.sent[-2:]] == [HUMAN, HUMAN]  # off: the instruction throughout
+
+
+LAMP_HUMAN = "Look at the clock under the lamp."
+LAMP_FIRST = ["look at alarmclock under the floorlamp", "Agent At Room", "none", "find alarmclock", "none",
+              "alarmclock", "GotoLocation Desk"]
+
+
+def test_a_lamp_the_instruction_leaves_open_is_the_one_the_room_has(node) -> None:
+    """The first plan reads "the lamp" as Φ_R's FloorLamp; once the graph has seen a DeskLamp (and no
+    FloorLamp), the payloads carry the goal with the DeskLamp (EpisodeKG.observe), as the in-process
+    policy does."""
+    room = "You are in the middle of a room. Looking quickly around you, you see a desk 1, and a bed 1.\n\n"
+    node.on_task(String(data=LAMP_HUMAN))
+    node.on_observation(String(data=f"{room}Your task is to: {LAMP_HUMAN}"))
+    plan(node, 0, 0, "GotoLocation Desk", LAMP_FIRST)
+    node.on_observation(String(data="You arrive at loc 14. On the desk 1, you see a alarmclock 2, and a desklamp 1."))
+    plan(node, 0, 1, "PickupObject AlarmClock Desk", LAMP_FIRST)
+    node.on_observation(String(data="You pick up the alarmclock 2 from the desk 1."))
+    assert [k.task for k in node.sent] == [LAMP_HUMAN, *["look at alarmclock under the desklamp"] * 2]
+    assert "ToggleObject DeskLamp" in node.sent[-1].afford
+    assert node.health.extra["goal"] == "look at alarmclock under the desklamp"  # on /diagnostics

@@ -4,6 +4,7 @@ training pipeline all call this, so the subgraph a model is trained on is the on
 from __future__ import annotations
 
 from deder_msgs_py.prompts import format_subgraph
+from deder_msgs_py.subgoals import seen_lamp_goal
 
 from deder_kg_node.affordance import affordable_plans
 from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig, Triple
@@ -22,6 +23,7 @@ class EpisodeKG:
         self.search_memory = search_memory  # False: the guard leaves out needless revisits (tests of its other rules)
         self.kg = EmbodiedKG(self.config.max_triples)
         self.task = ""
+        self.instruction = ""  # the task the episode began with (``reset``); ``retask`` keeps it
         self.futile: set[str] = set()
         self._last_observation: str | None = None
         self._situation: tuple | None = None  # (o_t, what the agent holds): where a_t is issued
@@ -37,6 +39,7 @@ class EpisodeKG:
         self.futile, self._last_observation = set(), None
         self._situation, self._tried, self._history, self._undo = None, {}, [], None
         self._explored = set()
+        self.instruction = task
         self.retask(task)
 
     def retask(self, task: str) -> None:
@@ -69,6 +72,11 @@ class EpisodeKG:
         self._last_observation = text
         self._history.append(f"{action} -> {text}" if action else text)
         apply_events(self.kg, last_action, events)
+        # A look goal read from words that leave its lamp open ("the lamp") takes the lamp this room has
+        # (deder_msgs_py.subgoals.seen_lamp_goal; not in the paper): callers read the task back.
+        lamp_goal = seen_lamp_goal(self.task, self.instruction, {type_of(n) for n in self.entities()})
+        if lamp_goal is not None:
+            self.retask(lamp_goal)
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph
         if not unchanged or self._situation is None:  # "Nothing happens." names no situation: it is the last one

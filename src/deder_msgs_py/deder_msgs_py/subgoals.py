@@ -39,7 +39,7 @@ import re
 from collections.abc import Callable, Collection, Iterable, Sequence
 
 from deder_msgs_py import instruction
-from deder_msgs_py.grounding import ground_task, named_objects
+from deder_msgs_py.grounding import LAMPS, ground_task, named_objects
 from deder_msgs_py.plans import SLICER_PLACES, SLICERS
 from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
@@ -396,6 +396,27 @@ def ground_goal(goal: str, task: str) -> str:
         kind = "two"
     grounded = render_goal(kind, g)
     return goal if _slots(_goal_match(grounded)) == _slots(matched) else grounded
+
+
+def seen_lamp_goal(goal: str, instruction: str, seen_types: Iterable[str]) -> str | None:
+    """A look goal whose lamp ``instruction``'s words leave open, made to name the lamp the agent has seen.
+
+    People write "the lamp" or "the light" for ALFRED's DeskLamp and FloorLamp alike, so the lamp of a
+    goal read from such words (``instruction_goal``) is Φ_R's guess, and a room has the one kind or the
+    other. When ``goal`` is a look goal, ``instruction`` does not name its lamp alone, and ``seen_types``
+    (the KG's entity types) hold exactly one lamp type and not the goal's, returns the goal with that lamp:
+    ``look at alarmclock under the floorlamp`` for ``look at the clock under the lamp``, with a DeskLamp
+    seen -> ``look at alarmclock under the desklamp``. None otherwise: a templated task names its lamp
+    alone and is never changed."""
+    matched = _goal_match(goal)
+    if matched is None or matched[0] != "look":
+        return None
+    g = dict(matched[1])
+    said = [t.lower() for t in ground_task(instruction) if t in LAMPS]
+    seen = {t.lower() for t in seen_types if t in LAMPS}
+    if said == [g["l"]] or g["l"] in seen or len(seen) != 1:
+        return None
+    return render_goal("look", {**g, "l": seen.pop()})
 
 
 def _slots(matched: tuple[str, dict[str, str]] | None) -> tuple | None:

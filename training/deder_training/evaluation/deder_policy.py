@@ -37,6 +37,7 @@ class Retrieved:
     avoid: frozenset[str] = frozenset()  # plans that just made no progress (EpisodeKG.futile)
     afford: frozenset[str] | None = None  # the plans the KG affords now (EpisodeKG.affordable_plans); None: any
     achieved: frozenset[str] | None = None  # sub-goals the subgraph shows done (subgoals.achieved_subgoals); None: no End check
+    task: str = ""  # the task the KG goes on under (EpisodeKG.task: a lamp grounded on the room); "": the policy's
 
 
 SubgraphFn = Callable[[str, str | None, str], "str | list[Triple] | Retrieved"]
@@ -52,7 +53,7 @@ def subgraph_stage(kg_fn: SubgraphFn, task: str, last_plan: str | None, observat
         retrieved = Retrieved(retrieved, frozenset(subgraph_entities(retrieved)))
     sub = retrieved.subgraph
     return Retrieved(sub if isinstance(sub, str) else format_subgraph(sub), retrieved.entities, retrieved.avoid,
-                     retrieved.afford, retrieved.achieved)
+                     retrieved.afford, retrieved.achieved, retrieved.task)
 
 
 def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: Sequence[str]) -> list[list[str]]:
@@ -93,7 +94,7 @@ def deder_kg_factory(config=None, search_memory: bool = True) -> KgFactory:
             # The "− KG" ablation: Φ_R reads the raw history (EpisodeKG.observe_text), End is checked on V's triples.
             text = kg.history_text() if cfg.reasoner_input == "history" else triples
             return Retrieved(text, frozenset(kg.entities()), frozenset(kg.futile), frozenset(kg.affordable_plans()),
-                             achieved_subgoals(triples))
+                             achieved_subgoals(triples), kg.task)
 
         return subgraph
 
@@ -179,6 +180,8 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
         check_text("observation", o)
     t0 = time.perf_counter()
     stages = [subgraph_stage(p._kg_fn, p.task, p.last_plan, o) for p, o in zip(policies, observations, strict=True)]
+    for p, kg in zip(policies, stages, strict=True):
+        p.task = kg.task or p.task  # the KG may have grounded the goal's lamp on the room (EpisodeKG.observe)
     t1 = time.perf_counter()
     if policies[0].planner.config.inputs == "observations":  # End2End: Φ_P reads the task and g, no Φ_R
         rationale_sets = [observation_inputs(p.task, kg.subgraph) for p, kg in zip(policies, stages, strict=True)]
