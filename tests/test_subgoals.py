@@ -218,6 +218,12 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     ("put pencil in a mug and then put them in desk", "Put a mug with a pencil in it on the desk",
      "put pencil in a mug and then put them in desk"),
     ("put a spraybottle in countertop", "Place a cleaner on the sink counter", "put a spraybottle in countertop"),
+    # the state the words name holds over Φ_R's movable or two-object guess, which names none
+    ("put a cup of fork in diningtable", "Place a rinsed fork on a counter.", "put a clean fork in countertop"),
+    ("find two newspaper and put them in drawer", "Get wash rag wet and put it away in drawer.",
+     "put a clean cloth in drawer"),
+    # a movable receptacle the words carry alone is the object of a plain goal
+    ("put a plate of lettuce in diningtable", "Put a clean plate on the counter.", "put a clean plate in countertop"),
     # where the words put the object last wins over Φ_R's earlier one
     ("put two book in bed", "Transfer two books on the bed to the desk.", "put two book in desk"),
     ("put a spraybottle in cabinet", "Throw away the spray bottle.", "put a spraybottle in garbagecan"),

@@ -17,6 +17,8 @@ RATIONALES = ["put a hot egg in microwave", "Agent At CounterTop", "none", "put 
 def test_an_instruction_reads_as_the_grounded_template() -> None:
     assert instruction_goal("Put a cold egg in the microwave.", RATIONALES) == "put a cool egg in microwave"
     assert instruction_goal("put a hot egg in microwave.", RATIONALES) is None  # a templated task is its own goal
+    # words that only look like a template ("put <object> <receptacle> in <receptacle>") are read
+    assert instruction_goal("put chilled egg in microwave", RATIONALES) == "put a cool egg in microwave"
     assert instruction_goal("Open the fridge", RATIONALES) is None  # nothing carriable named: no goal
     free = ["tidy the kitchen", *RATIONALES[1:]]
     assert instruction_goal("Put a cold egg in the microwave.", free) is None  # no template to ground

@@ -336,10 +336,20 @@ def instruction_goal(task: str, rationales: Sequence[str]) -> str | None:
     """The goal template a human instruction ``task`` reads as: Φ_R's goal rationale grounded on its
     words (``ground_goal``), when that is a templated goal; None for a task that is a template itself
     or a goal rationale that grounds to none."""
-    if _goal_match(task) is not None or len(rationales) <= GOAL:
+    if _is_template(task) or len(rationales) <= GOAL:
         return None
     goal = ground_goal(rationales[GOAL], task)
     return _normal(goal) if _goal_match(goal) is not None else None
+
+
+def _is_template(task: str) -> bool:
+    """Whether ``task`` is a goal template, no slot of it a word that names a state: ``put chilled bowl in
+    cabinet`` matches the form ``put <object> <receptacle> in <receptacle>`` but is a person's words."""
+    matched = _goal_match(task)
+    if matched is None:
+        return False
+    state_words = set().union(*instruction.STATE_WORDS.values())
+    return not any(matched[1].get(k) in state_words for k in ("o", "r", "m", "l"))
 
 
 @functools.lru_cache(maxsize=1024)
@@ -363,13 +373,26 @@ def ground_goal(goal: str, task: str) -> str:
         return goal
     kind, g = matched[0], dict(matched[1])
     named_types = {t.lower() for t in ground_task(task)}
+    if kind == "movable" and g["o"] not in named_types and g.get("m") in named_types and \
+            [t.lower() for t in named_objects(task) if t.lower() not in {g.get("r"), g.get("l")}] == [g["m"]]:
+        # the words carry Φ_R's movable receptacle alone (``put a plate of lettuce in diningtable`` for
+        # ``Put a clean plate on the counter``): it is the object of a plain goal
+        kind, g["o"], g["m"] = "simple", g["m"], None
     if g["o"] not in named_types:
         others = {g.get(k) for k in ("r", "m", "l")}
         candidates = [t.lower() for t in named_objects(task) if t.lower() not in others]
         if not candidates:
             return ""
         g["o"] = candidates[0]
+    if kind == "movable" and g.get("m") not in named_types:
+        # a movable receptacle the words do not name: 490 of ALFRED train's 3,244 movable-goal annotations
+        # do not name theirs, against 17,781 annotations of the other goals (and ALFWorld has none)
+        kind, g["m"] = "simple", None
+    if kind == "two" and instruction.says_one(task, g["o"]):
+        kind = "simple"
     named = instruction.said_states(task)
+    if kind == "two" and len(named) == 1 and not instruction.says_two(task, g["o"]):
+        kind = "simple"  # a state named and two not counted: no ALFRED goal of two has a state
     if named:
         state = next(iter(named)) if len(named) == 1 else None  # two named: Φ_R's
     else:
@@ -386,12 +409,6 @@ def ground_goal(goal: str, task: str) -> str:
         g["r"] = target[0].lower()
     if g.get("sl") and not instruction.says_slice(task):
         g["sl"] = None
-    if kind == "movable" and g.get("m") not in named_types:
-        # a movable receptacle the words do not name: 490 of ALFRED train's 3,244 movable-goal annotations
-        # do not name theirs, against 17,781 annotations of the other goals (and ALFWorld has none)
-        kind, g["m"] = "simple", None
-    if kind == "two" and instruction.says_one(task, g["o"]):
-        kind = "simple"
     if kind == "simple" and instruction.says_two(task, g["o"]):
         kind = "two"
     grounded = render_goal(kind, g)
