@@ -222,6 +222,11 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     ("put a cup of fork in diningtable", "Place a rinsed fork on a counter.", "put a clean fork in countertop"),
     ("find two newspaper and put them in drawer", "Get wash rag wet and put it away in drawer.",
      "put a clean cloth in drawer"),
+    # words that name a lamp ask for a look goal (DeskLamp for "the lamp", the kind named alone otherwise)
+    ("put a bowl of cd in shelf", "Examine a bowl by the light of a lamp.", "look at bowl under the desklamp"),
+    ("put a toiletpaper in desk", "Carry a purple pillow while turning on a floor lamp",
+     "look at pillow under the floorlamp"),
+    ("look at cd under the desklamp", "Turn on the floor lamp holding the disc", "look at cd under the floorlamp"),
     # a movable receptacle the words carry alone is the object of a plain goal
     ("put a plate of lettuce in diningtable", "Put a clean plate on the counter.", "put a clean plate in countertop"),
     # where the words put the object last wins over Φ_R's earlier one

@@ -373,6 +373,15 @@ def ground_goal(goal: str, task: str) -> str:
         return goal
     kind, g = matched[0], dict(matched[1])
     named_types = {t.lower() for t in ground_task(task)}
+    lamps = [t for t in LAMPS if t.lower() in named_types]
+    if lamps and kind != "look":
+        # words that name a lamp ask to look at the object under it: over ALFRED's train annotations, 2,205
+        # of the 2,221 that name one are look goals (16 of the 18,774 others); "the lamp" names either kind,
+        # read as the more frequent DeskLamp (1,236 look annotations, against 969 with a FloorLamp) until
+        # the room shows its lamp (``seen_lamp_goal``)
+        kind, g = "look", {"o": g["o"], "sl": g.get("sl"), "l": "desklamp"}
+    if kind == "look" and len(lamps) == 1:
+        g["l"] = lamps[0].lower()  # one kind named alone: 124 of 124 such ALFRED train annotations
     if kind == "movable" and g["o"] not in named_types and g.get("m") in named_types and \
             [t.lower() for t in named_objects(task) if t.lower() not in {g.get("r"), g.get("l")}] == [g["m"]]:
         # the words carry Φ_R's movable receptacle alone (``put a plate of lettuce in diningtable`` for
