@@ -26,6 +26,10 @@ STATE_WORDS: dict[str, frozenset[str]] = {
                         "wet", "scrub", "scrubbed", "water", "fill", "filled", "filling", "soak", "soaked",
                         "soaking"}),
 }
+# the names ``water`` begins in ALFRED's train annotations (``a water bottle``, ``the toilet's water tank``):
+# read as clean, 16 annotations of other goals had a state; no clean goal's reading changes without them
+_WATER_NOUNS = frozenset({"tank", "tanks", "closet", "spout", "spouts", "can", "cans", "bottle", "bottles", "pot",
+                          "pots"})
 # where each state is made: a receptacle named only for that is not where the object goes
 STATIONS: dict[str, frozenset[str]] = {"hot": frozenset({"Microwave"}), "cool": frozenset({"Fridge"}),
                                        "clean": frozenset({"SinkBasin", "Sink"})}
@@ -42,9 +46,11 @@ _WHERE = frozenset({"of", "under", "below", "beneath", "underneath", "above", "b
 
 
 def said_states(task: str) -> frozenset[str]:
-    """The states the words name: ``hot``, ``cool``, ``clean`` (``Heat and chill a potato``: two)."""
-    words = set(task_words(task))
-    return frozenset(state for state, vocabulary in STATE_WORDS.items() if words & vocabulary)
+    """The states the words name: ``hot``, ``cool``, ``clean`` (``Heat and chill a potato``: two).
+    ``water`` as the first word of a thing's name names no state (``the toilet's water tank``)."""
+    words = task_words(task)
+    said = {w for i, w in enumerate(words) if not (w == "water" and words[i + 1:i + 2] and words[i + 1] in _WATER_NOUNS)}
+    return frozenset(state for state, vocabulary in STATE_WORDS.items() if said & vocabulary)
 
 
 def said_state(task: str) -> str | None:

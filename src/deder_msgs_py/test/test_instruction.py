@@ -25,6 +25,9 @@ STATE_OF_TASK_TYPE = {"pick_heat_then_place_in_recep": "hot", "pick_cool_then_pl
     ("Put a cold egg in the microwave.", "cool"),  # the microwave is where, not what
     ("Place a rinsed knife inside a drawer.", "clean"),
     ("Heat and chill a potato.", None),  # two states named: no answer
+    ("Fill a mug with water and put it in the coffee machine.", "clean"),
+    ("Put the sponge on top of the toilet's water tank.", None),  # water names the tank, not a state
+    ("Put two water bottles on the toilet tank.", None),
     ("Move a bowl from a dining table to a coffee table.", None),
 ])
 def test_the_state_is_read_only_when_one_is_named(task: str, state: str | None) -> None:
