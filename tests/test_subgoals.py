@@ -232,6 +232,14 @@ def test_only_what_the_goal_uses_is_picked_up_and_put_where_it_goes() -> None:
     # where the words put the object last wins over Φ_R's earlier one
     ("put two book in bed", "Transfer two books on the bed to the desk.", "put two book in desk"),
     ("put a spraybottle in cabinet", "Throw away the spray bottle.", "put a spraybottle in garbagecan"),
+    # a bare "knife" is the ButterKnife (the more frequent meaning); a knife by its look, or a butter knife, is not
+    ("put a clean knife in drawer", "Place a rinsed knife inside a drawer.", "put a clean butterknife in drawer"),
+    ("put a knife in countertop", "Put the yellow knife on the counter", "put a knife in countertop"),
+    ("put a clean knife in drawer", "Put a clean butter knife in a drawer.", "put a clean butterknife in drawer"),
+    ("put a clean spoon in diningtable", "Put a clean large metal spoon on the round white table.",
+     "put a clean ladle in diningtable"),
+    ("put two watch in sidetable", "Put two watches on the tv stand.", "put two watch in dresser"),
+    ("put a hot egg in sinkbasin", "Place a heated egg on the kitchen island.", "put a hot egg in diningtable"),
     ("put a apple in fridge", "Open the fridge and close the microwave", ""),  # nothing carriable: no goal
     ("tidy up the room", "Place a newspaper on a couch", "tidy up the room"),  # no template: as it is
 ])

@@ -52,6 +52,13 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "footstool": ("Ottoman",), "rack": ("Cart", "Shelf"), "metal rack": ("Cart",), "wire rack": ("Cart",),
     "bedside table": ("SideTable",), "large spoon": ("Ladle",),
     "towel": ("HandTowel", "Towel", "Cloth"),
+    # session 29, counted the same way: a knife by the look of ALFRED's Knife, a spoon by its Ladle's; the TV
+    # stand is mostly a Dresser in ALFRED's rooms (70 of 109), the kitchen island a DiningTable (67 of 106)
+    "yellow knife": ("Knife",), "metal knife": ("Knife",), "large knife": ("Knife",), "big knife": ("Knife",),
+    "sharp knife": ("Knife",), "golden spoon": ("Ladle",), "gold spoon": ("Ladle",), "serving spoon": ("Ladle",),
+    "big spoon": ("Ladle",), "soup spoon": ("Ladle",), "large metal spoon": ("Ladle",), "table lamp": ("DeskLamp",),
+    "tv stand": ("Dresser", "CoffeeTable", "TVStand"), "television stand": ("Dresser", "CoffeeTable", "TVStand"),
+    "island": ("DiningTable", "CounterTop"), "kitchen island": ("DiningTable", "CounterTop"),
 }
 _LONGEST = 4  # words in the longest phrase matched
 _CAMEL_WORD = re.compile(r"[A-Z]+(?![a-z])|[A-Z][a-z]*|[a-z]+|\d+")

@@ -39,7 +39,7 @@ import re
 from collections.abc import Callable, Collection, Iterable, Sequence
 
 from deder_msgs_py import instruction
-from deder_msgs_py.grounding import LAMPS, ground_task, named_objects
+from deder_msgs_py.grounding import LAMPS, ground_phrases, ground_task, named_objects
 from deder_msgs_py.plans import SLICER_PLACES, SLICERS
 from deder_msgs_py.prompts import QUERY_NAMES, is_count_suffix
 
@@ -342,6 +342,9 @@ def instruction_goal(task: str, rationales: Sequence[str]) -> str | None:
     return _normal(goal) if _goal_match(goal) is not None else None
 
 
+_KNIVES = {"knife": "Knife", "butterknife": "ButterKnife"}
+
+
 def _is_template(task: str) -> bool:
     """Whether ``task`` is a goal template, no slot of it a word that names a state: ``put chilled bowl in
     cabinet`` matches the form ``put <object> <receptacle> in <receptacle>`` but is a person's words."""
@@ -393,6 +396,11 @@ def ground_goal(goal: str, task: str) -> str:
         if not candidates:
             return ""
         g["o"] = candidates[0]
+    if g["o"] in _KNIVES and all(set(c) == set(_KNIVES.values()) for _, _, c in ground_phrases(task)
+                                 if set(c) & set(_KNIVES.values())):
+        # a bare "knife": ALFRED's ButterKnife more often than its Knife (the train annotations of a knife goal
+        # that say only "knife": 325 against 270), and Φ_R's pick between the two is a guess (kitchens hold both)
+        g["o"] = "butterknife"
     if kind == "movable" and g.get("m") not in named_types:
         # a movable receptacle the words do not name: 490 of ALFRED train's 3,244 movable-goal annotations
         # do not name theirs, against 17,781 annotations of the other goals (and ALFWorld has none)

@@ -18,6 +18,7 @@ ALFRED_VALID_SEEN = Path(__file__).resolve().parents[3].parent / "shared/data/al
     ("look at the watch under the floor lamp", ["Watch", "FloorLamp"]),  # two words before one
     ("Put two pencils in the drawer", ["Pencil", "Drawer"]),  # plurals
     ("put a clean spoon in the sink", ["Spoon", "SinkBasin", "Sink"]),  # the everyday word's type first
+    ("Examine the keys by the table lamp", ["KeyChain", "DeskLamp"]),  # not a table's
     ("walk forward", []),
 ])
 def test_ground_task_names_the_types_a_task_means(task: str, types: list[str]) -> None:
