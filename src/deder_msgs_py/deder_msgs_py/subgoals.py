@@ -399,7 +399,7 @@ def ground_goal(goal: str, task: str) -> str:
     if g["o"] in _KNIVES and all(set(c) == set(_KNIVES.values()) for _, _, c in ground_phrases(task)
                                  if set(c) & set(_KNIVES.values())):
         # a bare "knife": ALFRED's ButterKnife more often than its Knife (the train annotations of a knife goal
-        # that say only "knife": 325 against 270), and Φ_R's pick between the two is a guess (kitchens hold both)
+        # that say only "knife": 372 against 295), and Φ_R's pick between the two is a guess (kitchens hold both)
         g["o"] = "butterknife"
     if kind == "movable" and g.get("m") not in named_types:
         # a movable receptacle the words do not name: 490 of ALFRED train's 3,244 movable-goal annotations
