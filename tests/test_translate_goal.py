@@ -121,3 +121,39 @@ def test_the_episode_takes_the_lamp_it_sees_and_only_for_open_words() -> None:
         assert policy.task == FLOOR_GOAL  # the first goal rationale's reading (or the templated task itself)
         policy.act(LAMP_DESK)
         assert policy.task == after and reasoner.tasks == [after], task
+
+
+def test_an_ambiguous_target_is_the_one_the_room_has() -> None:
+    from deder_msgs_py.subgoals import seen_target_goal
+
+    human = "Put a heated mug down on a table."
+    goal = "put a hot mug in diningtable"
+    assert seen_target_goal(goal, human, {"Mug", "SideTable", "Fridge"}) == "put a hot mug in sidetable"
+    assert seen_target_goal("heat some mug and put it in diningtable", human, {"SideTable"}) == (
+        "put a hot mug in sidetable")  # in the first form
+    assert seen_target_goal(goal, human, {"DiningTable", "SideTable"}) is None  # the goal's table is there
+    assert seen_target_goal(goal, human, {"SideTable", "CoffeeTable"}) is None  # two others: no answer
+    assert seen_target_goal(goal, "Put a heated mug in the dining table", {"SideTable"}) is None  # named alone
+    assert seen_target_goal(goal, goal, {"SideTable"}) is None  # a templated task names its receptacle
+    assert seen_target_goal("put a hot mug in fridge", human, {"SideTable"}) is None  # not the words' target
+
+
+class _TableReasoner:
+    def generate_batch(self, tasks, subgraphs):
+        self.tasks = list(tasks)
+        return [["put a mug in diningtable", "Agent At Room", "none", "pick up mug", "none", "mug", "GotoLocation"]
+                for _ in tasks]
+
+
+def test_the_episode_puts_on_the_table_the_room_has() -> None:
+    """ALFWorld's first observation lists the room's receptacles: "a table" read as Φ_R's DiningTable
+    becomes the room's SideTable at once, for human words only."""
+    room = "You are in the middle of a room. Looking quickly around you, you see a bed 1, and a sidetable 1."
+    for task, after in (("Put the mug on a table.", "put a mug in sidetable"),
+                        ("put a mug in diningtable", "put a mug in diningtable")):
+        reasoner = _TableReasoner()
+        policy = DederPolicy(reasoner, _Planner(), deder_kg_factory(KGConfig(encoder="lexical")), constrained=True)
+        policy.reset(task)
+        policy.act(f"{room}\n\nYour task is to: {task}")
+        policy.act("You arrive at loc 3. On the sidetable 1, you see a mug 1.")
+        assert policy.task == after and reasoner.tasks == [after], task

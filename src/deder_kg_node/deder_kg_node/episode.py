@@ -4,7 +4,7 @@ training pipeline all call this, so the subgraph a model is trained on is the on
 from __future__ import annotations
 
 from deder_msgs_py.prompts import format_subgraph
-from deder_msgs_py.subgoals import seen_lamp_goal
+from deder_msgs_py.subgoals import seen_lamp_goal, seen_target_goal
 
 from deder_kg_node.affordance import affordable_plans
 from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig, Triple
@@ -74,9 +74,12 @@ class EpisodeKG:
         apply_events(self.kg, last_action, events)
         # A look goal read from words that leave its lamp open ("the lamp") takes the lamp this room has
         # (deder_msgs_py.subgoals.seen_lamp_goal; not in the paper): callers read the task back.
-        lamp_goal = seen_lamp_goal(self.task, self.instruction, {type_of(n) for n in self.entities()})
-        if lamp_goal is not None:
-            self.retask(lamp_goal)
+        # So does a goal whose receptacle the words name ambiguously ("the table": seen_target_goal).
+        seen = {type_of(n) for n in self.entities()}
+        for seen_goal in (seen_lamp_goal, seen_target_goal):
+            goal = seen_goal(self.task, self.instruction, seen)
+            if goal is not None:
+                self.retask(goal)
         if self.task:
             set_task(self.kg, self.task)  # an observation that restates the task reset the graph
         if not unchanged or self._situation is None:  # "Nothing happens." names no situation: it is the last one

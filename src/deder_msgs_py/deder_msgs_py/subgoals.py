@@ -453,6 +453,29 @@ def seen_lamp_goal(goal: str, instruction: str, seen_types: Iterable[str]) -> st
     return render_goal("look", {**g, "l": seen.pop()})
 
 
+def seen_target_goal(goal: str, task: str, seen_types: Iterable[str]) -> str | None:
+    """A goal whose receptacle the words of ``task`` name ambiguously, made to name the one the room has.
+
+    ``the table`` is a DiningTable, a SideTable, a CoffeeTable or a Desk (``grounding.ALIASES``), and the goal
+    read from such words (``instruction_goal``) takes Φ_R's pick or the most frequent. ALFWorld's first
+    observation lists the room's receptacles, so the KG knows which of them the room holds. When the
+    words' target (``instruction.said_target``) has several candidates, the goal's receptacle is one of
+    them but not in ``seen_types`` (the KG's entity types), and exactly one candidate is, returns the goal
+    with that one: ``put a hot mug in diningtable`` for ``Put a heated mug down on a table`` in a room with
+    a side table and no dining table -> ``put a hot mug in sidetable``. None otherwise: a templated task
+    names its receptacle alone and is never changed."""
+    matched = _goal_match(goal)
+    if matched is None or not matched[1].get("r"):
+        return None
+    kind, g = matched[0], dict(matched[1])
+    target = instruction.said_target(task, _STATES.get(g.get("s") or ""), g["o"]) or ()
+    candidates = {t.lower() for t in target}
+    seen = candidates & {t.lower() for t in seen_types}
+    if len(candidates) < 2 or g["r"] not in candidates or g["r"] in seen or len(seen) != 1:
+        return None
+    return render_goal(kind, {**g, "r": seen.pop()})
+
+
 def _slots(matched: tuple[str, dict[str, str]] | None) -> tuple | None:
     """A match's kind and slots, with the spellings of one goal made the same (``heat``: hot)."""
     if matched is None:
