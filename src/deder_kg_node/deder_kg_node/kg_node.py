@@ -162,9 +162,10 @@ class KgNode(Node):
                 self.steps.published(out.step)
                 self.health.served(out.latency_ms)
                 self.health.extra["step"] = str(out.step)
-                if "goal" in self.health.extra and out.task != self.health.extra["goal"]:  # EpisodeKG grounded its lamp
+                if "goal" in self.health.extra and out.task != self.health.extra["goal"]:  # EpisodeKG grounded it
                     self.health.extra["goal"] = out.task
-                    self.get_logger().info(f"episode {self.episode}: the goal takes the lamp the room has: {out.task!r}")
+                    self.get_logger().info(f"episode {self.episode}: the goal takes the lamp or receptacle the room "
+                                           f"has: {out.task!r}")
 
 
 def main(args: list[str] | None = None) -> None:

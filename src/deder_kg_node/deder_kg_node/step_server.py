@@ -72,7 +72,7 @@ class StepServer:
             except Exception as err:  # noqa: BLE001 - no single observation may take the node down
                 yield Rejection(f"U/V failed: {type(err).__name__}: {err}")
                 continue
-            self.task = self.graph.task  # U may have grounded a look goal's lamp on the room (EpisodeKG.observe)
+            self.task = self.graph.task  # U may have grounded the goal's lamp or receptacle on the room (EpisodeKG.observe)
             if self.steps.newer_waiting():  # folded into the graph; only the newest is published
                 yield Drop("stale", f"episode {obs.episode} step {obs.step}")
                 continue

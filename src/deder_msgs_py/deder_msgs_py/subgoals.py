@@ -342,7 +342,7 @@ def instruction_goal(task: str, rationales: Sequence[str]) -> str | None:
     return _normal(goal) if _goal_match(goal) is not None else None
 
 
-_KNIVES = {"knife": "Knife", "butterknife": "ButterKnife"}
+_KNIVES = frozenset({"Knife", "ButterKnife"})
 
 
 def _is_template(task: str) -> bool:
@@ -396,8 +396,8 @@ def ground_goal(goal: str, task: str) -> str:
         if not candidates:
             return ""
         g["o"] = candidates[0]
-    if g["o"] in _KNIVES and all(set(c) == set(_KNIVES.values()) for _, _, c in ground_phrases(task)
-                                 if set(c) & set(_KNIVES.values())):
+    if g["o"] in {"knife", "butterknife"} and all(set(c) == _KNIVES for _, _, c in ground_phrases(task)
+                                                  if _KNIVES & set(c)):
         # a bare "knife": ALFRED's ButterKnife more often than its Knife (the train annotations of a knife goal
         # that say only "knife": 372 against 295), and Φ_R's pick between the two is a guess (kitchens hold both)
         g["o"] = "butterknife"

@@ -37,7 +37,7 @@ class Retrieved:
     avoid: frozenset[str] = frozenset()  # plans that just made no progress (EpisodeKG.futile)
     afford: frozenset[str] | None = None  # the plans the KG affords now (EpisodeKG.affordable_plans); None: any
     achieved: frozenset[str] | None = None  # sub-goals the subgraph shows done (subgoals.achieved_subgoals); None: no End check
-    task: str = ""  # the task the KG goes on under (EpisodeKG.task: a lamp grounded on the room); "": the policy's
+    task: str = ""  # the task the KG goes on under (EpisodeKG.task: a lamp or receptacle grounded on the room); "": the policy's
 
 
 SubgraphFn = Callable[[str, str | None, str], "str | list[Triple] | Retrieved"]
@@ -181,7 +181,7 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
     t0 = time.perf_counter()
     stages = [subgraph_stage(p._kg_fn, p.task, p.last_plan, o) for p, o in zip(policies, observations, strict=True)]
     for p, kg in zip(policies, stages, strict=True):
-        p.task = kg.task or p.task  # the KG may have grounded the goal's lamp on the room (EpisodeKG.observe)
+        p.task = kg.task or p.task  # the KG may have grounded the goal's lamp or receptacle on the room (EpisodeKG.observe)
     t1 = time.perf_counter()
     if policies[0].planner.config.inputs == "observations":  # End2End: Φ_P reads the task and g, no Φ_R
         rationale_sets = [observation_inputs(p.task, kg.subgraph) for p, kg in zip(policies, stages, strict=True)]
