@@ -137,7 +137,7 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
     from deder_training.evaluation.policy_dir import resolve
 
     root = Path(run_dir)
-    policy = resolve(root)
+    policy = resolve(min(root.glob("seed*/policy"), default=root))  # the run's first seed's exported policy
     reasoner = ReasoningPolicy.from_pretrained(policy.reasoner_dir)
     planner = PlanningPolicy.from_pretrained(policy.planner_dir)
     with open(root / "kg" / "records.jsonl") as handle:
@@ -153,7 +153,7 @@ def bench_trained(run_dir: str, steps: int, warmup: int, seed: int) -> dict:
             wall.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             phi_r.append(t1 - t0)
-    return {"run_dir": str(root), "policy": str(policy.kg_dir or policy.reasoner_dir), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
+    return {"run_dir": str(root), "policy": str(policy.root), "steps": len(wall), "prompt_length": reasoner.config.prompt_length,
             "single_step": _summary(wall), "single_step_reasoner": _summary(phi_r), "single_step_cpu": _summary(cpu)}
 
 

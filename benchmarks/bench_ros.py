@@ -81,8 +81,7 @@ def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: floa
     from deder_training.ros.graph import StackClient, ros_env
 
     domain = random.randint(101, 232)
-    scratch = Path(tempfile.mkdtemp(prefix="bench-ros-"))
-    with Bringup(overrides=stack_overrides(checkpoint, scratch), single_process=single, env=ros_env(domain)) as up:
+    with Bringup(overrides=stack_overrides(checkpoint), single_process=single, env=ros_env(domain)) as up:
         client = StackClient("bench_client", domain_id=domain)
         try:
             client.wait_for_stack(120.0)

@@ -105,7 +105,11 @@ def test_checkpoint_directory_plugs_in_deder_policy(cats, tmp_path):
     categories, _ = cats
     tasks = categories["train"][:2]
     tok = train_domain_tokenizer([t.description for t in tasks] + ["GotoLocation CounterTop End"])
-    build_reasoning_policy("tiny", tok, seed=0).save_pretrained(tmp_path / "run" / "reasoner" / "final")
-    build_planning_policy("tiny", tok, seed=0).save_pretrained(tmp_path / "run" / "planner" / "final")
-    res = evaluate(make_policy_factory(str(tmp_path / "run")), tasks, seeds=[0], max_steps=2)
+    from deder_kg_node.graph import KGConfig
+
+    from deder_training.evaluation.policy_dir import write_policy_dir
+
+    write_policy_dir(tmp_path / "policy", build_reasoning_policy("tiny", tok, seed=0),
+                     build_planning_policy("tiny", tok, seed=0), KGConfig(encoder="lexical"))
+    res = evaluate(make_policy_factory(str(tmp_path / "policy")), tasks, seeds=[0], max_steps=2)
     assert len(res.episodes) == 2 and all(1 <= e.steps <= 2 for e in res.episodes)

@@ -29,7 +29,7 @@ def domain() -> int:
 def stack(tiny_checkpoint: Path, domain: int, tmp_path_factory: pytest.TempPathFactory):
     """kg_node, reasoner_node and planner_node as three processes; always stopped at teardown."""
     scratch = tmp_path_factory.mktemp("stack")
-    up = Bringup(overrides=stack_overrides(tiny_checkpoint, scratch), env=ros_env(domain), log_dir=scratch)
+    up = Bringup(overrides=stack_overrides(tiny_checkpoint), env=ros_env(domain), log_dir=scratch)
     up.start()
     client = StackClient("test_client", domain_id=domain)
     try:

@@ -191,7 +191,7 @@ def test_single_process_bringup_with_a_missing_checkpoint_raises_naming_the_node
         tiny_checkpoint: Path, tmp_path: Path, domain_env: dict) -> None:
     """``Bringup(single_process=True)``: the configure failure is a LifecycleError naming reasoner_node and
     its reason, and the stack process is stopped."""
-    overrides = stack_overrides(tiny_checkpoint, tmp_path)
+    overrides = stack_overrides(tiny_checkpoint)
     overrides["reasoner_node"]["checkpoint"] = str(tmp_path / "missing")
     up = Bringup(overrides=overrides, single_process=True, env=domain_env, log_dir=tmp_path / "logs")
     with pytest.raises(LifecycleError) as failure:

@@ -21,7 +21,8 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
     node = PlannerNode()
     try:
         assert lifecycle_state(node) == "active"  # autostart (the default): configured and activated at once
-        assert node.params["avoid_futile_repeat"] is True  # the checkpoint's default
+        assert node.params["guard"] is True and node.params["constrained"] is True  # the policy's serving.json
+        node.params["constrained"] = False
         started = time.monotonic()
         assert node._step_facts(0, 0) == (None, [], None, None)
         assert time.monotonic() - started < KG_WAIT_S / 2
@@ -30,7 +31,7 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
                             afford=["GotoLocation Shelf", "PickupObject Pen Desk", "End"])
         node.on_kg(to_msg(kg))
         assert node._step_facts(0, 1) == (None, ["GotoLocation Desk"], None, None)  # unconstrained: no entity set
-        node.params["constrained_decoding"] = True
+        node.params["constrained"] = True
         assert node._step_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"],
                                           ["GotoLocation Shelf", "PickupObject Pen Desk", "End"], {"put pen in desk"})
         started = time.monotonic()
@@ -51,7 +52,7 @@ def test_planner_publishes_no_end_until_the_kg_shows_the_goal(tiny_checkpoint: P
     from deder_planner_node.planner_node import PlannerNode
 
     rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tiny_checkpoint / 'planner'}",
-                     "-p", "constrained_decoding:=true"])
+                     "-p", "constrained:=true"])
     node = PlannerNode()
     published: list[str] = []
     node.outputs.publish = lambda plan, info: published.append(plan) or True  # the plan the node would send

@@ -30,7 +30,7 @@ def stack(tiny_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory):
 
     domain = random.randint(101, 232)
     scratch = tmp_path_factory.mktemp("action")
-    overrides = stack_overrides(tiny_checkpoint, scratch)
+    overrides = stack_overrides(tiny_checkpoint)
     overrides["kg_node"]["outcome_grace_s"] = 0.5
     up = Bringup(overrides=overrides, env=ros_env(domain), log_dir=scratch)
     up.start()

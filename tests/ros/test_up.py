@@ -41,12 +41,14 @@ def test_up_sim_prints_sr_gc_equal_to_in_process(tiny_checkpoint: Path, tmp_path
     assert len(ros["latencies_ms"]) == sum(e.steps for e in local.episodes)
 
 
-def test_single_process_stack_with_constrained_decoding(tiny_checkpoint: Path, tmp_path: Path) -> None:
+def test_single_process_stack_serves_an_override_as_in_process(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """A node parameter overrides the policy's serving.json (constrained decoding is on there): free
+    decoding in the single-process stack gives the plans of the in-process policy with the same override."""
     from deder_training.sim.procgen import generate_tasks
 
     domain = random.randint(101, 232)
-    overrides = stack_overrides(tiny_checkpoint, tmp_path)
-    overrides["planner_node"]["constrained_decoding"] = True
+    overrides = stack_overrides(tiny_checkpoint)
+    overrides["planner_node"]["constrained"] = False
     bag, episodes = record(tmp_path / "bag", generate_tasks(2, seed=11), expert_policy, max_steps=4)
     with Bringup(overrides=overrides, single_process=True, env=ros_env(domain), log_dir=tmp_path) as up:
         client = StackClient("test_single", domain_id=domain)
@@ -56,7 +58,7 @@ def test_single_process_stack_with_constrained_decoding(tiny_checkpoint: Path, t
         finally:
             client.close()
         assert list(up.procs) == ["stack"]
-    reference = load_policy(tiny_checkpoint, constrained=True)
+    reference = load_policy(tiny_checkpoint, constrained=False)
     expected = []
     for episode in episodes:
         reference.reset(episode.task)
@@ -118,36 +120,21 @@ def test_bag_record_and_play_cli(tiny_checkpoint: Path, tmp_path: Path) -> None:
     assert f"{len(rows)} steps, {len(rows)} answered" in play.stdout
 
 
-def test_no_empty_scratch_folder_is_left_per_run(tiny_checkpoint: Path, tmp_path: Path) -> None:
-    """A policy folder carries its kg_config.json: nothing is written, so no `deder-kg-*` folder stays; a
-    pipeline seed folder without one gets a scratch folder holding it (removed at exit)."""
+def test_an_old_layout_is_one_error_naming_the_policy_folder(tiny_checkpoint: Path, tmp_path: Path) -> None:
+    """`deder up --checkpoint runs/default` (a pipeline output folder) is refused before any node starts,
+    naming the seed's policy folder to give instead; so is a seed folder without its exported policy."""
     import shutil
-    import tempfile
-
-    before = set(Path(tempfile.gettempdir()).glob("deder-kg-*"))
-    overrides = stack_overrides(tiny_checkpoint)
-    assert set(Path(tempfile.gettempdir()).glob("deder-kg-*")) == before
-    assert overrides["kg_node"]["checkpoint"] == str(tiny_checkpoint.resolve())
-    bare = tmp_path / "seed0"  # the layout of a pipeline seed folder: reasoner/final, planner/final
-    for part in ("reasoner", "planner"):
-        shutil.copytree(tiny_checkpoint / part, bare / part / "final")
-    scratch = Path(stack_overrides(bare)["kg_node"]["checkpoint"])
-    assert (scratch / "kg_config.json").is_file() and scratch.parent.name.startswith("deder-kg-")
-
-
-def test_a_pipeline_output_folder_resolves_to_its_first_seeds_policy(tiny_checkpoint: Path, tmp_path: Path) -> None:
-    """`deder up --checkpoint runs/default` (the docs' first example) takes the exported seed<N>/policy
-    of the lowest seed; a folder with none of the layouts is named in the error."""
-    import shutil
-
-    from deder_training.evaluation.policy_dir import resolve
 
     run = tmp_path / "runs" / "default"
     for seed in (2, 0):
         shutil.copytree(tiny_checkpoint, run / f"seed{seed}" / "policy")
-    (run / "seed1").mkdir()  # a seed still training: no exported policy yet
-    found = resolve(run)
-    assert found.kg_dir == run.resolve() / "seed0" / "policy"
-    assert found.reasoner_dir == run.resolve() / "seed0" / "policy" / "reasoner"
-    with pytest.raises(FileNotFoundError, match="pipeline output folder"):
-        resolve(tmp_path)
+    env = ros_env(random.randint(101, 232))
+    for given, named in ((run, run / "seed0" / "policy"), (run / "seed1", run / "seed1" / "policy")):
+        if given.name == "seed1":
+            for part in ("reasoner", "planner"):
+                shutil.copytree(tiny_checkpoint / part, given / part / "final")
+        proc = subprocess.run([sys.executable, "-m", "deder_training.cli", "up", "--checkpoint", str(given)],
+                              env=env, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 1 and "Traceback" not in proc.stderr
+        assert proc.stderr.startswith("deder up: error: ") and str(named.resolve()) in proc.stderr
+        assert "pids" not in proc.stdout  # nothing was started

@@ -208,17 +208,18 @@ def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     from deder_training.evaluation import harness as evaluation
 
     kg_config, ev = config.kg, config.eval
+    serving = config.serving()  # as exported beside each seed's policy (seeds aside)
     checkpoints = {s: policy_parts(paths.seed_dir(s), config.dagger.rounds) for s in config.train_seeds}
     for constrained, where in (("off", out), ("on", out / "constrained")):
         if ev.constrained in (constrained, "both"):
-            evaluation.evaluate_checkpoints(checkpoints, paths.stage("categories"), where, max_steps=config.max_steps,
-                                            kg_config=kg_config, limit=ev.limit,
-                                            constrained=constrained == "on", workers=ev.workers, afford=ev.afford)
+            served, _ = serving.overridden({"constrained": constrained == "on"})
+            evaluation.evaluate_checkpoints(checkpoints, paths.stage("categories"), where, served,
+                                            kg_config=kg_config, limit=ev.limit, workers=ev.workers)
     for r in range(config.dagger.rounds if ev.rounds else 0):  # the earlier rounds' policies
         earlier = {s: policy_parts(paths.seed_dir(s), r) for s in config.train_seeds}
         evaluation.evaluate_checkpoints(earlier, paths.stage("categories"), out / "rounds" / f"round{r}",
-                                        max_steps=config.max_steps, kg_config=kg_config,
-                                        limit=ev.limit, constrained=True, workers=ev.workers, afford=ev.afford)
+                                        serving.overridden({"constrained": True})[0], kg_config=kg_config,
+                                        limit=ev.limit, workers=ev.workers)
     # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
     cats = {name: evaluation.spread_subset(tasks, ev.limit)
             for name, tasks in categories.load_categories(paths.stage("categories")).items()}
@@ -317,7 +318,7 @@ def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> 
             break  # what is left (export, evaluation) is the main process's
         if stage.name == "eval" and team.main:  # every seed's policy is trained: export it before evaluating
             for seed in config.train_seeds:
-                export_policy(root / f"seed{seed}", config.kg, config.dagger.rounds)
+                export_policy(root / f"seed{seed}", config.kg, config.serving(seed), config.dagger.rounds)
         if stage.parallel and together:
             run_stage(stage, out, log=say, team=team)
         else:

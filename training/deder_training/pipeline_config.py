@@ -194,6 +194,18 @@ class PipelineConfig:
         data["rationales"] = self.rationales.as_dict()
         return data
 
+    def serving(self, train_seed: int | None = None):
+        """The serving contract this run scores its policies with, and exports beside each (the one
+        source of both: deder_msgs_py.serving): the eval section's decoding, the trained Φ_P's guard and
+        beams, the step cap, and where the policy came from."""
+        from deder_msgs_py.serving import Serving
+
+        planner = self.train.planner
+        seeds = {"data": self.seed, "train": train_seed, "eval": [train_seed]} if train_seed is not None else {}
+        return Serving(constrained=self.eval.constrained != "off", afford=self.eval.afford,
+                       num_beams=planner.num_beams, guard=planner.avoid_futile_repeat, max_steps=self.max_steps,
+                       seeds=seeds)
+
     def rationales_fingerprint(self) -> dict[str, Any]:
         """What D_Rtn depends on: the teacher, and the construction settings changed from their defaults
         (the default construction keeps the fingerprint it had before they were part of it)."""

@@ -1,7 +1,9 @@
 """ros2 launch deder_bringup deder_stack.launch.py checkpoint:=<DederPolicy dir> [respawn:=true]
 
 The same graph ``deder up`` starts on a pip-only install: kg_node, reasoner_node and planner_node, each
-with its package's config/<node>.yaml, the checkpoint directories filled in from one DederPolicy dir.
+with its package's config/<node>.yaml, the checkpoint directories filled in from one DederPolicy dir
+(``deder_ros_common.serving_params.NODE_CHECKPOINTS``, as ``deder up`` does). Each node takes its serving
+defaults from the policy's serving.json (how it was scored); launch logs the one line of what is served.
 
 reasoner_node and planner_node are managed (lifecycle) nodes started with ``autostart:=false``: launch
 asks each to configure once its process has started, and to activate once it reaches ``inactive``. A
@@ -22,22 +24,26 @@ The lifecycle pattern is launch_ros's own (Jazzy), shared with the per-node laun
 """
 
 from deder_ros_common.launch_files import lifecycle_handlers, shipped_params
+from deder_ros_common.serving_params import NODE_CHECKPOINTS, load_serving, serving_line
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
 from launch.conditions import UnlessCondition
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import LifecycleNode, Node
 
-NODES = (  # (package, executable, checkpoint sub-directory or None for the policy directory itself)
-    ("deder_kg_node", "kg_node", None),
-    ("deder_reasoner_node", "reasoner_node", "reasoner"),
-    ("deder_planner_node", "planner_node", "planner"),
-)
+NODES = tuple((f"deder_{name}", name, sub) for name, sub in NODE_CHECKPOINTS.items())  # (package, executable, sub-dir)
 MANAGED = {"reasoner_node", "planner_node"}  # lifecycle nodes: configured, then activated, by launch
 
 RESPAWN_DELAY_S = 2.0  # launch takes a float here, not a substitution
+
+
+def _log_serving(context) -> list:
+    """The one line of what the stack serves (the policy's serving.json; the nodes log their overrides)."""
+    policy = LaunchConfiguration("checkpoint").perform(context)
+    serving, source = load_serving(policy)
+    return [LogInfo(msg=serving_line("deder_stack.launch.py", source, serving, {}))]
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -48,6 +54,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("checkpoint", description="DederPolicy directory: the seed<N>/policy folder that `deder pipeline` writes"),
         DeclareLaunchArgument("respawn", default_value="false", choices=["true", "false"],
                               description="restart a node that dies instead of shutting the stack down"),
+        OpaqueFunction(function=_log_serving),
     ]
     for package, executable, sub in NODES:
         params = [shipped_params(package, executable), {"checkpoint": ckpt if sub is None else PathJoinSubstitution([ckpt, sub])}]

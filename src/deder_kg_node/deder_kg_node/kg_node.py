@@ -18,7 +18,7 @@ import time
 
 from deder_msgs_py.schemas import MAX_TEXT_CHARS, PayloadError, text_problem
 from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, TASK_TOPIC
-from deder_ros_common.entry import StartupError, exit_with, run_nodes
+from deder_ros_common.entry import exit_with, run_nodes
 from deder_ros_common.health import NodeHealth
 from deder_ros_common.locking import locked
 from deder_ros_common.parameters import declare_parameters
@@ -30,10 +30,9 @@ from std_msgs.msg import String
 
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
-from deder_kg_node.embeddings import make_encoder
 from deder_kg_node.episode_services import EpisodeServices
 from deder_kg_node.graph import KGConfig
-from deder_kg_node.node_config import PARAMETERS, load_kg_config, retrieval_parameters, runtime_config
+from deder_kg_node.node_config import PARAMETERS, declare_served, runtime_config
 from deder_kg_node.sequencer import Drop, StepSequencer
 from deder_kg_node.step_server import Rejection, StepServer
 from deder_kg_node.task_action import TaskActionServer
@@ -46,12 +45,7 @@ class KgNode(Node):
     def __init__(self) -> None:
         super().__init__("kg_node")
         self.params = declare_parameters(self, PARAMETERS)
-        try:
-            self.base_config, identity = load_kg_config(self.params["checkpoint"])
-            declare_parameters(self, retrieval_parameters(self.base_config), self.params)
-            make_encoder(self.params["encoder"])  # load E(.) now: a missing MiniLM fails start-up, not step 0
-        except (OSError, ValueError, TypeError, RuntimeError) as err:
-            raise StartupError(f"KG configuration from checkpoint {self.params['checkpoint']!r}: {err}") from err
+        self.base_config, identity, serving = declare_served(self, self.params)  # StartupError: exit 1
         inference = MutuallyExclusiveCallbackGroup()  # the topic and service callbacks that touch graph state
         self.lock = threading.RLock()  # ... and the action's goal callbacks, which run in their own group
         self.health = NodeHealth(self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup())
@@ -68,6 +62,7 @@ class KgNode(Node):
         self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
         self.episode_services = EpisodeServices(self, inference)  # /deder/start_episode, /deder/report_outcome
         self.tasks = TaskActionServer(self)
+        self.get_logger().info(serving)
         self.get_logger().info(f"ready: {identity}, {self.config()}")
 
     @property

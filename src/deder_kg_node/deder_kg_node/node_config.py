@@ -7,7 +7,8 @@ import hashlib
 from dataclasses import replace
 from pathlib import Path
 
-from deder_ros_common.param_spec import ParamSpec, boolean, positive_float, positive_int
+from deder_ros_common.param_spec import ParamSpec, positive_float, positive_int
+from deder_ros_common.serving_params import load_serving, serving_specs, startup_line
 
 from deder_kg_node.graph import KG_CONFIG_FILE, KGConfig
 from deder_kg_node.retrieval import DEFAULT_DELTA
@@ -19,15 +20,8 @@ PARAMETERS = {
     "plan_timeout_s": ParamSpec(10.0, positive_float, "how long observation t waits for plan t-1"),
     "max_pending": ParamSpec(64, positive_int, "observations queued before the oldest are dropped"),
     "diagnostics_period_s": ParamSpec(1.0, positive_float, "period of /diagnostics reports"),
-    "max_episode_steps": ParamSpec(50, positive_int, "plans a /deder/run_task goal issues at most when it sets no max_steps"),
     "outcome_grace_s": ParamSpec(2.0, positive_float,
                                  "after End or the last allowed plan, how long a /deder/run_task goal waits for /deder/report_outcome"),
-    "search_memory": ParamSpec(True, boolean,
-                               "the guard's search memory: KnowledgeGraph.avoid also names the GotoLocation plans that "
-                               "can only go back to receptacles looked into for nothing the task names (from the next episode on)"),
-    "translate_goal": ParamSpec(True, boolean,
-                                "read a human instruction as the goal template the first plan's goal rationale grounds "
-                                "to, and go on under it (the task of later payloads; false: the instruction throughout)"),
 }
 
 
@@ -74,3 +68,26 @@ def load_kg_config(checkpoint: str) -> tuple[KGConfig, str]:
 def runtime_config(base: KGConfig, params: dict) -> KGConfig:
     """The KG config in force: the checkpoint's, with V's runtime parameters (δ, top_k, encoder) applied."""
     return replace(base, delta=float(params["delta"]), top_k=params["top_k"], encoder=params["encoder"])
+
+
+def declare_served(node, params: dict) -> tuple[KGConfig, str, str]:
+    """Read the checkpoint's KG config and serving.json and declare what follows from them: V's knobs and
+    the serving keys kg_node applies (search_memory, translate_goal, max_steps), their defaults the
+    policy folder's. Returns (the KG config, its identity, the start-up line of what is served).
+
+    Raises:
+        StartupError: a missing or corrupt kg_config.json or serving.json, or a bad parameter value.
+    """
+    from deder_ros_common.entry import StartupError
+    from deder_ros_common.parameters import declare_parameters
+
+    from deder_kg_node.embeddings import make_encoder
+
+    try:
+        config, identity = load_kg_config(params["checkpoint"])
+        serving, source = load_serving(params["checkpoint"])
+        declare_parameters(node, {**retrieval_parameters(config), **serving_specs("kg_node", serving)}, params)
+        make_encoder(params["encoder"])  # load E(.) now: a missing MiniLM fails start-up, not step 0
+    except (OSError, ValueError, TypeError, RuntimeError) as err:
+        raise StartupError(f"KG configuration from checkpoint {params['checkpoint']!r}: {err}") from err
+    return config, identity, startup_line("kg_node", source, serving, params)

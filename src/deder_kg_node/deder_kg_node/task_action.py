@@ -105,7 +105,7 @@ class TaskActionServer:
             episode = self.node.episode
             self.node.episode_services.announce_task(goal.task)
         with self.cond:
-            self.runs[episode] = GoalRun(episode, int(goal.max_steps) or int(self.node.params["max_episode_steps"]))
+            self.runs[episode] = GoalRun(episode, int(goal.max_steps) or int(self.node.params["max_steps"]))
             self._begun[id(goal)] = (goal, episode)
         return GoalResponse.ACCEPT
 

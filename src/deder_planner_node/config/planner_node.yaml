@@ -6,9 +6,10 @@ planner_node:
     torch_threads: 1            # intra-op CPU threads for torch
     diagnostics_period_s: 1.0   # period of /diagnostics reports
     autostart: true             # configure + activate at start-up; false: a lifecycle manager does (deder up, the launch files)
-    # Decoding defaults to the checkpoint's own config (what the in-process policy uses); override here.
-    # num_beams: 3              # beam size of the plan decoder (paper: 3)
+    # The serving keys default to the policy folder's serving.json (beside the checkpoint: how the policy
+    # was scored); max_new_tokens to the checkpoint's config. Uncomment to override.
     # max_new_tokens: 40        # most tokens of one plan string (paper: 40)
-    # constrained_decoding: true  # restrict decoding to Table A.6 plans over the objects in the KG
+    # num_beams: 3              # beam size of the plan decoder (paper: 3)
+    # constrained: false        # free decoding: any plan string, not only Table A.6 plans over the KG's objects
     # afford: false             # with constrained decoding, any such plan, not only those the KG affords
-    # avoid_futile_repeat: false  # no-progress guard off: the paper's plain beam argmax
+    # guard: false              # no-progress guard off: the paper's plain beam argmax

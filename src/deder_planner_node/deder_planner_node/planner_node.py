@@ -67,7 +67,7 @@ class PlannerNode(ManagedPolicyNode):
 
     def decoding_parameters(self, policy: object) -> dict[str, ParamSpec]:
         """Beam width, length, constrained decoding and the no-progress guard (defaults: the checkpoint's)."""
-        return decoding_specs(policy.config)
+        return decoding_specs(policy.config, self.served)
 
     def create_outputs(self) -> None:
         """The /deder/plan and /deder/plan_info lifecycle publishers."""
@@ -115,9 +115,9 @@ class PlannerNode(ManagedPolicyNode):
     def _step_facts(self, episode: int, step: int) -> StepFacts:
         """(entity set for constrained decoding or None, plans the guard avoids, afforded plans or None,
         sub-goals the KG shows done or None)."""
-        constrained = self.params["constrained_decoding"]
+        constrained = self.params["constrained"]
         # The KG callback runs in another group, so waiting here cannot deadlock.
-        facts = self.kg_facts.for_step(episode, step, constrained, self.params["avoid_futile_repeat"], KG_WAIT_S)
+        facts = self.kg_facts.for_step(episode, step, constrained, self.params["guard"], KG_WAIT_S)
         if facts is None:
             self.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
             return None, [], None, None
@@ -138,7 +138,7 @@ class PlannerNode(ManagedPolicyNode):
             afford = goal_afford(afford, rset.rationales, achieved, rset.task) if self.params["afford"] else None
             plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
                                    max_new_tokens=self.params["max_new_tokens"],
-                                   avoid_futile_repeat=self.params["avoid_futile_repeat"], afford=afford)
+                                   avoid_futile_repeat=self.params["guard"], afford=afford)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return

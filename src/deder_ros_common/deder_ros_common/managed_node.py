@@ -29,6 +29,7 @@ from deder_ros_common.lifecycle import (
 )
 from deder_ros_common.param_spec import ParamSpec, boolean, device_name, positive_float, positive_int
 from deder_ros_common.parameters import declare_once, declare_parameters
+from deder_ros_common.serving_params import load_serving, startup_line
 from deder_ros_common.slots import LatestSlot
 
 
@@ -62,6 +63,7 @@ class ManagedPolicyNode(LifecycleNode):
         report_lifecycle(self, self.health, lambda: self.configure_error)
         self.policy: Any = None
         self.serving: list = []  # the subscriptions of the active state
+        self.served: Any = None  # the policy folder's Serving (deder_msgs_py.serving), read at configure
         self.slot = LatestSlot()
         self.lane = InferenceLane(self, self.infer, lambda: self.slot.pending())
         self.health.add_source(self.lane.counts)
@@ -129,6 +131,8 @@ class ManagedPolicyNode(LifecycleNode):
         try:
             with CHECKPOINT_LOAD_LOCK:
                 self.policy, identity = self.load_policy()
+            # The policy folder's serving.json (beside the part's checkpoint) gives the serving defaults.
+            self.served, source = load_serving(Path(self.params["checkpoint"]).parent)
             declare_once(self, self.decoding_parameters(self.policy), self.params)
         except StartupError as err:  # an empty checkpoint or a bad decoding parameter: already named
             return self._configure_failed(err)
@@ -140,6 +144,7 @@ class ManagedPolicyNode(LifecycleNode):
         self.health.checkpoint = identity
         self.create_outputs()
         log_transition(self, f"configured: {identity} (inactive until activated)")
+        self.get_logger().info(startup_line(self.get_name(), source, self.served, self.params))
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -39,14 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "--eval-limit`)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds (default 0 1 2)")
     p.add_argument("--data-seed", type=int, default=0, help="seed of on-the-fly category building")
-    p.add_argument("--constrained", action="store_true",
-                   help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
-    p.add_argument("--guard", choices=("on", "off"),
-                   help="Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a "
-                        "cycle, never End unless Φ_R's next-action rationale says so); off is the paper's "
-                        "plain beam argmax (default: the checkpoint's setting, on)")
-    add_rule_flags(p)
-    p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default 50)")
+    add_serving_flags(p)
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
     add_scale_out_flags(p)
     p.set_defaults(func=run_eval)
@@ -72,46 +65,82 @@ def add_scale_out_flags(p: argparse.ArgumentParser) -> None:
                         "<out>/shard-K-of-N.json; combine the N shards with `deder eval merge`")
 
 
+def on_off(value: str) -> bool:
+    """``on`` / ``off`` of a serving switch's flag."""
+    if value not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {value!r}")
+    return value == "on"
+
+
+SWITCH_HELP = {
+    "constrained": "Φ_P's decoding limited to the plan grammar over the objects in the KG (a bare "
+                   "--constrained means on; off: free decoding)",
+    "afford": "with constrained decoding, only the plans the KG affords now (what is where, where the agent "
+              "is, what it holds; not in the paper); off: any grammatical plan over the KG's objects",
+    "guard": "Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a cycle, never "
+             "End unless Φ_R's next-action rationale says so); off is the paper's plain beam argmax",
+    "search_memory": "the guard's search memory: no GotoLocation that can only go back to receptacles already "
+                     "looked into for nothing the task names (not in the paper)",
+    "translate_goal": "a human instruction is read as the goal template Φ_R's first goal rationale grounds to, "
+                      "and the episode goes on with that goal as its task, as kg_node's translate_goal does "
+                      "(not in the paper; a templated task is its own goal)",
+}
+
+
+def add_serving_flags(p: argparse.ArgumentParser) -> None:
+    """One flag per serving.json key (deder_msgs_py.serving), same spelling with ``-``; every default is
+    the policy folder's serving.json, and a flag given overrides it (written into results.json)."""
+    from deder_msgs_py.serving import DEFAULT_MAX_STEPS, SWITCHES
+
+    for key in SWITCHES:
+        extra = {"nargs": "?", "const": True} if key == "constrained" else {}
+        p.add_argument(f"--{key.replace('_', '-')}", type=on_off, metavar="on|off", default=None,
+                       help=f"{SWITCH_HELP[key]} (default: the policy's serving.json)", **extra)
+    p.add_argument("--num-beams", type=positive_int, help="Φ_P's beams (default: the policy's serving.json)")
+    p.add_argument("--max-steps", type=positive_int,
+                   help=f"episode step limit (default: the policy's serving.json; {DEFAULT_MAX_STEPS} for "
+                        "expert / random)")
+
+
+def serving_overrides(args: argparse.Namespace) -> dict:
+    """The serving keys the command line sets (None: not given, serving.json's value stays)."""
+    from deder_msgs_py.serving import SWITCHES
+
+    return {key: getattr(args, key) for key in (*SWITCHES, "num_beams", "max_steps")}
+
+
+def served_policy(args: argparse.Namespace, who: str) -> tuple[int, dict]:
+    """The serving in force for ``--policy`` with the command line's overrides: prints the one line of what
+    is served and returns (the step cap, the results.json config entries). A bad policy folder or
+    serving.json fails here, before any work."""
+    from deder_msgs_py.serving import DEFAULT_MAX_STEPS, serving_line
+
+    from deder_training.evaluation.harness import registered
+
+    overrides = serving_overrides(args)
+    if registered(args.policy):
+        max_steps = args.max_steps or DEFAULT_MAX_STEPS
+        print(f"{who}: serving {args.policy} (a built-in policy, no serving.json): {max_steps} steps", flush=True)
+        return max_steps, {}
+    from deder_training.evaluation.policy_dir import served
+
+    parts, serving, changed = served(args.policy, overrides)
+    print(serving_line(who, parts.root, serving, changed), flush=True)
+    return serving.max_steps, {"constrained": serving.constrained, "guard": "on" if serving.guard else "off",
+                               "serving": serving.to_dict(), "serving_overrides": changed}
+
+
 def policy_and_scale_out(args: argparse.Namespace) -> tuple[object, dict]:
-    """``--policy`` / ``--constrained`` / ``--guard`` / ``--workers`` / ``--shard`` (deder eval and deder
-    games): the policy factory for this process (None when workers build their own) and the
-    evaluate_categories keywords. A malformed --shard or a bad checkpoint fails here, before any work."""
+    """``--policy`` with the serving flags, ``--workers`` and ``--shard`` (deder eval and deder games): the
+    policy factory for this process (None when workers build their own) and the evaluate_categories
+    keywords. A malformed --shard or a bad checkpoint fails here, before any work."""
     from deder_training.evaluation.harness import make_policy_factory
     from deder_training.evaluation.shards import parse_shard
 
     shard = parse_shard(args.shard) if args.shard else None
-    guard = None if args.guard is None else args.guard == "on"
-    builder = functools.partial(make_policy_factory, args.policy, constrained=args.constrained, guard=guard,
-                                afford=args.afford == "on", search_memory=args.search_memory == "on",
-                                translate_goal=args.translate_goal == "on")
+    builder = functools.partial(make_policy_factory, args.policy, serving_overrides(args))
     factory = builder()  # loaded here even with workers, so that a bad policy fails at once
     return (factory if args.workers == 1 else None), {"workers": args.workers, "shard": shard, "builder": builder}
-
-
-def add_rule_flags(p: argparse.ArgumentParser) -> None:
-    """``--afford on|off``, ``--search-memory on|off`` and ``--translate-goal on|off`` (deder eval and deder
-    games)."""
-    p.add_argument("--afford", choices=("on", "off"), default="on",
-                   help="with --constrained, Φ_P writes only the plans the KG affords now (what is where, where "
-                        "the agent is, what it holds; not in the paper); off: any grammatical plan over the "
-                        "KG's objects (default: on)")
-    p.add_argument("--search-memory", choices=("on", "off"), default="on",
-                   help="the guard's search memory: no GotoLocation that can only go back to receptacles already "
-                        "looked into for nothing the task names (not in the paper; default: on)")
-    p.add_argument("--translate-goal", choices=("on", "off"), default="on",
-                   help="a human instruction is read as the goal template Φ_R's first goal rationale grounds to "
-                        "on its words, and the episode goes on with that goal as its task, as kg_node's "
-                        "translate_goal does (not in the paper; a templated task is its own goal and is not "
-                        "touched; default: on)")
-
-
-def rule_config(args: argparse.Namespace) -> dict:
-    """The run-time rules for results.json: afford and search memory only when off (nothing at their
-    defaults, as before those switches), translate_goal always (its default changed in session 21, so a
-    results.json without it is from a run with it off)."""
-    return {**({"afford": False} if args.afford == "off" else {}),
-            **({"search_memory": False} if args.search_memory == "off" else {}),
-            "translate_goal": args.translate_goal == "on"}
 
 
 def run_merge(args: argparse.Namespace) -> int:
@@ -130,6 +159,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if not args.policy:
         raise ValueError("--policy is required (expert | random | <checkpoint dir>)")
     distinct(args.seeds, "--seeds")
+    max_steps, served = served_policy(args, "deder eval")
     factory, scale = policy_and_scale_out(args)
     cat_dir = args.categories
     if cat_dir is None:
@@ -137,16 +167,15 @@ def run_eval(args: argparse.Namespace) -> int:
 
         tmp = Path(tempfile.mkdtemp(prefix="deder_eval_"))
         jsonl = build_expert_dataset(tmp / "expert", n_trajectories=args.n, seed=args.data_seed,
-                                     max_steps=args.max_steps)
+                                     max_steps=max_steps)
         sizes = {c: args.size for c in _CATEGORIES[1:]} if args.size else None
         cat_dir = build_and_save(tmp / "categories", jsonl, sizes=sizes, seed=args.data_seed,
-                                 max_steps=args.max_steps)
+                                 max_steps=max_steps)
     cats = load_categories(cat_dir, tuple(args.category))
     if args.limit:
         cats = {k: spread_subset(v, args.limit) for k, v in cats.items()}
-    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, "constrained": args.constrained,
-              "guard": args.guard or "checkpoint", **rule_config(args)}
-    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=args.max_steps, config=config, **scale)
+    config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, **served}
+    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=max_steps, config=config, **scale)
     if not args.shard:
         print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
     return 0

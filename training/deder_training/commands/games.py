@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from deder_training.arg_types import distinct, positive_int
-from deder_training.commands.eval import add_rule_flags, add_scale_out_flags, policy_and_scale_out, rule_config
+from deder_training.arg_types import distinct
+from deder_training.commands.eval import add_scale_out_flags, add_serving_flags, policy_and_scale_out, served_policy
 
 DESCRIPTION = """\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
@@ -24,12 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--descriptions", nargs="+", choices=["templated", "human"], default=["templated", "human"],
                    help="task descriptions to evaluate with (default: both)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="evaluation seeds (default: 0)")
-    p.add_argument("--constrained", action="store_true",
-                   help="constrain Φ_P's decoding to the plan grammar and the objects in the KG")
-    p.add_argument("--guard", choices=("on", "off"),
-                   help="Φ_P's no-progress guard; off is the paper's plain beam argmax (default: the checkpoint's, on)")
-    add_rule_flags(p)
-    p.add_argument("--max-steps", type=positive_int, default=50, help="episode step limit (default: ALFWorld's 50)")
+    add_serving_flags(p)
     p.add_argument("--out", type=Path, default=Path("games_out"), help="output folder (default: %(default)s)")
     add_scale_out_flags(p)
     p.set_defaults(func=run)
@@ -41,9 +36,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.split.is_dir():
         raise ValueError(f"{args.split} is not a folder of ALFWorld games")
     distinct(args.seeds, "--seeds")
-    factory, scale = policy_and_scale_out(args)  # a bad policy fails here, before any game is loaded
-    evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), args.max_steps,
-                   {"policy": args.policy, "constrained": args.constrained, "guard": args.guard or "checkpoint",
-                    **rule_config(args)},
-                   **scale)
+    max_steps, served = served_policy(args, "deder games")  # a bad policy fails here, before any game is loaded
+    factory, scale = policy_and_scale_out(args)
+    evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), max_steps,
+                   {"policy": args.policy, **served}, **scale)
     return 0

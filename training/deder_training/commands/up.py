@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from deder_msgs_py.serving import serving_line
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``up`` subcommand."""
@@ -23,13 +25,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                "ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE are taken from the environment.",
     )
     p.add_argument("--checkpoint", type=Path, required=True,
-                   help="a DederPolicy directory (kg_config.json, reasoner/, planner/) or a `deder pipeline` output "
-                        "folder (its seed<N>/policy)")
+                   help="a DederPolicy directory (serving.json, kg_config.json, reasoner/, planner/), e.g. the "
+                        "runs/default/seed0/policy that `deder pipeline` exports; the nodes serve it as its "
+                        "serving.json says")
     p.add_argument("--single-process", action="store_true",
                    help="run the three nodes in one process (one torch runtime: less resident memory)")
     p.add_argument("--log-dir", type=Path, help="write each node's log here (default: a temporary directory)")
     p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
-                   help="override a node parameter, e.g. planner_node.num_beams=1 (repeatable)")
+                   help="override a node parameter, e.g. planner_node.num_beams=1 (repeatable; a serving key "
+                        "overrides the policy's serving.json and is printed, and with --sim written to --out)")
     p.add_argument("--sim", action="store_true", help="also run the simulator node and print SR/GC, then stop")
     from deder_training.ros.sim_node import add_task_arguments
 
@@ -52,6 +56,25 @@ def parse_sets(items: list[str]) -> dict[str, dict[str, object]]:
     return out
 
 
+def served_by_the_stack(serving: object, sets: dict[str, dict[str, object]],
+                        max_steps: int | None) -> tuple[object, dict]:
+    """The serving the nodes run (the policy's serving.json with the serving keys ``--set`` gives its nodes,
+    and the simulator's ``--max-steps``) and the overrides that changed something."""
+    from deder_ros_common.serving_params import NODE_KEYS
+
+    given = {key: value for node, params in sets.items() for key, value in params.items()
+             if key in NODE_KEYS.get(node, ())}
+    return serving.overridden({**given, "max_steps": max_steps or given.get("max_steps")}, "deder up --set")
+
+
+def record_serving(out: Path, serving: object, changed: dict) -> None:
+    """Add what was served to the simulator's result file."""
+    import json
+
+    result = json.loads(out.read_text())
+    out.write_text(json.dumps({**result, "serving": serving.to_dict(), "serving_overrides": changed}, indent=2))
+
+
 def _interrupt(signum: int, frame: object) -> None:
     """The first Ctrl-C / SIGTERM: from now on a repeat only waits for the stop (no traceback)."""
     signal.signal(signal.SIGTERM, _already_stopping)
@@ -64,10 +87,10 @@ def _already_stopping(signum: int, frame: object) -> None:
     print("deder up: already stopping; waiting for the nodes to exit", file=sys.stderr, flush=True)
 
 
-def _sim_command(args: argparse.Namespace) -> list[str]:
+def _sim_command(args: argparse.Namespace, max_steps: int) -> list[str]:
     """argv of the simulator node for ``--sim``."""
     sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
-           "--seed", str(args.seed), "--max-steps", str(args.max_steps),
+           "--seed", str(args.seed), "--max-steps", str(max_steps),
            "--step-timeout", str(args.step_timeout), "--category", args.category]
     for flag, value in (("--out", args.out), ("--tasks-file", args.tasks_file), ("--categories", args.categories)):
         if value:
@@ -77,12 +100,16 @@ def _sim_command(args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Start the stack, wait for Ctrl-C (or the simulator), stop every node cleanly."""
-    from deder_training.ros.bringup import Bringup, stack_overrides
+    from deder_training.ros.bringup import Bringup
+    from deder_training.ros.layout import node_overrides
     from deder_training.ros.lifecycle import LifecycleError
 
-    overrides = stack_overrides(args.checkpoint)
-    for node, params in parse_sets(args.set).items():
+    parts, overrides = node_overrides(args.checkpoint)
+    sets = parse_sets(args.set)
+    for node, params in sets.items():
         overrides.setdefault(node, {}).update(params)
+    serving, changed = served_by_the_stack(parts.serving, sets, args.max_steps if args.sim else None)
+    print(serving_line("deder up", parts.root, serving, changed), flush=True)
     # SIGTERM (systemd, docker stop) takes the same clean path as Ctrl-C: the nodes live in their own
     # sessions and would otherwise outlive this process.
     signal.signal(signal.SIGTERM, _interrupt)
@@ -100,13 +127,15 @@ def run(args: argparse.Namespace) -> int:
             if stack.failed():
                 pass  # a node exited while coming up: reported below with its log
             elif args.sim:
-                proc = subprocess.Popen(_sim_command(args))
+                proc = subprocess.Popen(_sim_command(args, serving.max_steps))
                 while proc.poll() is None:
                     if stack.failed():
                         proc.terminate()
                         break
                     time.sleep(0.2)  # supervising children, not waiting on the graph
                 code = proc.wait()
+                if code == 0 and args.out:
+                    record_serving(args.out, serving, changed)
             else:
                 print(f"deder up: nodes running (pids {stack.pids()}); Ctrl-C to stop", flush=True)
                 while not stack.failed():

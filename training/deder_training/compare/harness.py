@@ -104,9 +104,8 @@ def inference_ms(factory: Callable, categories_dir: Path, max_steps: int, n_task
 def _deder_factory(checkpoints: dict[int, tuple[Path, Path]], config: PipelineConfig, method: Method) -> Callable:
     from deder_training.evaluation.harness import checkpoints_factory
 
-    return checkpoints_factory(dict(list(checkpoints.items())[:1]), config.kg,
-                               constrained=config.eval.constrained != "off", view=method.view,
-                               afford=config.eval.afford)
+    return checkpoints_factory(dict(list(checkpoints.items())[:1]), config.kg, view=method.view,
+                               **config.serving().factory_kwargs())
 
 
 def lm_factory(planner: str, lm: Any, config: PipelineConfig) -> Callable:
@@ -237,9 +236,8 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             checkpoints = _policy_parts(config)
             factory = _deder_factory(checkpoints, config, method)
             results = evaluate_checkpoints(checkpoints, Path(config.out) / "categories", row_dir / "eval",
-                                           max_steps=config.max_steps, kg_config=config.kg, limit=config.eval.limit,
-                                           constrained=config.eval.constrained != "off", workers=config.eval.workers,
-                                           view=method.view, afford=config.eval.afford)
+                                           config.serving(), kg_config=config.kg, limit=config.eval.limit,
+                                           workers=config.eval.workers, view=method.view)
         row: dict[str, Any] = {"method": method.name, "label": method.label, "tables": list(method.tables),
                                "config_sha256": key, "overrides": method.overrides, "view": method.view.name,
                                "policy_of": method.policy_of, "config": plain, "seeds": list(config.train_seeds),
@@ -263,8 +261,8 @@ def _games(method: Method, config: PipelineConfig, row: dict, row_dir: Path, gam
     else:
         from deder_training.evaluation.harness import checkpoints_factory
 
-        builder = functools.partial(checkpoints_factory, _policy_parts(config), config.kg,
-                                    config.eval.constrained != "off", None, method.view, config.eval.afford)
+        builder = functools.partial(checkpoints_factory, _policy_parts(config), config.kg, view=method.view,
+                                    **config.serving().factory_kwargs())
         workers, limit = config.eval.workers, 0
     if play_games(row, row_dir, builder, games, workers=workers, limit=limit, log=log):
         write_row(row, row_dir / ROW_FILE)

@@ -31,28 +31,31 @@ def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
     _REGISTRY[name] = builder
 
 
-def _checkpoint_builder(spec: str, constrained: bool = False, guard: bool | None = None,
-                        afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
-    """A DederPolicy factory over the policy directory ``spec`` (any layout deder_training.evaluation.policy_dir
-    resolves), served with the KG config it was trained with."""
-    from deder_training.evaluation.policy_dir import resolve
+def registered(spec: str) -> bool:
+    """Whether ``spec`` names a registered policy (``expert``, ``random``, ...) rather than a folder."""
+    return spec in _REGISTRY and spec != "checkpoint"
 
-    parts = resolve(spec)
-    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, constrained, guard, afford,
-                              search_memory, translate_goal)
+
+def _checkpoint_builder(spec: str, overrides: dict | None = None) -> PolicyFactory:
+    """A DederPolicy factory over the policy directory ``spec`` (deder_training.evaluation.policy_dir),
+    served as its serving.json says, with ``overrides`` (serving keys; None values keep the file's)."""
+    from deder_training.evaluation.policy_dir import served
+
+    parts, serving, _ = served(spec, overrides)
+    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, **serving.factory_kwargs())
 
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
-                       guard: bool | None = None, afford: bool = True,
-                       search_memory: bool = True, translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
+                       guard: bool | None = None, afford: bool = True, search_memory: bool = True,
+                       translate_goal: bool = True, num_beams: int | None = None) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
     restricts Φ_P's decoding to the plan grammar and the objects in the KG, and with ``afford`` to the
     plans the KG affords; ``guard`` turns Φ_P's no-progress guard on or off (None: the checkpoint's
     ``avoid_futile_repeat``), ``search_memory`` the guard's search memory (EpisodeKG's), ``translate_goal``
-    a human instruction read as a templated goal (DederPolicy's)."""
+    a human instruction read as a templated goal (DederPolicy's), ``num_beams`` Φ_P's beams (None: the
+    checkpoint's)."""
     return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard, afford=afford,
-                               search_memory=search_memory, translate_goal=translate_goal)
+                               search_memory=search_memory, translate_goal=translate_goal, num_beams=num_beams)
 
 
 register_policy("expert", lambda spec: expert_factory)
@@ -60,18 +63,14 @@ register_policy("random", lambda spec: random_factory)
 register_policy("checkpoint", _checkpoint_builder)
 
 
-def make_policy_factory(spec: str, constrained: bool = False, guard: bool | None = None,
-                        afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
-    """``expert``, ``random``, any registered name, or a checkpoint directory (``constrained``: Φ_P's
-    decoding limited to the plan grammar and the KG's objects, and with ``afford`` to the plans the KG
-    affords; ``guard``: Φ_P's no-progress guard on or off, None for the checkpoint's setting;
-    ``search_memory``: the guard's search memory; ``translate_goal``: a human instruction read as a
-    templated goal; checkpoints only)."""
+def make_policy_factory(spec: str, overrides: dict | None = None) -> PolicyFactory:
+    """``expert``, ``random``, any registered name, or a DederPolicy directory, served as its serving.json
+    says with ``overrides`` (deder_msgs_py.serving keys; None values keep the file's; policy directories
+    only)."""
     if spec in _REGISTRY:
         return _REGISTRY[spec](spec)
     if Path(spec).is_dir():
-        return _checkpoint_builder(spec, constrained, guard, afford, search_memory, translate_goal)
+        return _checkpoint_builder(spec, overrides)
     raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
 
 
@@ -254,7 +253,7 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
                         constrained: bool = False, guard: bool | None = None, view=None,
                         afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = True) -> PolicyFactory:  # fmt: skip
+                        translate_goal: bool = True, num_beams: int | None = None) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
     evaluation seed plays); ``guard``, ``afford`` and ``search_memory`` as in ``checkpoint_factory``; ``view``: what Φ_P is
     shown of each rationale set (rationale_views.RationaleView; None: all of it)."""
@@ -266,35 +265,38 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
 
     models = {seed: (ReasoningPolicy.from_pretrained(r), PlanningPolicy.from_pretrained(p))
               for seed, (r, p) in checkpoints.items()}
-    if guard is not None:
-        for _, planner in models.values():
+    for _, planner in models.values():
+        if guard is not None:
             planner.config.avoid_futile_repeat = guard
+        if num_beams is not None:
+            planner.config.num_beams = num_beams
     return DederFactory(models, deder_kg_factory(kg_config, search_memory), constrained=constrained, view=view,
                         afford=afford, translate_goal=translate_goal)
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
-                         out_dir: str | Path, max_steps: int = 50, kg_config=None, limit: int = 0,
-                         constrained: bool = False, workers: int = 1, view=None, afford: bool = True) -> dict:
-    """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories.
+                         out_dir: str | Path, serving, kg_config=None, limit: int = 0, workers: int = 1,
+                         view=None) -> dict:
+    """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories,
+    served with ``serving`` (deder_msgs_py.serving.Serving: the decoding, guard, rules and step cap the
+    exported policy folder records).
 
     SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
-    evaluates at most that many tasks per category, spread evenly over it; ``constrained`` restricts
-    Φ_P's decoding to the plan grammar and the objects in the KG; ``workers`` processes play the episodes
-    (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it);
-    ``afford``: constrained decoding writes only the plans the KG affords.
+    evaluates at most that many tasks per category, spread evenly over it; ``workers`` processes play the
+    episodes (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it).
     """
     import functools
 
     from deder_training.data.categories import load_categories
 
-    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, constrained, None, view, afford)
+    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, view=view, **serving.factory_kwargs())
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
-              "categories": str(categories_dir), "limit_per_category": limit, "constrained": constrained}
+              "categories": str(categories_dir), "limit_per_category": limit, "constrained": serving.constrained,
+              "serving": serving.to_dict()}
     if view is not None and not view.whole:  # results of the whole set keep the config they always had
         config["rationale_view"] = view.name
-    if constrained and not afford:
+    if serving.constrained and not serving.afford:
         config["afford"] = False
     categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
     return evaluate_categories(builder() if workers == 1 else None, categories, out_dir, sorted(checkpoints),
-                               max_steps, config, workers=workers, builder=builder)
+                               serving.max_steps, config, workers=workers, builder=builder)

@@ -11,10 +11,8 @@ SIGINT to every child (rclpy's own clean shutdown), escalating to SIGTERM and SI
 
 from __future__ import annotations
 
-import atexit
 import importlib.util
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -234,19 +232,9 @@ class Bringup:
 
 
 
-def stack_overrides(checkpoint: Path | str, scratch: Path | None = None) -> dict[str, dict[str, Any]]:
-    """Node parameters that point the three nodes at one trained policy (see ``deder_training.evaluation.policy_dir.resolve``)."""
+def stack_overrides(checkpoint: Path | str) -> dict[str, dict[str, Any]]:
+    """Node parameters that point the three nodes at one DederPolicy directory (``deder_training.evaluation.policy_dir.resolve``);
+    the nodes read its serving.json themselves."""
     from deder_training.ros.layout import node_overrides
 
-    if scratch is not None:
-        return node_overrides(checkpoint, scratch)
-    # A scratch folder only when kg_config.json has to be written; removed when this process exits.
-    scratch = Path(tempfile.mkdtemp(prefix="deder-kg-"))
-    try:
-        overrides = node_overrides(checkpoint, scratch)
-    finally:
-        if not any(scratch.iterdir()):
-            scratch.rmdir()
-    if scratch.exists():
-        atexit.register(shutil.rmtree, scratch, ignore_errors=True)
-    return overrides
+    return node_overrides(checkpoint)[1]

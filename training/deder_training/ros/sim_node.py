@@ -17,6 +17,8 @@ from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.ros.graph import GraphTimeout, StackClient
 
 
@@ -90,7 +92,9 @@ def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
     parser.add_argument("--category", default="seen",
                         help="with --categories: train | seen | unseen_spatial | unseen_environment (default seen)")
-    parser.add_argument("--max-steps", type=int, default=30, help="step limit per episode (default 30)")
+    parser.add_argument("--max-steps", type=int,
+                        help="step limit per episode (default: the policy's serving.json under `deder up --sim`, "
+                             "else 50)")
     parser.add_argument("--step-timeout", type=float, default=60.0, help="seconds to wait for one plan (default 60)")
 
 
@@ -130,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"deder_sim: cannot load tasks: {err}", file=sys.stderr)
         return 2
     try:
-        result, latencies = run_closed_loop(tasks, [args.seed], args.max_steps, args.step_timeout)
+        result, latencies = run_closed_loop(tasks, [args.seed], args.max_steps or DEFAULT_MAX_STEPS, args.step_timeout)
     except GraphTimeout as err:
         print(f"deder_sim: {err}", file=sys.stderr)
         return 1

@@ -1,0 +1,155 @@
+"""The serving contract: ``serving.json`` in every exported policy folder says how the policy was scored, and
+everything that serves it (kg_node, reasoner_node and planner_node, ``deder eval`` / ``games`` / ``compare``
+/ ``up``, the launch file) takes its defaults from it, so a robot gets what was measured.
+
+One key per switch, spelled the same in serving.json, in the node parameter and in the CLI flag (``-`` for
+``_``; a bool switch's flag takes ``on|off``):
+
+================  ==============================================================  ==================
+key               what                                                            node parameter of
+================  ==============================================================  ==================
+constrained       Φ_P's decoding limited to the plan grammar over the KG's objects  planner_node
+afford            with ``constrained``, only the plans the KG affords now           planner_node
+num_beams         Φ_P's beams (null: the checkpoint's PlannerConfig)               planner_node
+guard             the no-progress guard (KnowledgeGraph.avoid; End only on Φ_R's)  planner_node
+search_memory     the guard's search memory (no going back to searched places)     kg_node
+translate_goal    a human instruction read as a goal template                      kg_node
+executor          how a type-level plan is grounded in the environment             the simulator
+max_steps         the episode step cap                                              kg_node, the simulator
+================  ==============================================================  ==================
+
+``seeds`` records where the policy came from (its training seed, the data seed, the evaluation seeds it was
+scored with); it changes nothing at run time. Plain logic, no rclpy, no torch.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+SERVING_FILE = "serving.json"
+FORMAT = "deder-serving/1"
+EXECUTORS = ("oracle",)  # the simulator's grounding of type-level plans (training/deder_training/sim)
+SWITCHES = ("constrained", "afford", "guard", "search_memory", "translate_goal")  # on|off on the CLI
+DEFAULT_MAX_STEPS = 50  # ALFWorld's cap (alfworld/configs/base_config.yaml, max_steps: 50)
+
+
+class ServingError(ValueError):
+    """A serving.json (or an override of one) that cannot be served; the message names the file and key."""
+
+
+@dataclass(frozen=True)
+class Serving:
+    """What a policy is served with (the module docstring's table); the defaults are the scored default."""
+
+    constrained: bool = True
+    afford: bool = True
+    num_beams: int | None = None
+    guard: bool = True
+    search_memory: bool = True
+    translate_goal: bool = True
+    executor: str = "oracle"
+    max_steps: int = DEFAULT_MAX_STEPS
+    seeds: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        self.check("Serving")
+
+    def check(self, source: str) -> None:
+        """ServingError naming ``source`` and the key for a value of the wrong type or out of range."""
+        for key in SWITCHES:
+            if not isinstance(getattr(self, key), bool):
+                raise ServingError(f"{source}: {key!r} must be true or false, got {getattr(self, key)!r}")
+        beams = self.num_beams
+        if beams is not None and (isinstance(beams, bool) or not isinstance(beams, int) or beams < 1):
+            raise ServingError(f"{source}: 'num_beams' must be a positive integer or null, got {beams!r}")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ServingError(f"{source}: 'max_steps' must be a positive integer, got {self.max_steps!r}")
+        if self.executor not in EXECUTORS:
+            raise ServingError(f"{source}: 'executor' must be one of {list(EXECUTORS)}, got {self.executor!r}")
+        if not isinstance(self.seeds, dict):
+            raise ServingError(f"{source}: 'seeds' must be an object, got {self.seeds!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The serving.json form (``format`` first)."""
+        return {"format": FORMAT, **asdict(self)}
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "serving.json") -> Serving:
+        """Parse the serving.json form; ServingError for another format, an unknown key or a bad value."""
+        if not isinstance(data, dict):
+            raise ServingError(f"{source}: expected a JSON object, got {type(data).__name__}")
+        if data.get("format") != FORMAT:
+            raise ServingError(f"{source}: 'format' must be {FORMAT!r}, got {data.get('format')!r}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known - {"format"})
+        if unknown:
+            raise ServingError(f"{source}: unknown keys {unknown} (known: {sorted(known)})")
+        try:
+            return cls(**{k: v for k, v in data.items() if k != "format"})
+        except ServingError as err:  # name the file, not the class
+            raise ServingError(f"{source}{str(err)[len('Serving'):]}") from None
+
+    def overridden(self, overrides: dict[str, Any] | None, source: str = "override") -> tuple[Serving, dict[str, Any]]:
+        """This serving with ``overrides`` applied (None values are ignored) and the overrides that change
+        something; ServingError for an unknown key or a bad value."""
+        given = {k: v for k, v in (overrides or {}).items() if v is not None}
+        unknown = sorted(set(given) - {f.name for f in fields(self)} - {"seeds"})
+        if unknown:
+            raise ServingError(f"{source}: unknown serving keys {unknown}")
+        changed = {k: v for k, v in given.items() if getattr(self, k) != v}
+        try:
+            return (replace(self, **changed) if changed else self), changed
+        except ServingError as err:
+            raise ServingError(f"{source}{str(err)[len('Serving'):]}") from None
+
+    def factory_kwargs(self) -> dict[str, Any]:
+        """The in-process policy's keywords (deder_training.evaluation.harness.checkpoints_factory)."""
+        return {"constrained": self.constrained, "afford": self.afford, "guard": self.guard,
+                "search_memory": self.search_memory, "translate_goal": self.translate_goal,
+                "num_beams": self.num_beams}
+
+    def describe(self) -> str:
+        """One line: what is served."""
+        if self.constrained:
+            decoding = "grammar + affordance" if self.afford else "grammar"
+        else:
+            decoding = "free decoding"
+        beams = f"{self.num_beams} beams" if self.num_beams else "the checkpoint's beams"
+        guard = f"guard on (search memory {'on' if self.search_memory else 'off'})" if self.guard else "guard off"
+        return (f"{decoding}, {beams}, {guard}, translate_goal {'on' if self.translate_goal else 'off'}, "
+                f"{self.executor} executor, {self.max_steps} steps")
+
+
+def serving_line(who: str, where: str | Path, serving: Serving, overrides: dict[str, Any]) -> str:
+    """The one line each command and node prints at start: ``<who>: serving <where>: ...; overrides: ...``."""
+    told = ", ".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items())) or "none"
+    return f"{who}: serving {where}: {serving.describe()}; overrides: {told}"
+
+
+def read_serving(policy_dir: str | Path) -> Serving:
+    """``<policy_dir>/serving.json``.
+
+    Raises:
+        FileNotFoundError: no serving.json there (the message says how to get one).
+        ServingError: corrupt JSON, another format, unknown keys or bad values.
+    """
+    path = Path(policy_dir) / SERVING_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: a policy folder says how it is served in {SERVING_FILE} "
+                                "(`deder pipeline` writes it; `deder serving init DIR` writes the defaults)")
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ServingError(f"{path}: not valid JSON ({err})") from err
+    return Serving.from_dict(data, str(path))
+
+
+def write_serving(policy_dir: str | Path, serving: Serving) -> Path:
+    """``<policy_dir>/serving.json`` (sorted keys: the same serving gives the same bytes)."""
+    path = Path(policy_dir) / SERVING_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(serving.to_dict(), indent=2, sort_keys=True) + "\n")
+    return path

@@ -1,0 +1,82 @@
+"""The nodes' side of the serving contract (deder_msgs_py.serving): each node reads the ``serving.json`` of
+the policy folder it serves, declares the serving keys it applies as parameters whose defaults are the
+file's, and logs at start-up one line of what it serves, with every parameter that overrides the file.
+Plain logic, no rclpy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from deder_msgs_py.serving import SERVING_FILE, Serving, read_serving, serving_line  # noqa: F401 - serving_line for launch files
+
+from deder_ros_common.param_spec import ParamSpec, boolean, positive_int
+
+# Where each node finds its checkpoint in a DederPolicy directory (None: the directory itself), for deder up
+# and the launch file alike.
+NODE_CHECKPOINTS = {"kg_node": None, "reasoner_node": "reasoner", "planner_node": "planner"}
+
+# The serving keys each node applies (the simulator applies the executor and the step cap itself).
+NODE_KEYS = {
+    "kg_node": ("search_memory", "translate_goal", "max_steps"),
+    "reasoner_node": (),
+    "planner_node": ("constrained", "afford", "num_beams", "guard"),
+}
+
+DESCRIPTIONS = {
+    "constrained": "restrict decoding to Table A.6 plans over the objects in the KG",
+    "afford": "with constrained, only the plans the KG affords (KnowledgeGraph.afford)",
+    "num_beams": "beam size of the plan decoder",
+    "guard": "no-progress guard: skip KnowledgeGraph.avoid's plans, and End unless Φ_R's next action is End",
+    "search_memory": "the guard's search memory: KnowledgeGraph.avoid also names the GotoLocation plans that can "
+                     "only go back to receptacles looked into for nothing the task names (from the next episode on)",
+    "translate_goal": "read a human instruction as the goal template the first plan's goal rationale grounds to, "
+                      "and go on under it (false: the instruction throughout)",
+    "max_steps": "plans a /deder/run_task goal issues at most when it sets no max_steps",
+}
+
+
+def node_checkpoints(policy_dir: str | Path) -> dict[str, str]:
+    """The ``checkpoint`` parameter of each node serving the DederPolicy directory ``policy_dir``."""
+    root = Path(policy_dir)
+    return {node: str(root if sub is None else root / sub) for node, sub in NODE_CHECKPOINTS.items()}
+
+
+def load_serving(policy_dir: str | Path) -> tuple[Serving, str]:
+    """The serving of the policy folder ``policy_dir`` and where it came from: its serving.json, or the
+    scored defaults when the folder has none (a bare checkpoint).
+
+    Raises:
+        ServingError: a serving.json that is corrupt, of another format or with bad values (a ValueError).
+    """
+    folder = Path(policy_dir) if str(policy_dir) else Path()
+    if str(policy_dir) and (folder / SERVING_FILE).is_file():
+        return read_serving(folder), str((folder / SERVING_FILE).resolve())
+    return Serving(), f"{folder.resolve() if str(policy_dir) else 'no policy folder'} (no {SERVING_FILE}: the defaults)"
+
+
+def serving_specs(node: str, serving: Serving, fallback: dict[str, Any] | None = None) -> dict[str, ParamSpec]:
+    """The parameters of the serving keys ``node`` applies, their defaults ``serving``'s (a key serving
+    leaves open, ``num_beams`` null, takes ``fallback``'s: the checkpoint's own)."""
+    specs = {}
+    for key in NODE_KEYS[node]:
+        default = getattr(serving, key)
+        if default is None:
+            default = (fallback or {})[key]
+        check = positive_int if key in ("num_beams", "max_steps") else boolean
+        specs[key] = ParamSpec(default, check, f"{DESCRIPTIONS[key]} (default: the policy's {SERVING_FILE})")
+    return specs
+
+
+def overrides(node: str, serving: Serving, params: dict[str, Any]) -> dict[str, Any]:
+    """The parameters of ``node`` that differ from ``serving`` (a key serving leaves open never does)."""
+    return {key: params[key] for key in NODE_KEYS[node]
+            if getattr(serving, key) is not None and params[key] != getattr(serving, key)}
+
+
+def startup_line(node: str, source: str, serving: Serving, params: dict[str, Any]) -> str:
+    """The line a node logs at start-up: what it serves, from where, and its overrides."""
+    changed = overrides(node, serving, params)
+    filled = {key: params[key] for key in NODE_KEYS[node] if getattr(serving, key) is None}
+    served, _ = serving.overridden({**filled, **changed})
+    return serving_line(node, source, served, changed)
