@@ -14,7 +14,9 @@ from deder_msgs_py.typed import to_msg
 def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_checkpoint: Path) -> None:
     """With the guard on and no KG ever received (rationales fed directly), a step takes the facts at
     once instead of waiting KG_WAIT_S; once KGs arrive, each step gets its own entities and avoided plan."""
-    from deder_planner_node.planner_node import KG_WAIT_S, PlannerNode
+    from deder_planner_node.node_parameters import KG_WAIT_S
+    from deder_planner_node.plan_decision import step_facts
+    from deder_planner_node.planner_node import PlannerNode
     from deder_ros_common.lifecycle import lifecycle_state
 
     rclpy.init(args=["--ros-args", "-p", f"checkpoint:={tiny_checkpoint / 'planner'}"])
@@ -24,18 +26,18 @@ def test_planner_reads_kg_facts_and_never_stalls_without_a_kg_publisher(tiny_che
         assert node.params["guard"] is True and node.params["constrained"] is True  # the policy's serving.json
         node.params["constrained"] = False
         started = time.monotonic()
-        assert node._step_facts(0, 0) == (None, [], None, None)
+        assert step_facts(node, 0, 0) == (None, [], None, None)
         assert time.monotonic() - started < KG_WAIT_S / 2
         kg = KnowledgeGraph(episode=0, step=1, triples=[("Pen", "On", "Desk")], task="put a pen on desk.",
                             entities=["Desk", "Pen", "Shelf"], avoid=["GotoLocation Desk"],
                             afford=["GotoLocation Shelf", "PickupObject Pen Desk", "End"])
         node.on_kg(to_msg(kg))
-        assert node._step_facts(0, 1) == (None, ["GotoLocation Desk"], None, None)  # unconstrained: no entity set
+        assert step_facts(node, 0, 1) == (None, ["GotoLocation Desk"], None, None)  # unconstrained: no entity set
         node.params["constrained"] = True
-        assert node._step_facts(0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"],
+        assert step_facts(node, 0, 1) == ({"Desk", "Pen", "Shelf"}, ["GotoLocation Desk"],
                                           ["GotoLocation Shelf", "PickupObject Pen Desk", "End"], {"put pen in desk"})
         started = time.monotonic()
-        assert node._step_facts(0, 2) == (None, [], None, None)  # its KG never came: waited once, then counted
+        assert step_facts(node, 0, 2) == (None, [], None, None)  # its KG never came: waited once, then counted
         assert time.monotonic() - started >= KG_WAIT_S * 0.9
         assert node.health.status().dropped == 1
     finally:

@@ -3,11 +3,11 @@
 Topics: ``/deder/task`` and ``/deder/observation`` in (``std_msgs/String``), ``/deder/plan_info`` in
 (``deder_interfaces/PlanInfo``: a_{t-1} tagged with its (episode, step)), ``/deder/kg`` out
 (``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out. The plain logic is elsewhere: the ordering
-rules (o_t waits for a_{t-1}; older queued observations are folded in, not published) in ``sequencer``,
-U and V over the ready steps in ``step_server``; the episode services in ``episode_services`` and the
-``/deder/run_task`` action in ``task_action`` start and end episodes beside ``/deder/task``. With
-``translate_goal``, the first plan of an episode turns a human instruction into the goal template it
-reads as (``StepServer.first_plan``), which the later payloads carry as their task.
+rules (o_t waits for a_{t-1}; older queued observations are folded in) in ``sequencer``, U and V over the
+ready steps in ``step_server``, their publication in ``step_publisher``; ``episode_services`` and the
+``/deder/run_task`` action (``task_action``) start and end episodes beside ``/deder/task``. With
+``translate_goal`` the first plan turns a human instruction into the goal template it reads as
+(``StepServer.first_plan``), which the later payloads carry as their task.
 """
 
 from __future__ import annotations
@@ -34,7 +34,8 @@ from deder_kg_node.episode_services import EpisodeServices
 from deder_kg_node.graph import KGConfig
 from deder_kg_node.node_config import PARAMETERS, declare_served, runtime_config
 from deder_kg_node.sequencer import Drop, StepSequencer
-from deder_kg_node.step_server import Rejection, StepServer
+from deder_kg_node.step_publisher import publish_ready, read_goal
+from deder_kg_node.step_server import StepServer
 from deder_kg_node.task_action import TaskActionServer
 from deder_msgs_py import typed
 
@@ -121,10 +122,7 @@ class KgNode(Node):
         drops = self.steps.add_plan(plan.episode, plan.step, plan.plan)
         self._count(drops)
         if not drops:
-            goal = self.server.first_plan(plan.rationales, self.params["translate_goal"])
-            if goal is not None:
-                self.health.extra["goal"] = goal
-                self.get_logger().info(f"episode {self.episode}: the instruction reads as {goal!r}; going on under it")
+            read_goal(self, self.server.first_plan(plan.rationales, self.params["translate_goal"]))
             self.tasks.on_plan(plan)
             self.pump()
 
@@ -132,35 +130,15 @@ class KgNode(Node):
     def check_timeout(self) -> None:
         """Give up waiting for a plan that never came (planner down or dropped the step)."""
         drops = self.steps.check_timeout()
+        self._count(drops)
         if drops:
-            self._count(drops)
             self.pump()
 
     def _count(self, drops: list[Drop]) -> None:
         for drop in drops:
             self.health.drop(drop.kind, drop.detail)
 
-    def pump(self) -> None:
-        """Serve queued observations in order while the previous step's plan is known."""
-        for out in self.server.serve(self.config()):
-            if isinstance(out, Drop):
-                self._count([out])
-            elif isinstance(out, Rejection):
-                self.health.reject(OBSERVATION_TOPIC, out.reason)
-            else:
-                try:
-                    msg = typed.to_msg(out)
-                except PayloadError as err:  # e.g. an observation naming an object longer than a triple allows
-                    self.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
-                    continue
-                self.pub.publish(msg)
-                self.steps.published(out.step)
-                self.health.served(out.latency_ms)
-                self.health.extra["step"] = str(out.step)
-                if "goal" in self.health.extra and out.task != self.health.extra["goal"]:  # EpisodeKG grounded it
-                    self.health.extra["goal"] = out.task
-                    self.get_logger().info(f"episode {self.episode}: the goal takes the lamp or receptacle the room "
-                                           f"has: {out.task!r}")
+    pump = publish_ready  # serve the queued observations in order while the previous step's plan is known
 
 
 def main(args: list[str] | None = None) -> None:

@@ -3,10 +3,9 @@
 
 A managed (lifecycle) node of the same shape as ReasonerNode (``ManagedPolicyNode``): activate subscribes
 to rationales, KG facts and tasks; deactivate also withdraws the latched plan. The newest rationale set is
-parked and Φ_P runs in its own callback group, so a set superseded before it was served is dropped as stale
-and counted. The KG facts of each step are kept in ``kg_facts``, the publishers and the latching of
-``/deder/plan`` in ``plan_outputs``.
-"""
+parked and Φ_P runs in its own callback group (a set superseded before it was served is dropped, counted).
+The step's KG facts are kept in ``kg_facts``, the plan decided in ``plan_decision``, published and latched
+in ``plan_outputs``."""
 
 from __future__ import annotations
 
@@ -14,7 +13,6 @@ import sys
 import time
 
 from deder_msgs_py.schemas import PayloadError
-from deder_msgs_py.subgoals import goal_afford
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.managed_node import ManagedPolicyNode
@@ -27,8 +25,9 @@ from std_msgs.msg import String
 from deder_interfaces.msg import KnowledgeGraph as KnowledgeGraphMsg
 from deder_interfaces.msg import RationaleSet as RationaleSetMsg
 from deder_msgs_py import typed
-from deder_planner_node.kg_facts import KgFacts, StepFacts
-from deder_planner_node.node_parameters import KG_WAIT_S, PARAMETERS, decoding_specs
+from deder_planner_node.kg_facts import KgFacts
+from deder_planner_node.node_parameters import PARAMETERS, decoding_specs
+from deder_planner_node.plan_decision import decide_plan
 from deder_planner_node.plan_outputs import PlanOutputs
 from deder_planner_node.plan_record import plan_record, waited_ms
 
@@ -112,33 +111,15 @@ class PlannerNode(ManagedPolicyNode):
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
         self.lane.kick()
 
-    def _step_facts(self, episode: int, step: int) -> StepFacts:
-        """(entity set for constrained decoding or None, plans the guard avoids, afforded plans or None,
-        sub-goals the KG shows done or None)."""
-        constrained = self.params["constrained"]
-        # The KG callback runs in another group, so waiting here cannot deadlock.
-        facts = self.kg_facts.for_step(episode, step, constrained, self.params["guard"], KG_WAIT_S)
-        if facts is None:
-            self.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
-            return None, [], None, None
-        return facts
-
     def infer(self) -> None:
         """Φ_P on the newest parked set; publish the plan string, then its tagged record."""
-        rset = self.slot.take()
-        if rset is None:
+        rset, policy = self.slot.take(), self.policy  # a cleanup may drop the policy; this inference keeps its own
+        if rset is None or policy is None:
             return
         started = time.perf_counter()
         wait_ms = waited_ms(rset, time.time())
-        policy = self.policy  # a cleanup may drop it; this inference keeps its own
-        if policy is None:
-            return
         try:
-            allowed, avoid, afford, achieved = self._step_facts(rset.episode, rset.step)
-            afford = goal_afford(afford, rset.rationales, achieved, rset.task) if self.params["afford"] else None
-            plan = policy.generate(list(rset.rationales), allowed, avoid, num_beams=self.params["num_beams"],
-                                   max_new_tokens=self.params["max_new_tokens"],
-                                   avoid_futile_repeat=self.params["guard"], afford=afford)
+            plan = decide_plan(self, policy, rset)
         except Exception as err:  # noqa: BLE001 - no single input may take the node down
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return

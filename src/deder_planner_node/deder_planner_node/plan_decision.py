@@ -1,0 +1,33 @@
+"""How planner_node decides one step's plan: the step's KG facts (entities for constrained decoding, the
+plans the guard avoids, the afforded plans, the sub-goals the triples show done) and Φ_P's decode under
+the node's serving parameters, as the in-process ``DederPolicy`` decodes it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from deder_msgs_py.subgoals import goal_afford  # MERGE: deder_task.goal_affordance
+
+from deder_planner_node.kg_facts import StepFacts
+from deder_planner_node.node_parameters import KG_WAIT_S
+
+
+def step_facts(node: Any, episode: int, step: int) -> StepFacts:
+    """(entity set for constrained decoding or None, plans the guard avoids, afforded plans or None,
+    sub-goals the KG shows done or None); a KG that never came is waited for once, then counted."""
+    constrained = node.params["constrained"]
+    # The KG callback runs in another group, so waiting here cannot deadlock.
+    facts = node.kg_facts.for_step(episode, step, constrained, node.params["guard"], KG_WAIT_S)
+    if facts is None:
+        node.health.drop("unconstrained_no_kg" if constrained else "unguarded_no_kg", f"episode {episode} step {step}")
+        return None, [], None, None
+    return facts
+
+
+def decide_plan(node: Any, policy: Any, rset: Any) -> str:
+    """Φ_P's plan for the rationale set ``rset`` (deder_msgs_py.schemas.RationaleSet)."""
+    allowed, avoid, afford, achieved = step_facts(node, rset.episode, rset.step)
+    afford = goal_afford(afford, rset.rationales, achieved, rset.task) if node.params["afford"] else None
+    return policy.generate(list(rset.rationales), allowed, avoid, num_beams=node.params["num_beams"],
+                           max_new_tokens=node.params["max_new_tokens"], avoid_futile_repeat=node.params["guard"],
+                           afford=afford)
