@@ -144,11 +144,13 @@ def test_debug_flag_shows_the_traceback(tmp_path):
 
 def test_a_bad_kg_config_names_the_file_and_the_unknown_field(tmp_path):
     from deder_kg_node.graph import KGConfig
+    from deder_msgs_py.serving import Serving, write_serving
 
     policy = tmp_path / "policy"
     for part in ("reasoner", "planner"):
         (policy / part).mkdir(parents=True)
         (policy / part / "config.json").write_text("{}")
+    write_serving(policy, Serving())
     for text, message in (('{"top_k": 4, "bogus_field": 1}', "unknown KGConfig fields ['bogus_field']"),
                           ('{"delta": "high"}', "invalid KGConfig"), ("{not json", "corrupt JSON"),
                           ("[1, 2]", "expected a JSON object")):

@@ -140,7 +140,7 @@ def test_end2end_overfits_a_three_task_set(tmp_path) -> None:
     row = methods.METHODS["end2end"]
     done = harness.run_rows([row], base_config("default", recipe, [0]), tmp_path, timing_tasks=1)
     assert done["end2end"]["results"]["train"]["sr_mean"] >= 66.0, done["end2end"]["results"]["train"]
-    factory = make_policy_factory(str(tmp_path / "rows" / "end2end" / "seed0" / "policy"), constrained=True)
+    factory = make_policy_factory(str(tmp_path / "rows" / "end2end" / "seed0" / "policy"), {"constrained": True})
     tasks = load_categories(tmp_path / "rows" / "end2end" / "categories")["train"]
     reasoner = factory(tasks[0], 0).reasoner  # one Φ_R object behind every episode of the factory
     reasoner.generate_batch = None  # End2End never asks Φ_R for a rationale: a call would be an error

@@ -113,3 +113,49 @@ def test_checkpoint_directory_plugs_in_deder_policy(cats, tmp_path):
                      build_planning_policy("tiny", tok, seed=0), KGConfig(encoder="lexical"))
     res = evaluate(make_policy_factory(str(tmp_path / "policy")), tasks, seeds=[0], max_steps=2)
     assert len(res.episodes) == 2 and all(1 <= e.steps <= 2 for e in res.episodes)
+
+
+def test_eval_serves_the_policys_serving_json_and_records_each_override(cats, tmp_path):
+    """`deder eval --policy DIR` prints the one line of what it serves; a flag overrides serving.json and
+    results.json says which; `deder serving init` writes a serving.json for a folder without one, and a
+    corrupt one is one error line."""
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    from deder_kg_node.graph import KGConfig
+
+    from deder_training.evaluation.policy_dir import write_kg_config
+    from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
+    from deder_training.learning.tokenization import train_domain_tokenizer
+
+    _, root = cats
+    policy = tmp_path / "old_policy"  # exported before serving.json existed
+    tok = train_domain_tokenizer(["GotoLocation CounterTop End", "put a mug in the sink"])
+    build_reasoning_policy("tiny", tok, seed=0).save_pretrained(policy / "reasoner")
+    build_planning_policy("tiny", tok, seed=0).save_pretrained(policy / "planner")
+    write_kg_config(policy, KGConfig(encoder="lexical"))
+    cmd = [sys.executable, "-m", "deder_training.cli"]
+    run = lambda *argv: subprocess.run(cmd + list(argv), capture_output=True, text=True, timeout=300)  # noqa: E731
+    evaluate_args = ("eval", "--policy", str(policy), "--categories", str(root / "categories"), "--category",
+                     "train", "--limit", "2", "--seeds", "0", "--out", str(tmp_path / "e"))
+    refused = run(*evaluate_args)
+    assert refused.returncode == 1 and "deder serving init" in refused.stderr and "Traceback" not in refused.stderr
+
+    made = run("serving", "init", str(policy), "--set", "max_steps=4")
+    assert made.returncode == 0, made.stderr
+    assert json.loads((policy / "serving.json").read_text())["max_steps"] == 4
+    assert "grammar + affordance" in run("serving", "show", str(policy)).stdout
+
+    out = run(*evaluate_args, "--guard", "off", "--constrained", "on")
+    assert out.returncode == 0, out.stderr
+    assert f"deder eval: serving {policy.resolve()}: grammar + affordance" in out.stdout
+    assert "guard off" in out.stdout and 'overrides: guard=false' in out.stdout
+    config = json.loads((tmp_path / "e" / "results.json").read_text())["config"]
+    assert config["serving_overrides"] == {"guard": False}  # --constrained on is serving.json's own value
+    assert config["serving"]["guard"] is False and config["serving"]["max_steps"] == 4
+    episodes = [json.loads(line) for line in (tmp_path / "e" / "episodes.jsonl").read_text().splitlines()]
+    assert episodes and all(e["steps"] <= 4 for e in episodes)  # serving.json's step cap
+
+    (policy / "serving.json").write_text('{"format": "deder-serving/1", "num_beams": 0}')
+    bad = run(*evaluate_args)
+    assert bad.returncode == 1 and "Traceback" not in bad.stderr
+    assert bad.stderr.startswith("deder eval: error: ") and "'num_beams' must be a positive integer" in bad.stderr

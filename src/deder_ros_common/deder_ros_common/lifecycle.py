@@ -86,3 +86,39 @@ def log_transition(node: Any, text: str) -> None:
     unmanaged node (its first line is "ready: ...")."""
     if not getattr(node, "_deder_autostarting", False):
         node.get_logger().info(text)
+
+
+def refuse_unavailable_transitions(node: Any) -> None:
+    """Answer every ``change_state`` request: one naming a transition that the current state does not
+    offer (``configure`` while active, an unknown id) is refused with ``success: false``, the node staying
+    in its state and serving; logged once per (transition, state).
+
+    Jazzy's rclpy raises ``RCLError: Transition is not registered`` from the service callback instead,
+    leaving the request unanswered and ending the node's spin (ros2/rclpy#1209, fixed upstream by #1319
+    after the pinned release).
+    """
+    from rclpy._rclpy_pybind11 import RCLError
+
+    service = node._service_change_state
+    serve, told = service.callback, set()
+
+    def refuse(request: Any, response: Any, why: str) -> Any:
+        wanted = request.transition.label or str(request.transition.id)
+        if (wanted, lifecycle_state(node)) not in told:
+            told.add((wanted, lifecycle_state(node)))
+            node.get_logger().warning(f"refused transition {wanted!r} in state {lifecycle_state(node)!r}: {why} "
+                                      "(logged once)")
+        response.success = False
+        return response
+
+    def change_state(request: Any, response: Any) -> Any:
+        offered = node._state_machine.available_transitions  # (id, label, start id, start, goal id, goal)
+        wanted = request.transition
+        if not any((t[1] == wanted.label) if wanted.label else (t[0] == wanted.id) for t in offered):
+            return refuse(request, response, f"not available from it (available: {sorted(t[1] for t in offered)})")
+        try:
+            return serve(request, response)
+        except RCLError as err:  # the state machine refused it after all; nothing has changed
+            return refuse(request, response, str(err))
+
+    service.callback = change_state

@@ -24,6 +24,7 @@ from deder_ros_common.lifecycle import (
     CHECKPOINT_LOAD_LOCK,
     autostart,
     log_transition,
+    refuse_unavailable_transitions,
     report_lifecycle,
     transition_failed,
 )
@@ -61,6 +62,7 @@ class ManagedPolicyNode(LifecycleNode):
         self.health = NodeHealth(self, "", self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup())
         self.configure_error = ""  # why the last configure failed ("" when it did not)
         report_lifecycle(self, self.health, lambda: self.configure_error)
+        refuse_unavailable_transitions(self)
         self.policy: Any = None
         self.serving: list = []  # the subscriptions of the active state
         self.served: Any = None  # the policy folder's Serving (deder_msgs_py.serving), read at configure

@@ -18,6 +18,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.serving import serving_line
+
 from deder_training.compare.games import GamesSettings, play_games, write_row
 from deder_training.compare.methods import Method, check_teacher
 from deder_training.config_cli import with_values
@@ -221,6 +223,8 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             _games(method, config, done, row_dir, games, lm, log)
             continue
         log(f"[compare] {method.name}: running -> {row_dir}")
+        if method.lm_planner is None:  # the row's policy is scored (and exported) with its config's serving
+            log(serving_line(f"[compare] {method.name}", row_dir, config.serving(), {}))
         lm_name = None
         if method.lm_planner is not None:
             results, factory, lm_name = _lm_row(method, config, row_dir, lm)
