@@ -14,7 +14,7 @@ from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
-from deder_training.ros.graph import StackClient, ros_env
+from deder_training.ros.graph import StackClient, ros_env, wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 MAX_STEPS = 6
@@ -207,7 +207,7 @@ def test_timed_replay_keeps_the_recorded_pace(stack, tasks, reference, tmp_path:
 
 
 def test_observations_faster_than_planning_fold_into_the_graph(stack, tasks) -> None:
-    """A burst of observations: the newest is planned, the backlog is folded in and counted as stale."""
+    """A burst of observations: the newest is planned, the backlog is folded in and counted as folded."""
     from deder_training.sim.env import AlfredEnv
 
     _, client = stack
@@ -216,7 +216,7 @@ def test_observations_faster_than_planning_fold_into_the_graph(stack, tasks) -> 
     episode = client.start_episode(tasks[2].description)
     client.publish_observation(texts[0])
     client.wait_reply(episode, 0, 60.0)
-    stale = int(client.diagnostics["kg_node"].get("dropped[stale]", "0"))
+    stale = int(client.diagnostics["kg_node"].get("dropped[folded]", "0"))
     for text in texts[1:]:
         client.publish_observation(text)  # back to back: far faster than one plan
     last = len(texts) - 1
@@ -224,7 +224,7 @@ def test_observations_faster_than_planning_fold_into_the_graph(stack, tasks) -> 
     answered = {r.step for r in client.replies if r.episode == episode}
     assert last in answered and len(answered) < len(texts)
     folded = len(texts) - len(answered)
-    client.wait_diagnostics(lambda d: int(d["kg_node"].get("dropped[stale]", "0")) >= stale + folded, 15.0)
+    client.wait_diagnostics(lambda d: int(d["kg_node"].get("dropped[folded]", "0")) >= stale + folded, 15.0)
 
 
 def test_parameters_are_validated_at_run_time(stack) -> None:
@@ -354,3 +354,52 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
     assert not [r for r in client.replies if (r.episode, r.step) in ((1000, 3), (999, 9))]  # never served
 
 
+
+
+OBSERVATION_FATES = ("folded", "overflow", "episode_ended", "stale")  # kg_node's dropped[...] kinds of an observation
+
+
+def test_a_burst_of_observations_is_folded_or_counted_every_one(stack, tasks) -> None:
+    """1,000 observations at 100 msg/s into a running episode: every one reaches kg_node (the middleware
+    drops none) and is either served, folded into the graph, refused or dropped under a named reason on
+    /diagnostics: sent = served + folded + counted, exactly."""
+    from deder_msgs_py.topics import REPORT_OUTCOME_SERVICE
+
+    from deder_interfaces.srv import ReportOutcome
+    from deder_training.sim.env import AlfredEnv
+
+    _, client = stack
+    env = AlfredEnv(tasks[0])
+    texts = [env.reset()] + [env.step(p).observation for p in env.admissible_plans()[:9]]
+    def counts(kg: dict[str, str]) -> dict[str, int]:
+        fates = {k: int(kg.get(f"dropped[{k}]", "0")) for k in OBSERVATION_FATES}
+        return {"received": int(kg.get("observations_received", "0")), "served": int(kg["served"]),
+                "rejected": int(kg.get("rejected[/deder/observation]", "0")), **fates}
+
+    def accounted(c: dict[str, int]) -> int:
+        return c["served"] + c["rejected"] + sum(c[k] for k in OBSERVATION_FATES)
+
+    # A report in which every observation so far (this module's earlier tests too) is accounted for.
+    client.wait_diagnostics(lambda d: counts(d["kg_node"])["received"] == accounted(counts(d["kg_node"])), 15.0)
+    before, sent = counts(client.diagnostics["kg_node"]), 1 + 1000
+    episode = client.start_episode(tasks[0].description)
+    client.publish_observation(texts[0])
+    client.wait_reply(episode, 0, 60.0)  # a running episode
+    start = time.monotonic()
+    for i in range(sent - 1):  # 100 msg/s, paced on the clock
+        client.publish_observation(texts[i % len(texts)] if i % 97 else "")  # every 97th is empty: refused
+        time.sleep(max(0.0, start + (i + 1) / 100.0 - time.monotonic()))
+    client.wait_diagnostics(lambda d: int(d["kg_node"].get("observations_received", "0")) >= before["received"] + sent,
+                            30.0)
+    outcomes = client.node.create_client(ReportOutcome, REPORT_OUTCOME_SERVICE)  # ends the episode: the queue is dropped
+    assert outcomes.wait_for_service(timeout_sec=10.0)
+    future = outcomes.call_async(ReportOutcome.Request(episode=episode, success=False))
+    wait_until(future.done, 30.0, "the outcome report")
+    assert future.result().accepted
+
+    client.wait_diagnostics(lambda d: accounted(counts(d["kg_node"])) >= accounted(before) + sent, 30.0)
+    after = counts(client.diagnostics["kg_node"])
+    delta = {k: after[k] - before[k] for k in after}
+    assert delta["received"] == sent, delta  # nothing lost in the middleware
+    assert delta["served"] + delta["rejected"] + sum(delta[k] for k in OBSERVATION_FATES) == sent, delta
+    assert delta["rejected"] == len(range(0, sent - 1, 97)) and delta["folded"] > 0, delta

@@ -58,14 +58,14 @@ def test_step_waits_for_the_previous_plan_then_sees_it(node) -> None:
     assert ("Agent", "At", "CounterTop") in node.sent[1].triples  # U used a_0 and o_1
 
 
-def test_backlog_is_folded_and_counted_stale(node) -> None:
+def test_backlog_is_folded_and_counted_as_folded(node) -> None:
     node.on_task(String(data=TASK))
     node.on_observation(String(data=OBS0))
     for text in (OBS1, OBS2, OBS1):
         node.on_observation(String(data=text))
     plan(node, 0, 0, "GotoLocation CounterTop")
     assert [k.step for k in node.sent] == [0, 3]
-    assert node.health.dropped["stale"] == 2
+    assert node.health.dropped["folded"] == 2 and node.health.extra["observations_received"] == "4"
 
 
 def test_a_missing_plan_times_out_and_the_episode_goes_on(node) -> None:
@@ -85,7 +85,7 @@ def test_plans_of_an_old_episode_and_bad_payloads_are_counted(node) -> None:
     node.on_plan_info(PlanInfo(episode=0, step=0, plan="x" * 5000))  # over the text limit
     node.on_observation(String(data=""))
     assert node.episode == 1
-    assert node.health.dropped["stale"] == 1
+    assert node.health.dropped["stale_plan"] == 1
     assert node.health.rejected["/deder/plan_info"] == 1 and node.health.rejected["/deder/observation"] == 1
 
 

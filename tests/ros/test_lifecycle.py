@@ -255,3 +255,50 @@ def test_stack_launch_file_shuts_down_when_a_configure_fails(prefix: Path, tiny_
     for executable in ("kg_node", "reasoner_node", "planner_node"):
         assert any(f"[{executable}-" in line and "process has finished cleanly" in line
                    for line in text.splitlines()), text[-3000:]
+
+
+def test_an_invalid_transition_is_refused_and_the_nodes_still_plan(
+        tiny_checkpoint: Path, domain_env: dict, tmp_path: Path, processes) -> None:
+    """An independent client asks both active managed nodes for transitions their state does not offer
+    (configure by id, as ros2 lifecycle does; an unknown id; an unknown label): every request is answered
+    ``success: false``, the node stays active, and the stack still plans the in-process policy's plan."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    from deder_training.evaluation.policy_dir import load_policy
+    from deder_training.sim.env import AlfredEnv
+    from deder_training.sim.procgen import generate_tasks
+
+    domain = int(domain_env["ROS_DOMAIN_ID"])
+    procs = [processes("kg_node", {"checkpoint": str(tiny_checkpoint)}, domain_env, tmp_path)[0]]
+    for node in MANAGED:  # autostart: configured and activated by themselves
+        procs.append(processes(node, {"checkpoint": str(tiny_checkpoint / node[:-5])}, domain_env, tmp_path)[0])
+    lc = LifecycleClient("test_invalid_transition", domain_id=domain)
+    client = StackClient("test_invalid_transition_client", domain_id=domain)
+    try:
+        client.wait_for_stack(120)
+        for node in MANAGED:
+            assert lc.get_state(node, 30) == "active"
+            for transition in (Transition(id=Transition.TRANSITION_CONFIGURE), Transition(id=99),
+                               Transition(label="bogus")):
+                deadline = time.monotonic() + 30
+                sent = lc._send(node, "change_state", ChangeState.Request(transition=transition), deadline, "x", None)
+                assert lc._receive(node, sent, deadline, "x", None).success is False
+            assert lc.get_state(node, 10) == "active"
+        with pytest.raises(LifecycleError, match="configure failed"):
+            lc.change_state("planner_node", "configure", 30)  # the caller's side: one clear error
+        assert all(proc.poll() is None for proc in procs)
+        task = generate_tasks(1, seed=5)[0]
+        first = AlfredEnv(task, max_steps=6).reset()
+        episode = client.start_episode(task.description)
+        client.publish_observation(first)
+        reference = load_policy(tiny_checkpoint)
+        reference.reset(task.description)
+        assert client.wait_reply(episode, 0, 60).plan == reference.act(first)
+    finally:
+        client.close()
+        lc.close()
+    logs = {node: (tmp_path / f"{node}.log").read_text() for node in MANAGED}
+    for text in logs.values():
+        assert text.count("refused transition '1' in state 'active'") == 1, text[-2000:]
+        assert "Traceback" not in text

@@ -125,6 +125,11 @@ def test_a_whole_episode_runs_through_the_action_with_feedback_per_step(stack, t
     stale = done(client.outcomes.call_async(ReportOutcome.Request(episode=step.episode + 5, success=True)),
                  30.0, "a report for an unknown episode")
     assert not stale.accepted and "not the current episode" in stale.message
+    # A second report for the ended episode is refused, says why, and changes nothing (idempotent).
+    again = done(client.outcomes.call_async(ReportOutcome.Request(episode=step.episode, success=not result.won)),
+                 30.0, "a second outcome report")
+    assert not again.accepted and "has already ended (reported" in again.message
+    assert "changes nothing" in again.message and ("success" if result.won else "failure") in again.message
 
 
 def test_cancelling_a_goal_ends_its_episode(stack, tasks) -> None:

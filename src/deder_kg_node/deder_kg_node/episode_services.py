@@ -50,12 +50,20 @@ class EpisodeServices:
 
     def on_report_outcome(self, request: ReportOutcome.Request,
                           response: ReportOutcome.Response) -> ReportOutcome.Response:
-        """The caller says how the current episode ended; that ends it."""
+        """The caller says how the current episode ended; that ends it. A report for another episode, or for
+        one that has already ended (a second report), is refused with the reason and changes nothing."""
         with self.node.lock:
             episode = self.node.episode
             if episode < 0 or request.episode != episode:
                 response.accepted = False
                 response.message = f"episode {request.episode} is not the current episode ({episode})"
+                return response
+            if self.node.steps.ended:  # a repeat (or a report after the goal ended it): idempotent, refused
+                why = self.node.health.extra.get("episode_ended", "ended")
+                last = self.node.health.extra.get("last_outcome", "")
+                response.accepted = False
+                response.message = (f"episode {episode} has already ended ({why}{': ' + last if last else ''}); "
+                                    "this report changes nothing")
                 return response
             outcome = "success" if request.success else "failure"
             self.node.health.extra["last_outcome"] = f"episode {episode}: {outcome}"

@@ -33,8 +33,8 @@ from deder_interfaces.msg import PlanInfo as PlanInfoMsg
 from deder_kg_node.episode_services import EpisodeServices
 from deder_kg_node.graph import KGConfig
 from deder_kg_node.node_config import PARAMETERS, declare_served, runtime_config
-from deder_kg_node.sequencer import Drop, StepSequencer
-from deder_kg_node.step_publisher import publish_ready, read_goal
+from deder_kg_node.sequencer import StepSequencer
+from deder_kg_node.step_publisher import count_drops, publish_ready, read_goal
 from deder_kg_node.step_server import StepServer
 from deder_kg_node.task_action import TaskActionServer
 from deder_msgs_py import typed
@@ -50,7 +50,7 @@ class KgNode(Node):
         inference = MutuallyExclusiveCallbackGroup()  # the topic and service callbacks that touch graph state
         self.lock = threading.RLock()  # ... and the action's goal callbacks, which run in their own group
         self.health = NodeHealth(self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup())
-        self.steps = StepSequencer(self.params)  # episode and step numbering, a_{t-1} before o_t
+        self.steps, self.received = StepSequencer(self.params), 0  # numbering, a_{t-1} before o_t; observations
         self.server = StepServer(self.steps)  # the task, the graph, U and V over the ready steps
         self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
         # The task subscriptions are created first so an executor that finds task and observation ready
@@ -103,7 +103,9 @@ class KgNode(Node):
 
     @locked
     def on_observation(self, msg: String) -> None:
-        """Number the observation within the episode and queue it for U and V."""
+        """Number the observation within the episode and queue it for U and V (every one counted)."""
+        self.received += 1
+        self.health.extra["observations_received"] = str(self.received)
         problem = text_problem(msg.data, MAX_TEXT_CHARS)
         if problem:
             self.health.reject(OBSERVATION_TOPIC, problem)
@@ -134,10 +136,7 @@ class KgNode(Node):
         if drops:
             self.pump()
 
-    def _count(self, drops: list[Drop]) -> None:
-        for drop in drops:
-            self.health.drop(drop.kind, drop.detail)
-
+    _count = count_drops  # each dropped message on /diagnostics under its reason
     pump = publish_ready  # serve the queued observations in order while the previous step's plan is known
 
 

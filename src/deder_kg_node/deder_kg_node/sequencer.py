@@ -93,7 +93,7 @@ class StepSequencer:
     def add_plan(self, episode: int, step: int, plan: str) -> list[Drop]:
         """Remember a_t of the current episode (the previous action of step t+1)."""
         if episode != self.episode:
-            return [Drop("stale", f"plan of episode {episode}")]
+            return [Drop("stale_plan", f"plan of episode {episode}")]
         self.plans[step] = plan
         return []
 

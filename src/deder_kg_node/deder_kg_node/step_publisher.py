@@ -15,6 +15,12 @@ from deder_kg_node.step_server import Rejection
 from deder_msgs_py import typed
 
 
+def count_drops(node: Any, drops: list[Drop]) -> None:
+    """Count each dropped message on /diagnostics under its reason (``dropped[<kind>]``)."""
+    for drop in drops:
+        node.health.drop(drop.kind, drop.detail)
+
+
 def read_goal(node: Any, goal: str | None) -> None:
     """Report the goal template the first plan read the instruction as (None: none was read)."""
     if goal is not None:

@@ -74,7 +74,7 @@ class StepServer:
                 continue
             self.task = self.graph.task  # U may have grounded the goal's lamp or receptacle on the room (EpisodeKG.observe)
             if self.steps.newer_waiting():  # folded into the graph; only the newest is published
-                yield Drop("stale", f"episode {obs.episode} step {obs.step}")
+                yield Drop("folded", f"episode {obs.episode} step {obs.step}")
                 continue
             yield KnowledgeGraph(
                 episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,

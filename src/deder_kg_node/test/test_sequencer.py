@@ -48,7 +48,7 @@ def test_step_t_waits_for_plan_t_minus_1_or_the_timeout() -> None:
     assert [d.kind for d in seq.check_timeout()] == ["plan_timeout"]
     obs, last = seq.next_ready()
     assert (obs.step, last) == (2, None)  # served without a_1
-    assert [d.kind for d in seq.add_plan(7, 0, "End")] == ["stale"]  # another episode's plan
+    assert [d.kind for d in seq.add_plan(7, 0, "End")] == ["stale_plan"]  # another episode's plan
 
 
 def test_a_full_queue_drops_the_oldest_and_an_ended_episode_refuses_observations() -> None:

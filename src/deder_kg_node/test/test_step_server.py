@@ -41,12 +41,12 @@ def test_each_ready_observation_becomes_one_subgraph_of_its_step() -> None:
     assert "PutObject Apple CounterTop" in second.afford  # put back: afforded (the guard is what avoids it)
 
 
-def test_an_older_queued_observation_is_folded_in_and_dropped_as_stale() -> None:
+def test_an_older_queued_observation_is_folded_in_and_counted_as_folded() -> None:
     server = started()
     server.steps.add_observation(OBS[0], 1.0)
     server.steps.add_observation(OBS[1], 2.0)
     out = list(server.serve(CONFIG))
-    assert out[0] == Drop("stale", "episode 0 step 0")
+    assert out[0] == Drop("folded", "episode 0 step 0")
     assert isinstance(out[1], KnowledgeGraph) and out[1].step == 1
     assert any(t[1] == "Holding" for t in out[1].triples)  # the stale step's effects stay in g
 

@@ -47,13 +47,17 @@ class TopicSpec:
 
 
 # Latest-state topics are reliable + transient-local + depth 1 (a late node sees the current task/plan);
-# the observation stream keeps a short queue so a slow KG node does not lose steps.
+# the streams keep a queue so a slow reader does not lose messages.
 LATCHED = QosSpec(depth=1, reliable=True, transient_local=True)
 STREAM_10 = QosSpec(depth=10, reliable=True)
+# Observations may come in bursts (a replayed bag, a fast sensor loop): the reader's queue holds 1,000, so
+# the middleware drops none while kg_node catches up; kg_node then folds, refuses or drops each one under a
+# named reason on /diagnostics (docs/ros.md, "Observation accounting").
+OBSERVATIONS = QosSpec(depth=1000, reliable=True)
 LATEST = QosSpec(depth=1, reliable=True)
 
 TASK = TopicSpec("/deder/task", STRING_TYPE, "text", LATCHED)
-OBSERVATION = TopicSpec("/deder/observation", STRING_TYPE, "text", STREAM_10)
+OBSERVATION = TopicSpec("/deder/observation", STRING_TYPE, "text", OBSERVATIONS)
 KG = TopicSpec("/deder/kg", KG_TYPE, "kg", LATEST)
 RATIONALES = TopicSpec("/deder/rationales", RATIONALES_TYPE, "rationales", LATEST)
 PLAN = TopicSpec("/deder/plan", STRING_TYPE, "text", LATCHED)

@@ -4,6 +4,7 @@ threads without busy-looping."""
 from __future__ import annotations
 
 import threading
+import traceback
 from collections.abc import Callable
 from typing import Any
 
@@ -25,9 +26,11 @@ class HandoffExecutor(MultiThreadedExecutor):
     def __init__(self, num_threads: int = 4, context: Any = None) -> None:
         super().__init__(num_threads=num_threads, context=context)
         self._threads = num_threads  # spin()'s leader and followers; rclpy keeps no count of its own
+        self._told: set[tuple[str, str]] = set()  # (callback, exception type) already logged
 
     def spin(self) -> None:
-        """Serve callbacks on ``num_threads`` threads until shutdown; re-raises a callback's exception."""
+        """Serve callbacks on ``num_threads`` threads until shutdown; re-raises an interrupt or exit raised
+        in a callback (other exceptions are logged and counted, :meth:`_fatal`)."""
         leader, stop, errors = threading.Lock(), threading.Event(), []
 
         def lead() -> None:
@@ -53,8 +56,9 @@ class HandoffExecutor(MultiThreadedExecutor):
                         return
                 handler()  # an rclpy Task: it applies the callback group and keeps any exception
                 if handler.done() and handler.exception() is not None:
-                    errors.append(handler.exception())
-                    stop.set()
+                    if self._fatal(handler.exception(), _entity, _node):
+                        errors.append(handler.exception())
+                        stop.set()
 
         # The followers start inside the try, so a Ctrl-C that lands while they start still stops
         # and joins them: a thread left inside rcl's wait when the interpreter exits aborts the
@@ -90,7 +94,27 @@ class HandoffExecutor(MultiThreadedExecutor):
         for future in self._futures[:]:
             if future.done():
                 self._futures.remove(future)
+                if future.exception() is not None and not self._fatal(future.exception(), None, None):
+                    continue
                 future.result()
+
+    def _fatal(self, err: BaseException, entity: Any, node: Any) -> bool:
+        """Whether a callback's exception ends the spin: only an interrupt or an exit does. Anything else
+        (a request no callback foresaw) is logged, once per callback and exception type, with its
+        traceback, and counted on the node's /diagnostics as a rejection on that topic or service; the
+        node goes on serving (no client request can end a node)."""
+        if isinstance(err, (KeyboardInterrupt, SystemExit, ExternalShutdownException, ShutdownException)):
+            return True
+        name = getattr(entity, "topic_name", None) or getattr(entity, "srv_name", None) or type(entity).__name__
+        health = getattr(node, "health", None)
+        if health is not None and hasattr(health, "reject"):
+            health.reject(str(name), f"a callback raised {type(err).__name__}: {err}")
+        key = (str(name), type(err).__name__)
+        if node is not None and key not in self._told:
+            self._told.add(key)
+            trace = "".join(traceback.format_exception(type(err), err, err.__traceback__))
+            node.get_logger().error(f"a callback of {name} raised; the node goes on serving (logged once):\n{trace}")
+        return False
 
 
 def handoff_executor(threads: int = 4, context: Any = None) -> HandoffExecutor:
@@ -101,7 +125,9 @@ def handoff_executor(threads: int = 4, context: Any = None) -> HandoffExecutor:
     callback passes the leader role on and runs the callback itself, so a received message is served by
     the thread that woke for it, with no second thread to wake first; callbacks of different groups
     still run in parallel, one per thread, and rclpy's callback-group rules are applied by the usual
-    ready-callback machinery. A callback's exception stops the loop and is re-raised by ``spin()``.
+    ready-callback machinery. A callback's exception is logged (once per callback and type, with its
+    traceback) and counted on the node's /diagnostics, and the loop goes on: no client request can end a
+    node. Only an interrupt or an exit raised in a callback stops the loop and is re-raised by ``spin()``.
 
     ``spin_once()`` dispatches to the thread pool and waits until the callback has *started*. Jazzy's
     MultiThreadedExecutor instead goes straight back to ``wait_for_ready_callbacks``, which yields the

@@ -1,10 +1,12 @@
-"""handoff_executor: callback groups in parallel and errors re-raised, through ``spin_once`` and through the
-leader/follower ``spin``; shutdown races end the spin cleanly."""
+"""handoff_executor: callback groups in parallel, a callback's error logged while the node goes on and an
+exit re-raised, through ``spin_once`` and through the leader/follower ``spin``; shutdown races end the spin
+cleanly."""
 
 import threading
 import time
 
 import pytest
+from rclpy.executors import ExternalShutdownException
 
 
 def _wait_until(condition, timeout_s: float = 5.0) -> None:
@@ -26,6 +28,7 @@ class _Groups:
         self.slow = node.create_guard_condition(self._slow, MutuallyExclusiveCallbackGroup())
         self.fast = node.create_guard_condition(self._fast, MutuallyExclusiveCallbackGroup())
         self.broken = node.create_guard_condition(self._broken, MutuallyExclusiveCallbackGroup())
+        self.exiting = node.create_guard_condition(self._exit, MutuallyExclusiveCallbackGroup())
 
     def _slow(self) -> None:
         self.threads.append(threading.current_thread().name)
@@ -37,15 +40,22 @@ class _Groups:
         self._release.set()
 
     def _broken(self) -> None:
+        self.order.append("broken")
         raise ValueError("callback failed")
+
+    def _exit(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        raise ExternalShutdownException("shut down")
 
     def slow_finished(self) -> bool:
         return "slow end" in self.order or "slow timed out" in self.order
 
 
-def test_handoff_executor_runs_callback_groups_in_parallel_and_reraises(node_and_executor, spin_until) -> None:
+def test_handoff_executor_runs_callback_groups_in_parallel_and_survives_errors(node_and_executor, spin_until) -> None:
     """spin_once: a callback blocked in one group does not stop another group's callback (so it stays a
-    multi-threaded executor), and an exception raised in a callback reaches the spinning thread."""
+    multi-threaded executor); an exception raised in a callback is logged and the executor goes on
+    serving; an exit raised in one reaches the spinning thread."""
     node, executor = node_and_executor
     groups = _Groups(node)
     groups.slow.trigger()
@@ -55,14 +65,18 @@ def test_handoff_executor_runs_callback_groups_in_parallel_and_reraises(node_and
     assert groups.order == ["slow start", "fast", "slow end"]
 
     groups.broken.trigger()
-    with pytest.raises(ValueError, match="callback failed"):
+    spin_until(executor, lambda: "broken" in groups.order)
+    groups.fast.trigger()
+    spin_until(executor, lambda: groups.order.count("fast") == 2)  # still serving
+    groups.exiting.trigger()
+    with pytest.raises(ExternalShutdownException):
         spin_until(executor, lambda: False, timeout_s=5.0)
 
 
-def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and_reraises(node_and_executor) -> None:
+def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and_survives_errors(node_and_executor) -> None:
     """spin() (the leader/follower loop the nodes run): a blocked callback in one group does not stop
     another group's; a callback runs on an executor thread, not a pool worker woken for it; an exception
-    in a callback ends spin() with that exception."""
+    in a callback is logged and spin() goes on; an exit raised in a callback ends spin() with it."""
     node, executor = node_and_executor
     groups, outcome = _Groups(node), []
 
@@ -70,8 +84,8 @@ def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and
         try:
             executor.spin()
             outcome.append("returned")
-        except ValueError as err:
-            outcome.append(str(err))
+        except ExternalShutdownException as err:
+            outcome.append(f"exit: {err}")
 
     spinner = threading.Thread(target=spin, name="spinner")
     spinner.start()
@@ -82,8 +96,13 @@ def test_handoff_executor_spin_serves_groups_in_parallel_on_the_woken_thread_and
     assert groups.order == ["slow start", "fast", "slow end"]
     assert groups.threads[0] == "spinner" or groups.threads[0].startswith("deder-executor-")
     groups.broken.trigger()
+    _wait_until(lambda: "broken" in groups.order)
+    groups.fast.trigger()
+    _wait_until(lambda: groups.order.count("fast") == 2)  # the node goes on serving
+    assert spinner.is_alive() and outcome == []
+    groups.exiting.trigger()
     spinner.join(5.0)
-    assert not spinner.is_alive() and outcome == ["callback failed"]
+    assert not spinner.is_alive() and outcome == ["exit: shut down"]
 
 
 def test_handoff_executor_spin_interrupted_while_its_threads_start_joins_them(node_and_executor, monkeypatch) -> None:
