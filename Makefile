@@ -10,7 +10,7 @@ INTERFACES := $(VENV)/.interfaces
 IFACE_SRC := src/deder_interfaces
 IFACE_BUILD := build/deder_interfaces
 PREFIX := $(abspath $(VENV))
-PKGS := src/deder_msgs_py src/deder_pretrained src/deder_ros_common src/deder_kg_node src/deder_reasoner_node src/deder_planner_node src/deder_bringup training
+PKGS := src/deder_msgs_py src/deder_task src/deder_pretrained src/deder_ros_common src/deder_kg_node src/deder_reasoner_node src/deder_planner_node src/deder_bringup training
 # Discovery never leaves this machine; each run picks its own domain unless one is given.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c "import random; print(random.randint(1, 100))")

@@ -1,26 +1,16 @@
-"""End's affordance (deder_msgs_py.subgoals): End only while the KG shows Φ_R's sub-goal and its templated
-goal done; never against an End the expert wrote; the same rule in process (DederPolicy) and in
-planner_node's facts."""
+"""End's affordance (deder_task.end_checks, deder_task.goal_affordance): End only while the KG shows Φ_R's
+sub-goal and its templated goal done; never against an End the expert wrote; the same rule in process
+(DederPolicy) and in planner_node's facts."""
 
 from __future__ import annotations
 
 import collections
 
 import pytest
-from deder_msgs_py.subgoals import (
-    GOAL,
-    SUBGOAL,
-    achieved_subgoals,
-    afford_end,
-    afford_goal_objects,
-    goal_afford,
-    goal_conditions,
-    goal_objects,
-    goal_places,
-    ground_goal,
-    shows_done,
-    shows_goal,
-)
+from deder_task.end_checks import achieved_subgoals, afford_end, shows_done, shows_goal
+from deder_task.goal_affordance import afford_goal_objects, goal_afford
+from deder_task.goal_grounding import ground_goal
+from deder_task.goal_templates import GOAL, SUBGOAL, goal_conditions, goal_objects, goal_places
 
 OBJECT_VERBS = ("PickupObject", "PutObject", "HeatObject", "CoolObject", "CleanObject", "SliceObject", "ToggleObject")
 TRIPLES = [("Agent", "At", "CounterTop"), ("Egg", "In", "Fridge"), ("Apple", "On", "CounterTop x2"),

@@ -4,7 +4,8 @@ to, and the episode going on under that goal with the KG it has built so far."""
 import argparse
 
 from deder_kg_node.graph import KGConfig
-from deder_msgs_py.subgoals import GOAL, instruction_goal
+from deder_task.goal_grounding import instruction_goal
+from deder_task.goal_templates import GOAL
 
 from deder_training.commands.eval import rule_config
 from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory
@@ -88,7 +89,7 @@ FLOOR_GOAL = "look at alarmclock under the floorlamp"
 
 
 def test_a_lamp_the_words_leave_open_is_the_one_the_room_has() -> None:
-    from deder_msgs_py.subgoals import seen_lamp_goal
+    from deder_task.goal_grounding import seen_lamp_goal
 
     human = "look at the clock under the lamp"
     assert seen_lamp_goal(FLOOR_GOAL, human, {"Desk", "DeskLamp"}) == "look at alarmclock under the desklamp"
@@ -124,7 +125,7 @@ def test_the_episode_takes_the_lamp_it_sees_and_only_for_open_words() -> None:
 
 
 def test_an_ambiguous_target_is_the_one_the_room_has() -> None:
-    from deder_msgs_py.subgoals import seen_target_goal
+    from deder_task.goal_grounding import seen_target_goal
 
     human = "Put a heated mug down on a table."
     goal = "put a hot mug in diningtable"

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@deder-ros.invalid">DeDer on ROS 2 maintainers</maintainer>
   <license>MIT</license>
   <exec_depend>deder_msgs_py</exec_depend>
+  <exec_depend>deder_task</exec_depend>
   <exec_depend>deder_ros_common</exec_depend>
   <exec_depend>deder_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@ training pipeline all call this, so the subgraph a model is trained on is the on
 from __future__ import annotations
 
 from deder_msgs_py.prompts import format_subgraph
-from deder_msgs_py.subgoals import seen_lamp_goal, seen_target_goal
+from deder_task.goal_grounding import seen_lamp_goal, seen_target_goal
 
 from deder_kg_node.affordance import affordable_plans
 from deder_kg_node.graph import AGENT, EmbodiedKG, KGConfig, Triple
@@ -73,7 +73,7 @@ class EpisodeKG:
         self._history.append(f"{action} -> {text}" if action else text)
         apply_events(self.kg, last_action, events)
         # A look goal read from words that leave its lamp open ("the lamp") takes the lamp this room has
-        # (deder_msgs_py.subgoals.seen_lamp_goal; not in the paper): callers read the task back.
+        # (deder_task.goal_grounding.seen_lamp_goal; not in the paper): callers read the task back.
         # So does a goal whose receptacle the words name ambiguously ("the table": seen_target_goal).
         seen = {type_of(n) for n in self.entities()}
         for seen_goal in (seen_lamp_goal, seen_target_goal):

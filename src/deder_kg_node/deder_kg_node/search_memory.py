@@ -19,8 +19,8 @@ from __future__ import annotations
 import re
 from collections.abc import Collection, Iterable, Sequence
 
-from deder_msgs_py.grounding import ground_task
 from deder_msgs_py.plans import PLAN_GRAMMAR, SLICERS
+from deder_task.grounding import ground_task
 
 from deder_kg_node.names import type_of
 
@@ -31,7 +31,7 @@ _SLICING = re.compile(r"\b(slice[sd]?|slicing|cut|chop(ped)?)\b", re.IGNORECASE)
 
 def task_types(task: str) -> frozenset[str]:
     """The KG types a task makes worth going back for: the ones its words name
-    (``deder_msgs_py.grounding.ground_task``), and the slicers when it asks for a slice."""
+    (``deder_task.grounding.ground_task``), and the slicers when it asks for a slice."""
     named = set(ground_task(task))
     if _SLICING.search(task):
         named.update(SLICERS)

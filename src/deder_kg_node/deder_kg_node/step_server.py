@@ -10,7 +10,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 from deder_msgs_py.schemas import KnowledgeGraph
-from deder_msgs_py.subgoals import instruction_goal
+from deder_task.goal_grounding import instruction_goal
 
 from deder_kg_node.episode import EpisodeKG
 from deder_kg_node.graph import KGConfig
@@ -45,7 +45,7 @@ class StepServer:
     def first_plan(self, rationales: Sequence[str], translate_goal: bool) -> str | None:
         """Note a plan of the current episode; for its first, with ``translate_goal``, read a human
         instruction as the goal template that plan's goal rationale grounds to
-        (``deder_msgs_py.subgoals.instruction_goal``) and go on under it: from the next step the
+        (``deder_task.goal_grounding.instruction_goal``) and go on under it: from the next step the
         payloads carry it as the task, and the graph is kept (``EpisodeKG.retask``). What
         ``DederPolicy(translate_goal=True)`` does after its first step. Returns the goal taken, or None
         (a later plan, the switch off, a templated task, a goal rationale that grounds to none)."""

@@ -58,23 +58,19 @@ def subgraph_entities(subgraph: str | Iterable[Sequence[str]]) -> set[str]:
     return {name for t in subgraph for name in (t[0], t[-1])}
 
 
-def reasoner_input(task: str, subgraph: str, ground: bool = False) -> str:
+def reasoner_input(task: str, subgraph: str) -> str:
     """Encoder text of Φ_R for one step; the query identity comes from the soft prompt pools.
 
-    ``ground``: the task is followed by the KG types its words name (``grounding.grounded_task``, the
-    subgraph's names resolving ambiguous words): ``task: put the keys on the couch objects: KeyChain Sofa``.
+    The task as given; ``deder_task.grounding.reasoner_input`` follows it by the KG types its words name
+    (``ReasonerConfig.ground_task``).
     """
-    if ground:
-        from deder_msgs_py.grounding import grounded_task
-
-        task = grounded_task(task, sorted(subgraph_entities(subgraph)))
     return f"task: {task.strip()} graph: {subgraph}"
 
 
-def iterative_reasoner_input(task: str, subgraph: str, query: str, previous: Sequence[str], ground: bool = False) -> str:
+def iterative_reasoner_input(task: str, subgraph: str, query: str, previous: Sequence[str]) -> str:
     """Encoder text for the ``Iterative`` variant: slot i sees the query and the earlier rationales."""
     before = RATIONALE_SEP.join(previous)
-    return f"{reasoner_input(task, subgraph, ground)} query: {query} previous: {before}"
+    return f"{reasoner_input(task, subgraph)} query: {query} previous: {before}"
 
 
 def observation_inputs(task: str, observations: str) -> list[str]:

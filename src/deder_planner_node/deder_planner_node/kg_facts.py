@@ -1,6 +1,6 @@
 """The KG facts planner_node keeps for Φ_P, by (episode, step): the entity names a step's plan may use
 and the plans the KG affords (constrained decoding), the sub-goals the retrieved triples show done (End's
-affordance, ``deder_msgs_py.subgoals``), and the plans the no-progress guard avoids. Plain logic, no rclpy.
+affordance, ``deder_task.goal_affordance``), and the plans the no-progress guard avoids. Plain logic, no rclpy.
 
 kg_node publishes a step's KG before the reasoner even starts on it, so the facts normally wait here for
 the step's rationales; a short wait covers a slow hop.
@@ -13,7 +13,7 @@ from collections import OrderedDict
 
 from deder_msgs_py.prompts import subgraph_entities
 from deder_msgs_py.schemas import KnowledgeGraph
-from deder_msgs_py.subgoals import achieved_subgoals
+from deder_task.end_checks import achieved_subgoals
 
 KG_FACTS_CACHE = 64  # steps of KG facts (entity set, avoided plans, afforded plans) kept for Φ_P
 

@@ -14,13 +14,13 @@ import sys
 import time
 
 from deder_msgs_py.schemas import PayloadError
-from deder_msgs_py.subgoals import goal_afford
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.managed_node import ManagedPolicyNode
 from deder_ros_common.param_spec import ParamSpec
 from deder_ros_common.qos import qos_profile
 from deder_ros_common.subscriptions import subscribe_tasks
+from deder_task.goal_affordance import goal_afford
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from std_msgs.msg import String
 

@@ -44,7 +44,7 @@ class ReasonerConfig:
     contrastive_weight: float = 0.1
     """Weight of L_Con against L_Rtn in the reasoning-policy objective."""
     ground_task: bool = False
-    """Follow the task in Φ_R's input by the KG types its words name (``deder_msgs_py.grounding``; not in
+    """Follow the task in Φ_R's input by the KG types its words name (``deder_task.grounding``; not in
     the paper). False for checkpoints written before the switch existed."""
     rationale_weights: tuple[float, ...] | None = None
     """Per-rationale weights w_i of L_Rtn in QUERIES order (None: the paper's unweighted sum). Not in the

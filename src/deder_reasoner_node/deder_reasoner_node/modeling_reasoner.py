@@ -12,9 +12,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import torch
-from deder_msgs_py.prompts import QUERIES, iterative_reasoner_input, reasoner_input
+from deder_msgs_py.prompts import QUERIES
 from deder_pretrained.likelihood import IGNORE_INDEX, sequence_log_likelihood
 from deder_pretrained.policy import PretrainedPolicy
+from deder_task.grounding import iterative_reasoner_input, reasoner_input
 from torch import nn
 from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 

@@ -58,7 +58,7 @@ def goal_text(task: Task) -> str:
     """The goal in ALFWorld's templated words: the task description when it is one of its goal's templates,
     else the goal's first template. A human instruction (``Move two credit cards to the seat of a chair``)
     gets the goal it stands for (``put two creditcard in armchair``), so the goal rationale says what is to
-    be done in the same words for every task, and the run-time goal rules (``deder_msgs_py.subgoals``) can
+    be done in the same words for every task, and the run-time goal rules (``deder_task``) can
     read it whoever wrote the task."""
     own = task.description.strip().rstrip(".")
     templates = {describe_goal(task.goal, v).rstrip(".") for v in range(template_count(task.goal))}

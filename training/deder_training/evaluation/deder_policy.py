@@ -21,9 +21,11 @@ from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, observation_inputs, subgraph_entities
 from deder_msgs_py.schemas import MAX_TEXT_CHARS
-from deder_msgs_py.subgoals import achieved_subgoals, goal_afford, instruction_goal
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
+from deder_task.end_checks import achieved_subgoals
+from deder_task.goal_affordance import goal_afford
+from deder_task.goal_grounding import instruction_goal
 
 Triple = Sequence[str]
 
@@ -36,7 +38,7 @@ class Retrieved:
     entities: frozenset[str]
     avoid: frozenset[str] = frozenset()  # plans that just made no progress (EpisodeKG.futile)
     afford: frozenset[str] | None = None  # the plans the KG affords now (EpisodeKG.affordable_plans); None: any
-    achieved: frozenset[str] | None = None  # sub-goals the subgraph shows done (subgoals.achieved_subgoals); None: no End check
+    achieved: frozenset[str] | None = None  # sub-goals the subgraph shows done (end_checks.achieved_subgoals); None: no End check
     task: str = ""  # the task the KG goes on under (EpisodeKG.task: a lamp or receptacle grounded on the room); "": the policy's
 
 
@@ -66,7 +68,7 @@ def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities:
                    achieved: Collection[str] | None = None, task: str | None = None) -> str:  # fmt: skip
     """Φ_P: the plan string (grammar-constrained to ``entities`` when given, and then to the plans in
     ``afford`` when given that fit the goal: ``task`` when it is a goal template, else Φ_R's goal
-    rationale; no ``End`` before ``achieved`` shows it done, ``deder_msgs_py.subgoals.goal_afford``;
+    rationale; no ``End`` before ``achieved`` shows it done, ``deder_task.goal_affordance.goal_afford``;
     ``avoid``: the guard's)."""
     return planner.generate(list(rationales), entities, avoid, afford=goal_afford(afford, rationales, achieved, task))
 
@@ -136,7 +138,7 @@ class DederPolicy:
         # grammatical plan over the KG's objects, the decoding of before session 15.
         self.afford = afford
         # A human instruction is read as the templated goal Φ_R's first goal rationale grounds to
-        # (subgoals.instruction_goal), and the episode goes on with that goal as its task (not in the paper;
+        # (goal_grounding.instruction_goal), and the episode goes on with that goal as its task (not in the paper;
         # kg_node's translate_goal, StepServer.first_plan, does the same). False: the instruction throughout.
         self.translate_goal = translate_goal
         self.task = ""

@@ -287,7 +287,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
     resuming = run_dir is not None and (run_dir / "checkpoints" / "last").exists()
     if (config.copy_pretrain_steps and init is None and not resuming
             and not getattr(policy.backbone, "deder_pretrained", False)):
-        from deder_msgs_py.prompts import reasoner_input
+        from deder_task.grounding import reasoner_input
 
         from deder_training.learning.pretrain import pretrain_copy
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
-from deder_msgs_py.prompts import PLAN_MARKER, QUERIES, RATIONALE_SEP, planner_input, reasoner_input
+from deder_msgs_py.prompts import PLAN_MARKER, QUERIES, RATIONALE_SEP, planner_input
+from deder_task.grounding import reasoner_input
 from tokenizers import Regex, Tokenizer, decoders, models, pre_tokenizers, trainers
 from transformers import PreTrainedTokenizerFast
 

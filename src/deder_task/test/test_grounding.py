@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
-from deder_msgs_py.grounding import ground_task, grounded_task, named_objects
+from deder_task.grounding import ground_task, grounded_task, iterative_reasoner_input, named_objects, reasoner_input
 
 from deder_msgs_py import prompts
 
@@ -41,10 +41,11 @@ def test_a_type_only_the_subgraph_knows_is_grounded() -> None:
 def test_reasoner_input_grounds_only_when_asked() -> None:
     g = prompts.format_subgraph([("KeyChain", "On", "Sofa"), ("agent", "At", "Sofa")])
     assert prompts.reasoner_input("put the keys on the couch", g) == f"task: put the keys on the couch graph: {g}"
-    assert prompts.reasoner_input("put the keys on the couch", g, ground=True) == (
+    assert reasoner_input("put the keys on the couch", g) == prompts.reasoner_input("put the keys on the couch", g)
+    assert reasoner_input("put the keys on the couch", g, ground=True) == (
         f"task: put the keys on the couch objects: KeyChain Sofa graph: {g}")
     assert grounded_task("walk forward") == "walk forward objects:"
-    it = prompts.iterative_reasoner_input("put the keys on the couch", g, prompts.QUERIES[0], [], ground=True)
+    it = iterative_reasoner_input("put the keys on the couch", g, prompts.QUERIES[0], [], ground=True)
     assert it.startswith("task: put the keys on the couch objects: KeyChain Sofa graph: ")
 
 
@@ -78,7 +79,7 @@ def test_named_objects_leave_out_static_receptacles_and_lamps(task: str, objects
 
 def test_the_embedded_static_receptacles_are_the_wheels() -> None:
     constants = pytest.importorskip("alfworld.gen.constants")
-    from deder_msgs_py import grounding
+    from deder_task import grounding
 
     assert set(grounding._STATIC_RECEPTACLES) == set(constants.STATIC_RECEPTACLES)
     assert grounding.static_receptacles() == frozenset(constants.STATIC_RECEPTACLES)

@@ -23,6 +23,8 @@ import functools
 import re
 from collections.abc import Iterable, Sequence
 
+from deder_msgs_py import prompts
+
 # everyday words -> the ALFRED types they name (candidates in order of how often annotators meant them)
 ALIASES: dict[str, tuple[str, ...]] = {
     "table": ("DiningTable", "SideTable", "CoffeeTable", "Desk"),
@@ -172,3 +174,22 @@ def ground_phrases(task: str, present: Iterable[str] = ()) -> list[tuple[int, in
 def grounded_task(task: str, present: Sequence[str] = ()) -> str:
     """``task`` followed by the types it names: ``put the keys on the couch objects: KeyChain Sofa``."""
     return f"{task.strip()} objects: {' '.join(ground_task(task, present))}".rstrip()
+
+
+def reasoner_input(task: str, subgraph: str, ground: bool = False) -> str:
+    """Encoder text of Φ_R for one step (``deder_msgs_py.prompts.reasoner_input``).
+
+    ``ground``: the task is followed by the KG types its words name (``grounded_task``, the subgraph's
+    names resolving ambiguous words): ``task: put the keys on the couch objects: KeyChain Sofa``.
+    """
+    if ground:
+        task = grounded_task(task, sorted(prompts.subgraph_entities(subgraph)))
+    return prompts.reasoner_input(task, subgraph)
+
+
+def iterative_reasoner_input(task: str, subgraph: str, query: str, previous: Sequence[str], ground: bool = False) -> str:
+    """Encoder text for the ``Iterative`` variant (``deder_msgs_py.prompts.iterative_reasoner_input``), its
+    task grounded as in ``reasoner_input`` when ``ground``."""
+    if ground:
+        task = grounded_task(task, sorted(prompts.subgraph_entities(subgraph)))
+    return prompts.iterative_reasoner_input(task, subgraph, query, previous)

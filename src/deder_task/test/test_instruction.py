@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
-from deder_msgs_py.instruction import (
+from deder_task.instruction import (
     destinations,
     said_state,
     said_target,

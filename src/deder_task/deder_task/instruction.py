@@ -1,10 +1,10 @@
 """What a human instruction's words say about its goal: the state asked for, the receptacle the object
 goes to, a count of two, a slice. Plain logic over ``grounding``'s words, no model.
 
-Φ_R translates an instruction into one of ALFWorld's goal templates (``subgoals``), and a small Φ_R gets
+Φ_R translates an instruction into one of ALFWorld's goal templates (``goal_templates``), and a small Φ_R gets
 the slots of that template wrong more often than the words themselves leave any doubt about:
 ``Put a cold egg in the microwave`` written as ``put a hot egg in microwave``. These readers give each slot
-only when the words are plain about it and None otherwise, so ``subgoals.ground_goal`` corrects Φ_R's
+only when the words are plain about it and None otherwise, so ``goal_grounding.ground_goal`` corrects Φ_R's
 goal where they speak and keeps it where they do not (not in the paper; our extension).
 
 The word lists were chosen by counting, over the human annotations of ALFRED's train trials, the words
@@ -15,7 +15,7 @@ a hot goal; ``chilled``, ``cold`` for a cool one; ``rinsed``, ``washed``, ``wet`
 
 from __future__ import annotations
 
-from deder_msgs_py.grounding import ALIASES, MOVABLE_RECEPTACLES, ground_phrases, static_receptacles, task_words
+from deder_task.grounding import ALIASES, MOVABLE_RECEPTACLES, ground_phrases, static_receptacles, task_words
 
 STATE_WORDS: dict[str, frozenset[str]] = {
     "hot": frozenset({"heat", "heated", "heating", "heats", "hot", "warm", "warmed", "warming", "cook", "cooked",
