@@ -87,7 +87,7 @@ def test_a_corrupt_last_checkpoint_falls_back_to_the_newest_intact_one(rows, tmp
     weights = ckpts / "000004" / "pretrained_model" / "model.safetensors"
     weights.write_bytes(weights.read_bytes()[:100])  # a save cut short
     (ckpts / "000004" / "pretrained_model" / ".tmp_killed_save").write_text("half")
-    with caplog.at_level(logging.WARNING, logger="deder_training.learning.distill"):
+    with caplog.at_level(logging.WARNING, logger="deder_training.learning.distill_checkpoints"):
         resumed = train_reasoning_policy(rows, _config(output_dir=str(tmp_path / "b"), **steps))
     assert "resuming from checkpoint 000002" in caplog.text and "000004" in caplog.text
     for (name, a), (_, b) in zip(straight.state_dict().items(), resumed.state_dict().items(), strict=True):

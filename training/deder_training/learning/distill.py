@@ -1,9 +1,10 @@
 """Policy distillation (paper Algorithm 1): Φ_R with L_Rtn + L_Con, then Φ_P with L_Plan on Φ_R's output.
 
-Checkpoints follow lerobot: ``<out>/<reasoner|planner>/checkpoints/<step>/{pretrained_model,
-training_state}`` plus a ``last`` link; calling the same function again with the same output directory
-resumes from ``last`` (and refuses if the data changed). Batches are drawn from ``Random(seed, step)``,
-so a resumed run sees exactly the batches an uninterrupted one would. Metrics go to ``metrics.json``.
+Checkpoints follow lerobot (``distill_checkpoints``): ``<out>/<reasoner|planner>/checkpoints/<step>/
+{pretrained_model, training_state}`` plus a ``last`` link; calling the same function again with the same
+output directory resumes from ``last`` (and refuses if the data changed). Batches are drawn from
+``Random(seed, step)``, so a resumed run sees exactly the batches an uninterrupted one would. Metrics go to
+``metrics.json``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ import json
 import logging
 import random
 from collections.abc import Sequence
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +24,8 @@ from deder_reasoner_node.losses import contrastive_loss, rationale_loss, slot_em
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
 from tqdm.auto import tqdm
 
-from deder_pretrained import checkpoint as ckpt
 from deder_training.learning import training_state, workers
+from deder_training.learning.distill_checkpoints import config_json, distill_run_dir, resume_checkpoint, save_checkpoint
 from deder_training.learning.distill_config import LR_SCHEDULES, PLANNER_ONLY, RESULT_NEUTRAL, DistillConfig  # noqa: F401 - re-exported: the loops' settings
 from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
 from deder_training.learning.tokenization import tokenizer_from_records
@@ -34,22 +34,9 @@ log = logging.getLogger(__name__)
 Record = dict[str, Any]
 
 
-def resolve_device(name: str) -> torch.device:
-    """``torch.device(name)``, with a clear error for a malformed name or a CUDA device that is absent."""
-    try:
-        device = torch.device(name)
-    except (RuntimeError, TypeError) as err:
-        raise ValueError(f"device must be a torch device such as cpu or cuda, got {name!r}") from err
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {name!r}: this torch build sees no CUDA device (torch.cuda.is_available() is False)")
-    if device.type not in ("cpu", "cuda"):
-        raise ValueError(f"device must be cpu or cuda[:N], got {name!r}")
-    return device
-
-
 def _worker_device(config: DistillConfig, team: workers.Workers | None = None) -> torch.device:
     """This worker's device for ``config.device`` (GPU ``local_rank`` with several CUDA workers)."""
-    return (team or workers.current(config.device)).device(str(resolve_device(config.device)))
+    return (team or workers.current(config.device)).device(str(workers.resolve_device(config.device)))
 
 
 def records_hash(records: Sequence[Record]) -> str:
@@ -95,65 +82,6 @@ def contrastive_triplets(records: Sequence[Record], anchors: Sequence[int], rng:
     return out
 
 
-def _run_dir(config: DistillConfig, name: str) -> Path | None:
-    return None if config.output_dir is None else Path(config.output_dir) / name
-
-
-def _save(run_dir: Path | None, policy, optimizer, step: int, config: DistillConfig, data: dict, metrics: list) -> None:
-    """checkpoints/<step>/{pretrained_model, training_state} + last link + metrics.json."""
-    if run_dir is None:
-        return
-    step_dir = run_dir / "checkpoints" / f"{step:06d}"
-    policy.save_pretrained(step_dir / "pretrained_model", _config_json(config), data)
-    training_state.save_training_state(step_dir / "training_state", optimizer, step, {"metrics": metrics})
-    last = run_dir / "checkpoints" / "last"
-    tmp = last.with_name("last.tmp")
-    tmp.unlink(missing_ok=True)
-    tmp.symlink_to(step_dir.name)
-    tmp.replace(last)  # atomic: a crash never leaves a dangling `last`
-    ckpt.write_json(run_dir / "metrics.json", metrics)
-
-
-def _config_json(config: DistillConfig) -> dict[str, Any]:
-    return asdict(config)
-
-
-def _resume(run_dir: Path | None, loader, data: dict) -> tuple[Any, int, list, Path | None]:
-    """(policy, step, metrics, training_state dir) from the newest intact checkpoint, or (None, 0, [], None).
-
-    ``last`` first; when it is corrupt (a hash mismatch, a truncated file), the newest older step that
-    loads is used instead, with a warning naming both, so one damaged save never blocks every rerun.
-    """
-    if run_dir is None or not (run_dir / "checkpoints").is_dir():
-        return None, 0, [], None
-    root = run_dir / "checkpoints"
-    last = root / "last"
-    newest_first = sorted((d.resolve() for d in root.iterdir() if d.is_dir() and d.name.isdigit()),
-                          key=lambda d: int(d.name), reverse=True)
-    candidates = list(dict.fromkeys(([last.resolve()] if last.exists() else []) + newest_first))
-    if not candidates:
-        return None, 0, [], None
-    failures = []
-    for step_dir in candidates:
-        try:
-            policy = loader(step_dir / "pretrained_model")
-            meta = ckpt.read_json(step_dir / "training_state" / "training_state.json")
-            step = int(meta["step"])
-            ckpt.load_tensors(step_dir / "training_state" / "optimizer_state.safetensors")  # readable too
-        except (ckpt.CheckpointError, OSError, KeyError, TypeError, ValueError) as err:
-            failures.append(f"{step_dir.name}: {err}")
-            log.warning("checkpoint %s cannot be resumed from (%s); trying an older one", step_dir, err)
-            continue
-        stored = ckpt.read_json(step_dir / "pretrained_model" / "data_hashes.json")
-        if stored != data:
-            raise ckpt.CheckpointError(f"{step_dir}: trained on other data {stored}, now given {data}; use a new output_dir")
-        if failures:
-            log.warning("resuming from checkpoint %s: the newer ones are corrupt (%s)", step_dir.name, "; ".join(failures))
-        return policy, step, list(meta.get("metrics", [])), step_dir / "training_state"
-    raise ckpt.CheckpointError(f"{root}: no checkpoint can be resumed from ({'; '.join(failures)}); "
-                               "delete the folder to train from the start")
-
-
 def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data: dict, loss_fn, desc: str):
     """The shared optimisation loop: resume, AdamW, clip, log, checkpoint.
 
@@ -164,7 +92,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
     the whole batch in one part.
     """
     team = workers.current(config.device)
-    resumed, start, metrics, state_dir = _resume(run_dir, type(policy).from_pretrained, data)
+    resumed, start, metrics, state_dir = resume_checkpoint(run_dir, type(policy).from_pretrained, data)
     if resumed is not None:
         policy = resumed.train()
         if team.main:
@@ -199,7 +127,7 @@ def _loop(policy, steps: int, config: DistillConfig, run_dir: Path | None, data:
         if step == 0 or (step + 1) % config.log_every == 0:
             metrics.append({"step": step + 1, **values})
         if team.main and ((step + 1) % config.save_every == 0 or step + 1 == steps):
-            _save(run_dir, policy, optimizer, step + 1, config, data, metrics)
+            save_checkpoint(run_dir, policy, optimizer, step + 1, config, data, metrics)
     return policy.cpu().eval(), metrics
 
 
@@ -283,7 +211,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
         policy = build_reasoning_policy(config.size, tokenizer, config.reasoner, config.seed, config.pretrained_t5)
     data = {"records_sha256": records_hash(records), "n_records": str(len(records))}
     n = len(records)
-    run_dir = _run_dir(config, "reasoner")
+    run_dir = distill_run_dir(config, "reasoner")
     resuming = run_dir is not None and (run_dir / "checkpoints" / "last").exists()
     if (config.copy_pretrain_steps and init is None and not resuming
             and not getattr(policy.backbone, "deder_pretrained", False)):
@@ -305,7 +233,7 @@ def train_reasoning_policy(records: Sequence[Record], config: DistillConfig, tok
 
     policy, metrics = _loop(policy, config.reasoner_steps, config, run_dir, data, loss_fn, "Φ_R")
     policy.metrics = metrics
-    policy.provenance = (_config_json(config), data)  # what save_pretrained of the final policy records
+    policy.provenance = (config_json(config), data)  # what save_pretrained of the final policy records
     return policy
 
 
@@ -366,7 +294,7 @@ def train_planning_policy(records: Sequence[Record], reasoner: ReasoningPolicy, 
         loss = p.plan_loss([rationales[b] for b in mine], [plans[b] for b in mine])
         return {"loss": loss * (len(mine) / len(batch))}  # this part's share of the batch mean
 
-    policy, metrics = _loop(policy, config.planner_steps, config, _run_dir(config, "planner"), data, loss_fn, "Φ_P")
+    policy, metrics = _loop(policy, config.planner_steps, config, distill_run_dir(config, "planner"), data, loss_fn, "Φ_P")
     policy.metrics = metrics
-    policy.provenance = (_config_json(config), data)  # what save_pretrained of the final policy records
+    policy.provenance = (config_json(config), data)  # what save_pretrained of the final policy records
     return policy

@@ -127,7 +127,7 @@ def check_device(name: str) -> None:
     """A clear error for a device that is not ``cpu`` or an available ``cuda[:N]`` (torch is imported only
     for a device other than the plain CPU)."""
     if name != "cpu":
-        from deder_training.learning.distill import resolve_device
+        from deder_training.learning.workers import resolve_device
 
         resolve_device(name)
 

@@ -29,6 +29,19 @@ def launched_world_size() -> int:
     return int(os.environ.get("WORLD_SIZE", "1"))
 
 
+def resolve_device(name: str) -> torch.device:
+    """``torch.device(name)``, with a clear error for a malformed name or a CUDA device that is absent."""
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device must be a torch device such as cpu or cuda, got {name!r}") from err
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r}: this torch build sees no CUDA device (torch.cuda.is_available() is False)")
+    if device.type not in ("cpu", "cuda"):
+        raise ValueError(f"device must be cpu or cuda[:N], got {name!r}")
+    return device
+
+
 @dataclass(frozen=True)
 class Workers:
     """This process's place among the data-parallel workers."""
