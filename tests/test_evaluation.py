@@ -8,12 +8,12 @@ import pytest
 
 from deder_training.data.categories import build_and_save, load_categories
 from deder_training.data.expert_dataset import build_expert_dataset
+from deder_training.evaluation.episodes import run_episode
 from deder_training.evaluation.harness import (
     evaluate,
     evaluate_categories,
     make_policy_factory,
     register_policy,
-    run_episode,
 )
 from deder_training.evaluation.policies import ExpertPolicy, Policy, RandomPolicy
 

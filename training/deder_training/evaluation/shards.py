@@ -16,7 +16,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from deder_training.evaluation.harness import EpisodeResult, play_jobs, summarize, write_report
+from deder_training.evaluation.episodes import EpisodeResult, play_jobs, summarize, write_report
 from deder_training.evaluation.policies import PolicyFactory
 from deder_training.sim.task import Task
 
