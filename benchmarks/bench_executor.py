@@ -72,7 +72,7 @@ def run_chain(kind: str, hops: int, messages: int, payload_bytes: int, domain: i
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
 
-    from deder_training.ros.graph import ros_env
+    from deder_training.ros.graph_client import ros_env
 
     env = {**os.environ, **ros_env(domain)}
     relays = [subprocess.Popen([sys.executable, "-c", RELAY, kind, f"/bench/hop{i}", f"/bench/hop{i + 1}"], env=env,

@@ -78,7 +78,7 @@ def stack_rss_mb(procs: dict) -> dict[str, float]:
 def through_stack(checkpoint: Path, episodes: list, single: bool, flood_hz: float, flood_s: float) -> dict:
     """Lockstep latency, flood throughput and RSS of one bring-up."""
     from deder_training.ros.bringup import Bringup, stack_overrides
-    from deder_training.ros.graph import StackClient, ros_env
+    from deder_training.ros.graph_client import StackClient, ros_env
 
     domain = random.randint(101, 232)
     scratch = Path(tempfile.mkdtemp(prefix="bench-ros-"))
@@ -143,7 +143,7 @@ def rclpy_round_trip_ms(n: int = 100) -> list[float]:
 
     from std_msgs.msg import String
 
-    from deder_training.ros.graph import StackClient, ros_env, wait_until
+    from deder_training.ros.graph_client import StackClient, ros_env, wait_until
 
     domain = random.randint(101, 232)
     echo = subprocess.Popen([sys.executable, "-c", ECHO_NODE], env=ros_env(domain))

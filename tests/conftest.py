@@ -25,7 +25,7 @@ import requests  # noqa: E402
 def smollm2_lm():
     """SmolLM2-135M-Instruct in process (``compare.lm.LocalLM``), loaded once per test session: the same
     object the language-planner rows of ``deder compare`` use in this process (``LMSettings().load()``)."""
-    from deder_training.compare.harness import LMSettings
+    from deder_training.compare.row_harness import LMSettings
 
     return LMSettings().load()
 

@@ -60,7 +60,7 @@ def test_eval_and_up_on_a_missing_path_end_in_one_error_line(tmp_path):
 def test_pipeline_preset_long_sets_an_aggregation_round_and_explicit_flags_win():
     import argparse
 
-    from deder_training.commands import pipeline as command
+    from deder_training.commands import pipeline_command as command
     from deder_training.pipeline import PRESETS, PipelineConfig
 
     parser = argparse.ArgumentParser()
@@ -87,7 +87,7 @@ def test_pipeline_preset_long_sets_an_aggregation_round_and_explicit_flags_win()
 def test_pipeline_passes_the_openai_teacher_flags_and_environment_through(monkeypatch):
     from deder_training.pipeline import PipelineConfig, build_stages
     from deder_training.teachers import make_teacher
-    from deder_training.teachers.config import TeacherConfig
+    from deder_training.teachers.teacher_config import TeacherConfig
 
     monkeypatch.setenv("OPENAI_MODEL", "served-from-env")
     monkeypatch.setenv("OPENAI_BASE_URL", "http://127.0.0.1:9/v1")

@@ -10,8 +10,8 @@ import pytest
 import torch
 from deder_msgs_py.prompts import QUERY_NAMES
 
-from deder_training.commands.compare import base_config, parse_overrides
-from deder_training.compare import harness, methods, tables
+from deder_training.commands.compare_command import base_config, parse_overrides
+from deder_training.compare import methods, row_harness, tables
 from deder_training.evaluation.rationale_views import RationaleView
 
 TINY = {"data.n_trajectories": 4, "max_steps": 4, "threads": 1, "kg.encoder": "lexical",
@@ -60,8 +60,8 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     elsewhere = {"zsp", "llm-planner"}
     rows = [m for m in methods.select(["deder", *methods.BASELINES], ["all"]) if m.name not in elsewhere]
     logs: list[str] = []
-    lm = harness.LMSettings(limit=1)  # SmolLM2 plays one task per category
-    done = harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm)
+    lm = row_harness.LMSettings(limit=1)  # SmolLM2 plays one task per category
+    done = row_harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm)
     assert set(done) == {name for name, m in methods.METHODS.items() if not m.teachers} - elsewhere
     from deder_training.data.categories import load_categories
     from deder_training.evaluation.harness import category_hash, spread_subset
@@ -116,13 +116,13 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     assert written["png"].stat().st_size > 0
     # A rerun recomputes nothing; a changed recipe for one row recomputes that row and the rows it feeds.
     again: list[str] = []
-    harness.run_rows(rows, base, out, timing_tasks=1, log=again.append, lm=lm)
+    row_harness.run_rows(rows, base, out, timing_tasks=1, log=again.append, lm=lm)
     assert sum("finished already" in line for line in again) == len(rows)
     changed = [m for m in rows if m.name in ("no-lcon", "omit-goal")]
     changed[0] = methods.Method("no-lcon", "− L_Con", ("table3",), {"train.reasoner.contrastive_weight": 0.0,
                                                                       "train.reasoner_steps": 3})
     third: list[str] = []
-    harness.run_rows([methods.METHODS["deder"], *changed], base, out, timing_tasks=1, log=third.append, lm=lm)
+    row_harness.run_rows([methods.METHODS["deder"], *changed], base, out, timing_tasks=1, log=third.append, lm=lm)
     assert [line.split(":")[0] for line in third if line.startswith("[compare]") and "running ->" in line] == [
         "[compare] no-lcon"]
 
@@ -138,7 +138,7 @@ def test_end2end_overfits_a_three_task_set(tmp_path) -> None:
     recipe = {**TINY, "data.n_trajectories": 3, "max_steps": 30, "train.planner_steps": 200, "train.planner_batch_size": 16,
               "eval.category_sizes": {"train": 3, "seen": 1, "unseen_spatial": 1, "unseen_environment": 1}}
     row = methods.METHODS["end2end"]
-    done = harness.run_rows([row], base_config("default", recipe, [0]), tmp_path, timing_tasks=1)
+    done = row_harness.run_rows([row], base_config("default", recipe, [0]), tmp_path, timing_tasks=1)
     assert done["end2end"]["results"]["train"]["sr_mean"] >= 66.0, done["end2end"]["results"]["train"]
     factory = make_policy_factory(str(tmp_path / "rows" / "end2end" / "seed0" / "policy"), constrained=True)
     tasks = load_categories(tmp_path / "rows" / "end2end" / "categories")["train"]
@@ -170,8 +170,8 @@ def test_rows_play_alfworld_games_once_without_retraining(tmp_path) -> None:
     under each paper table; a rerun plays nothing, another description plays only the games again."""
     import shutil
 
-    from deder_training.compare.games import GamesSettings
-    from deder_training.evaluation.games import evaluate_games
+    from deder_training.compare.row_games import GamesSettings
+    from deder_training.evaluation.games_eval import evaluate_games
     from deder_training.evaluation.harness import checkpoints_factory
     from deder_training.evaluation.rationale_views import RationaleView
     from deder_training.sim.alfworld_games import load_split
@@ -186,16 +186,16 @@ def test_rows_play_alfworld_games_once_without_retraining(tmp_path) -> None:
     base = base_config("default", TINY, [0])
     rows = methods.select(["deder", "saycan", "first-1"], [])
     settings = GamesSettings((str(split),), ("human",), max_steps=4)
-    lm = harness.LMSettings(limit=1)
+    lm = row_harness.LMSettings(limit=1)
     logs: list[str] = []
-    done = harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm, games=settings)
+    done = row_harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm, games=settings)
     name = "valid_seen (human)"
     for row, expected in (("deder", n_games), ("first-1", n_games), ("saycan", 1)):
         played = done[row]["games"]["valid_seen"]
         assert played["results"][name]["n_tasks"] == expected and played["n_games"] == expected, row
         assert json.loads((out / "rows" / row / "row.json").read_text())["games"] == done[row]["games"]
     # The view row played deder's policy with its view: the same figures as evaluate_games gives it.
-    parts = harness._policy_parts(harness.row_config(methods.METHODS["deder"], base, out))
+    parts = row_harness._policy_parts(row_harness.row_config(methods.METHODS["deder"], base, out))
     for row, view in (("deder", None), ("first-1", RationaleView(first=1))):
         factory = checkpoints_factory(parts, base.kg, constrained=True, view=view)
         direct = evaluate_games(factory, split, tmp_path / f"direct-{row}", ("human",), (0,), 4)["results"][name]
@@ -208,13 +208,13 @@ def test_rows_play_alfworld_games_once_without_retraining(tmp_path) -> None:
     # the games of every row, and retrain nothing.
     again: list[str] = []
     workers = base_config("default", {**TINY, "eval.workers": 2}, [0])
-    harness.run_rows(rows, workers, out, timing_tasks=1, log=again.append, lm=lm, games=settings)
+    row_harness.run_rows(rows, workers, out, timing_tasks=1, log=again.append, lm=lm, games=settings)
     assert sum("finished already, skipping" in line for line in again) == 3
     assert sum("games valid_seen finished already" in line for line in again) == 3
     assert not any("playing" in line or "running ->" in line for line in again)
     both = GamesSettings((str(split),), ("templated", "human"), max_steps=4)
     third: list[str] = []
-    redone = harness.run_rows(rows, base, out, timing_tasks=1, log=third.append, lm=lm, games=both)
+    redone = row_harness.run_rows(rows, base, out, timing_tasks=1, log=third.append, lm=lm, games=both)
     assert sum("playing the valid_seen games" in line for line in third) == 3
     assert not any("running ->" in line for line in third)
     assert set(redone["deder"]["games"]["valid_seen"]["results"]) == {"valid_seen (templated)", name}
@@ -222,7 +222,7 @@ def test_rows_play_alfworld_games_once_without_retraining(tmp_path) -> None:
 
 
 def test_games_settings_refuse_a_bad_split_before_any_row_runs(tmp_path) -> None:
-    from deder_training.compare.games import GamesSettings
+    from deder_training.compare.row_games import GamesSettings
 
     with pytest.raises(ValueError, match="not a folder of ALFWorld games"):
         GamesSettings((str(tmp_path / "nowhere"),)).check()

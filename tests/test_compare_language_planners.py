@@ -9,8 +9,8 @@ import pytest
 import torch
 from test_compare import TINY
 
-from deder_training.commands.compare import base_config
-from deder_training.compare import harness, methods, tables
+from deder_training.commands.compare_command import base_config
+from deder_training.compare import methods, row_harness, tables
 
 
 @pytest.mark.slow
@@ -22,8 +22,8 @@ def test_zsp_and_llm_planner_rows_run_on_a_tiny_budget(tmp_path) -> None:
     rows = methods.select(["zsp", "llm-planner"], [])
     assert [m.name for m in rows] == ["deder", "zsp", "llm-planner"]  # they play deder's tasks
     recipe = {**TINY, "max_steps": 1}  # an LM step costs seconds here: one step per episode
-    done = harness.run_rows(rows, base_config("default", recipe, [0]), tmp_path, timing_tasks=1,
-                            lm=harness.LMSettings(limit=1))
+    done = row_harness.run_rows(rows, base_config("default", recipe, [0]), tmp_path, timing_tasks=1,
+                                lm=row_harness.LMSettings(limit=1))
     deder_tasks = load_categories(tmp_path / "rows" / "deder" / "categories")
     for name in ("zsp", "llm-planner"):
         row = done[name]

@@ -40,7 +40,7 @@ def test_flags_take_type_default_and_help_from_the_dataclass() -> None:
 def test_every_pipeline_config_field_has_a_flag() -> None:
     """A PipelineConfig field, nested ones included, without a way in from `deder pipeline` is a bug (the
     CLI is generated from the dataclasses; the few fields it parses itself or leaves out are named)."""
-    from deder_training.commands import pipeline as command
+    from deder_training.commands import pipeline_command as command
     from deder_training.pipeline import PipelineConfig
 
     def leaves(obj, prefix=""):
@@ -65,7 +65,7 @@ def test_every_pipeline_config_field_has_a_flag() -> None:
 
 def test_nested_flags_build_the_nested_config() -> None:
     """Dotted flags land in their sub-config, which checks its values; the rest keep their defaults."""
-    from deder_training.commands import pipeline as command
+    from deder_training.commands import pipeline_command as command
     from deder_training.config_cli import with_values
     from deder_training.pipeline import PipelineConfig
 

@@ -13,9 +13,9 @@ import torch
 from test_rationales_data import fixture_rows, write_rows
 
 from deder_training.rationales import build_rationale_dataset
-from deder_training.rationales.config import RationaleConfig
 from deder_training.rationales.construction import perturbed_plans
 from deder_training.rationales.queries import query_messages, transition_text
+from deder_training.rationales.rationale_config import RationaleConfig
 from deder_training.rationales.seed_examples import SEED_EXAMPLES
 from deder_training.teachers import Teacher, TeacherReply, TeacherRequest, make_teacher
 
@@ -211,12 +211,12 @@ def test_counterfactual_rows_train_the_planner_only(tmp_path) -> None:
 def test_the_construction_rows_refuse_the_oracle(tmp_path) -> None:
     from test_compare import TINY
 
-    from deder_training.commands.compare import base_config
-    from deder_training.compare import harness, methods
+    from deder_training.commands.compare_command import base_config
+    from deder_training.compare import methods, row_harness
 
     for name in ("few-shot", "scotd", "scott"):
         with pytest.raises(ValueError, match="--set teacher.kind=local"):
-            harness.run_rows(methods.select([name], []), base_config("default", TINY, [0]), tmp_path)
+            row_harness.run_rows(methods.select([name], []), base_config("default", TINY, [0]), tmp_path)
     with pytest.raises(ValueError, match=r"\['scott'\].*token log-probabilities"):
         methods.check_teacher(methods.select(["scotd", "scott"], []), "openai")
     assert "few-shot" not in methods.ABLATIONS and not {"scotd", "scott", "few-shot"} & set(methods.PLANNED)
@@ -228,8 +228,8 @@ def test_scotd_scott_and_few_shot_rows_run_end_to_end(tmp_path, smollm2, monkeyp
     loaded once for all of them) and a tiny training budget; each switch reaches the data it changes."""
     from test_compare import TINY
 
-    from deder_training.commands.compare import base_config
-    from deder_training.compare import harness, methods, tables
+    from deder_training.commands.compare_command import base_config
+    from deder_training.compare import methods, row_harness, tables
     from deder_training.rationales import build
 
     monkeypatch.setattr(build, "make_teacher", lambda config: smollm2)
@@ -243,7 +243,7 @@ def test_scotd_scott_and_few_shot_rows_run_end_to_end(tmp_path, smollm2, monkeyp
     }
     out = tmp_path / "cmp"
     rows = methods.select(["scotd", "scott"], ["few-shot"])
-    done = harness.run_rows(rows, base_config("default", recipe, [0]), out, timing_tasks=1, log=lambda _: None)
+    done = row_harness.run_rows(rows, base_config("default", recipe, [0]), out, timing_tasks=1, log=lambda _: None)
     assert set(done) == {"scotd", "scott", "few-shot"}
 
     def records(name):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.evaluation.games import evaluate_games, with_description
+from deder_training.evaluation.games_eval import evaluate_games, with_description
 from deder_training.evaluation.harness import make_policy_factory
 from deder_training.sim.alfworld_games import load_split
 

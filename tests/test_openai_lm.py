@@ -11,7 +11,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from deder_training.compare import harness, methods
+from deder_training.compare import methods, row_harness
 from deder_training.compare.openai_lm import LMError, OpenAILM, parse_spec
 
 PROMPT = "A household robot plans one step at a time.\nTask: put a cold apple in the fridge.\nNext plan:"
@@ -133,8 +133,8 @@ def test_an_endpoint_without_logprobs_is_refused_for_the_rows_that_score(served,
     served.logprobs = False
     for row in ("saycan", "zsp"):
         with pytest.raises(LMError, match=f"row '{row}' needs log-probabilities.*saycan, zsp score plans"):
-            harness.require_scores(methods.METHODS[row], lm)
-    harness.require_scores(methods.METHODS["llm-planner"], lm)  # it only generates
+            row_harness.require_scores(methods.METHODS[row], lm)
+    row_harness.require_scores(methods.METHODS["llm-planner"], lm)  # it only generates
     planner = LLMPlannerPolicy(lm, bank())
     episode = evaluate(lambda t, s: planner, tasks, seeds=[0], max_steps=2).episodes[0]
     assert episode.policy_errors == 0 and planner.replans >= 1

@@ -7,7 +7,7 @@ from deder_kg_node.graph import KGConfig
 from deder_task.goal_grounding import instruction_goal
 from deder_task.goal_templates import GOAL
 
-from deder_training.commands.eval import rule_config
+from deder_training.commands.eval_command import rule_config
 from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory
 
 ROOM = "You are in the middle of a room. Looking quickly around you, you see a countertop 1, a fridge 1, and a microwave 1."

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from ros_harness import build_tiny_checkpoint
 
-from deder_training.ros.graph import ros_env
+from deder_training.ros.graph_client import ros_env
 
 
 @pytest.fixture(scope="session")

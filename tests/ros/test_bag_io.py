@@ -34,7 +34,7 @@ from deder_training.ros.bag_io import (
     write_bag,
 )
 from deder_training.ros.bag_play import StepReport
-from deder_training.ros.graph import ros_env
+from deder_training.ros.graph_client import ros_env
 
 EPISODES = [
     BagEpisode("put a clean apple in fridge.", ["You are in the middle of a room.", "You arrive at loc 3."],
@@ -347,7 +347,7 @@ def test_the_graph_recorder_writes_send_times_not_receive_times(tmp_path: Path) 
     # the second waits in the queue, and with receive times it would be stamped after the hold.
     from std_msgs.msg import String
 
-    from deder_training.ros.graph import PrivateNode, wait_until
+    from deder_training.ros.graph_client import PrivateNode, wait_until
     from deder_training.ros.graph_recorder import GraphRecorder, message_time
 
     assert message_time({"source_timestamp": 1234}) == 1234

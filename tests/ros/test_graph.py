@@ -14,7 +14,7 @@ from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
-from deder_training.ros.graph import StackClient, ros_env
+from deder_training.ros.graph_client import StackClient, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 MAX_STEPS = 6
@@ -146,7 +146,7 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     bad = _bad_typed_messages(random.Random(0))
     pubs = {t: client.node.create_publisher(type(bad[t][0]), t, qos_profile(t))
             for t in (KG_TOPIC, RATIONALES_TOPIC, PLAN_INFO_TOPIC)}
-    from deder_training.ros.graph import wait_until
+    from deder_training.ros.graph_client import wait_until
 
     wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0, "node subscriptions")
     client.task_pub.publish(String(data="   "))  # empty task
@@ -231,7 +231,7 @@ def test_parameters_are_validated_at_run_time(stack) -> None:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    from deder_training.ros.graph import wait_until
+    from deder_training.ros.graph_client import wait_until
 
     _, client = stack
     srv = client.node.create_client(SetParameters, "/planner_node/set_parameters")
@@ -254,7 +254,7 @@ def test_a_default_qos_task_publisher_starts_an_episode_and_a_latched_one_starts
     and its task still starts exactly one episode."""
     from std_msgs.msg import String
 
-    from deder_training.ros.graph import wait_until
+    from deder_training.ros.graph_client import wait_until
     from deder_training.sim.env import AlfredEnv
 
     _, client = stack
@@ -284,7 +284,7 @@ def test_a_late_plan_reader_never_gets_the_previous_episodes_plan(stack, tasks) 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from deder_training.ros.graph import wait_until
+    from deder_training.ros.graph_client import wait_until
     from deder_training.sim.env import AlfredEnv
 
     _, client = stack
@@ -334,7 +334,7 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
 
     _, client = stack
     pub = client.node.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
-    from deder_training.ros.graph import wait_until
+    from deder_training.ros.graph_client import wait_until
 
     wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "reasoner subscription")
     kg = dict(triples=[("Agent", "At", "Fridge")], task="put a apple in fridge.")

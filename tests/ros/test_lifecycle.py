@@ -18,8 +18,8 @@ from ros_harness import NODE_MODULES
 from test_packaging import _LAUNCH, STACK_LAUNCH, prefix  # noqa: F401 - the colcon-style install fixture, for the launch test
 
 from deder_training.ros.bringup import Bringup, stack_overrides
-from deder_training.ros.graph import GraphTimeout, StackClient, wait_until
-from deder_training.ros.lifecycle import LifecycleClient, LifecycleError
+from deder_training.ros.graph_client import GraphTimeout, StackClient, wait_until
+from deder_training.ros.lifecycle_client import LifecycleClient, LifecycleError
 
 pytestmark = pytest.mark.ros
 
@@ -239,7 +239,7 @@ def test_stack_launch_file_shuts_down_when_a_configure_fails(prefix: Path, tiny_
     pytest.importorskip("launch_ros", reason="launch_ros comes with a ROS install, not from PyPI")
     import os
 
-    from deder_training.ros.graph import ros_env
+    from deder_training.ros.graph_client import ros_env
 
     policy = tmp_path / "policy"
     shutil.copytree(tiny_checkpoint, policy)

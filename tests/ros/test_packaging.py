@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.ros.graph import ros_env
+from deder_training.ros.graph_client import ros_env
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = {"deder_kg_node": "kg_node", "deder_reasoner_node": "reasoner_node", "deder_planner_node": "planner_node"}

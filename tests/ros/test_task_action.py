@@ -13,7 +13,7 @@ import pytest
 
 from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bringup import Bringup, stack_overrides
-from deder_training.ros.graph import StackClient, ros_env, wait_until
+from deder_training.ros.graph_client import StackClient, ros_env, wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 MAX_STEPS = 5

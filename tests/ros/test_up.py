@@ -17,7 +17,7 @@ from deder_training.evaluation.policy_dir import load_policy
 from deder_training.ros.bag_play import play_lockstep
 from deder_training.ros.bag_record import expert_policy, record
 from deder_training.ros.bringup import Bringup, stack_overrides
-from deder_training.ros.graph import StackClient, ros_env
+from deder_training.ros.graph_client import StackClient, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

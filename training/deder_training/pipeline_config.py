@@ -2,15 +2,15 @@
 ``deder pipeline`` is keyed by the sub-configs it reads (``deder_training.pipeline.build_stages``).
 
 - ``data``: D_exp's task source and size (DataConfig);
-- ``teacher``: who writes D_Rtn (``teachers.config.TeacherConfig``);
-- ``rationales``: how D_Rtn is built from D_exp (``rationales.config.RationaleConfig``);
+- ``teacher``: who writes D_Rtn (``teachers.teacher_config.TeacherConfig``);
+- ``rationales``: how D_Rtn is built from D_exp (``rationales.rationale_config.RationaleConfig``);
 - ``kg``: the knowledge graph and its retriever (``deder_kg_node.graph.KGConfig``);
 - ``train``: Φ_R and Φ_P's distillation (``learning.distill_config.DistillConfig``, with the pipeline's CPU budget;
   its ``seed`` and ``output_dir`` are set per training stage);
 - ``dagger``: on-policy rationale aggregation rounds (AggregationConfig; our extension);
 - ``eval``: the evaluation categories and how they are played (EvalConfig).
 
-The command line (``deder_training.commands.pipeline``) is generated from these dataclasses.
+The command line (``deder_training.commands.pipeline_command``) is generated from these dataclasses.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING, Any
 
 from deder_kg_node.graph import KGConfig
 
-from deder_training.rationales.config import RationaleConfig
-from deder_training.teachers.config import TeacherConfig
+from deder_training.rationales.rationale_config import RationaleConfig
+from deder_training.teachers.teacher_config import TeacherConfig
 
 if TYPE_CHECKING:
     from deder_training.learning.distill_config import DistillConfig

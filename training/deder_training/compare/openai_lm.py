@@ -24,8 +24,8 @@ import requests
 
 from deder_training.compare.lm import MAX_NEW_TOKENS, NUM_BEAMS, _cut
 from deder_training.teachers.base import TeacherError
-from deder_training.teachers.config import TeacherConfig
 from deder_training.teachers.openai_teacher import RETRYABLE_STATUS, OpenAITeacher, _Retryable
+from deder_training.teachers.teacher_config import TeacherConfig
 
 PREFIX = "openai:"
 SCORE_BATCH = 16  # continuations per scoring request

@@ -33,7 +33,7 @@ from deder_training.data.expert_dataset import _oracle
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.lockstep import run_lockstep
 from deder_training.sim.task import Task
-from deder_training.teachers.config import TeacherConfig
+from deder_training.teachers.teacher_config import TeacherConfig
 
 log = logging.getLogger(__name__)
 ROWS_FILE = "dagger.jsonl"

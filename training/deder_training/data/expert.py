@@ -6,7 +6,7 @@ Microwave/Fridge/SinkBasin, slice it with a knife, turn on the lamp, put it in t
 Search order (the receptacle-compatibility prior): receptacle types that accept the object in ALFRED's
 ``VAL_RECEPTACLE_OBJECTS`` first, open surfaces before closed containers (one step cheaper to check), the
 goal receptacle last, then every other receptacle. Type-level ``GotoLocation`` is grounded by the
-simulator's documented executor (``sim/executor.py``); the expert predicts that grounding from its own
+simulator's documented executor (``sim/plan_executor.py``); the expert predicts that grounding from its own
 observations, never picks a search type whose grounding would revisit a receptacle it already looked into,
 and falls back to ALFWorld's instance command (``go to sidetable 2``, counted) only where the rule cannot
 reach the instance it needs.

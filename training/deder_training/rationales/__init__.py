@@ -4,8 +4,8 @@ retriever F over the growing D_Rtn, the m = 7 RL-specific queries and a self-cri
 from __future__ import annotations
 
 from deder_training.rationales.build import build_rationale_dataset, format_summary
-from deder_training.rationales.config import RationaleConfig
 from deder_training.rationales.critic import LLMCritic, RuleCritic, Verdict, make_critic
+from deder_training.rationales.rationale_config import RationaleConfig
 from deder_training.rationales.retriever import ExampleRetriever
 from deder_training.rationales.seed_examples import SEED_EXAMPLES
 

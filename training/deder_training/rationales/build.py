@@ -14,10 +14,10 @@ from deder_msgs_py.prompts import QUERIES, QUERY_NAMES
 from tqdm import tqdm
 
 from deder_training import __version__
-from deder_training.rationales.config import RationaleConfig
 from deder_training.rationales.construction import RationaleBuilder, perturbed_plans, teacher_label
 from deder_training.rationales.critic import make_critic
 from deder_training.rationales.dataset_io import JsonlWriter, read_expert_rows, write_json
+from deder_training.rationales.rationale_config import RationaleConfig
 from deder_training.rationales.retriever import ExampleRetriever
 from deder_training.rationales.seed_examples import SEED_EXAMPLES, seed_examples_sha256
 from deder_training.teachers import CachedTeacher, CallCache, Teacher, TeacherConfig, make_teacher

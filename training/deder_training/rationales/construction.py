@@ -11,10 +11,10 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from deder_training.rationales.config import RationaleConfig
 from deder_training.rationales.critic import Critic, Verdict
 from deder_training.rationales.dataset_io import transition_id
 from deder_training.rationales.queries import QUERY_NAMES, clean_answer, query_messages
+from deder_training.rationales.rationale_config import RationaleConfig
 from deder_training.rationales.retriever import ExampleRetriever
 from deder_training.rationales.seed_examples import SEED_EXAMPLES
 from deder_training.teachers.base import Teacher, TeacherError, TeacherRequest

@@ -17,7 +17,7 @@ from pathlib import Path
 from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC, PLAN_INFO_TOPIC, PLAN_TOPIC, RATIONALES_TOPIC, TASK_TOPIC
 
 from deder_training.ros.bag_io import BagPayload, read_bag, read_payloads
-from deder_training.ros.graph import GraphTimeout, StackClient, wait_until
+from deder_training.ros.graph_client import GraphTimeout, StackClient, wait_until
 from deder_training.ros.graph_recorder import GraphRecorder
 
 DRAIN_TIMEOUT_S = 10.0  # after the replay, how long the recorder may take to receive the last answers

@@ -137,7 +137,7 @@ class Bringup:
             LifecycleError: a node refused a transition (a bad checkpoint fails configure) or did not
                 answer in time; the message names the node and quotes its reason.
         """
-        from deder_training.ros.lifecycle import LifecycleClient, LifecycleError
+        from deder_training.ros.lifecycle_client import LifecycleClient, LifecycleError
 
         timeout_s = self.transition_timeout_s if timeout_s is None else timeout_s
         domain = (self.env or os.environ).get("ROS_DOMAIN_ID")

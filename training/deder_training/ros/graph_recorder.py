@@ -26,7 +26,7 @@ from deder_msgs_py.topics import KG, OBSERVATION, PLAN, PLAN_INFO, RATIONALES, T
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from deder_training.ros.bag_io import BAG_VERSION, bag_qos, deder_typestore
-from deder_training.ros.graph import PrivateNode, wait_until
+from deder_training.ros.graph_client import PrivateNode, wait_until
 
 RECORDED_TOPICS: tuple[TopicSpec, ...] = (TASK, OBSERVATION, KG, RATIONALES, PLAN, PLAN_INFO)
 # What the stack itself publishes (kg_node also announces service-started tasks on /deder/task).

@@ -17,7 +17,7 @@ from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
-from deder_training.ros.graph import GraphTimeout, StackClient
+from deder_training.ros.graph_client import GraphTimeout, StackClient
 
 
 class RosPolicy:

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import re
 
-from deder_training.sim import actions
 from deder_training.sim import observations as obs
-from deder_training.sim.actions import Outcome
+from deder_training.sim import pddl_actions
+from deder_training.sim.pddl_actions import Outcome
 from deder_training.sim.scenes import SceneCatalog
 from deder_training.sim.world import World
 
@@ -50,36 +50,36 @@ def run_command(world: World, command: str, catalog: SceneCatalog) -> Outcome:
     """Execute one instance command on ``world``; unknown verbs or names fail with a reason."""
     parsed = parse_command(command)
     if parsed is None:
-        return actions.fail(f"not a Table A.6 plan or an ALFWorld command: {command!r}")
+        return pddl_actions.fail(f"not a Table A.6 plan or an ALFWorld command: {command!r}")
     verb, names = parsed
     ids = []
     for name in names:
         entity_id = world.by_name.get(name)
         if entity_id is None:
-            return actions.fail(f"no {name!r} in this room")
+            return pddl_actions.fail(f"no {name!r} in this room")
         ids.append(entity_id)
     if verb == "goto":
-        return actions.goto(world, ids[0])
+        return pddl_actions.goto(world, ids[0])
     if verb == "take":
-        return actions.take(world, ids[0], ids[1])
+        return pddl_actions.take(world, ids[0], ids[1])
     if verb == "put":
-        return actions.put(world, ids[0], ids[1], catalog)
+        return pddl_actions.put(world, ids[0], ids[1], catalog)
     if verb == "open":
-        return actions.open_receptacle(world, ids[0])
+        return pddl_actions.open_receptacle(world, ids[0])
     if verb == "close":
-        return actions.close_receptacle(world, ids[0])
+        return pddl_actions.close_receptacle(world, ids[0])
     if verb == "use":
-        return actions.toggle(world, ids[0])
+        return pddl_actions.toggle(world, ids[0])
     if verb == "heat":
-        return actions.heat(world, ids[0], ids[1], catalog)
+        return pddl_actions.heat(world, ids[0], ids[1], catalog)
     if verb == "cool":
-        return actions.cool(world, ids[0], ids[1], catalog)
+        return pddl_actions.cool(world, ids[0], ids[1], catalog)
     if verb == "clean":
-        return actions.clean(world, ids[0], ids[1], catalog)
+        return pddl_actions.clean(world, ids[0], ids[1], catalog)
     if verb == "slice":
-        return actions.slice_object(world, ids[0], ids[1], catalog)
+        return pddl_actions.slice_object(world, ids[0], ids[1], catalog)
     if verb == "examine":
-        return actions.examine(world, ids[0])
+        return pddl_actions.examine(world, ids[0])
     if verb == "inventory":
         return Outcome(True, obs.describe_inventory(world))
     return Outcome(True, obs.describe_look(world))
@@ -116,7 +116,7 @@ def admissible_commands(world: World, catalog: SceneCatalog) -> list[str]:
             cmds.add(f"put {held.name} in/on {r.name}")
         for verb, action, flag in (("heat", "HeatObject", held.heatable), ("cool", "CoolObject", held.coolable),
                                    ("clean", "CleanObject", held.cleanable)):
-            allowed = rules[action] | (actions.EXTRA_CLEAN_RECEPTACLES if verb == "clean" else frozenset())
+            allowed = rules[action] | (pddl_actions.EXTRA_CLEAN_RECEPTACLES if verb == "clean" else frozenset())
             if flag and r.type in allowed:
                 cmds.add(f"{verb} {held.name} with {r.name}")
     if held is not None:

@@ -1,7 +1,7 @@
 """``AlfredEnv``: one episode of the symbolic ALFRED world with ALFWorld-style text (docs/CONTRACTS.md).
 
 ``step`` accepts a Table A.6 plan (``PickupObject Apple CounterTop``, grounded by
-:class:`~deder_training.sim.executor.Executor`) or an ALFWorld instance command (``take apple 1 from
+:class:`~deder_training.sim.plan_executor.Executor`) or an ALFWorld instance command (``take apple 1 from
 countertop 1``). Nothing a caller sends raises: a bad plan, an unknown name or a failed precondition gives
 ``accepted=False``, the observation ``Nothing happens.`` and a ``reason``. Every call counts against
 ``max_steps``; ``End`` (or ALFRED's ``NoOp``) ends the episode.
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 from deder_training.sim import observations as obs
 from deder_training.sim.commands import admissible_commands, run_command
-from deder_training.sim.executor import PLAN_ARITY, Executor, PlanError, plan_action
 from deder_training.sim.goals import goal_conditions
+from deder_training.sim.plan_executor import PLAN_ARITY, Executor, PlanError, plan_action
 from deder_training.sim.scenes import SceneCatalog, default_catalog
 from deder_training.sim.task import Task
 from deder_training.sim.world import World, build_world

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from deder_training.teachers.base import Teacher, TeacherError, TeacherReply, TeacherRequest
 from deder_training.teachers.cache import CachedTeacher, CallCache, CallStats
-from deder_training.teachers.config import TEACHER_KINDS, TeacherConfig
+from deder_training.teachers.teacher_config import TEACHER_KINDS, TeacherConfig
 
 __all__ = [
     "TEACHER_KINDS",

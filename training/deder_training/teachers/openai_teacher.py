@@ -13,7 +13,7 @@ from typing import Any
 import requests
 
 from deder_training.teachers.base import Teacher, TeacherError, TeacherReply, TeacherRequest
-from deder_training.teachers.config import TeacherConfig
+from deder_training.teachers.teacher_config import TeacherConfig
 
 log = logging.getLogger(__name__)
 

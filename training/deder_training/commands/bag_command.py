@@ -104,7 +104,7 @@ def run_record(args: argparse.Namespace) -> int:
 
 def run_record_live(args: argparse.Namespace) -> int:
     """Record the running graph until Ctrl-C or --duration and print what was written."""
-    from deder_training.ros.graph import GraphTimeout
+    from deder_training.ros.graph_client import GraphTimeout
     from deder_training.ros.graph_recorder import RecorderError, record_live
 
     if args.duration is not None and args.duration <= 0:
@@ -129,7 +129,7 @@ def run_play(args: argparse.Namespace) -> int:
 
     from deder_training.ros.bag_io import BagError, read_bag
     from deder_training.ros.bag_play import format_report, play_bag, report_json
-    from deder_training.ros.graph import GraphTimeout
+    from deder_training.ros.graph_client import GraphTimeout
     from deder_training.ros.graph_recorder import RecorderError
 
     if not (args.bag / "metadata.yaml").is_file():

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import yaml
 
-from deder_training.rationales.config import MODES, RationaleConfig
 from deder_training.rationales.critic import CRITIC_KINDS
-from deder_training.teachers.config import TEACHER_KINDS, TeacherConfig
+from deder_training.rationales.rationale_config import MODES, RationaleConfig
+from deder_training.teachers.teacher_config import TEACHER_KINDS, TeacherConfig
 
 EPILOG = """\
 teachers:

@@ -50,7 +50,7 @@ class LifecycleClient:
         from diagnostic_msgs.msg import DiagnosticArray
         from lifecycle_msgs.msg import TransitionEvent
 
-        from deder_training.ros.graph import PrivateNode
+        from deder_training.ros.graph_client import PrivateNode
 
         self._TransitionEvent = TransitionEvent
         self._private = PrivateNode(name, domain_id)
@@ -176,7 +176,7 @@ class LifecycleClient:
         Raises:
             LifecycleError: the node's transition_event publisher never appeared.
         """
-        from deder_training.ros.graph import GraphTimeout, wait_until
+        from deder_training.ros.graph_client import GraphTimeout, wait_until
 
         def on_event(msg: Any) -> None:
             with self._cond:

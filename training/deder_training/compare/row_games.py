@@ -1,4 +1,4 @@
-"""``deder compare --games``: every row's policy also plays real ALFWorld games (evaluation/games.py).
+"""``deder compare --games``: every row's policy also plays real ALFWorld games (evaluation/games_eval.py).
 
 The simulator's categories are at their ceiling for DeDer, so most ablation rows differ there by a task
 or two; the ALFWorld games with a human ALFRED instruction as the task are a harder split on which the
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from deder_training.evaluation.games import DESCRIPTIONS, evaluate_games
+from deder_training.evaluation.games_eval import DESCRIPTIONS, evaluate_games
 from deder_training.evaluation.harness import category_hash
 from deder_training.stages import config_hash
 

@@ -78,7 +78,7 @@ def _sim_command(args: argparse.Namespace) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Start the stack, wait for Ctrl-C (or the simulator), stop every node cleanly."""
     from deder_training.ros.bringup import Bringup, stack_overrides
-    from deder_training.ros.lifecycle import LifecycleError
+    from deder_training.ros.lifecycle_client import LifecycleError
 
     overrides = stack_overrides(args.checkpoint)
     for node, params in parse_sets(args.set).items():

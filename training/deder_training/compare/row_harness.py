@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from deder_training.compare.games import GamesSettings, play_games, write_row
 from deder_training.compare.methods import Method, check_teacher
+from deder_training.compare.row_games import GamesSettings, play_games, write_row
 from deder_training.config_cli import with_values
 from deder_training.pipeline import PipelineConfig, build_stages, run_pipeline
 from deder_training.stages import config_hash
@@ -185,7 +185,7 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
              log: Callable[[str], None] = print, lm: LMSettings = LMSettings(),
              games: GamesSettings | None = None) -> dict[str, dict]:
     """Run (or resume) every row; returns ``{name: row}`` with each row's results and config hash, and with
-    ``games``' splits its results on those ALFWorld games (compare/games.py)."""
+    ``games``' splits its results on those ALFWorld games (compare/row_games.py)."""
     from deder_training.evaluation.harness import evaluate_checkpoints
 
     check_teacher(list(methods), base.teacher.kind)

@@ -98,8 +98,8 @@ def base_config(preset: str, overrides: dict, seeds: list[int]):
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from deder_training.compare import harness, methods, tables
-    from deder_training.compare.games import GamesSettings
+    from deder_training.compare import methods, row_harness, tables
+    from deder_training.compare.row_games import GamesSettings
 
     if args.list:
         for method in methods.METHODS.values():
@@ -126,11 +126,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"deder compare: error: {err}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    lm = harness.LMSettings(args.lm, args.lm_limit, threads=1 if base.threads == "auto" else int(base.threads))
+    lm = row_harness.LMSettings(args.lm, args.lm_limit, threads=1 if base.threads == "auto" else int(base.threads))
     from deder_training.compare.openai_lm import LMError
 
     try:
-        done = harness.run_rows(rows, base, out, timing_tasks=args.timing_tasks, lm=lm, games=games)
+        done = row_harness.run_rows(rows, base, out, timing_tasks=args.timing_tasks, lm=lm, games=games)
     except LMError as err:  # the finished rows are kept: a rerun resumes after them
         print(f"deder compare: error: {err}", file=sys.stderr)
         return 1

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from deder_training.arg_types import distinct, positive_int
-from deder_training.commands.eval import add_rule_flags, add_scale_out_flags, policy_and_scale_out, rule_config
+from deder_training.commands.eval_command import add_rule_flags, add_scale_out_flags, policy_and_scale_out, rule_config
 
 DESCRIPTION = """\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from deder_training.evaluation.games import evaluate_games
+    from deder_training.evaluation.games_eval import evaluate_games
 
     if not args.split.is_dir():
         raise ValueError(f"{args.split} is not a folder of ALFWorld games")
