@@ -1,7 +1,7 @@
 # One set-up for everything: a virtual environment with every package editable and pinned deps.
 #   make pipeline   run the main job on the embedded default (no dataset, no network, no GPU)
 #   make test       run the test suite
-#   make lint       ruff over the whole tree (settings in pyproject.toml)
+#   make lint       ruff over the whole tree (settings in pyproject.toml) and the import contract (docs/architecture.md)
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -54,7 +54,8 @@ test: setup
 	$(BIN)/python -m pytest -q tests src
 
 lint: setup
-	$(BIN)/ruff check src training tests benchmarks
+	$(BIN)/ruff check src training tests benchmarks tools
+	$(BIN)/python -m pytest -q tests/test_layering.py
 
 bench: setup
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done

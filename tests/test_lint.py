@@ -1,4 +1,5 @@
-"""`make lint` passes: ruff over the whole tree with the settings in pyproject.toml."""
+"""`make lint` passes: ruff over the whole tree with the settings in pyproject.toml (the import contract,
+its other half, is tests/test_layering.py)."""
 
 import shutil
 import subprocess
@@ -16,6 +17,6 @@ def test_ruff_finds_nothing_in_the_tree() -> None:
         ruff = shutil.which("ruff")
     if ruff is None:
         pytest.skip("ruff is not installed (make setup installs it from requirements.txt)")
-    done = subprocess.run([str(ruff), "check", "src", "training", "tests", "benchmarks"], cwd=ROOT,
+    done = subprocess.run([str(ruff), "check", "src", "training", "tests", "benchmarks", "tools"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
