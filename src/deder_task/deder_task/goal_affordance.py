@@ -29,22 +29,21 @@ _SLICER_PLACES = {k.lower(): frozenset(r.lower() for r in rs) for k, rs in SLICE
 
 def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str],
                         achieved: Collection[str] | None = None) -> list[str] | None:
-    """``afford`` without the plans on objects that the templated goal rationale of ``rationales`` does not
-    call for: ``PickupObject X R`` of an X it does not name (``goal_objects``), or of an X already where
-    the goal puts it (the mug of a movable goal off its shelf, the pencil out of the mug) unless the goal
-    still asks for a state or a slicing the KG does not show (not for two objects); ``PutObject X R`` of an X
-    it names somewhere else than where it goes (``goal_places``; what it does not name may be put down
-    anywhere), and, with ``achieved``, the goal object's put before the KG shows the state or the slicing
-    the goal asks for; for a movable goal, the receptacle's pickup or put before the KG shows the object in
-    it (carried empty, it could only go to the target, where the object cannot follow it with the agent's
-    one hand full), once it does the pickup of another object, and, while the agent's hands are empty at
-    such a receptacle, anything but its pickup; while the agent holds what is ready to go where it goes and
-    stands at that place, anything but putting it there, or opening the place first when the KG affords
-    only that (shut); a heat, cool or clean other than the goal's on its object; ``SliceObject`` of
-    anything but a sliced goal's object, and once the KG shows it cut; before that, the object's pickup
-    and the knife's put; ``ToggleObject`` of anything but a ``look at`` goal's lamp. With ``achieved``,
-    where the KG pins the expert's next plan down, only that plan (``_next_steps``). Unchanged for a goal
-    that matches no template, a partial rationale set or no restriction (None)."""
+    """``afford`` without the plans on objects that the templated goal rationale of ``rationales`` does not call
+    for: ``PickupObject X R`` of an X it does not name (``goal_templates.goal_objects``), or of an X already where
+    the goal puts it (the mug of a movable goal off its shelf, the pencil out of the mug) unless the goal still asks
+    for a state or a slicing the KG does not show (not for two objects); ``PutObject X R`` of an X it names
+    somewhere else than where it goes (``goal_templates.goal_places``; what it does not name may be put down
+    anywhere), and, with ``achieved``, the goal object's put before the KG shows the state or the slicing the goal
+    asks for; for a movable goal, the receptacle's pickup or put before the KG shows the object in it (carried
+    empty, it could only go to the target, where the object cannot follow it with the agent's one hand full), once
+    it does the pickup of another object, and, while the agent's hands are empty at such a receptacle, anything but
+    its pickup; while the agent holds what is ready to go where it goes and stands at that place, anything but
+    putting it there, or opening the place first when the KG affords only that (shut); a heat, cool or clean other
+    than the goal's on its object; ``SliceObject`` of anything but a sliced goal's object, and once the KG shows it
+    cut; before that, the object's pickup and the knife's put; ``ToggleObject`` of anything but a ``look at`` goal's
+    lamp. With ``achieved``, where the KG pins the expert's next plan down, only that plan (``_next_steps``).
+    Unchanged for a goal that matches no template, a partial rationale set or no restriction (None)."""
     if afford is None or len(rationales) <= GOAL:
         return None if afford is None else list(afford)
     matched = goal_match(rationales[GOAL])
