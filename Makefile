@@ -1,7 +1,7 @@
 # One set-up for everything: a virtual environment with every package editable and pinned deps.
 #   make pipeline   run the main job on the embedded default (no dataset, no network, no GPU)
 #   make test       run the test suite
-#   make lint       ruff over the whole tree (settings in pyproject.toml)
+#   make lint       ruff over the whole tree (settings in pyproject.toml) and the import contract (docs/architecture.md)
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -10,7 +10,7 @@ INTERFACES := $(VENV)/.interfaces
 IFACE_SRC := src/deder_interfaces
 IFACE_BUILD := build/deder_interfaces
 PREFIX := $(abspath $(VENV))
-PKGS := src/deder_msgs_py src/deder_pretrained src/deder_ros_common src/deder_kg_node src/deder_reasoner_node src/deder_planner_node src/deder_bringup training
+PKGS := src/deder_msgs_py src/deder_task src/deder_pretrained src/deder_ros_common src/deder_kg_node src/deder_reasoner_node src/deder_planner_node src/deder_bringup training
 # Discovery never leaves this machine; each run picks its own domain unless one is given.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell $(PYTHON) -c "import random; print(random.randint(1, 100))")
@@ -54,7 +54,8 @@ test: setup
 	$(BIN)/python -m pytest -q tests src
 
 lint: setup
-	$(BIN)/ruff check src training tests benchmarks
+	$(BIN)/ruff check src training tests benchmarks tools
+	$(BIN)/python -m pytest -q tests/test_layering.py
 
 bench: setup
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done

@@ -27,7 +27,7 @@ def fixed_plans(scratch: Path) -> dict[str, list[list[str]]]:
     sys.path.insert(0, str(HERE / "ros"))
     from ros_harness import build_tiny_checkpoint
 
-    from deder_training.evaluation.games import with_description
+    from deder_training.evaluation.games_eval import with_description
     from deder_training.evaluation.harness import checkpoint_factory, evaluate, make_policy_factory, spread_subset
     from deder_training.sim.alfworld_games import load_split
     from deder_training.sim.procgen import generate_tasks

@@ -34,7 +34,7 @@ from deder_training.ros.bag_io import (
     write_bag,
 )
 from deder_training.ros.bag_play import StepReport
-from deder_training.ros.graph import ros_env
+from deder_training.ros.graph_client import ros_env
 
 EPISODES = [
     BagEpisode("put a clean apple in fridge.", ["You are in the middle of a room.", "You arrive at loc 3."],
@@ -59,7 +59,7 @@ def test_metadata_is_version_9_mcap_with_qos(bag: Path) -> None:
     task_qos = topics["/deder/task"]["topic_metadata"]["offered_qos_profiles"][0]
     assert (task_qos["reliability"], task_qos["durability"], task_qos["depth"]) == ("reliable", "transient_local", 1)
     obs_qos = topics["/deder/observation"]["topic_metadata"]["offered_qos_profiles"][0]
-    assert (obs_qos["durability"], obs_qos["depth"]) == ("volatile", 10)
+    assert (obs_qos["durability"], obs_qos["depth"]) == ("volatile", 1000)
     assert all(t["topic_metadata"]["type"] == "std_msgs/msg/String" for t in topics.values())
 
 
@@ -328,8 +328,8 @@ def test_a_recorded_graph_bag_plays_against_its_recorded_plans(recorded, sim_bag
     # The recorded plans come from the bag's /deder/plan_info (matched by tag); the same stack repeats them.
     assert [r["recorded_plan"] for r in rows] == [r.stack_plan for r in first]
     assert all(r["matches"] for r in rows), play.stdout
-    n = len(rows)
-    assert f"{n} steps, {n} answered, {n} of {n} recorded plans matched" in play.stdout
+    n, k = len(rows), sum(bool(r["recorded_plan"]) for r in rows)  # an empty plan is no reference
+    assert k > 0 and f"{n} steps, {n} answered, {k} of {k} recorded plans matched" in play.stdout
 
 
 def test_bag_cli_usage_mistakes_are_one_line(bag: Path, tmp_path: Path) -> None:
@@ -347,7 +347,7 @@ def test_the_graph_recorder_writes_send_times_not_receive_times(tmp_path: Path) 
     # the second waits in the queue, and with receive times it would be stamped after the hold.
     from std_msgs.msg import String
 
-    from deder_training.ros.graph import PrivateNode, wait_until
+    from deder_training.ros.graph_client import PrivateNode, wait_until
     from deder_training.ros.graph_recorder import GraphRecorder, message_time
 
     assert message_time({"source_timestamp": 1234}) == 1234

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from deder_training.ros.bringup import Bringup, stack_overrides
-from deder_training.ros.graph import StackClient, ros_env, wait_until
+from deder_training.ros.graph_client import StackClient, ros_env, wait_until
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 N_REQUESTS = 25  # per service

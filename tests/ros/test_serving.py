@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from deder_training.ros.graph import ros_env
+from deder_training.ros.graph_client import ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

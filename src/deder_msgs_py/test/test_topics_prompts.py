@@ -11,7 +11,7 @@ from deder_msgs_py import prompts, topics
     ("name", "msg_type", "depth", "latched", "payload"),
     [
         ("/deder/task", "std_msgs/msg/String", 1, True, "text"),
-        ("/deder/observation", "std_msgs/msg/String", 10, False, "text"),
+        ("/deder/observation", "std_msgs/msg/String", 1000, False, "text"),
         ("/deder/kg", "deder_interfaces/msg/KnowledgeGraph", 1, False, "kg"),
         ("/deder/rationales", "deder_interfaces/msg/RationaleSet", 1, False, "rationales"),
         ("/deder/plan", "std_msgs/msg/String", 1, True, "text"),

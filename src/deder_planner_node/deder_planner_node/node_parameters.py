@@ -1,11 +1,11 @@
-"""planner_node's parameters: the policy node's own (checkpoint, diagnostics; ``managed_node``) and, once a
+"""planner_node's parameters: the policy node's own (checkpoint, diagnostics; ``managed_policy``) and, once a
 checkpoint is configured, its decoding parameters with the checkpoint's values as defaults."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from deder_ros_common.managed_node import policy_parameters
+from deder_ros_common.managed_policy import policy_parameters
 from deder_ros_common.param_spec import ParamSpec, positive_int
 from deder_ros_common.serving_params import serving_specs
 

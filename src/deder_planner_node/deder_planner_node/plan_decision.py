@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from deder_msgs_py.subgoals import goal_afford  # MERGE: deder_task.goal_affordance
+from deder_task.goal_affordance import goal_afford
 
 from deder_planner_node.kg_facts import StepFacts
 from deder_planner_node.node_parameters import KG_WAIT_S

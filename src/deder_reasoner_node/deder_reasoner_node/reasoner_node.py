@@ -1,6 +1,6 @@
 """ReasonerNode: Φ_R on each retrieved subgraph: ``/deder/kg`` in, ``/deder/rationales`` out.
 
-A managed (lifecycle) node (``deder_ros_common.managed_node.ManagedPolicyNode``): configure loads and
+A managed (lifecycle) node (``deder_ros_common.managed_policy.ManagedPolicyNode``): configure loads and
 verifies the checkpoint and declares the decoding parameters, activate subscribes to ``/deder/kg`` and
 serves, deactivate stops serving, cleanup drops the model. With ``autostart`` true (the default) it
 configures and activates itself at start-up, and a bad checkpoint ends the process with exit code 1;
@@ -22,7 +22,7 @@ from deder_msgs_py.prompts import QUERY_NAMES, format_subgraph
 from deder_msgs_py.schemas import PayloadError, RationaleSet
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import exit_with, run_nodes
-from deder_ros_common.managed_node import ManagedPolicyNode, policy_parameters
+from deder_ros_common.managed_policy import ManagedPolicyNode, policy_parameters
 from deder_ros_common.param_spec import ParamSpec, positive_int
 from deder_ros_common.qos import qos_profile
 

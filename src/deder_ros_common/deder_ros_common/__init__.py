@@ -10,7 +10,7 @@
 - ``executor``: ``handoff_executor``, the leader/follower multi-threaded executor the nodes spin on.
 - ``entry``: ``StartupError`` and the Jazzy entry-point shape (``run_nodes``, ``exit_with``).
 - ``lifecycle``: helpers for managed nodes (state label, autostart, failed transitions, /diagnostics).
-- ``managed_node``: ``ManagedPolicyNode``, the lifecycle of a node that serves one policy checkpoint.
+- ``managed_policy``: ``ManagedPolicyNode``, the lifecycle of a node that serves one policy checkpoint.
 - ``launch_files``: what the per-node launch files share (needs Jazzy's ``launch`` / ``launch_ros``).
 """
 

@@ -19,7 +19,7 @@ from typing import Any
 
 from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 
-from deder_training.ros.graph import GraphTimeout, StackClient
+from deder_training.ros.graph_client import GraphTimeout, StackClient
 
 
 class RosPolicy:

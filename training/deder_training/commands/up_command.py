@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     """Start the stack, wait for Ctrl-C (or the simulator), stop every node cleanly."""
     from deder_training.ros.bringup import Bringup
     from deder_training.ros.layout import node_overrides
-    from deder_training.ros.lifecycle import LifecycleError
+    from deder_training.ros.lifecycle_client import LifecycleError
 
     parts, overrides = node_overrides(args.checkpoint)
     sets = parse_sets(args.set)
