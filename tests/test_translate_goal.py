@@ -1,13 +1,12 @@
 """``--translate-goal``: a human instruction read as the templated goal Φ_R's first goal rationale grounds
 to, and the episode going on under that goal with the KG it has built so far."""
 
-import argparse
 
 from deder_kg_node.graph import KGConfig
 from deder_task.goal_grounding import instruction_goal
 from deder_task.goal_templates import GOAL
 
-from deder_training.commands.eval_command import rule_config
+from deder_training.commands.eval_command import serving_overrides
 from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory
 
 ROOM = "You are in the middle of a room. Looking quickly around you, you see a countertop 1, a fridge 1, and a microwave 1."
@@ -66,18 +65,20 @@ def test_the_policy_goes_on_under_the_goal_only_when_set() -> None:
         assert policy.task == task
 
 
-def test_results_json_records_the_switch() -> None:
-    on = argparse.Namespace(afford="on", search_memory="on", translate_goal="on")
-    assert rule_config(on) == {"translate_goal": True}
-    assert rule_config(argparse.Namespace(afford="on", search_memory="on", translate_goal="off")) == {"translate_goal": False}
+def test_the_switch_is_on_by_default_and_a_flag_overrides_serving_json() -> None:
+    """Unset, the flag keeps the policy's serving.json (on by default); `--translate-goal off` is an
+    override that results.json records."""
+    from deder_msgs_py.serving import Serving
 
-
-def test_the_switch_is_on_by_default() -> None:
     from deder_training.cli import build_parser
 
     for command in ("eval", "games"):
-        args = build_parser().parse_args([command, "--policy", "expert", *(["--split", "x"] if command == "games" else [])])
-        assert args.translate_goal == "on"
+        base = [command, "--policy", "expert", *(["--split", "x"] if command == "games" else [])]
+        args = build_parser().parse_args(base)
+        assert args.translate_goal is None and Serving().translate_goal is True
+        assert serving_overrides(args)["translate_goal"] is None
+        off = build_parser().parse_args([*base, "--translate-goal", "off"])
+        assert Serving().overridden(serving_overrides(off))[1] == {"translate_goal": False}
     policy = DederPolicy(_Reasoner(), _Planner(), deder_kg_factory(KGConfig(encoder="lexical")))
     assert policy.translate_goal
 
