@@ -12,6 +12,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.data.categories import build_and_save, load_categories
 from deder_training.data.expert_dataset import build_expert_dataset, run_expert_episode
 from deder_training.evaluation.harness import evaluate_categories, make_policy_factory
@@ -33,7 +35,7 @@ def alfworld_games() -> None:
         except TaskRejected:
             continue
         n += 1
-        ep = run_expert_episode(task, max_steps=50)
+        ep = run_expert_episode(task, max_steps=DEFAULT_MAX_STEPS)
         won += ep.won
         steps.append(ep.steps)
         try:  # ALFRED's own expert plan for the same trial (same pddl_params goal)
@@ -43,7 +45,7 @@ def alfworld_games() -> None:
         alfred.append(len([p for p in plan if p != "End"]))
         equal += alfred[-1] == ep.steps
         near += abs(alfred[-1] - ep.steps) <= 2
-        alfred_won += replay_plan(AlfredEnv(task, max_steps=50), plan)[0]
+        alfred_won += replay_plan(AlfredEnv(task, max_steps=DEFAULT_MAX_STEPS), plan)[0]
     print(f"ALFWorld valid_seen: expert won {won}/{n} ({100 * won / max(n, 1):.1f}%), mean "
           f"{statistics.fmean(steps):.2f} steps, {time.perf_counter() - t0:.1f} s "
           "(ALFWorld's hand-coded expert: 118/140, 16.8 steps)")

@@ -14,6 +14,8 @@ import os
 import random
 import time
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.procgen import generate_tasks
 
@@ -50,7 +52,8 @@ def main() -> None:
     """Print steps/second for the replayed streams."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", type=int, default=40, help="procedural tasks (default 40)")
-    parser.add_argument("--steps", type=int, default=50, help="steps per episode (default 50)")
+    parser.add_argument("--steps", type=int, default=DEFAULT_MAX_STEPS,
+                        help=f"steps per episode (default {DEFAULT_MAX_STEPS}, ALFWorld's step cap)")
     parser.add_argument("--repeat", type=int, default=5, help="timed passes over all streams (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="task and command seed (default 0)")
     args = parser.parse_args()

@@ -19,14 +19,14 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from deder_kg_node.graph import KGConfig
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 
+from deder_training.data.categories import CATEGORIES, DEFAULT_SIZES
 from deder_training.rationales.rationale_config import RationaleConfig
 from deder_training.teachers.teacher_config import TeacherConfig
 
 if TYPE_CHECKING:
     from deder_training.learning.distill_config import DistillConfig
-
-CATEGORY_NAMES = ("train", "seen", "unseen_spatial", "unseen_environment")
 
 
 def _at_least(owner: str, obj: Any, names: tuple[str, ...], low: int) -> None:
@@ -100,8 +100,7 @@ class AggregationConfig:
 class EvalConfig:
     """The four evaluation categories and how their episodes are played."""
 
-    category_sizes: dict = field(default_factory=lambda: {
-        "train": 312, "seen": 528, "unseen_spatial": 1415, "unseen_environment": 58})
+    category_sizes: dict = field(default_factory=lambda: dict(DEFAULT_SIZES))
     """Tasks per evaluation category (the paper: 312 / 528 / 1415 / 58)."""
     limit: int = 50
     """Evaluate at most this many tasks per category, spread evenly (0: every task). Failing episodes run to
@@ -123,7 +122,7 @@ class EvalConfig:
     def __post_init__(self) -> None:
         _at_least("EvalConfig", self, ("workers",), 1)
         _at_least("EvalConfig", self, ("limit",), 0)
-        unknown = set(self.category_sizes) - set(CATEGORY_NAMES)
+        unknown = set(self.category_sizes) - set(CATEGORIES)
         if unknown:
             raise ValueError(f"EvalConfig.category_sizes: unknown categories {sorted(unknown)}")
         small = {k: v for k, v in self.category_sizes.items() if int(v) < 1}
@@ -161,7 +160,7 @@ class PipelineConfig:
     train_seeds: tuple[int, ...] = (0,)
     """Seeds of independently trained (Φ_R, Φ_P) pairs; SR and GC are mean ± std over them (the paper
     trains 3: ``--train-seeds 0 1 2``; the CPU default trains one to stay within 30 minutes)."""
-    max_steps: int = 50
+    max_steps: int = DEFAULT_MAX_STEPS
     """Step limit per episode (ALFWorld's cap): evaluation, aggregation rollouts, ALFRED trials' expert."""
     threads: int | str = "auto"
     """torch CPU threads, or ``auto``: the cores free when the job starts (deder_training.learning.threads; more

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.evaluation.games_eval import DESCRIPTIONS, evaluate_games
 from deder_training.evaluation.harness import category_hash
 from deder_training.stages import config_hash
@@ -28,7 +30,7 @@ class GamesSettings:
 
     splits: tuple[str, ...] = ()
     descriptions: tuple[str, ...] = ("human",)
-    max_steps: int = 50
+    max_steps: int = DEFAULT_MAX_STEPS
 
     def check(self) -> None:
         """Refuse a split that is not a folder of loadable games, or an unknown description, before any row runs.

@@ -9,9 +9,9 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from deder_training.compare.methods import TABLES
+from deder_training.data.categories import CATEGORIES, LABELS
 
-CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
-HEADERS = ("Train", "Seen", "Unseen Spatial", "Unseen Environment")
+HEADERS = tuple(LABELS[c] for c in CATEGORIES)
 
 
 def _cell(result: Mapping, metric: str) -> str:

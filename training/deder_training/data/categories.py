@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from deder_msgs_py.hashing import sha256_file
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from tqdm import tqdm
 
 from deder_training.data.expert_dataset import HOLDOUT_SCENES, expert_solves, solvable_tasks
@@ -37,8 +38,12 @@ from deder_training.sim.procgen import (
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import ObjectSpec, Task
 
+#: The evaluation categories, in the paper's order: the one spelling every module, flag and file uses.
 CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
+#: Tasks per category in the paper (App. A).
 DEFAULT_SIZES = {"train": 312, "seen": 528, "unseen_spatial": 1415, "unseen_environment": 58}
+#: A category as tables and plots name it.
+LABELS = {"train": "Train", "seen": "Seen", "unseen_spatial": "Unseen Spatial", "unseen_environment": "Unseen Environment"}
 _RETRIES = 20
 
 
@@ -54,7 +59,7 @@ class CategoryConfig:
     """Seed of every random re-placement and new goal."""
     holdout_scenes: tuple[str, ...] = HOLDOUT_SCENES
     """Scenes for Unseen Environment; none may occur in ``train_tasks``."""
-    max_steps: int = 50
+    max_steps: int = DEFAULT_MAX_STEPS
     """Step limit the expert must solve each kept task within."""
 
     def __post_init__(self) -> None:
@@ -168,7 +173,7 @@ def build_categories(config: CategoryConfig) -> dict[str, list[Task]]:
 
 
 def build_and_save(out_dir: str | Path, expert_jsonl: str | Path, sizes: dict | None = None, seed: int = 0,
-                   max_steps: int = 50) -> Path:
+                   max_steps: int = DEFAULT_MAX_STEPS) -> Path:
     """Build the categories from the D_exp beside ``expert_jsonl`` (its ``tasks.jsonl``) and save them.
 
     Writes ``<category>.jsonl`` (one task per line) and ``manifest.json``; returns ``out_dir``.

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from deder_planner_node.plan_grammar import PLAN_GRAMMAR
 from tqdm import tqdm
 
@@ -136,7 +137,7 @@ class RolloutSummary:
 
 
 def collect_round(student_factory, tasks: Sequence[Task], round_index: int, beta: float = 0.5, seed: int = 0,
-                  max_steps: int = 50, episode_offset: int = 0, batch_size: int = 64,
+                  max_steps: int = DEFAULT_MAX_STEPS, episode_offset: int = 0, batch_size: int = 64,
                   progress: bool = True) -> tuple[list[dict[str, Any]], RolloutSummary]:  # fmt: skip
     """Roll ``student_factory(task, seed)`` out on ``tasks``; the labelled rows (D_exp schema + subgraph,
     round, student_plan) in task order, and a summary. Episode ids start at ``episode_offset``."""
@@ -201,7 +202,7 @@ def round_tasks(tasks_jsonl: Path, fresh: int, seed: int, round_index: int) -> l
 
 
 def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_index: int, beta: float = 0.5,
-                seed: int = 0, max_steps: int = 50, teacher: str | dict | TeacherConfig = "oracle", progress: bool = True) -> Path:
+                seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS, teacher: str | dict | TeacherConfig = "oracle", progress: bool = True) -> Path:
     """One aggregation round on disk: ``dagger.jsonl`` (labelled rows), ``rationales/`` (the teacher's
     D_Rtn build over them) and ``records.jsonl`` (accepted rows with rationales and the student's KG,
     ready for distillation). Episode ids are offset by 1,000,000 per round so they never collide with

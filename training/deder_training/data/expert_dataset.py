@@ -18,6 +18,7 @@ from pathlib import Path
 
 from deder_kg_node.names import location_relation
 from deder_msgs_py.hashing import sha256_file
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from tqdm import tqdm
 
 from deder_training import __version__
@@ -122,7 +123,7 @@ class _RecordingExpert:
         return plan
 
 
-def run_expert_episode(task: Task, episode: int = 0, max_steps: int = 50) -> Episode:
+def run_expert_episode(task: Task, episode: int = 0, max_steps: int = DEFAULT_MAX_STEPS) -> Episode:
     """Roll the expert out on ``task`` (through the one episode runner, lockstep.run_lockstep); the rows
     follow the D_exp schema. The expert's own ``End`` is a row but not a step; after the winning step one
     more row, ``End``, is written from the last observation."""
@@ -140,14 +141,14 @@ def run_expert_episode(task: Task, episode: int = 0, max_steps: int = 50) -> Epi
     return Episode(recorder.rows, env.won, steps, recorder.expert.instance_gotos)
 
 
-def expert_solves(task: Task, max_steps: int = 50) -> bool:
+def expert_solves(task: Task, max_steps: int = DEFAULT_MAX_STEPS) -> bool:
     """Whether the expert wins ``task`` within ``max_steps`` with Table A.6 plans only."""
     ep = run_expert_episode(task, max_steps=max_steps)
     return ep.won and ep.instance_gotos == 0
 
 
 def solvable_tasks(n: int, seed: int, scenes: list[str] | None = None, prefix: str = "procgen",
-                   max_steps: int = 50, sliced_fraction: float = 0.1) -> tuple[list[Task], int]:
+                   max_steps: int = DEFAULT_MAX_STEPS, sliced_fraction: float = 0.1) -> tuple[list[Task], int]:
     """The first ``n`` procedural tasks the expert solves; returns (tasks, draws left out)."""
     drawn = max(n + n // 20 + 8, 1)
     while True:
@@ -189,7 +190,7 @@ def real_tasks(source: str, data_root: str | Path, split: str | None = None) -> 
     return tasks
 
 
-def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: int = 0, max_steps: int = 50,
+def build_expert_dataset(out_dir: str | Path, n_trajectories: int = 312, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS,
                          tasks: list[Task] | None = None, sliced_fraction: float = 0.1) -> Path:
     """Write D_exp to ``out_dir``; returns the path of ``expert.jsonl``."""
     if n_trajectories < 1:

@@ -15,6 +15,7 @@ import dataclasses
 import random
 from pathlib import Path
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from tqdm import tqdm
 
 from deder_training.sim.task import Task
@@ -55,7 +56,7 @@ def with_human_descriptions(task: Task, count: int, turn: int) -> list[Task]:
     return out
 
 
-def alfred_tasks(directory: Path, n_trials: int, seed: int = 0, max_steps: int = 50, human_per_task: int = 1,
+def alfred_tasks(directory: Path, n_trials: int, seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS, human_per_task: int = 1,
                  progress: bool = True) -> tuple[list[Task], dict[str, int]]:  # fmt: skip
     """The D_exp tasks of ``n_trials`` expert-solvable ALFRED trials (each with its human descriptions)
     and counts of what was read, rejected and left out."""

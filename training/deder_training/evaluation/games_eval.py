@@ -6,6 +6,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.evaluation.harness import evaluate_categories, spread_subset
 from deder_training.evaluation.policies import PolicyFactory
 from deder_training.sim.alfworld_games import load_split
@@ -30,7 +32,7 @@ def with_description(tasks: list[Task], kind: str) -> list[Task]:
 
 def evaluate_games(policy_factory: PolicyFactory, split_dir: str | Path, out_dir: str | Path,
                    descriptions: tuple[str, ...] = DESCRIPTIONS, seeds: tuple[int, ...] = (0,),
-                   max_steps: int = 50, config: dict | None = None, limit: int = 0, **scale_out) -> dict:
+                   max_steps: int = DEFAULT_MAX_STEPS, config: dict | None = None, limit: int = 0, **scale_out) -> dict:
     """Evaluate on every solvable game under ``split_dir`` (``limit`` > 0: that many, spread over the
     split), once per description kind (``scale_out``: evaluate_categories' ``workers`` / ``shard`` /
     ``builder``)."""

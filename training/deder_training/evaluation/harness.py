@@ -14,6 +14,7 @@ import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from tqdm import tqdm
 
 from deder_training.evaluation.episodes import EvalResult, play_jobs, summarize, write_report
@@ -80,7 +81,7 @@ def job_units(tasks: Sequence[Task], seeds: Sequence[int], batch_size: int = 64)
 
 
 def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequence[int] = (0, 1, 2),
-             max_steps: int = 50, desc: str = "eval", batch_size: int = 64) -> EvalResult:
+             max_steps: int = DEFAULT_MAX_STEPS, desc: str = "eval", batch_size: int = 64) -> EvalResult:
     """Run ``policy_factory(task, seed)`` on every task for every seed.
 
     A factory with an ``act_batch(policies, observations)`` attribute is played in lockstep, up to
@@ -106,7 +107,7 @@ def category_hash(tasks: Sequence[Task]) -> str:
 
 
 def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[str, list[Task]],
-                        out_dir: str | Path, seeds: Sequence[int] = (0, 1, 2), max_steps: int = 50,
+                        out_dir: str | Path, seeds: Sequence[int] = (0, 1, 2), max_steps: int = DEFAULT_MAX_STEPS,
                         config: dict | None = None, workers: int = 1, shard: tuple[int, int] | None = None,
                         builder: Callable[[], PolicyFactory] | None = None) -> dict:
     """Evaluate every category; print a table, write ``results.json`` and ``sr_gc.png`` into ``out_dir``.

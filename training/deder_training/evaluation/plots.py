@@ -9,8 +9,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: evaluation runs on robots and CI without a display
 import matplotlib.pyplot as plt  # noqa: E402
 
-_LABELS = {"train": "Train", "seen": "Seen", "unseen_spatial": "Unseen Spatial",
-           "unseen_environment": "Unseen Environment"}
+from deder_training.data.categories import LABELS  # noqa: E402
 
 
 def plot_categories(results: dict[str, dict], path: str | Path, title: str = "") -> Path:
@@ -26,7 +25,7 @@ def plot_categories(results: dict[str, dict], path: str | Path, title: str = "")
         stds = [results[n][f"{key}_std"] for n in names]
         bars = ax.bar([x + offset for x in xs], means, width, yerr=stds, capsize=3, label=key.upper(), color=color)
         ax.bar_label(bars, fmt="%.1f", fontsize=8, padding=2)
-    ax.set_xticks(list(xs), [_LABELS.get(n, n) for n in names])
+    ax.set_xticks(list(xs), [LABELS.get(n, n) for n in names])
     ax.set_ylim(0, 125)
     ax.set_ylabel("%")
     ax.set_title(title or "SR / GC per category (mean ± std over seeds)")

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.sim import observations as obs
 from deder_training.sim.commands import admissible_commands, run_command
 from deder_training.sim.goals import goal_conditions
@@ -36,7 +38,7 @@ class StepResult:
 class AlfredEnv:
     """A text environment over one :class:`Task`."""
 
-    def __init__(self, task: Task, max_steps: int = 50, catalog: SceneCatalog | None = None) -> None:
+    def __init__(self, task: Task, max_steps: int = DEFAULT_MAX_STEPS, catalog: SceneCatalog | None = None) -> None:
         if max_steps < 1:
             raise ValueError(f"max_steps: expected a positive step limit, got {max_steps}")
         self.task = task

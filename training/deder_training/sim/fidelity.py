@@ -14,6 +14,8 @@ import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+
 from deder_training.sim.alfworld_games import TaskRejected, load_game
 from deder_training.sim.env import AlfredEnv
 
@@ -66,7 +68,7 @@ def replay_transcript(record: dict, games_root: Path, report: FidelityReport, ke
         note("rejected", reason=err.reason)
         return
     report.loaded += 1
-    env = AlfredEnv(task, max_steps=max(50, len(record["steps"]) + 1))
+    env = AlfredEnv(task, max_steps=max(DEFAULT_MAX_STEPS, len(record["steps"]) + 1))
     first = env.reset()
     expected_first = record["initial_observation"].removeprefix(BANNER)
     report.initial_exact += first == expected_first
