@@ -3,6 +3,7 @@
 import argparse
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
@@ -84,3 +85,53 @@ def test_nested_flags_build_the_nested_config() -> None:
         with_values(PipelineConfig(), {"train.nope": 1})
     with pytest.raises(ValueError, match="no fields of its own"):
         with_values(PipelineConfig(), {"max_steps.x": 1})
+
+
+@dataclass(frozen=True)
+class Kinds:
+    folder: Path | None = None
+    """A folder."""
+    out: Path = Path("out")
+    """Where to write."""
+    switch: bool | None = None
+    """A three-state switch."""
+    guard: bool = True
+    """A switch that reads on|off when asked."""
+    count: int = 1
+    """How many."""
+    json: bool = False
+    """Print JSON."""
+    mode: bool = True
+    """A bare --mode means on."""
+
+
+def test_paths_on_off_types_shown_defaults_and_options() -> None:
+    from deder_training.arg_types import positive_int
+    from deder_training.config_cli import add_options, names_of, options_from_args
+
+    parser = argparse.ArgumentParser()
+    names = add_options(parser, Kinds, kinds={"guard": "on|off", "mode": "on|off"}, types={"count": positive_int},
+                        shown={"folder": "", "guard": "the file's"},
+                        options={"json": {"action": "store_true"}, "mode": {"nargs": "?", "const": True}})
+    assert tuple(names) == names_of(Kinds)
+    assert options_from_args(parser.parse_args([]), Kinds) == Kinds(guard=None, mode=None)  # on|off: None unless given
+    args = parser.parse_args(["--folder", "a/b", "--out", "c", "--switch", "off", "--guard", "on", "--count", "3",
+                              "--json", "--mode"])
+    assert options_from_args(args, Kinds) == Kinds(Path("a/b"), Path("c"), False, True, 3, True, True)
+    assert parser.parse_args(["--mode", "off"]).mode is False
+    for bad in (["--guard", "yes"], ["--count", "0"], ["--json", "x"], ["--no-json"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(bad)
+    text = " ".join(parser.format_help().split())
+    assert "--folder PATH A folder." in text and "A folder. (default" not in text
+    assert "--guard on|off A switch that reads on|off when asked. (default: the file's)" in text
+    assert "--out PATH Where to write. (default: out)" in text and "--count N How many. (default: 1)" in text
+
+
+def test_a_field_config_cli_cannot_flag_is_a_type_error() -> None:
+    @dataclass
+    class Odd:
+        table: dict = dataclasses.field(default_factory=dict)
+
+    with pytest.raises(TypeError, match="no flag type"):
+        add_config_flags(argparse.ArgumentParser(), Odd, Odd(), ["table"])

@@ -23,6 +23,13 @@ def non_negative_int(text: str) -> int:
     return value
 
 
+def on_off(value: str) -> bool:
+    """``on`` / ``off`` (a serving switch's flag, ``--guard off``)."""
+    if value not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, got {value!r}")
+    return value == "on"
+
+
 def _int(text: str) -> int:
     try:
         return int(text)

@@ -45,14 +45,29 @@ class Serving:
     """What a policy is served with (the module docstring's table); the defaults are the scored default."""
 
     constrained: bool = True
+    """Φ_P's decoding limited to the plan grammar over the objects in the KG (a bare --constrained means on;
+    off: free decoding)"""
     afford: bool = True
+    """with constrained decoding, only the plans the KG affords now (what is where, where the agent is, what
+    it holds; not in the paper); off: any grammatical plan over the KG's objects"""
     num_beams: int | None = None
+    """Φ_P's beams (null: the checkpoint's PlannerConfig)"""
     guard: bool = True
+    """Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a cycle, never End
+    unless Φ_R's next-action rationale says so); off is the paper's plain beam argmax"""
     search_memory: bool = True
+    """the guard's search memory: no GotoLocation that can only go back to receptacles already looked into
+    for nothing the task names (not in the paper)"""
     translate_goal: bool = True
+    """a human instruction is read as the goal template Φ_R's first goal rationale grounds to, and the
+    episode goes on with that goal as its task, as kg_node's translate_goal does (not in the paper; a
+    templated task is its own goal)"""
     executor: str = "oracle"
+    """how a type-level plan is grounded in the environment (EXECUTORS)"""
     max_steps: int = DEFAULT_MAX_STEPS
+    """episode step limit"""
     seeds: dict = field(default_factory=dict, compare=False)
+    """where the policy came from (training seed, data seed, evaluation seeds); changes nothing at run time"""
 
     def __post_init__(self) -> None:
         self.check("Serving")

@@ -16,31 +16,62 @@ from __future__ import annotations
 import argparse
 import functools
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
-from deder_training.arg_types import distinct, non_negative_int, positive_int
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS, SWITCHES, Serving
 
-_CATEGORIES = ("train", "seen", "unseen_spatial", "unseen_environment")
+from deder_training.arg_types import distinct, non_negative_int, positive_int
+from deder_training.config_cli import add_config_flags, add_options, names_of
+from deder_training.data.categories import CATEGORIES, DEFAULT_SIZES
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    """``deder eval``'s options (one flag each, generated: config_cli); the serving flags come from
+    deder_msgs_py.serving.Serving (add_serving_flags), --workers / --shard from ScaleOut."""
+
+    policy: str | None = None
+    """expert | random | <checkpoint dir> (required unless `merge`)"""
+    category: tuple[str, ...] = CATEGORIES
+    """categories to evaluate"""
+    categories: Path | None = None
+    """folder of saved categories (after `deder data build --out X`: X/categories)"""
+    n: int = DEFAULT_SIZES["train"]
+    """expert tasks when building categories on the fly"""
+    size: int | None = None
+    """tasks per category when building on the fly"""
+    limit: int | None = None
+    """evaluate N tasks of each category, spread evenly over it (0: all; as `deder pipeline --eval-limit`)"""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """evaluation seeds"""
+    data_seed: int = 0
+    """seed of on-the-fly category building"""
+    out: Path = Path("eval_out")
+    """output folder"""
+
+
+@dataclass(frozen=True)
+class ScaleOut:
+    """--workers and --shard of deder eval and deder games."""
+
+    workers: int = 1
+    """processes playing episodes at once, each with its own copy of the policy; the results are those of
+    one process"""
+    shard: str | None = None
+    """play only the K-th of N equal shares of the episodes (0 <= K < N) and write <out>/shard-K-of-N.json;
+    combine the N shards with `deder eval merge`"""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``eval``."""
+    """Add ``eval``; ``eval merge`` (a sub-subcommand with positional shards) stays hand-written."""
     p = subparsers.add_parser("eval", help="evaluate a policy: SR/GC per category over seeds",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", help="expert | random | <checkpoint dir> (required unless `merge`)")
-    p.add_argument("--category", nargs="+", choices=_CATEGORIES, default=list(_CATEGORIES),
-                   help="categories to evaluate (default all four)")
-    p.add_argument("--categories", type=Path,
-                   help="folder of saved categories (after `deder data build --out X`: X/categories)")
-    p.add_argument("--n", type=positive_int, default=312, help="expert tasks when building categories on the fly")
-    p.add_argument("--size", type=positive_int, help="tasks per category when building on the fly (default: the paper's)")
-    p.add_argument("--limit", type=non_negative_int,
-                   help="evaluate N tasks of each category, spread evenly over it (0: all; as `deder pipeline "
-                        "--eval-limit`)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="evaluation seeds (default 0 1 2)")
-    p.add_argument("--data-seed", type=int, default=0, help="seed of on-the-fly category building")
+    add_options(p, EvalOptions, names_of(EvalOptions, without=("out",)), choices={"category": CATEGORIES},
+                types={"n": positive_int, "size": positive_int, "limit": non_negative_int},
+                shown={"policy": "", "category": "all four", "categories": "", "size": "the paper's", "limit": ""})
     add_serving_flags(p)
-    p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default ./eval_out)")
+    add_options(p, EvalOptions, ("out",))
     add_scale_out_flags(p)
     p.set_defaults(func=run_eval)
     sub = p.add_subparsers(dest="eval_command", metavar="merge")
@@ -56,64 +87,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def add_scale_out_flags(p: argparse.ArgumentParser) -> None:
-    """``--workers`` and ``--shard`` (deder eval and deder games)."""
-    p.add_argument("--workers", type=positive_int, default=1,
-                   help="processes playing episodes at once, each with its own copy of the policy; the results "
-                        "are those of one process (default: %(default)s)")
-    p.add_argument("--shard", metavar="K/N",
-                   help="play only the K-th of N equal shares of the episodes (0 <= K < N) and write "
-                        "<out>/shard-K-of-N.json; combine the N shards with `deder eval merge`")
+    """``--workers`` and ``--shard`` (deder eval and deder games), from ScaleOut."""
+    add_options(p, ScaleOut, types={"workers": positive_int}, shown={"shard": ""},
+                options={"shard": {"metavar": "K/N"}})
 
 
-def on_off(value: str) -> bool:
-    """``on`` / ``off`` of a serving switch's flag."""
-    if value not in ("on", "off"):
-        raise argparse.ArgumentTypeError(f"expected on or off, got {value!r}")
-    return value == "on"
-
-
-SWITCH_HELP = {
-    "constrained": "Φ_P's decoding limited to the plan grammar over the objects in the KG (a bare "
-                   "--constrained means on; off: free decoding)",
-    "afford": "with constrained decoding, only the plans the KG affords now (what is where, where the agent "
-              "is, what it holds; not in the paper); off: any grammatical plan over the KG's objects",
-    "guard": "Φ_P's no-progress guard (never repeat a plan that changed nothing or that closes a cycle, never "
-             "End unless Φ_R's next-action rationale says so); off is the paper's plain beam argmax",
-    "search_memory": "the guard's search memory: no GotoLocation that can only go back to receptacles already "
-                     "looked into for nothing the task names (not in the paper)",
-    "translate_goal": "a human instruction is read as the goal template Φ_R's first goal rationale grounds to, "
-                      "and the episode goes on with that goal as its task, as kg_node's translate_goal does "
-                      "(not in the paper; a templated task is its own goal)",
-}
+#: The serving keys with a flag of deder eval / games, in --help's order.
+SERVING_FLAGS = (*SWITCHES, "num_beams", "max_steps")
 
 
 def add_serving_flags(p: argparse.ArgumentParser) -> None:
-    """One flag per serving.json key (deder_msgs_py.serving), same spelling with ``-``; every default is
-    the policy folder's serving.json, and a flag given overrides it (written into results.json)."""
-    from deder_msgs_py.serving import DEFAULT_MAX_STEPS, SWITCHES
-
-    for key in SWITCHES:
-        extra = {"nargs": "?", "const": True} if key == "constrained" else {}
-        p.add_argument(f"--{key.replace('_', '-')}", type=on_off, metavar="on|off", default=None,
-                       help=f"{SWITCH_HELP[key]} (default: the policy's serving.json)", **extra)
-    p.add_argument("--num-beams", type=positive_int, help="Φ_P's beams (default: the policy's serving.json)")
-    p.add_argument("--max-steps", type=positive_int,
-                   help=f"episode step limit (default: the policy's serving.json; {DEFAULT_MAX_STEPS} for "
-                        "expert / random)")
+    """One flag per serving.json key (deder_msgs_py.serving.Serving, generated: its docstrings are the help),
+    same spelling with ``-``; a switch reads ``on|off`` (a bare --constrained: on). Every default is the
+    policy folder's serving.json (None here), and a flag given overrides it (written into results.json)."""
+    policy = "the policy's serving.json"
+    add_config_flags(p, Serving, Serving(), SERVING_FLAGS, kinds=dict.fromkeys(SWITCHES, "on|off"),
+                     defaults_of=dict.fromkeys(SERVING_FLAGS), types={"num_beams": positive_int, "max_steps": positive_int},
+                     shown={**dict.fromkeys(SERVING_FLAGS, policy),
+                            "max_steps": f"{policy}; {DEFAULT_MAX_STEPS} for expert / random"},
+                     options={"constrained": {"nargs": "?", "const": True}})
 
 
 def serving_overrides(args: argparse.Namespace) -> dict:
     """The serving keys the command line sets (None: not given, serving.json's value stays)."""
-    from deder_msgs_py.serving import SWITCHES
-
-    return {key: getattr(args, key) for key in (*SWITCHES, "num_beams", "max_steps")}
+    return {key: getattr(args, key) for key in SERVING_FLAGS}
 
 
 def served_policy(args: argparse.Namespace, who: str) -> tuple[int, dict]:
     """The serving in force for ``--policy`` with the command line's overrides: prints the one line of what
     is served and returns (the step cap, the results.json config entries). A bad policy folder or
     serving.json fails here, before any work."""
-    from deder_msgs_py.serving import DEFAULT_MAX_STEPS, serving_line
+    from deder_msgs_py.serving import serving_line
 
     from deder_training.evaluation.harness import registered
 
@@ -168,7 +172,7 @@ def run_eval(args: argparse.Namespace) -> int:
         tmp = Path(tempfile.mkdtemp(prefix="deder_eval_"))
         jsonl = build_expert_dataset(tmp / "expert", n_trajectories=args.n, seed=args.data_seed,
                                      max_steps=max_steps)
-        sizes = {c: args.size for c in _CATEGORIES[1:]} if args.size else None
+        sizes = {c: args.size for c in CATEGORIES[1:]} if args.size else None
         cat_dir = build_and_save(tmp / "categories", jsonl, sizes=sizes, seed=args.data_seed,
                                  max_steps=max_steps)
     cats = load_categories(cat_dir, tuple(args.category))
