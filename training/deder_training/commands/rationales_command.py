@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
+from deder_training.config_cli import add_config_flags, add_options
 from deder_training.rationales.critic import CRITIC_KINDS
 from deder_training.rationales.rationale_config import MODES, RationaleConfig
 from deder_training.teachers.teacher_config import TEACHER_KINDS, TeacherConfig
@@ -47,21 +49,14 @@ def _run_build(args: argparse.Namespace) -> int:
     data = _load_yaml(args.config)
     teacher = dict(data.get("teacher") or {})
     rationales = dict(data.get("rationales") or {})
-    for key, value in (("kind", args.teacher), ("model", args.model), ("base_url", args.base_url),
-                       ("timeout_s", args.timeout), ("concurrency", args.concurrency),
-                       ("max_new_tokens", args.max_new_tokens)):
-        if value is not None:
-            teacher[key] = value
+    for dest in SETTINGS:  # a flag given wins over --config's YAML
+        section, _, key = dest.partition(".")
+        if getattr(args, dest) is not None:
+            (teacher if section == "teacher" else rationales)[key] = getattr(args, dest)
     if args.api_key_env:
         if args.api_key_env not in os.environ:
             raise SystemExit(f"--api-key-env {args.api_key_env}: that environment variable is not set")
         teacher["api_key"] = os.environ[args.api_key_env]
-    for key, value in (("mode", args.mode), ("k", args.k), ("max_retries", args.max_retries),
-                       ("critic", args.critic), ("critic_votes", args.critic_votes), ("limit", args.limit),
-                       ("encoder", args.encoder), ("seed", args.seed), ("wave", args.wave),
-                       ("max_consecutive_failures", args.max_consecutive_failures)):
-        if value is not None:
-            rationales[key] = value
     try:
         teacher_config = TeacherConfig.from_dict(teacher)
         config = RationaleConfig.from_dict(rationales)
@@ -78,8 +73,43 @@ def _run_build(args: argparse.Namespace) -> int:
     return 0
 
 
+@dataclass(frozen=True)
+class BuildOptions:
+    """``deder rationales build``'s own options; the teacher's and the construction's flags are generated
+    from TeacherConfig and RationaleConfig (SETTINGS), unset unless given: --config's YAML, then the
+    dataclass default decide."""
+
+    expert: str = ""
+    """D_exp JSONL (one transition per line)"""
+    out: str = ""
+    """output folder"""
+    config: str | None = None
+    """YAML with 'teacher:' (TeacherConfig) and 'rationales:' (RationaleConfig)"""
+    cache_dir: str | None = None
+    """teacher call cache folder"""
+    api_key_env: str | None = None
+    """openai: name of the environment variable holding the key"""
+    no_progress: bool = False
+    """no progress bar"""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What --config's YAML holds: the teacher and the construction, reached by dotted flags."""
+
+    teacher: TeacherConfig = field(default_factory=TeacherConfig)
+    rationales: RationaleConfig = field(default_factory=RationaleConfig)
+
+
+#: The TeacherConfig and RationaleConfig fields with a flag, by dotted name.
+SETTINGS = ("teacher.kind", "teacher.model", "teacher.base_url", "teacher.timeout_s", "teacher.concurrency",
+            "teacher.max_new_tokens", "rationales.mode", "rationales.k", "rationales.max_retries",
+            "rationales.critic", "rationales.critic_votes", "rationales.encoder", "rationales.wave",
+            "rationales.limit", "rationales.seed", "rationales.max_consecutive_failures")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``deder rationales`` and its ``build`` subcommand."""
+    """Add ``deder rationales`` and its ``build`` subcommand (hand-written sub-subcommand)."""
     parser = subparsers.add_parser("rationales", help="build the rationale dataset D_Rtn from D_exp (paper §4.1)",
                                    description="Rationale dataset construction (paper §4.1, Algorithm 2).")
     sub = parser.add_subparsers(dest="rationales_command", metavar="SUBCOMMAND")
@@ -88,28 +118,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "build", help="ask a teacher the 7 RL-specific queries for every transition, with a self-critic",
         description="Build D_Rtn (rationales.jsonl, rejected.jsonl, manifest.json) from an expert dataset.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    build.add_argument("--expert", required=True, help="D_exp JSONL (one transition per line)")
-    build.add_argument("--out", required=True, help="output folder")
-    build.add_argument("--config", help="YAML with 'teacher:' (TeacherConfig) and 'rationales:' (RationaleConfig)")
-    build.add_argument("--cache-dir", help="teacher call cache folder (default: --out)")
-    build.add_argument("--teacher", choices=TEACHER_KINDS, help="teacher kind (default oracle)")
-    build.add_argument("--model", help="local: model dir or .gguf file; openai: served model name")
-    build.add_argument("--base-url", help="openai: endpoint root, e.g. http://127.0.0.1:8000/v1")
-    build.add_argument("--api-key-env", help="openai: name of the environment variable holding the key")
-    build.add_argument("--timeout", type=float, help="openai: per-request timeout in seconds")
-    build.add_argument("--concurrency", type=int, help="openai: most requests in flight")
-    build.add_argument("--max-new-tokens", type=int, help="longest rationale in tokens")
-    build.add_argument("--mode", choices=MODES, help="deder (retrieval + critic) or few-shot (ablation)")
-    build.add_argument("--k", type=int, help="in-context examples per query")
-    build.add_argument("--max-retries", type=int, help="critic rejections retried per transition")
-    build.add_argument("--critic", choices=(*CRITIC_KINDS, "auto"), help="critic kind (auto: rule for oracle)")
-    build.add_argument("--critic-votes", type=int, help="critic phrasings asked (majority vote)")
-    build.add_argument("--encoder", choices=("minilm", "lexical"), help="sentence encoder of the retriever")
-    build.add_argument("--wave", type=int, help="transitions annotated at once (with --concurrency)")
-    build.add_argument("--limit", type=int, help="only the first N transitions")
-    build.add_argument("--seed", type=int, help="seed of retry sampling")
-    build.add_argument("--max-consecutive-failures", type=int, metavar="K",
-                       help="stop with an error once K transitions in a row fail in the teacher (an unusable "
-                            "endpoint; replies received stay cached); 0: never (default 20)")
-    build.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_options(build, BuildOptions, ("expert", "out", "config", "cache_dir"),
+                shown={"expert": "", "out": "", "config": "", "cache_dir": "--out"},
+                options={"expert": {"required": True}, "out": {"required": True}})
+    add_config_flags(build, Settings, Settings(), SETTINGS, defaults_of=dict.fromkeys(SETTINGS),
+                     flags={"teacher.kind": "--teacher", "teacher.timeout_s": "--timeout"},
+                     choices={"teacher.kind": TEACHER_KINDS, "rationales.mode": MODES,
+                              "rationales.critic": (*CRITIC_KINDS, "auto"),
+                              "rationales.encoder": ("minilm", "lexical")},
+                     shown={"rationales.limit": "all"}, options={"rationales.max_consecutive_failures": {"metavar": "K"}})
+    add_options(build, BuildOptions, ("api_key_env", "no_progress"), shown=dict.fromkeys(("api_key_env", "no_progress"), ""),
+                options={"no_progress": {"action": "store_true"}})
     build.set_defaults(func=_run_build)
