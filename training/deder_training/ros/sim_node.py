@@ -20,6 +20,9 @@ from typing import Any
 from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 
 from deder_training.ros.graph_client import GraphTimeout, StackClient
+from deder_training.ros.sim_tasks import add_task_arguments, make_tasks, tasks_from_args
+
+__all__ = ["RosPolicy", "add_task_arguments", "build_parser", "main", "make_tasks", "run_closed_loop", "tasks_from_args"]
 
 
 class RosPolicy:
@@ -82,41 +85,6 @@ def build_parser() -> argparse.ArgumentParser:
     add_task_arguments(parser)
     parser.add_argument("--out", type=Path, help="write the SR/GC result as JSON here")
     return parser
-
-
-def add_task_arguments(parser: argparse.ArgumentParser) -> None:
-    """Which episodes to run (procedural, a tasks file or a saved category) and how long to wait."""
-    parser.add_argument("--tasks", type=int, default=10, help="number of tasks (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="task-generation and evaluation seed (default 0)")
-    parser.add_argument("--tasks-file", type=Path, help="take tasks from this JSONL (deder_training.data.task_io)")
-    parser.add_argument("--categories", type=Path, help="take tasks from a saved categories directory")
-    parser.add_argument("--category", default="seen",
-                        help="with --categories: train | seen | unseen_spatial | unseen_environment (default seen)")
-    parser.add_argument("--max-steps", type=int,
-                        help="step limit per episode (default: the policy's serving.json under `deder up --sim`, "
-                             "else 50)")
-    parser.add_argument("--step-timeout", type=float, default=60.0, help="seconds to wait for one plan (default 60)")
-
-
-def make_tasks(n: int, seed: int, tasks_file: Path | None = None, categories: Path | None = None,
-               category: str = "seen") -> list:
-    """The first ``n`` tasks of a tasks file or saved category, else ``n`` procedural tasks."""
-    if tasks_file is not None:
-        from deder_training.data.task_io import read_tasks
-
-        return read_tasks(tasks_file)[:n]
-    if categories is not None:
-        from deder_training.data.categories import load_categories
-
-        return load_categories(categories, (category,))[category][:n]
-    from deder_training.sim.procgen import generate_tasks
-
-    return generate_tasks(n, seed)
-
-
-def tasks_from_args(args: argparse.Namespace) -> list:
-    """make_tasks from parsed add_task_arguments options."""
-    return make_tasks(args.tasks, args.seed, args.tasks_file, args.categories, args.category)
 
 
 def summary_line(result: Any) -> str:
