@@ -15,7 +15,7 @@ from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 
 from deder_training.arg_types import non_negative_int, positive_int
 from deder_training.config_cli import add_options
-from deder_training.data.categories import DEFAULT_SIZES
+from deder_training.data.categories import CATEGORIES, DEFAULT_SIZES
 
 
 @dataclass(frozen=True)
@@ -105,8 +105,7 @@ def run_build(args: argparse.Namespace) -> int:
     print(f"D_exp: {manifest['trajectories']} trajectories, {manifest['transitions']} transitions, "
           f"mean expert steps {manifest['mean_expert_steps']:.2f} -> {jsonl}")
     if not args.no_categories:
-        sizes = {"train": args.n, "seen": args.seen, "unseen_spatial": args.unseen_spatial,
-                 "unseen_environment": args.unseen_environment}
+        sizes = {"train": args.n, **{category: getattr(args, category) for category in CATEGORIES[1:]}}
         out = build_and_save(args.out / "categories", jsonl, sizes=sizes, seed=args.seed, max_steps=args.max_steps)
         counts = json.loads((out / "manifest.json").read_text())["sizes"]
         print(f"categories: {counts} -> {out}")

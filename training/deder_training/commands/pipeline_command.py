@@ -6,6 +6,8 @@ import argparse
 import os
 import sys
 
+from deder_training.data.categories import CATEGORIES
+
 DESCRIPTION = """\
 Run the whole DeDer pipeline, resumable stage by stage:
   1. expert     PDDL-rule expert rolls out D_exp (default 312 trajectories, procedurally generated
@@ -58,8 +60,7 @@ CHOICES = {"teacher.kind": ("oracle", "local", "openai"), "train.size": ("tiny",
            "rationales.critic": ("auto", "rule", "llm", "rule+llm", "none"), "rationales.encoder": ("minilm", "lexical"),
            "rationales.decoding": ("teacher", "contrastive")}
 #: The category sizes: one flag each for EvalConfig.category_sizes.
-SIZE_FLAGS = {"train": "--train-size", "seen": "--seen-size", "unseen_spatial": "--unseen-spatial-size",
-              "unseen_environment": "--unseen-environment-size"}
+SIZE_FLAGS = {category: f"--{category.replace('_', '-')}-size" for category in CATEGORIES}
 
 
 def flag_of(dest: str) -> str:
