@@ -135,3 +135,55 @@ def test_a_field_config_cli_cannot_flag_is_a_type_error() -> None:
 
     with pytest.raises(TypeError, match="no flag type"):
         add_config_flags(argparse.ArgumentParser(), Odd, Odd(), ["table"])
+
+
+def _subparser(parser: argparse.ArgumentParser, *path: str) -> argparse.ArgumentParser:
+    for name in path:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[name]
+    return parser
+
+
+def test_every_subcommand_option_is_a_generated_flag_with_its_docstring_as_help() -> None:
+    """Each options dataclass field of a subcommand is one flag of it, dest the field, help its docstring,
+    default the dataclass's (the serving flags: None, serving.json decides)."""
+    from deder_msgs_py.serving import Serving
+
+    from deder_training.cli import build_parser
+    from deder_training.commands import (
+        bag_command,
+        compare_command,
+        data_command,
+        eval_command,
+        games_command,
+        kg_command,
+        serving_command,
+        sim_command,
+        up_command,
+    )
+    from deder_training.config_cli import names_of
+    from deder_training.ros.sim_tasks import TaskOptions
+
+    parser = build_parser()
+    cases = [(("eval",), eval_command.EvalOptions), (("eval",), eval_command.ScaleOut),
+             (("games",), games_command.GamesOptions), (("games",), eval_command.ScaleOut),
+             (("data", "build"), data_command.BuildOptions), (("compare",), compare_command.CompareOptions),
+             (("kg", "show"), kg_command.ShowOptions), (("sim", "fidelity"), sim_command.FidelityOptions),
+             (("sim", "games"), sim_command.GamesOptions), (("serving",), serving_command.ServingOptions),
+             (("up",), up_command.UpOptions), (("up",), TaskOptions), (("bag", "record"), bag_command.RecordOptions),
+             (("bag", "play"), bag_command.PlayOptions)]
+    record = {a.dest: a.default for a in _subparser(parser, "bag", "record")._actions}
+    assert (record["tasks"], record["max_steps"]) == (bag_command.RECORD_TASKS.tasks, 30)
+    for path, cls in cases:
+        actions = {a.dest: a for a in _subparser(parser, *path)._actions}
+        for name in names_of(cls):
+            action = actions[name]
+            assert action.help.startswith(field_docs(cls)[name].replace("%", "%%")), (path, name)
+            default = getattr(cls(), name)
+            assert action.default == (list(default) if isinstance(default, tuple) else default), (path, name)
+    for path in (("eval",), ("games",)):
+        actions = {a.dest: a for a in _subparser(parser, *path)._actions}
+        for key in eval_command.SERVING_FLAGS:
+            assert actions[key].default is None and actions[key].help.startswith(field_docs(Serving)[key]), key
+    assert _subparser(parser, "eval").parse_args(["--constrained"]).constrained is True
+    assert _subparser(parser, "eval").parse_args(["--constrained", "off", "--guard", "off"]).guard is False
