@@ -12,6 +12,7 @@ from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 
 from deder_training.arg_types import positive_int
 from deder_training.config_cli import add_options
+from deder_training.evaluation.games_eval import DESCRIPTIONS
 
 DESCRIPTION = """\
 Rebuild the paper's tables (Table 1-4, Figure 4) as rows of one harness: every row is trained and
@@ -76,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="the paper's comparison tables: baselines and ablations in one harness",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_options(p, CompareOptions, flags={"overrides": "--set"}, types={"games_max_steps": positive_int},
-                choices={"games_descriptions": ("templated", "human")},
+                choices={"games_descriptions": DESCRIPTIONS},
                 shown={"ablations": "none", "overrides": "", "lm": "", "games": "", "list": "",
                        "games_max_steps": f"ALFWorld's {DEFAULT_MAX_STEPS}"},
                 options={"methods": {"metavar": "NAME"}, "ablations": {"metavar": "NAME", "nargs": "*"},

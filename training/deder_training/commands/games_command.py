@@ -16,6 +16,7 @@ from deder_training.commands.eval_command import (
     served_policy,
 )
 from deder_training.config_cli import add_options
+from deder_training.evaluation.games_eval import DESCRIPTIONS
 
 DESCRIPTION = f"""\
 Evaluate a policy on real ALFWorld game files (game.tw-pddl: the real initial state of every object),
@@ -34,7 +35,7 @@ class GamesOptions:
     """expert | random | <policy dir with reasoner/ and planner/>"""
     split: Path | None = None
     """a json_2.1.1 split folder, e.g. .../valid_seen"""
-    descriptions: tuple[str, ...] = ("templated", "human")
+    descriptions: tuple[str, ...] = DESCRIPTIONS
     """task descriptions to evaluate with"""
     seeds: tuple[int, ...] = (0,)
     """evaluation seeds"""
@@ -46,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("games", help="evaluate a policy on real ALFWorld games (templated and human goals)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_options(p, GamesOptions, ("policy", "split", "descriptions", "seeds"),
-                choices={"descriptions": ("templated", "human")}, shown={"policy": "", "split": "", "descriptions": "both"},
+                choices={"descriptions": DESCRIPTIONS}, shown={"policy": "", "split": "", "descriptions": "both"},
                 options={"policy": {"required": True}, "split": {"required": True}})
     add_serving_flags(p)
     add_options(p, GamesOptions, ("out",))
