@@ -148,6 +148,7 @@ def test_every_subcommand_option_is_a_generated_flag_with_its_docstring_as_help(
     """Each options dataclass field of a subcommand is one flag of it, dest the field, help its docstring,
     default the dataclass's (the serving flags: None, serving.json decides)."""
     from deder_msgs_py.serving import Serving
+    from deder_ros_common.serving_params import DESCRIPTIONS
 
     from deder_training.cli import build_parser
     from deder_training.commands import (
@@ -185,5 +186,6 @@ def test_every_subcommand_option_is_a_generated_flag_with_its_docstring_as_help(
         actions = {a.dest: a for a in _subparser(parser, *path)._actions}
         for key in eval_command.SERVING_FLAGS:
             assert actions[key].default is None and actions[key].help.startswith(field_docs(Serving)[key]), key
+            assert DESCRIPTIONS[key] == field_docs(Serving)[key]  # the node parameter's description too
     assert _subparser(parser, "eval").parse_args(["--constrained"]).constrained is True
     assert _subparser(parser, "eval").parse_args(["--constrained", "off", "--guard", "off"]).guard is False

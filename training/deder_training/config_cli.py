@@ -17,29 +17,17 @@ Kinds of field: ``int``, ``float``, ``str``, ``Path`` (each optionally ``| None`
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
-import functools
-import inspect
-import textwrap
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.attribute_docs import field_docs
+
 from deder_training.arg_types import on_off
 
-
-@functools.cache  # read once per class: every `deder` call builds every command's flags
-def field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings of a dataclass (the string literal right after each field), by field name."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body  # the class
-    docs: dict[str, str] = {}
-    for node, after in zip(body, body[1:], strict=False):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
-                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
-            docs[node.target.id] = " ".join(after.value.value.split()).replace("``", "")
-    return docs
+__all__ = ["add_config_flags", "add_options", "dotted_get", "field_docs", "flag_name", "names_of",
+           "options_from_args", "values_from_args", "with_values"]
 
 
 def flag_name(field: str) -> str:

@@ -45,8 +45,8 @@ class Serving:
     """What a policy is served with (the module docstring's table); the defaults are the scored default."""
 
     constrained: bool = True
-    """Φ_P's decoding limited to the plan grammar over the objects in the KG (a bare --constrained means on;
-    off: free decoding)"""
+    """Φ_P's decoding limited to the plan grammar (Table A.6) over the objects in the KG (off: free
+    decoding)"""
     afford: bool = True
     """with constrained decoding, only the plans the KG affords now (what is where, where the agent is, what
     it holds; not in the paper); off: any grammatical plan over the KG's objects"""
@@ -60,12 +60,11 @@ class Serving:
     for nothing the task names (not in the paper)"""
     translate_goal: bool = True
     """a human instruction is read as the goal template Φ_R's first goal rationale grounds to, and the
-    episode goes on with that goal as its task, as kg_node's translate_goal does (not in the paper; a
-    templated task is its own goal)"""
+    episode goes on with that goal as its task (not in the paper; a templated task is its own goal)"""
     executor: str = "oracle"
     """how a type-level plan is grounded in the environment (EXECUTORS)"""
     max_steps: int = DEFAULT_MAX_STEPS
-    """episode step limit"""
+    """the episode step cap: the most plans an episode (a /deder/run_task goal that sets none) issues"""
     seeds: dict = field(default_factory=dict, compare=False)
     """where the policy came from (training seed, data seed, evaluation seeds); changes nothing at run time"""
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.attribute_docs import field_docs
 from deder_msgs_py.serving import SERVING_FILE, Serving, read_serving, serving_line  # noqa: F401 - serving_line for launch files
 
 from deder_ros_common.param_spec import ParamSpec, boolean, positive_int
@@ -23,17 +24,8 @@ NODE_KEYS = {
     "planner_node": ("constrained", "afford", "num_beams", "guard"),
 }
 
-DESCRIPTIONS = {
-    "constrained": "restrict decoding to Table A.6 plans over the objects in the KG",
-    "afford": "with constrained, only the plans the KG affords (KnowledgeGraph.afford)",
-    "num_beams": "beam size of the plan decoder",
-    "guard": "no-progress guard: skip KnowledgeGraph.avoid's plans, and End unless Φ_R's next action is End",
-    "search_memory": "the guard's search memory: KnowledgeGraph.avoid also names the GotoLocation plans that can "
-                     "only go back to receptacles looked into for nothing the task names (from the next episode on)",
-    "translate_goal": "read a human instruction as the goal template the first plan's goal rationale grounds to, "
-                      "and go on under it (false: the instruction throughout)",
-    "max_steps": "plans a /deder/run_task goal issues at most when it sets no max_steps",
-}
+#: A serving key's parameter description: its Serving field's docstring (the help of its CLI flag too).
+DESCRIPTIONS = field_docs(Serving)
 
 
 def node_checkpoints(policy_dir: str | Path) -> dict[str, str]:
@@ -64,7 +56,7 @@ def serving_specs(node: str, serving: Serving, fallback: dict[str, Any] | None =
         if default is None:
             default = (fallback or {})[key]
         check = positive_int if key in ("num_beams", "max_steps") else boolean
-        specs[key] = ParamSpec(default, check, f"{DESCRIPTIONS[key]} (default: the policy's {SERVING_FILE})")
+        specs[key] = ParamSpec(default, check, f"{DESCRIPTIONS.get(key, key)} (default: the policy's {SERVING_FILE})")
     return specs
 
 

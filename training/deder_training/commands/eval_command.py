@@ -103,7 +103,7 @@ def add_serving_flags(p: argparse.ArgumentParser) -> None:
     policy = "the policy's serving.json"
     add_config_flags(p, Serving, Serving(), SERVING_FLAGS, kinds=dict.fromkeys(SWITCHES, "on|off"),
                      defaults_of=dict.fromkeys(SERVING_FLAGS), types={"num_beams": positive_int, "max_steps": positive_int},
-                     shown={**dict.fromkeys(SERVING_FLAGS, policy),
+                     shown={**dict.fromkeys(SERVING_FLAGS, policy), "constrained": f"{policy}; a bare --constrained: on",
                             "max_steps": f"{policy}; {DEFAULT_MAX_STEPS} for expert / random"},
                      options={"constrained": {"nargs": "?", "const": True}})
 
