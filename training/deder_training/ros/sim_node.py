@@ -80,7 +80,8 @@ def run_closed_loop(tasks: list, seeds: list[int], max_steps: int, step_timeout_
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Arguments of the simulator node (also used by ``deder up --sim``)."""
+    """Arguments of the simulator node: TaskOptions' generated flags (sim_tasks, also ``deder up --sim``'s)
+    and its own ``--out``."""
     parser = argparse.ArgumentParser(prog="deder_sim", description=__doc__.split("\n\n")[0])
     add_task_arguments(parser)
     parser.add_argument("--out", type=Path, help="write the SR/GC result as JSON here")
