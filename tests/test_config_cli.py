@@ -158,6 +158,7 @@ def test_every_subcommand_option_is_a_generated_flag_with_its_docstring_as_help(
         eval_command,
         games_command,
         kg_command,
+        rationales_command,
         serving_command,
         sim_command,
         up_command,
@@ -170,9 +171,9 @@ def test_every_subcommand_option_is_a_generated_flag_with_its_docstring_as_help(
              (("games",), games_command.GamesOptions), (("games",), eval_command.ScaleOut),
              (("data", "build"), data_command.BuildOptions), (("compare",), compare_command.CompareOptions),
              (("kg", "show"), kg_command.ShowOptions), (("sim", "fidelity"), sim_command.FidelityOptions),
-             (("sim", "games"), sim_command.GamesOptions), (("serving",), serving_command.ServingOptions),
+             (("sim", "games"), sim_command.SimGamesOptions), (("serving",), serving_command.ServingOptions),
              (("up",), up_command.UpOptions), (("up",), TaskOptions), (("bag", "record"), bag_command.RecordOptions),
-             (("bag", "play"), bag_command.PlayOptions)]
+             (("bag", "play"), bag_command.PlayOptions), (("rationales", "build"), rationales_command.RationalesOptions)]
     record = {a.dest: a.default for a in _subparser(parser, "bag", "record")._actions}
     assert (record["tasks"], record["max_steps"]) == (bag_command.RECORD_TASKS.tasks, 30)
     for path, cls in cases:

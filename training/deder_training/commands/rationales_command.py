@@ -74,7 +74,7 @@ def _run_build(args: argparse.Namespace) -> int:
 
 
 @dataclass(frozen=True)
-class BuildOptions:
+class RationalesOptions:
     """``deder rationales build``'s own options; the teacher's and the construction's flags are generated
     from TeacherConfig and RationaleConfig (SETTINGS), unset unless given: --config's YAML, then the
     dataclass default decide."""
@@ -118,7 +118,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "build", help="ask a teacher the 7 RL-specific queries for every transition, with a self-critic",
         description="Build D_Rtn (rationales.jsonl, rejected.jsonl, manifest.json) from an expert dataset.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_options(build, BuildOptions, ("expert", "out", "config", "cache_dir"),
+    add_options(build, RationalesOptions, ("expert", "out", "config", "cache_dir"),
                 shown={"expert": "", "out": "", "config": "", "cache_dir": "--out"},
                 options={"expert": {"required": True}, "out": {"required": True}})
     add_config_flags(build, Settings, Settings(), SETTINGS, defaults_of=dict.fromkeys(SETTINGS),
@@ -127,6 +127,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               "rationales.critic": (*CRITIC_KINDS, "auto"),
                               "rationales.encoder": ("minilm", "lexical")},
                      shown={"rationales.limit": "all"}, options={"rationales.max_consecutive_failures": {"metavar": "K"}})
-    add_options(build, BuildOptions, ("api_key_env", "no_progress"), shown=dict.fromkeys(("api_key_env", "no_progress"), ""),
+    add_options(build, RationalesOptions, ("api_key_env", "no_progress"), shown=dict.fromkeys(("api_key_env", "no_progress"), ""),
                 options={"no_progress": {"action": "store_true"}})
     build.set_defaults(func=_run_build)
