@@ -3,6 +3,7 @@
 import argparse
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
@@ -84,3 +85,108 @@ def test_nested_flags_build_the_nested_config() -> None:
         with_values(PipelineConfig(), {"train.nope": 1})
     with pytest.raises(ValueError, match="no fields of its own"):
         with_values(PipelineConfig(), {"max_steps.x": 1})
+
+
+@dataclass(frozen=True)
+class Kinds:
+    folder: Path | None = None
+    """A folder."""
+    out: Path = Path("out")
+    """Where to write."""
+    switch: bool | None = None
+    """A three-state switch."""
+    guard: bool = True
+    """A switch that reads on|off when asked."""
+    count: int = 1
+    """How many."""
+    json: bool = False
+    """Print JSON."""
+    mode: bool = True
+    """A bare --mode means on."""
+
+
+def test_paths_on_off_types_shown_defaults_and_options() -> None:
+    from deder_training.arg_types import positive_int
+    from deder_training.config_cli import add_options, names_of, options_from_args
+
+    parser = argparse.ArgumentParser()
+    names = add_options(parser, Kinds, kinds={"guard": "on|off", "mode": "on|off"}, types={"count": positive_int},
+                        shown={"folder": "", "guard": "the file's"},
+                        options={"json": {"action": "store_true"}, "mode": {"nargs": "?", "const": True}})
+    assert tuple(names) == names_of(Kinds)
+    assert options_from_args(parser.parse_args([]), Kinds) == Kinds(guard=None, mode=None)  # on|off: None unless given
+    args = parser.parse_args(["--folder", "a/b", "--out", "c", "--switch", "off", "--guard", "on", "--count", "3",
+                              "--json", "--mode"])
+    assert options_from_args(args, Kinds) == Kinds(Path("a/b"), Path("c"), False, True, 3, True, True)
+    assert parser.parse_args(["--mode", "off"]).mode is False
+    for bad in (["--guard", "yes"], ["--count", "0"], ["--json", "x"], ["--no-json"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(bad)
+    text = " ".join(parser.format_help().split())
+    assert "--folder PATH A folder." in text and "A folder. (default" not in text
+    assert "--guard on|off A switch that reads on|off when asked. (default: the file's)" in text
+    assert "--out PATH Where to write. (default: out)" in text and "--count N How many. (default: 1)" in text
+
+
+def test_a_field_config_cli_cannot_flag_is_a_type_error() -> None:
+    @dataclass
+    class Odd:
+        table: dict = dataclasses.field(default_factory=dict)
+
+    with pytest.raises(TypeError, match="no flag type"):
+        add_config_flags(argparse.ArgumentParser(), Odd, Odd(), ["table"])
+
+
+def _subparser(parser: argparse.ArgumentParser, *path: str) -> argparse.ArgumentParser:
+    for name in path:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[name]
+    return parser
+
+
+def test_every_subcommand_option_is_a_generated_flag_with_its_docstring_as_help() -> None:
+    """Each options dataclass field of a subcommand is one flag of it, dest the field, help its docstring,
+    default the dataclass's (the serving flags: None, serving.json decides)."""
+    from deder_msgs_py.serving import Serving
+    from deder_ros_common.serving_params import DESCRIPTIONS
+
+    from deder_training.cli import build_parser
+    from deder_training.commands import (
+        bag_command,
+        compare_command,
+        data_command,
+        eval_command,
+        games_command,
+        kg_command,
+        rationales_command,
+        serving_command,
+        sim_command,
+        up_command,
+    )
+    from deder_training.config_cli import names_of
+    from deder_training.ros.sim_tasks import TaskOptions
+
+    parser = build_parser()
+    cases = [(("eval",), eval_command.EvalOptions), (("eval",), eval_command.ScaleOut),
+             (("games",), games_command.GamesOptions), (("games",), eval_command.ScaleOut),
+             (("data", "build"), data_command.BuildOptions), (("compare",), compare_command.CompareOptions),
+             (("kg", "show"), kg_command.ShowOptions), (("sim", "fidelity"), sim_command.FidelityOptions),
+             (("sim", "games"), sim_command.SimGamesOptions), (("serving",), serving_command.ServingOptions),
+             (("up",), up_command.UpOptions), (("up",), TaskOptions), (("bag", "record"), bag_command.RecordOptions),
+             (("bag", "play"), bag_command.PlayOptions), (("rationales", "build"), rationales_command.RationalesOptions)]
+    record = {a.dest: a.default for a in _subparser(parser, "bag", "record")._actions}
+    assert (record["tasks"], record["max_steps"]) == (bag_command.RECORD_TASKS.tasks, 30)
+    for path, cls in cases:
+        actions = {a.dest: a for a in _subparser(parser, *path)._actions}
+        for name in names_of(cls):
+            action = actions[name]
+            assert action.help.startswith(field_docs(cls)[name].replace("%", "%%")), (path, name)
+            default = getattr(cls(), name)
+            assert action.default == (list(default) if isinstance(default, tuple) else default), (path, name)
+    for path in (("eval",), ("games",)):
+        actions = {a.dest: a for a in _subparser(parser, *path)._actions}
+        for key in eval_command.SERVING_FLAGS:
+            assert actions[key].default is None and actions[key].help.startswith(field_docs(Serving)[key]), key
+            assert DESCRIPTIONS[key] == field_docs(Serving)[key]  # the node parameter's description too
+    assert _subparser(parser, "eval").parse_args(["--constrained"]).constrained is True
+    assert _subparser(parser, "eval").parse_args(["--constrained", "off", "--guard", "off"]).guard is False
