@@ -75,6 +75,8 @@ def test_ctrl_c_stops_every_node_cleanly(tiny_checkpoint: Path, tmp_path: Path, 
     proc = subprocess.Popen(argv, env=ros_env(random.randint(101, 232)), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
+        serving = proc.stdout.readline()  # the one line of what is served comes first
+        assert serving.startswith(f"deder up: serving {tiny_checkpoint.resolve()}:"), serving
         first = proc.stdout.readline()
         assert "nodes running" in first, first
         logs = [tmp_path / f"{n}.log" for n in ("kg_node", "reasoner_node", "planner_node")]
