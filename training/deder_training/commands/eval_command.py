@@ -1,8 +1,9 @@
 """``deder eval``: SR and GC of a policy on the evaluation categories, mean ± std over seeds.
 
 ``--policy`` is ``expert`` (the PDDL-rule expert), ``random`` (random admissible plans), another
-registered name, or a checkpoint folder holding ``reasoner/`` and ``planner/`` (the distilled DeDer
-policy). Categories come from ``--categories DIR`` (written by ``deder data build``) or are built on the
+registered name, or a DederPolicy folder (serving.json, kg_config.json, reasoner/, planner/: the distilled
+DeDer policy, served as its serving.json says; a serving flag overrides one key, and results.json records
+it). Categories come from ``--categories DIR`` (written by ``deder data build``) or are built on the
 fly (``--n`` expert tasks, then the other categories at ``--size`` tasks each). Writes
 ``<out>/results.json`` (config, data hashes, SR/GC overall and per task type) and ``<out>/sr_gc.png``.
 
@@ -32,7 +33,7 @@ class EvalOptions:
     deder_msgs_py.serving.Serving (add_serving_flags), --workers / --shard from ScaleOut."""
 
     policy: str | None = None
-    """expert | random | <checkpoint dir> (required unless `merge`)"""
+    """expert | random | <DederPolicy dir> (required unless `merge`)"""
     category: tuple[str, ...] = CATEGORIES
     """categories to evaluate"""
     categories: Path | None = None
@@ -161,7 +162,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from deder_training.evaluation.harness import evaluate_categories, spread_subset
 
     if not args.policy:
-        raise ValueError("--policy is required (expert | random | <checkpoint dir>)")
+        raise ValueError("--policy is required (expert | random | <DederPolicy dir>)")
     distinct(args.seeds, "--seeds")
     max_steps, served = served_policy(args, "deder eval")
     factory, scale = policy_and_scale_out(args)
