@@ -371,16 +371,19 @@ def test_a_burst_of_observations_is_folded_or_counted_every_one(stack, tasks) ->
     _, client = stack
     env = AlfredEnv(tasks[0])
     texts = [env.reset()] + [env.step(p).observation for p in env.admissible_plans()[:9]]
+
     def counts(kg: dict[str, str]) -> dict[str, int]:
         fates = {k: int(kg.get(f"dropped[{k}]", "0")) for k in OBSERVATION_FATES}
         return {"received": int(kg.get("observations_received", "0")), "served": int(kg["served"]),
-                "rejected": int(kg.get("rejected[/deder/observation]", "0")), **fates}
+                "rejected": int(kg.get("rejected[/deder/observation]", "0")),
+                "queued": int(kg.get("observations_queued", "0")), **fates}
 
     def accounted(c: dict[str, int]) -> int:
         return c["served"] + c["rejected"] + sum(c[k] for k in OBSERVATION_FATES)
 
-    # A report in which every observation so far (this module's earlier tests too) is accounted for.
-    client.wait_diagnostics(lambda d: counts(d["kg_node"])["received"] == accounted(counts(d["kg_node"])), 15.0)
+    # Every observation so far (this module's earlier tests too) is accounted for or still queued.
+    client.wait_diagnostics(lambda d: counts(d["kg_node"])["received"]
+                            == accounted(counts(d["kg_node"])) + counts(d["kg_node"])["queued"], 15.0)
     before, sent = counts(client.diagnostics["kg_node"]), 1 + 1000
     episode = client.start_episode(tasks[0].description)
     client.publish_observation(texts[0])
@@ -397,9 +400,11 @@ def test_a_burst_of_observations_is_folded_or_counted_every_one(stack, tasks) ->
     wait_until(future.done, 30.0, "the outcome report")
     assert future.result().accepted
 
-    client.wait_diagnostics(lambda d: accounted(counts(d["kg_node"])) >= accounted(before) + sent, 30.0)
+    client.wait_diagnostics(lambda d: accounted(counts(d["kg_node"])) >= accounted(before) + before["queued"] + sent
+                            and counts(d["kg_node"])["queued"] == 0, 30.0)  # the ended episode's queue is dropped
     after = counts(client.diagnostics["kg_node"])
-    delta = {k: after[k] - before[k] for k in after}
+    delta = {k: after[k] - before[k] for k in after if k != "queued"}
+    delta["stale"] -= before["queued"]  # the earlier episode's queue, dropped when this one began
     assert delta["received"] == sent, delta  # nothing lost in the middleware
     assert delta["served"] + delta["rejected"] + sum(delta[k] for k in OBSERVATION_FATES) == sent, delta
     assert delta["rejected"] == len(range(0, sent - 1, 97)) and delta["folded"] > 0, delta

@@ -65,7 +65,7 @@ def test_backlog_is_folded_and_counted_as_folded(node) -> None:
         node.on_observation(String(data=text))
     plan(node, 0, 0, "GotoLocation CounterTop")
     assert [k.step for k in node.sent] == [0, 3]
-    assert node.health.dropped["folded"] == 2 and node.health.extra["observations_received"] == "4"
+    assert node.health.dropped["folded"] == 2 and node.received == 4
 
 
 def test_a_missing_plan_times_out_and_the_episode_goes_on(node) -> None:

@@ -50,6 +50,8 @@ class KgNode(Node):
         inference = MutuallyExclusiveCallbackGroup()  # the topic and service callbacks that touch graph state
         self.lock = threading.RLock()  # ... and the action's goal callbacks, which run in their own group
         self.health = NodeHealth(self, identity, self.params["diagnostics_period_s"], MutuallyExclusiveCallbackGroup())
+        self.health.add_source(lambda: [("observations_received", str(self.received)),
+                                        ("observations_queued", str(len(self.steps.queue)))])
         self.steps, self.received = StepSequencer(self.params), 0  # numbering, a_{t-1} before o_t; observations
         self.server = StepServer(self.steps)  # the task, the graph, U and V over the ready steps
         self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
@@ -63,8 +65,8 @@ class KgNode(Node):
         self.create_timer(min(0.1, self.params["plan_timeout_s"] / 4), self.check_timeout, callback_group=inference)
         self.episode_services = EpisodeServices(self, inference)  # /deder/start_episode, /deder/report_outcome
         self.tasks = TaskActionServer(self)
+        self.get_logger().info(f"ready: {identity}, {self.config()}")  # the first line, then what it serves
         self.get_logger().info(serving)
-        self.get_logger().info(f"ready: {identity}, {self.config()}")
 
     @property
     def episode(self) -> int:
@@ -105,7 +107,6 @@ class KgNode(Node):
     def on_observation(self, msg: String) -> None:
         """Number the observation within the episode and queue it for U and V (every one counted)."""
         self.received += 1
-        self.health.extra["observations_received"] = str(self.received)
         problem = text_problem(msg.data, MAX_TEXT_CHARS)
         if problem:
             self.health.reject(OBSERVATION_TOPIC, problem)

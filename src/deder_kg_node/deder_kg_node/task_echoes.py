@@ -20,11 +20,15 @@ class TaskEchoes:
         self._pending.append((task, now))
 
     def is_echo(self, task: str, now: float) -> bool:
-        """Whether a task received at ``now`` is the oldest announcement coming back (then forgotten);
-        announcements older than the window are dropped first."""
+        """Whether a task received at ``now`` is one of this node's announcements coming back: the oldest
+        pending one with its text, which is forgotten together with every older one (``/deder/task`` keeps
+        only the last message, so a reader misses announcements published in a burst; the ones before the
+        echo never come back). Announcements older than the window are dropped first."""
         while self._pending and now - self._pending[0][1] > self.window_s:
             self._pending.popleft()
-        if self._pending and self._pending[0][0] == task:
-            self._pending.popleft()
-            return True
+        for index, (announced, _when) in enumerate(self._pending):
+            if announced == task:
+                for _ in range(index + 1):
+                    self._pending.popleft()
+                return True
         return False

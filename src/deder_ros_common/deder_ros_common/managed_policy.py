@@ -66,6 +66,7 @@ class ManagedPolicyNode(LifecycleNode):
         self.policy: Any = None
         self.serving: list = []  # the subscriptions of the active state
         self.served: Any = None  # the policy folder's Serving (deder_msgs_py.serving), read at configure
+        self.serving_line = ""  # what it serves, logged once active
         self.slot = LatestSlot()
         self.lane = InferenceLane(self, self.infer, lambda: self.slot.pending())
         self.health.add_source(self.lane.counts)
@@ -146,7 +147,7 @@ class ManagedPolicyNode(LifecycleNode):
         self.health.checkpoint = identity
         self.create_outputs()
         log_transition(self, f"configured: {identity} (inactive until activated)")
-        self.get_logger().info(startup_line(self.get_name(), source, self.served, self.params))
+        self.serving_line = startup_line(self.get_name(), source, self.served, self.params)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -155,7 +156,8 @@ class ManagedPolicyNode(LifecycleNode):
         before = set(self.subscriptions)
         self.subscribe()
         self.serving = [sub for sub in self.subscriptions if sub not in before]
-        self.get_logger().info(f"ready: {self.health.checkpoint}")
+        self.get_logger().info(f"ready: {self.health.checkpoint}")  # the first line under autostart
+        self.get_logger().info(self.serving_line)  # what it serves (the policy's serving.json, overrides)
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
