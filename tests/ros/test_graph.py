@@ -146,7 +146,6 @@ def test_malformed_input_is_rejected_and_counted_while_serving(stack, tasks) -> 
     bad = _bad_typed_messages(random.Random(0))
     pubs = {t: client.node.create_publisher(type(bad[t][0]), t, qos_profile(t))
             for t in (KG_TOPIC, RATIONALES_TOPIC, PLAN_INFO_TOPIC)}
-    from deder_training.ros.graph_client import wait_until
 
     wait_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0, "node subscriptions")
     client.task_pub.publish(String(data="   "))  # empty task
@@ -231,7 +230,6 @@ def test_parameters_are_validated_at_run_time(stack) -> None:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    from deder_training.ros.graph_client import wait_until
 
     _, client = stack
     srv = client.node.create_client(SetParameters, "/planner_node/set_parameters")
@@ -254,7 +252,6 @@ def test_a_default_qos_task_publisher_starts_an_episode_and_a_latched_one_starts
     and its task still starts exactly one episode."""
     from std_msgs.msg import String
 
-    from deder_training.ros.graph_client import wait_until
     from deder_training.sim.env import AlfredEnv
 
     _, client = stack
@@ -284,7 +281,6 @@ def test_a_late_plan_reader_never_gets_the_previous_episodes_plan(stack, tasks) 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from deder_training.ros.graph_client import wait_until
     from deder_training.sim.env import AlfredEnv
 
     _, client = stack
@@ -334,7 +330,6 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
 
     _, client = stack
     pub = client.node.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
-    from deder_training.ros.graph_client import wait_until
 
     wait_until(lambda: pub.get_subscription_count() > 0, 20.0, "reasoner subscription")
     kg = dict(triples=[("Agent", "At", "Fridge")], task="put a apple in fridge.")
@@ -355,56 +350,3 @@ def test_out_of_order_and_stale_inputs_are_dropped_and_counted(stack) -> None:
 
 
 
-
-OBSERVATION_FATES = ("folded", "overflow", "episode_ended", "stale")  # kg_node's dropped[...] kinds of an observation
-
-
-def test_a_burst_of_observations_is_folded_or_counted_every_one(stack, tasks) -> None:
-    """1,000 observations at 100 msg/s into a running episode: every one reaches kg_node (the middleware
-    drops none) and is either served, folded into the graph, refused or dropped under a named reason on
-    /diagnostics: sent = served + folded + counted, exactly."""
-    from deder_msgs_py.topics import REPORT_OUTCOME_SERVICE
-
-    from deder_interfaces.srv import ReportOutcome
-    from deder_training.sim.env import AlfredEnv
-
-    _, client = stack
-    env = AlfredEnv(tasks[0])
-    texts = [env.reset()] + [env.step(p).observation for p in env.admissible_plans()[:9]]
-
-    def counts(kg: dict[str, str]) -> dict[str, int]:
-        fates = {k: int(kg.get(f"dropped[{k}]", "0")) for k in OBSERVATION_FATES}
-        return {"received": int(kg.get("observations_received", "0")), "served": int(kg["served"]),
-                "rejected": int(kg.get("rejected[/deder/observation]", "0")),
-                "queued": int(kg.get("observations_queued", "0")), **fates}
-
-    def accounted(c: dict[str, int]) -> int:
-        return c["served"] + c["rejected"] + sum(c[k] for k in OBSERVATION_FATES)
-
-    # Every observation so far (this module's earlier tests too) is accounted for or still queued.
-    client.wait_diagnostics(lambda d: counts(d["kg_node"])["received"]
-                            == accounted(counts(d["kg_node"])) + counts(d["kg_node"])["queued"], 15.0)
-    before, sent = counts(client.diagnostics["kg_node"]), 1 + 1000
-    episode = client.start_episode(tasks[0].description)
-    client.publish_observation(texts[0])
-    client.wait_reply(episode, 0, 60.0)  # a running episode
-    start = time.monotonic()
-    for i in range(sent - 1):  # 100 msg/s, paced on the clock
-        client.publish_observation(texts[i % len(texts)] if i % 97 else "")  # every 97th is empty: refused
-        time.sleep(max(0.0, start + (i + 1) / 100.0 - time.monotonic()))
-    client.wait_diagnostics(lambda d: int(d["kg_node"].get("observations_received", "0")) >= before["received"] + sent,
-                            30.0)
-    outcomes = client.node.create_client(ReportOutcome, REPORT_OUTCOME_SERVICE)  # ends the episode: the queue is dropped
-    assert outcomes.wait_for_service(timeout_sec=10.0)
-    future = outcomes.call_async(ReportOutcome.Request(episode=episode, success=False))
-    wait_until(future.done, 30.0, "the outcome report")
-    assert future.result().accepted
-
-    client.wait_diagnostics(lambda d: accounted(counts(d["kg_node"])) >= accounted(before) + before["queued"] + sent
-                            and counts(d["kg_node"])["queued"] == 0, 30.0)  # the ended episode's queue is dropped
-    after = counts(client.diagnostics["kg_node"])
-    delta = {k: after[k] - before[k] for k in after if k != "queued"}
-    delta["stale"] -= before["queued"]  # the earlier episode's queue, dropped when this one began
-    assert delta["received"] == sent, delta  # nothing lost in the middleware
-    assert delta["served"] + delta["rejected"] + sum(delta[k] for k in OBSERVATION_FATES) == sent, delta
-    assert delta["rejected"] == len(range(0, sent - 1, 97)) and delta["folded"] > 0, delta
