@@ -45,7 +45,7 @@ def alfworld_games() -> None:
         alfred.append(len([p for p in plan if p != "End"]))
         equal += alfred[-1] == ep.steps
         near += abs(alfred[-1] - ep.steps) <= 2
-        alfred_won += replay_plan(AlfredEnv(task, max_steps=DEFAULT_MAX_STEPS), plan)[0]
+        alfred_won += replay_plan(AlfredEnv(task, max_steps=DEFAULT_MAX_STEPS, executor="oracle"), plan)[0]
     print(f"ALFWorld valid_seen: expert won {won}/{n} ({100 * won / max(n, 1):.1f}%), mean "
           f"{statistics.fmean(steps):.2f} steps, {time.perf_counter() - t0:.1f} s "
           "(ALFWorld's hand-coded expert: 118/140, 16.8 steps)")

@@ -45,7 +45,7 @@ def fixed_plans(scratch: Path) -> dict[str, list[list[str]]]:
              "games templated tiny": (tiny, with_description(games, "templated")),
              "games human tiny": (tiny, with_description(games, "human")),
              "games human expert": (expert, with_description(games, "human"))}
-    return {name: [e.plans for e in evaluate(factory, episodes, seeds=[0], max_steps=20).episodes]
+    return {name: [e.plans for e in evaluate(factory, episodes, seeds=[0], max_steps=20, executor="oracle").episodes]
             for name, (factory, episodes) in plays.items()}
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from deder_training.sim.procgen import describe_goal
 from deder_training.sim.task import Goal, ObjectSpec, Task
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -39,7 +40,7 @@ def make_task(task_type: str, obj: str, parent: str = "", mrecep: str = "", togg
     goal = Goal(task_type=task_type, object_target=obj, parent_target=parent, mrecep_target=mrecep,
                 toggle_target=toggle, object_sliced=sliced)
     return Task(task_id=f"test-{task_type}", source="test", scene="FloorPlan1", goal=goal,
-                description=f"{task_type} {obj} {parent}".strip() + ".", objects=objects)
+                description=describe_goal(goal) + ".", objects=objects)  # the agent executor reads it
 
 
 @pytest.fixture

@@ -59,7 +59,7 @@ def test_bad_game_files_are_rejected(tmp_path):
 
 def test_expert_plan_of_a_loaded_game_runs_in_the_env():
     task = load_game(GAME)
-    env = AlfredEnv(task)
+    env = AlfredEnv(task, executor="oracle")  # ALFRED's plan goes to a desk lamp it has not seen yet
     assert env.reset().startswith("You are in the middle of a room. Looking quickly around you, you see a bed 1,")
     results = [env.step(p) for p in task.expert_plan]
     assert results[-1].won or any(r.won for r in results)

@@ -199,7 +199,7 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
     tasks = dagger.round_tasks(paths.expert_tasks, config.dagger.fresh_tasks, config.seed, round_index)
     factory = evaluation.checkpoint_factory(*student, config.kg, constrained=True, afford=config.eval.afford)
     dagger.build_round(out, factory, tasks, round_index, beta=config.dagger.beta, seed=seed,
-                       max_steps=config.max_steps, teacher=config.teacher)
+                       max_steps=config.max_steps, teacher=config.teacher, executor=config.eval.executor)
 
 
 def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
@@ -226,7 +226,7 @@ def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     for name in ("expert", "random"):
         evaluation.evaluate_categories(evaluation.make_policy_factory(name), cats, out / "reference" / name,
                                        seeds=list(config.train_seeds), max_steps=config.max_steps,
-                                       config={"policy": name})
+                                       config={"policy": name}, executor=ev.executor)
 
 
 def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:

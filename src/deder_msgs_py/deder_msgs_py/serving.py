@@ -31,7 +31,7 @@ from typing import Any
 
 SERVING_FILE = "serving.json"
 FORMAT = "deder-serving/1"
-EXECUTORS = ("oracle",)  # the simulator's grounding of type-level plans (training/deder_training/sim)
+EXECUTORS = ("agent", "oracle")  # the simulator's grounding of type-level plans (training/deder_training/sim/plan_executor.py)
 SWITCHES = ("constrained", "afford", "guard", "search_memory", "translate_goal")  # on|off on the CLI
 DEFAULT_MAX_STEPS = 50  # ALFWorld's cap (alfworld/configs/base_config.yaml, max_steps: 50)
 
@@ -61,8 +61,9 @@ class Serving:
     translate_goal: bool = True
     """a human instruction is read as the goal template Φ_R's first goal rationale grounds to, and the
     episode goes on with that goal as its task (not in the paper; a templated task is its own goal)"""
-    executor: str = "oracle"
-    """how a type-level plan is grounded in the environment (EXECUTORS)"""
+    executor: str = "agent"
+    """how the simulator grounds a type-level plan: agent (what the agent observed and the goal it holds, as
+    a robot's skill layer can) or oracle (the environment's goal and placement, for comparison)"""
     max_steps: int = DEFAULT_MAX_STEPS
     """the episode step cap: the most plans an episode (a /deder/run_task goal that sets none) issues"""
     seeds: dict = field(default_factory=dict, compare=False)

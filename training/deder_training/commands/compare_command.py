@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
 
             parse_spec(args.lm)
         games = GamesSettings(tuple(args.games), tuple(dict.fromkeys(args.games_descriptions)),
-                              args.games_max_steps)
+                              args.games_max_steps, base.eval.executor)
         games.check()  # a bad split fails here, before any row trains
     except ValueError as err:
         print(f"deder compare: error: {err}", file=sys.stderr)

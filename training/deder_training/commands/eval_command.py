@@ -20,7 +20,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from deder_msgs_py.serving import DEFAULT_MAX_STEPS, SWITCHES, Serving
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS, EXECUTORS, SWITCHES, Serving
 
 from deder_training.arg_types import distinct, non_negative_int, positive_int
 from deder_training.config_cli import add_config_flags, add_options, names_of
@@ -94,7 +94,7 @@ def add_scale_out_flags(p: argparse.ArgumentParser) -> None:
 
 
 #: The serving keys with a flag of deder eval / games, in --help's order.
-SERVING_FLAGS = (*SWITCHES, "num_beams", "max_steps")
+SERVING_FLAGS = (*SWITCHES, "num_beams", "max_steps", "executor")
 
 
 def add_serving_flags(p: argparse.ArgumentParser) -> None:
@@ -103,9 +103,11 @@ def add_serving_flags(p: argparse.ArgumentParser) -> None:
     policy folder's serving.json (None here), and a flag given overrides it (written into results.json)."""
     policy = "the policy's serving.json"
     add_config_flags(p, Serving, Serving(), SERVING_FLAGS, kinds=dict.fromkeys(SWITCHES, "on|off"),
+                     choices={"executor": EXECUTORS},
                      defaults_of=dict.fromkeys(SERVING_FLAGS), types={"num_beams": positive_int, "max_steps": positive_int},
                      shown={**dict.fromkeys(SERVING_FLAGS, policy), "constrained": f"{policy}; a bare --constrained: on",
-                            "max_steps": f"{policy}; {DEFAULT_MAX_STEPS} for expert / random"},
+                            "max_steps": f"{policy}; {DEFAULT_MAX_STEPS} for expert / random",
+                            "executor": f"{policy}; agent for expert / random"},
                      options={"constrained": {"nargs": "?", "const": True}})
 
 
@@ -114,24 +116,25 @@ def serving_overrides(args: argparse.Namespace) -> dict:
     return {key: getattr(args, key) for key in SERVING_FLAGS}
 
 
-def served_policy(args: argparse.Namespace, who: str) -> tuple[int, dict]:
+def served_policy(args: argparse.Namespace, who: str) -> tuple[int, str, dict]:
     """The serving in force for ``--policy`` with the command line's overrides: prints the one line of what
-    is served and returns (the step cap, the results.json config entries). A bad policy folder or
-    serving.json fails here, before any work."""
+    is served and returns (the step cap, the executor, the results.json config entries). A bad policy
+    folder or serving.json fails here, before any work."""
     from deder_msgs_py.serving import serving_line
 
     from deder_training.evaluation.harness import registered
 
     overrides = serving_overrides(args)
     if registered(args.policy):
-        max_steps = args.max_steps or DEFAULT_MAX_STEPS
-        print(f"{who}: serving {args.policy} (a built-in policy, no serving.json): {max_steps} steps", flush=True)
-        return max_steps, {}
+        max_steps, executor = args.max_steps or DEFAULT_MAX_STEPS, args.executor or Serving().executor
+        print(f"{who}: serving {args.policy} (a built-in policy, no serving.json): {executor} executor, "
+              f"{max_steps} steps", flush=True)
+        return max_steps, executor, {}
     from deder_training.evaluation.policy_dir import served
 
     parts, serving, changed = served(args.policy, overrides)
     print(serving_line(who, parts.root, serving, changed), flush=True)
-    return serving.max_steps, {"constrained": serving.constrained, "guard": "on" if serving.guard else "off",
+    return serving.max_steps, serving.executor, {"constrained": serving.constrained, "guard": "on" if serving.guard else "off",
                                "serving": serving.to_dict(), "serving_overrides": changed}
 
 
@@ -164,7 +167,7 @@ def run_eval(args: argparse.Namespace) -> int:
     if not args.policy:
         raise ValueError("--policy is required (expert | random | <DederPolicy dir>)")
     distinct(args.seeds, "--seeds")
-    max_steps, served = served_policy(args, "deder eval")
+    max_steps, executor, served = served_policy(args, "deder eval")
     factory, scale = policy_and_scale_out(args)
     cat_dir = args.categories
     if cat_dir is None:
@@ -180,7 +183,8 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.limit:
         cats = {k: spread_subset(v, args.limit) for k, v in cats.items()}
     config = {"policy": args.policy, "categories": str(cat_dir), "limit": args.limit, **served}
-    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=max_steps, config=config, **scale)
+    evaluate_categories(factory, cats, args.out, seeds=args.seeds, max_steps=max_steps, config=config,
+                        executor=executor, **scale)
     if not args.shard:
         print(f"wrote {args.out / 'results.json'} and {args.out / 'sr_gc.png'}")
     return 0

@@ -61,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.split.is_dir():
         raise ValueError(f"{args.split} is not a folder of ALFWorld games")
     distinct(args.seeds, "--seeds")
-    max_steps, served = served_policy(args, "deder games")  # a bad policy fails here, before any game is loaded
+    max_steps, executor, served = served_policy(args, "deder games")  # a bad policy fails here, before any game is loaded
     factory, scale = policy_and_scale_out(args)
     evaluate_games(factory, args.split, args.out, tuple(args.descriptions), tuple(args.seeds), max_steps,
-                   {"policy": args.policy, **served}, **scale)
+                   {"policy": args.policy, **served}, executor=executor, **scale)
     return 0

@@ -78,14 +78,15 @@ def parse_sets(items: list[str]) -> dict[str, dict[str, object]]:
 
 
 def served_by_the_stack(serving: object, sets: dict[str, dict[str, object]],
-                        max_steps: int | None) -> tuple[object, dict]:
+                        max_steps: int | None, executor: str | None = None) -> tuple[object, dict]:
     """The serving the nodes run (the policy's serving.json with the serving keys ``--set`` gives its nodes,
-    and the simulator's ``--max-steps``) and the overrides that changed something."""
+    and the simulator's ``--max-steps`` and ``--executor``) and the overrides that changed something."""
     from deder_ros_common.serving_params import NODE_KEYS
 
     given = {key: value for node, params in sets.items() for key, value in params.items()
              if key in NODE_KEYS.get(node, ())}
-    return serving.overridden({**given, "max_steps": max_steps or given.get("max_steps")}, "deder up --set")
+    return serving.overridden({**given, "max_steps": max_steps or given.get("max_steps"), "executor": executor},
+                              "deder up --set")
 
 
 def record_serving(out: Path, serving: object, changed: dict) -> None:
@@ -108,10 +109,10 @@ def _already_stopping(signum: int, frame: object) -> None:
     print("deder up: already stopping; waiting for the nodes to exit", file=sys.stderr, flush=True)
 
 
-def _sim_command(args: argparse.Namespace, max_steps: int) -> list[str]:
+def _sim_command(args: argparse.Namespace, max_steps: int, executor: str = "agent") -> list[str]:
     """argv of the simulator node for ``--sim``."""
     sim = [sys.executable, "-m", "deder_training.ros.sim_node", "--tasks", str(args.tasks),
-           "--seed", str(args.seed), "--max-steps", str(max_steps),
+           "--seed", str(args.seed), "--max-steps", str(max_steps), "--executor", executor,
            "--step-timeout", str(args.step_timeout), "--category", args.category]
     for flag, value in (("--out", args.out), ("--tasks-file", args.tasks_file), ("--categories", args.categories)):
         if value:
@@ -129,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
     sets = parse_sets(args.set)
     for node, params in sets.items():
         overrides.setdefault(node, {}).update(params)
-    serving, changed = served_by_the_stack(parts.serving, sets, args.max_steps if args.sim else None)
+    serving, changed = served_by_the_stack(parts.serving, sets, args.max_steps if args.sim else None,
+                                           args.executor if args.sim else None)
     print(serving_line("deder up", parts.root, serving, changed), flush=True)
     # SIGTERM (systemd, docker stop) takes the same clean path as Ctrl-C: the nodes live in their own
     # sessions and would otherwise outlive this process.
@@ -148,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
             if stack.failed():
                 pass  # a node exited while coming up: reported below with its log
             elif args.sim:
-                proc = subprocess.Popen(_sim_command(args, serving.max_steps))
+                proc = subprocess.Popen(_sim_command(args, serving.max_steps, serving.executor))
                 while proc.poll() is None:
                     if stack.failed():
                         proc.terminate()

@@ -31,6 +31,7 @@ class GamesSettings:
     splits: tuple[str, ...] = ()
     descriptions: tuple[str, ...] = ("human",)
     max_steps: int = DEFAULT_MAX_STEPS
+    executor: str = "agent"  # how the simulator grounds the plans (deder_training.sim.plan_executor)
 
     def check(self) -> None:
         """Refuse a split that is not a folder of loadable games, or an unknown description, before any row runs.
@@ -87,7 +88,8 @@ def play_games(row: dict, row_dir: Path, builder: Callable[[], Any], settings: G
         report = evaluate_games(factory, split, row_dir / "games" / name, settings.descriptions,
                                 tuple(row["seeds"]), settings.max_steps,
                                 {"policy": row["method"], "row_config_sha256": row["config_sha256"]},
-                                limit=limit, workers=workers, builder=builder if workers > 1 else None)
+                                limit=limit, workers=workers, builder=builder if workers > 1 else None,
+                                executor=settings.executor)
         games[name] = {"config_sha256": key, "split": str(split), "n_games": report["config"]["n_games"],
                        "limit": limit, "data_sha256": report["data_sha256"], "results": report["results"]}
         played = True

@@ -156,7 +156,8 @@ def _lm_row(method: Method, config: PipelineConfig, row_dir: Path, lm: LMSetting
                   for name, tasks in load_categories(Path(config.out) / "categories").items()}
     report = evaluate_categories(factory, categories, row_dir / "eval", seeds=list(config.train_seeds),
                                  max_steps=config.max_steps, config={"policy": method.lm_planner, "lm": model.name,
-                                                                     "limit_per_category": lm.limit})
+                                                                     "limit_per_category": lm.limit},
+                                 executor=config.eval.executor)
     return report, factory, model.name
 
 

@@ -75,6 +75,11 @@ class LabellingEpisode:
     def reset(self, task_description: str) -> None:
         self.student.reset(task_description)
 
+    @property
+    def held_goal(self):
+        """The student's goal (the agent executor grounds with it; lockstep.held_goal)."""
+        return getattr(self.student, "held_goal", None)
+
     def act(self, observation: str) -> str:
         """Unbatched: the student's plan, then ``choose``."""
         return self.choose(observation, self.student.act(observation))
@@ -138,9 +143,10 @@ class RolloutSummary:
 
 def collect_round(student_factory, tasks: Sequence[Task], round_index: int, beta: float = 0.5, seed: int = 0,
                   max_steps: int = DEFAULT_MAX_STEPS, episode_offset: int = 0, batch_size: int = 64,
-                  progress: bool = True) -> tuple[list[dict[str, Any]], RolloutSummary]:  # fmt: skip
+                  progress: bool = True, executor: str = "agent") -> tuple[list[dict[str, Any]], RolloutSummary]:  # fmt: skip
     """Roll ``student_factory(task, seed)`` out on ``tasks``; the labelled rows (D_exp schema + subgraph,
-    round, student_plan) in task order, and a summary. Episode ids start at ``episode_offset``."""
+    round, student_plan) in task order, and a summary. Episode ids start at ``episode_offset``; ``executor``
+    grounds the executed plans (the one the policy is scored with)."""
     rows: list[dict[str, Any]] = []
     left_out: Counter[str] = Counter()
     won = 0
@@ -148,7 +154,7 @@ def collect_round(student_factory, tasks: Sequence[Task], round_index: int, beta
     with tqdm(total=len(tasks), desc=f"aggregation round {round_index}", unit="ep", disable=not progress) as bar:
         for start in range(0, len(tasks), batch_size):
             chunk = list(enumerate(tasks[start:start + batch_size], start))
-            envs = [AlfredEnv(task, max_steps=max_steps) for _, task in chunk]
+            envs = [AlfredEnv(task, max_steps=max_steps, executor=executor) for _, task in chunk]
             episodes = [LabellingEpisode(student_factory(task, seed), env, task, episode_offset + i, round_index,
                                          beta, seed) for (i, task), env in zip(chunk, envs, strict=True)]
             run_lockstep([(e, e.task) for e in episodes], max_steps, act_batch, envs=envs)
@@ -202,7 +208,8 @@ def round_tasks(tasks_jsonl: Path, fresh: int, seed: int, round_index: int) -> l
 
 
 def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_index: int, beta: float = 0.5,
-                seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS, teacher: str | dict | TeacherConfig = "oracle", progress: bool = True) -> Path:
+                seed: int = 0, max_steps: int = DEFAULT_MAX_STEPS, teacher: str | dict | TeacherConfig = "oracle",
+                progress: bool = True, executor: str = "agent") -> Path:
     """One aggregation round on disk: ``dagger.jsonl`` (labelled rows), ``rationales/`` (the teacher's
     D_Rtn build over them) and ``records.jsonl`` (accepted rows with rationales and the student's KG,
     ready for distillation). Episode ids are offset by 1,000,000 per round so they never collide with
@@ -210,14 +217,15 @@ def build_round(out_dir: Path, student_factory, tasks: Sequence[Task], round_ind
     from deder_training.rationales.build import build_rationale_dataset
 
     rows, summary = collect_round(student_factory, tasks, round_index, beta=beta, seed=seed, max_steps=max_steps,
-                                  episode_offset=1_000_000 * round_index, progress=progress)
+                                  episode_offset=1_000_000 * round_index, progress=progress, executor=executor)
     kept = dedupe(rows)
     summary.left_out["duplicate state"] = len(rows) - len(kept)
     summary.rows = len(kept)
     teacher = TeacherConfig(kind=teacher) if isinstance(teacher, str) else TeacherConfig.from_dict(teacher) \
         if isinstance(teacher, dict) else teacher
     config = {"round": round_index, "beta": beta, "mixing_probability": mixing_probability(beta, round_index),
-              "seed": seed, "max_steps": max_steps, "teacher": teacher.public(), "tasks": len(tasks)}
+              "seed": seed, "max_steps": max_steps, "teacher": teacher.public(), "tasks": len(tasks),
+              **({"executor": executor} if executor != "agent" else {})}
     labelled = write_round(out_dir, kept, summary, config)
     rationales = build_rationale_dataset(labelled, out_dir / "rationales", teacher_config=teacher, progress=progress)
     subgraphs = {(r["episode"], r["step"]): r["subgraph"] for r in kept}

@@ -127,7 +127,7 @@ def run_expert_episode(task: Task, episode: int = 0, max_steps: int = DEFAULT_MA
     """Roll the expert out on ``task`` (through the one episode runner, lockstep.run_lockstep); the rows
     follow the D_exp schema. The expert's own ``End`` is a row but not a step; after the winning step one
     more row, ``End``, is written from the last observation."""
-    env = AlfredEnv(task, max_steps=max_steps)
+    env = AlfredEnv(task, max_steps=max_steps, executor="oracle")  # the teacher may be privileged
     recorder = _RecordingExpert(env, task, episode)
     steps = 0
 

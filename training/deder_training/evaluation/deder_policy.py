@@ -147,6 +147,12 @@ class DederPolicy:
         self.last_step = StepRecord()
         self._kg_fn: SubgraphFn | None = None
 
+    @property
+    def held_goal(self) -> str:
+        """The goal the policy goes on with (the task, or the goal template it read a human instruction as):
+        what the agent executor grounds plans with, as kg_node's ``KnowledgeGraph.task`` tells a robot."""
+        return self.task
+
     def reset(self, task_description: str) -> None:
         """Start an episode: a fresh KG, no previous plan (TypeError / ValueError: see check_text)."""
         self.task = check_text("task description", task_description)

@@ -54,15 +54,17 @@ class EvalResult:
         return data
 
 
-def run_episode(policy, task: Task, seed: int, max_steps: int) -> EpisodeResult:
+def run_episode(policy, task: Task, seed: int, max_steps: int, executor: str = "agent") -> EpisodeResult:
     """Play one episode; a policy exception ends it as a failure (it is reported, never raised)."""
-    return _play([(policy, task)], [seed], max_steps, None)[0]
+    return _play([(policy, task)], [seed], max_steps, None, executor)[0]
 
 
-def _play(episodes: Sequence[tuple[object, Task]], seeds: Sequence[int], max_steps: int, act_batch) -> list[EpisodeResult]:
+def _play(episodes: Sequence[tuple[object, Task]], seeds: Sequence[int], max_steps: int, act_batch,
+          executor: str = "agent") -> list[EpisodeResult]:
     """Episodes through the one runner (lockstep.run_lockstep), each with the plans it issued."""
     plans: list[list[str]] = [[] for _ in episodes]
-    played = run_lockstep(episodes, max_steps, act_batch, on_step=lambda i, _o, plan, _r: plans[i].append(plan))
+    played = run_lockstep(episodes, max_steps, act_batch, on_step=lambda i, _o, plan, _r: plans[i].append(plan),
+                          executor=executor)
     out = []
     for (_, task), seed, (env, errors), issued in zip(episodes, seeds, played, plans, strict=True):
         met, total = env.goal_conditions()
@@ -75,13 +77,15 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return (statistics.fmean(values), statistics.pstdev(values)) if values else (0.0, 0.0)
 
 
-def play_jobs(policy_factory: PolicyFactory, jobs: Sequence[tuple[Task, int]], max_steps: int) -> list[EpisodeResult]:
+def play_jobs(policy_factory: PolicyFactory, jobs: Sequence[tuple[Task, int]], max_steps: int,
+              executor: str = "agent") -> list[EpisodeResult]:
     """Play ``(task, seed)`` jobs, in order: in lockstep (one batched model call per step) when the
-    factory has ``act_batch``, else one after the other."""
+    factory has ``act_batch``, else one after the other; ``executor`` grounds the plans
+    (sim.plan_executor.EXECUTORS)."""
     act_batch = getattr(policy_factory, "act_batch", None)
     if act_batch is None:
-        return [run_episode(policy_factory(task, seed), task, seed, max_steps) for task, seed in jobs]
-    return _play([(policy_factory(t, s), t) for t, s in jobs], [s for _, s in jobs], max_steps, act_batch)
+        return [run_episode(policy_factory(task, seed), task, seed, max_steps, executor) for task, seed in jobs]
+    return _play([(policy_factory(t, s), t) for t, s in jobs], [s for _, s in jobs], max_steps, act_batch, executor)
 
 
 def summarize(episodes: Sequence[EpisodeResult], seeds: Sequence[int], n_tasks: int) -> EvalResult:

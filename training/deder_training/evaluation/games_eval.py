@@ -32,10 +32,11 @@ def with_description(tasks: list[Task], kind: str) -> list[Task]:
 
 def evaluate_games(policy_factory: PolicyFactory, split_dir: str | Path, out_dir: str | Path,
                    descriptions: tuple[str, ...] = DESCRIPTIONS, seeds: tuple[int, ...] = (0,),
-                   max_steps: int = DEFAULT_MAX_STEPS, config: dict | None = None, limit: int = 0, **scale_out) -> dict:
+                   max_steps: int = DEFAULT_MAX_STEPS, config: dict | None = None, limit: int = 0,
+                   executor: str = "agent", **scale_out) -> dict:
     """Evaluate on every solvable game under ``split_dir`` (``limit`` > 0: that many, spread over the
-    split), once per description kind (``scale_out``: evaluate_categories' ``workers`` / ``shard`` /
-    ``builder``)."""
+    split), once per description kind, ``executor`` grounding the plans (``scale_out``:
+    evaluate_categories' ``workers`` / ``shard`` / ``builder``)."""
     tasks, rejected = load_split(split_dir)
     if not tasks:
         raise FileNotFoundError(f"no loadable ALFWorld games under {split_dir}")
@@ -45,5 +46,5 @@ def evaluate_games(policy_factory: PolicyFactory, split_dir: str | Path, out_dir
     runs = {f"{Path(split_dir).name} ({kind})": with_description(tasks, kind) for kind in descriptions}
     report = evaluate_categories(policy_factory, runs, out_dir, seeds, max_steps,
                                  {**(config or {}), "split": str(split_dir), "n_games": len(tasks),
-                                  "rejected": dict(rejected)}, **scale_out)
+                                  "rejected": dict(rejected)}, executor=executor, **scale_out)
     return report

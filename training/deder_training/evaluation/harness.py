@@ -81,11 +81,13 @@ def job_units(tasks: Sequence[Task], seeds: Sequence[int], batch_size: int = 64)
 
 
 def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequence[int] = (0, 1, 2),
-             max_steps: int = DEFAULT_MAX_STEPS, desc: str = "eval", batch_size: int = 64) -> EvalResult:
+             max_steps: int = DEFAULT_MAX_STEPS, desc: str = "eval", batch_size: int = 64,
+             executor: str = "agent") -> EvalResult:
     """Run ``policy_factory(task, seed)`` on every task for every seed.
 
     A factory with an ``act_batch(policies, observations)`` attribute is played in lockstep, up to
     ``batch_size`` episodes at a time, so the learned policy answers them with one batched model call.
+    ``executor`` grounds type-level plans (sim.plan_executor.EXECUTORS: ``agent``, what a robot can do).
     """
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
@@ -93,7 +95,7 @@ def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequen
     episodes = []
     with tqdm(total=sum(map(len, units)), desc=desc, unit="ep") as bar:
         for unit in units:
-            episodes.extend(play_jobs(policy_factory, unit, max_steps))
+            episodes.extend(play_jobs(policy_factory, unit, max_steps, executor))
             bar.update(len(unit))
     return summarize(episodes, seeds, len(tasks))
 
@@ -109,23 +111,25 @@ def category_hash(tasks: Sequence[Task]) -> str:
 def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[str, list[Task]],
                         out_dir: str | Path, seeds: Sequence[int] = (0, 1, 2), max_steps: int = DEFAULT_MAX_STEPS,
                         config: dict | None = None, workers: int = 1, shard: tuple[int, int] | None = None,
-                        builder: Callable[[], PolicyFactory] | None = None) -> dict:
+                        builder: Callable[[], PolicyFactory] | None = None, executor: str = "agent") -> dict:
     """Evaluate every category; print a table, write ``results.json`` and ``sr_gc.png`` into ``out_dir``.
 
     ``workers`` > 1 plays the lockstep units in that many processes, each building its policy with
     ``builder`` (a picklable callable); ``shard=(k, n)`` plays only the k-th of n shares of the units and
     writes ``shard-k-of-n.json`` instead, for ``deder eval merge`` (deder_training.evaluation.shards). Either
-    way the results are those of one process, in the same order.
+    way the results are those of one process, in the same order. ``executor`` grounds the plans
+    (sim.plan_executor.EXECUTORS); results.json's config records it.
     """
     from deder_training.evaluation import shards as eval_shards
 
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
-    report_config = {**(config or {}), "seeds": list(seeds), "max_steps": max_steps}
+    report_config = {**(config or {}), "seeds": list(seeds), "max_steps": max_steps, "executor": executor}
     hashes = {name: category_hash(tasks) for name, tasks in categories.items()}
     plan = eval_shards.EvalPlan(report_config, hashes, {n: len(t) for n, t in categories.items()},
                                 {name: job_units(tasks, seeds) for name, tasks in categories.items()})
-    played = eval_shards.play(plan, policy_factory, max_steps, workers=workers, shard=shard, builder=builder)
+    played = eval_shards.play(plan, policy_factory, max_steps, workers=workers, shard=shard, builder=builder,
+                              executor=executor)
     if shard is not None:
         return eval_shards.write_shard(plan, played, shard, out_dir)
     return write_report(plan.config, hashes, {name: summarize(eps, seeds, plan.n_tasks[name])
@@ -188,4 +192,4 @@ def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], 
         config["afford"] = False
     categories = {name: spread_subset(tasks, limit) for name, tasks in load_categories(categories_dir).items()}
     return evaluate_categories(builder() if workers == 1 else None, categories, out_dir, sorted(checkpoints),
-                               serving.max_steps, config, workers=workers, builder=builder)
+                               serving.max_steps, config, workers=workers, builder=builder, executor=serving.executor)

@@ -41,6 +41,12 @@ class ExpertPolicy:
         """Forget everything observed; the goal stays (it is the task's PDDL goal)."""
         self.expert = RuleExpert(self.goal)
 
+    @property
+    def held_goal(self) -> Goal:
+        """The task's PDDL goal (the expert is the privileged teacher: the agent executor grounds its plans
+        with the goal it knows)."""
+        return self.goal
+
     def act(self, observation: str) -> str:
         """The expert's next plan."""
         return self.expert.act(observation)

@@ -64,7 +64,7 @@ def parse_shard(text: str) -> tuple[int, int]:
 
 def play(plan: EvalPlan, factory: PolicyFactory | None, max_steps: int, workers: int = 1,
          shard: tuple[int, int] | None = None, builder: Callable[[], PolicyFactory] | None = None,
-         ) -> dict[int, list[EpisodeResult]]:  # fmt: skip
+         executor: str = "agent") -> dict[int, list[EpisodeResult]]:  # fmt: skip
     """Play the plan's units (shard ``(k, n)``: units k, k + n, ...) in this process or in ``workers``
     spawned ones, each building its policy once with ``builder``; unit number -> its episodes."""
     flat = plan.flat()
@@ -75,7 +75,7 @@ def play(plan: EvalPlan, factory: PolicyFactory | None, max_steps: int, workers:
             factory = factory if factory is not None else builder()
             for i in chosen:
                 bar.set_postfix_str(flat[i][0], refresh=False)
-                played[i] = play_jobs(factory, flat[i][1], max_steps)
+                played[i] = play_jobs(factory, flat[i][1], max_steps, executor)
                 bar.update(len(flat[i][1]))
             return played
         if builder is None:
@@ -89,7 +89,7 @@ def play(plan: EvalPlan, factory: PolicyFactory | None, max_steps: int, workers:
         context = multiprocessing.get_context("spawn")  # forking a process that holds torch threads can hang
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
                                  initargs=(builder, threads)) as pool:
-            futures = {pool.submit(_play_unit, flat[i][1], max_steps): i for i in chosen}
+            futures = {pool.submit(_play_unit, flat[i][1], max_steps, executor): i for i in chosen}
             for future in as_completed(futures):
                 played[futures[future]] = future.result()
                 bar.update(len(flat[futures[future]][1]))
@@ -107,8 +107,8 @@ def _start_worker(builder: Callable[[], PolicyFactory], threads: int) -> None:
     _WORKER_FACTORY = builder()
 
 
-def _play_unit(unit: Unit, max_steps: int) -> list[EpisodeResult]:
-    return play_jobs(_WORKER_FACTORY, unit, max_steps)
+def _play_unit(unit: Unit, max_steps: int, executor: str) -> list[EpisodeResult]:
+    return play_jobs(_WORKER_FACTORY, unit, max_steps, executor)
 
 
 def shard_name(shard: tuple[int, int]) -> str:

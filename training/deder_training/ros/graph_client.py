@@ -133,7 +133,23 @@ class StackClient:
             PlanInfo, PLAN_INFO_TOPIC, self._on_plan, qos_profile(PLAN_INFO_TOPIC))
         self.start_client = self.node.create_client(StartEpisode, START_EPISODE_SERVICE)
         self.diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, 50)
+        # KnowledgeGraph.task: the goal the stack holds (a skill layer grounds type-level plans with it)
+        self.goals: dict[tuple[int, int], str] = {}  # (episode, step) -> KnowledgeGraph.task
+        self.kg_sub = self.node.create_subscription(typed.message_class("kg"), KG_TOPIC, self._on_kg,
+                                                    qos_profile(KG_TOPIC))
         self._private.spin_in_background()
+
+    def _on_kg(self, msg: Any) -> None:
+        with self._cond:
+            self.goals[(int(msg.episode), int(msg.step))] = str(msg.task)
+            self._cond.notify_all()
+
+    def held_goal(self, episode: int, step: int, timeout_s: float = 1.0) -> str | None:
+        """The goal kg_node held at (episode, step) (``KnowledgeGraph.task``), waiting up to ``timeout_s``
+        for that step's graph; None if it never came."""
+        with self._cond:
+            self._cond.wait_for(lambda: (episode, step) in self.goals, timeout_s)
+            return self.goals.get((episode, step))
 
     def _on_plan(self, msg: Any) -> None:
         try:
@@ -164,8 +180,9 @@ class StackClient:
         wait_until(lambda: self.plan_sub.get_publisher_count() > 0, timeout_s,
                    f"a publisher on {PLAN_INFO_TOPIC} (is planner_node running?)")
         wait_until(self.start_client.service_is_ready, timeout_s, f"the {START_EPISODE_SERVICE} service (kg_node)")
-        # /deder/kg has two readers: the reasoner, and the planner (entities for constrained decoding).
-        for topic, readers in ((KG_TOPIC, 2), (RATIONALES_TOPIC, 1)):
+        # /deder/kg has three readers: the reasoner, the planner (entities for constrained decoding) and
+        # this client (the goal the stack holds).
+        for topic, readers in ((KG_TOPIC, 3), (RATIONALES_TOPIC, 1)):
             wait_until(lambda t=topic, n=readers: self.node.count_publishers(t) > 0 and self.node.count_subscribers(t) >= n,
                        timeout_s, f"a publisher and {readers} subscriber(s) on {topic}")
         with self._cond:

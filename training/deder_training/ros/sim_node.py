@@ -34,11 +34,13 @@ class RosPolicy:
         self.episode = -1
         self.step = 0
         self.latencies_ms: list[float] = []  # observation publish -> plan receipt
+        self.held_goal: str | None = None  # the stack's goal at the last step (KnowledgeGraph.task)
 
     def reset(self, task_description: str) -> None:
         """Start a new episode in the stack."""
         self.episode = self.client.start_episode(task_description)
         self.step = 0
+        self.held_goal = None
 
     def act(self, observation: str) -> str:
         """Send o_t and return the stack's a_t for this (episode, step).
@@ -49,6 +51,7 @@ class RosPolicy:
         sent = self.client.publish_observation(observation)
         reply = self.client.wait_reply(self.episode, self.step, self.step_timeout_s)
         self.latencies_ms.append((reply.received - sent) * 1000.0)
+        self.held_goal = self.client.held_goal(self.episode, self.step) or self.held_goal
         self.step += 1
         return reply.plan
 
@@ -65,15 +68,16 @@ def _plain(value: Any) -> Any:
 
 
 def run_closed_loop(tasks: list, seeds: list[int], max_steps: int, step_timeout_s: float = 60.0,
-                    stack_timeout_s: float = 60.0) -> tuple[Any, list[float]]:
-    """Evaluate ``tasks`` through the running stack; returns the EvalResult and per-step latencies."""
+                    stack_timeout_s: float = 60.0, executor: str = "agent") -> tuple[Any, list[float]]:
+    """Evaluate ``tasks`` through the running stack; returns the EvalResult and per-step latencies. The
+    ``agent`` executor grounds each plan with the goal the stack published on ``/deder/kg``."""
     from deder_training.evaluation.harness import evaluate
 
     client = StackClient("deder_sim")
     try:
         client.wait_for_stack(stack_timeout_s)
         policy = RosPolicy(client, step_timeout_s)
-        result = evaluate(lambda task, seed: policy, tasks, seeds, max_steps, desc="closed loop")
+        result = evaluate(lambda task, seed: policy, tasks, seeds, max_steps, desc="closed loop", executor=executor)
         return result, policy.latencies_ms
     finally:
         client.close()
@@ -103,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"deder_sim: cannot load tasks: {err}", file=sys.stderr)
         return 2
     try:
-        result, latencies = run_closed_loop(tasks, [args.seed], args.max_steps or DEFAULT_MAX_STEPS, args.step_timeout)
+        result, latencies = run_closed_loop(tasks, [args.seed], args.max_steps or DEFAULT_MAX_STEPS, args.step_timeout,
+                                            executor=args.executor or "agent")
     except GraphTimeout as err:
         print(f"deder_sim: {err}", file=sys.stderr)
         return 1
@@ -111,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"result": result.summary(), "episodes": _plain(result.episodes),
-                                        "latencies_ms": latencies}, indent=2))
+                                        "executor": args.executor or "agent", "latencies_ms": latencies}, indent=2))
     return 0
 
 

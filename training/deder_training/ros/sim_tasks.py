@@ -32,17 +32,24 @@ class TaskOptions:
     """step limit per episode"""
     step_timeout: float = 60.0
     """seconds to wait for one plan"""
+    executor: str | None = None
+    """how the simulator grounds type-level plans: agent (what the agent observed and the goal the stack
+    holds, KnowledgeGraph.task) or oracle (the environment's goal; for comparison)"""
 
 
 #: The help of the defaults that a value alone does not explain.
 SHOWN = {"tasks_file": "", "categories": "", "category": f"seen; one of {' | '.join(CATEGORIES)}",
-         "max_steps": f"the policy's serving.json under `deder up --sim`, else {DEFAULT_MAX_STEPS}"}
+         "max_steps": f"the policy's serving.json under `deder up --sim`, else {DEFAULT_MAX_STEPS}",
+         "executor": "the policy's serving.json under `deder up --sim`, else agent"}
 
 
 def add_task_arguments(parser: argparse.ArgumentParser, defaults: TaskOptions = TaskOptions(),
                        fields: tuple[str, ...] = names_of(TaskOptions), **keywords) -> list[str]:
     """The TaskOptions flags (``deder_sim``, ``deder up``; ``deder bag record`` with its own defaults)."""
-    return add_config_flags(parser, TaskOptions, defaults, fields, **{"shown": SHOWN, **keywords})
+    from deder_msgs_py.serving import EXECUTORS
+
+    return add_config_flags(parser, TaskOptions, defaults, fields,
+                            **{"shown": SHOWN, "choices": {"executor": EXECUTORS}, **keywords})
 
 
 def make_tasks(n: int, seed: int, tasks_file: Path | None = None, categories: Path | None = None,

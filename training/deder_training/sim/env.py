@@ -1,7 +1,7 @@
 """``AlfredEnv``: one episode of the symbolic ALFRED world with ALFWorld-style text (docs/CONTRACTS.md).
 
 ``step`` accepts a Table A.6 plan (``PickupObject Apple CounterTop``, grounded by
-:class:`~deder_training.sim.plan_executor.Executor`) or an ALFWorld instance command (``take apple 1 from
+:mod:`~deder_training.sim.plan_executor`: the ``agent`` executor by default, ``oracle`` on request) or an ALFWorld instance command (``take apple 1 from
 countertop 1``). Nothing a caller sends raises: a bad plan, an unknown name or a failed precondition gives
 ``accepted=False``, the observation ``Nothing happens.`` and a ``reason``. Every call counts against
 ``max_steps``; ``End`` (or ALFRED's ``NoOp``) ends the episode.
@@ -16,7 +16,7 @@ from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from deder_training.sim import observations as obs
 from deder_training.sim.commands import admissible_commands, run_command
 from deder_training.sim.goals import goal_conditions
-from deder_training.sim.plan_executor import PLAN_ARITY, Executor, PlanError, plan_action
+from deder_training.sim.plan_executor import PLAN_ARITY, PlanError, PlanExecutor, make_executor, plan_action
 from deder_training.sim.scenes import SceneCatalog, default_catalog
 from deder_training.sim.task import Task
 from deder_training.sim.world import World, build_world
@@ -38,14 +38,16 @@ class StepResult:
 class AlfredEnv:
     """A text environment over one :class:`Task`."""
 
-    def __init__(self, task: Task, max_steps: int = DEFAULT_MAX_STEPS, catalog: SceneCatalog | None = None) -> None:
+    def __init__(self, task: Task, max_steps: int = DEFAULT_MAX_STEPS, catalog: SceneCatalog | None = None,
+                 executor: str = "agent") -> None:
         if max_steps < 1:
             raise ValueError(f"max_steps: expected a positive step limit, got {max_steps}")
         self.task = task
         self.max_steps = max_steps
         self.catalog = catalog or default_catalog()
+        self.executor_kind = executor
         self.state: World = build_world(task, self.catalog)
-        self._executor = Executor(self.state, task.goal, self.catalog)
+        self._executor = self._new_executor()
         self.steps = 0
         self.won = False
         self.done = False
@@ -53,9 +55,21 @@ class AlfredEnv:
     def reset(self) -> str:
         """Start (or restart) the episode; returns the room description and the task."""
         self.state = build_world(self.task, self.catalog)
-        self._executor = Executor(self.state, self.task.goal, self.catalog)
+        self._executor = self._new_executor()
         self.steps, self.won, self.done = 0, False, False
         return f"{obs.describe_room(self.state)}\n\nYour task is to: {self.task.description}"
+
+    def _new_executor(self) -> PlanExecutor:
+        executor = make_executor(self.executor_kind, self.state, self.task.goal, self.catalog)
+        if self.executor_kind == "agent":
+            executor.hold(self.task.description)  # what the agent is told, read as a goal template
+        return executor
+
+    def hold_goal(self, goal) -> None:
+        """The goal the agent holds now (a goal-template text or a Goal; the policy's, after it read the
+        instruction): the agent executor grounds with it. The oracle keeps the true goal."""
+        if self.executor_kind == "agent":
+            self._executor.hold(goal)
 
     def goal_conditions(self) -> tuple[int, int]:
         """(met, total) goal conditions now."""
@@ -87,6 +101,8 @@ class AlfredEnv:
             except PlanError as err:
                 return self._result(obs.NOTHING_HAPPENS, False, str(err))
         outcome = run_command(self.state, command, self.catalog)
+        if outcome.ok:
+            self._executor.executed(command)
         return self._result(outcome.text, outcome.ok, outcome.reason, command if outcome.ok else "")
 
     def admissible_commands(self) -> list[str]:

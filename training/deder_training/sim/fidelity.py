@@ -68,7 +68,7 @@ def replay_transcript(record: dict, games_root: Path, report: FidelityReport, ke
         note("rejected", reason=err.reason)
         return
     report.loaded += 1
-    env = AlfredEnv(task, max_steps=max(DEFAULT_MAX_STEPS, len(record["steps"]) + 1))
+    env = AlfredEnv(task, max_steps=max(DEFAULT_MAX_STEPS, len(record["steps"]) + 1), executor="oracle")
     first = env.reset()
     expected_first = record["initial_observation"].removeprefix(BANNER)
     report.initial_exact += first == expected_first

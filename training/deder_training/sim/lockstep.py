@@ -25,6 +25,12 @@ def act_each(policies: Sequence[Any], observations: Sequence[str]) -> list[str]:
     return [p.act(o) for p, o in zip(policies, observations, strict=True)]
 
 
+def held_goal(policy: Any) -> Any:
+    """The goal ``policy`` holds now (its ``held_goal``: a goal-template text or a Goal), or None for a policy
+    that does not say (the agent executor then keeps the task description's goal)."""
+    return getattr(policy, "held_goal", None)
+
+
 def _act_alone(policy: Any, observation: str, env: AlfredEnv) -> str:
     """One policy's plan; a policy with ``wants_admissible`` (an LLM scoring the admissible plans, say)
     also gets the simulator's admissible plans of this state."""
@@ -35,19 +41,20 @@ def _act_alone(policy: Any, observation: str, env: AlfredEnv) -> str:
 
 def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int, act_batch: ActBatch | None = None,
                  envs: Sequence[AlfredEnv] | None = None, on_step: OnStep | None = None,
-                 raise_errors: bool = False) -> list[tuple[AlfredEnv, int]]:
+                 raise_errors: bool = False, executor: str = "agent") -> list[tuple[AlfredEnv, int]]:
     """Play ``(policy, task)`` episodes side by side; returns each episode's final env and error count.
 
     ``act_batch(policies, observations)``: one batched step of several policies (None: each policy acts
     alone). ``envs``: the episodes' environments when the caller needs them while playing (one per
-    episode, not yet reset); by default they are made here.
+    episode, not yet reset); by default they are made here with ``executor`` (sim.plan_executor.EXECUTORS:
+    the agent executor grounds each plan with the goal its policy holds, ``held_goal``).
 
     A policy that raises is counted as a policy error and its plan rejected by the simulator, without
     failing the other episodes (a batch that raises is retried one policy at a time to find it);
     ``raise_errors`` lets the exception through instead (the expert writing D_exp must never fail quietly).
     """
     if envs is None:
-        envs = [AlfredEnv(task, max_steps=max_steps) for _, task in episodes]
+        envs = [AlfredEnv(task, max_steps=max_steps, executor=executor) for _, task in episodes]
     elif len(envs) != len(episodes):
         raise ValueError(f"run_lockstep: {len(envs)} envs for {len(episodes)} episodes")
     observations = [env.reset() for env in envs]
@@ -81,6 +88,9 @@ def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int, act_batch
                     plans.append(f"<policy error: {type(exc).__name__}>")
         still = []
         for i, plan in zip(active, plans, strict=True):
+            goal = held_goal(episodes[i][0])
+            if goal is not None:
+                envs[i].hold_goal(goal)
             result = envs[i].step(plan)
             if on_step is not None:
                 on_step(i, observations[i], plan, result)

@@ -17,13 +17,29 @@ smallest display number, ``drawer 1`` before ``drawer 2``):
 * Object arguments — held plans (Put/Heat/Cool/Clean) use the held object, which must have type ``O``;
   Pickup/Toggle/Slice take the lowest-numbered visible instance, preferring one not already in place
   for the goal (Pickup) or not yet sliced (Slice).
+
+Two executors apply these rules with different knowledge (``EXECUTORS``):
+
+* ``agent`` (the default everywhere: what a robot's skill layer can do) — only what the agent observed
+  and what it was told: where it last saw each object (``World.last_seen``), what it looked into, what it
+  holds, what is visible where it stands, the states it gave objects itself (heated, cooled, cleaned,
+  sliced), and the goal the agent itself holds (``hold``: the policy's goal after reading the instruction,
+  kg_node's ``KnowledgeGraph.task``; by default the task description the agent was given, read as a goal
+  template; a text that is no template leaves the goal-dependent preferences out). ``GotoLocation`` to an
+  object type goes only where one was seen.
+* ``oracle`` (``--executor oracle``, for comparison with earlier figures): the environment's true goal and
+  placement, and ``GotoLocation <object type>`` goes "else where one is", seen or not.
 """
 
 from __future__ import annotations
 
+from deder_task.goal_templates import goal_match
+
 from deder_training.sim.scenes import SceneCatalog
 from deder_training.sim.task import Goal
 from deder_training.sim.world import World
+
+EXECUTORS = ("agent", "oracle")  # deder_msgs_py.serving.EXECUTORS spells the same
 
 PLAN_ARITY: dict[str, tuple[int, int]] = {  # action -> (min, max) type arguments
     "GotoLocation": (1, 1), "OpenObject": (1, 1), "CloseObject": (1, 1), "PickupObject": (1, 2),
@@ -34,6 +50,11 @@ _ACTIONS = {a.lower(): a for a in PLAN_ARITY}
 _DEFAULT_TOOL = {"HeatObject": "Microwave", "CoolObject": "Fridge", "CleanObject": "SinkBasin"}
 _GOAL_STATE = {"pick_clean_then_place_in_recep": "clean", "pick_heat_then_place_in_recep": "hot",
                "pick_cool_then_place_in_recep": "cool"}  # the Entity flag a goal's object must show
+_STATE_VERBS = {"heat": "hot", "cool": "cool", "clean": "clean", "slice": "sliced"}  # command verb -> flag
+_KIND_TYPES = {"two": "pick_two_obj_and_place", "look": "look_at_obj_in_light", "movable":
+               "pick_and_place_with_movable_recep", "simple": "pick_and_place_simple"}
+_STATE_TYPES = {"clean": "pick_clean_then_place_in_recep", "heat": "pick_heat_then_place_in_recep",
+                "hot": "pick_heat_then_place_in_recep", "cool": "pick_cool_then_place_in_recep"}
 
 
 class PlanError(ValueError):
@@ -46,6 +67,22 @@ def plan_action(plan: str) -> str | None:
     return _ACTIONS.get(words[0].lower()) if words else None
 
 
+def goal_from_text(text: str, catalog: SceneCatalog) -> Goal | None:
+    """The goal a goal-template text states (``put a hot egg in countertop`` -> heat, Egg, CounterTop), or
+    None for a text that matches no template or names a type the catalog does not know."""
+    matched = goal_match(text) if isinstance(text, str) else None
+    if matched is None:
+        return None
+    kind, slots = matched
+    task_type = _STATE_TYPES[slots["s"]] if kind == "state" else _KIND_TYPES[kind]
+    names = {"object_target": slots.get("o"), "parent_target": slots.get("r"), "mrecep_target": slots.get("m"),
+             "toggle_target": slots.get("l")}
+    resolved = {key: catalog.types.resolve(word) for key, word in names.items() if word}
+    if None in resolved.values():
+        return None
+    return Goal(task_type, object_sliced=bool(slots.get("sl")), **resolved)
+
+
 def _number(world: World, entity_id: str) -> int:
     tail = world.entities[entity_id].name.rpartition(" ")[2]
     return int(tail) if tail.isdigit() else 0
@@ -55,11 +92,42 @@ def _lowest(world: World, ids) -> str | None:
     return min(ids, key=lambda e: _number(world, e), default=None)
 
 
-class Executor:
-    """Grounds type-level plans on a world, knowing the goal (it is part of the environment)."""
+class PlanExecutor:
+    """Grounds type-level plans on a world with the rules of the module docstring; what it may know of the
+    goal and of the room is its subclass's (``AgentExecutor``, ``OracleExecutor``)."""
 
-    def __init__(self, world: World, goal: Goal, catalog: SceneCatalog) -> None:
+    kind = ""
+
+    def __init__(self, world: World, goal: Goal | None, catalog: SceneCatalog) -> None:
         self.world, self.goal, self.catalog = world, goal, catalog
+
+    # --- what the executor knows (the subclasses') -------------------------------------------------
+    def known_places(self) -> dict[str, str]:
+        """object id -> the receptacle id it is known to be in/on."""
+        raise NotImplementedError
+
+    def shows_state(self, obj_id: str, state: str) -> bool:
+        """Whether the object is known to be ``state`` (an Entity flag: hot, cool, clean, sliced)."""
+        raise NotImplementedError
+
+    def unseen_places(self, otype: str) -> list[str]:
+        """Receptacles where an ``otype`` is although it was never seen there ([]: not known)."""
+        return []
+
+    def holders(self, otype: str, instances: list[str]) -> list[str]:
+        """Those of ``instances`` known to hold an ``otype``."""
+        ents = self.world.entities
+        return [r for r in instances if any(ents[o].type == otype and p == r for o, p in self.known_places().items())]
+
+    def missing(self, otype: str) -> PlanError:
+        """The error for ``GotoLocation otype`` with nowhere known to go (the room's receptacles are in the
+        room description the agent reads first; objects only in what it has seen)."""
+        if otype in self.catalog.receptacle_types and otype not in self.catalog.movable_receptacles:
+            return PlanError(f"no {otype} in this room")
+        return PlanError(f"no {otype} seen yet; GotoLocation a receptacle to look for one")
+
+    def executed(self, command: str) -> None:
+        """The environment ran ``command`` (an instance command that succeeded)."""
 
     def _type(self, name: str) -> str:
         resolved = self.catalog.types.resolve(name)
@@ -92,6 +160,8 @@ class Executor:
 
     def _wanted_types(self) -> set[str]:
         g = self.goal
+        if g is None:
+            return set()
         wanted = {g.object_target, g.toggle_target, g.mrecep_target} - {""}
         if g.object_sliced:
             wanted |= set(self.catalog.domain_rules["SliceObject"])
@@ -100,34 +170,34 @@ class Executor:
         return wanted
 
     def _in_place(self, obj_id: str) -> bool:
-        """In or on a goal receptacle, and for the goal's object in the state and slicing the goal asks for
-        (a dirty butter knife on the counter of ``put a clean butterknife in countertop`` is still to fetch)."""
+        """Known to be in or on a goal receptacle, and for the goal's object in the state and slicing the
+        goal asks for (a dirty butter knife on the counter of ``put a clean butterknife in countertop`` is
+        still to fetch); False without a goal."""
         ents, g = self.world.entities, self.goal
-        obj = ents[obj_id]
-        if not any(ents[p].type == g.parent_target for p in obj.parents):
+        place = self.known_places().get(obj_id)
+        if g is None or place is None or ents[place].type != g.parent_target:
             return False
-        if obj.type != g.object_target:
+        if ents[obj_id].type != g.object_target:
             return True
         state = _GOAL_STATE.get(g.task_type)
-        return (state is None or getattr(obj, state)) and (not g.object_sliced or obj.sliced)
+        return (state is None or self.shows_state(obj_id, state)) and (not g.object_sliced
+                                                                      or self.shows_state(obj_id, "sliced"))
 
     def _ground_GotoLocation(self, rtype: str) -> str:  # noqa: N802 - named after the plan action
-        w, ents = self.world, self.world.entities
+        w, ents, g = self.world, self.world.entities, self.goal
         instances = [r for r in w.by_type.get(rtype, ()) if ents[r].is_receptacle]
-        if not instances and rtype in w.by_type:
-            return self._goto_object(rtype)
         if not instances:
-            raise PlanError(f"no {rtype} in this room")
+            return self._goto_object(rtype)
+        places = self.known_places()
         target = None
         held = ents[w.holding] if w.holding is not None else None
-        if held is not None and held.type == self.goal.object_target and rtype == self.goal.parent_target:
-            target = _lowest(w, [r for r in instances if any(
-                ents[o].type == self.goal.object_target for o in w.contents[r])])
+        if g is not None and held is not None and held.type == g.object_target and rtype == g.parent_target:
+            target = _lowest(w, self.holders(g.object_target, instances))
         if target is None:
             wanted = self._wanted_types()
             # Not where the agent stands: "GotoLocation R" at an R means another R (else searches stall).
-            target = _lowest(w, {r for o, r in w.last_seen.items() if r in instances and ents[o].type in wanted
-                                 and r in ents[o].parents and not self._in_place(o) and r != w.at_receptacle})
+            target = _lowest(w, {r for o, r in places.items() if r in instances and ents[o].type in wanted
+                                 and not self._in_place(o) and r != w.at_receptacle})
         if target is None:
             target = _lowest(w, [r for r in instances if r not in w.visited and r != w.at_receptacle])
         if target is None:
@@ -135,13 +205,13 @@ class Executor:
         return f"go to {ents[target].name}"
 
     def _goto_object(self, otype: str) -> str:
-        """ALFRED's ``GotoLocation desklamp``: to where an instance was last seen, else where one is."""
+        """ALFRED's ``GotoLocation desklamp``: to where an instance was last seen (another receptacle than
+        the one the agent stands at when there is one); the oracle also goes where one is, unseen."""
         w, ents = self.world, self.world.entities
-        seen = [r for o, r in w.last_seen.items() if ents[o].type == otype and r in ents[o].parents]
-        placed = [p for o in w.by_type[otype] for p in ents[o].parents]
-        target = _lowest(w, [r for r in seen if r != w.at_receptacle] or seen or placed)
+        seen = [r for o, r in self.known_places().items() if ents[o].type == otype]
+        target = _lowest(w, [r for r in seen if r != w.at_receptacle] or seen or self.unseen_places(otype))
         if target is None:
-            raise PlanError(f"no {otype} in/on any receptacle of this room")
+            raise self.missing(otype)
         return f"go to {ents[target].name}"
 
     def _ground_OpenObject(self, rtype: str) -> str:  # noqa: N802
@@ -226,3 +296,84 @@ class Executor:
 
     def _ground_CleanObject(self, otype: str, rtype: str | None = None) -> str:  # noqa: N802
         return self._state_change("clean", "CleanObject", otype, rtype)
+
+
+class OracleExecutor(PlanExecutor):
+    """The environment's executor: the true goal and the true placement of everything, seen or not."""
+
+    kind = "oracle"
+
+    def __init__(self, world: World, goal: Goal, catalog: SceneCatalog) -> None:
+        super().__init__(world, goal, catalog)
+
+    def known_places(self) -> dict[str, str]:
+        ents = self.world.entities
+        return {o: r for o, r in self.world.last_seen.items() if r in ents[o].parents}
+
+    def shows_state(self, obj_id: str, state: str) -> bool:
+        return bool(getattr(self.world.entities[obj_id], state))
+
+    def unseen_places(self, otype: str) -> list[str]:
+        ents = self.world.entities
+        return [p for o in self.world.by_type.get(otype, ()) for p in ents[o].parents]
+
+    def holders(self, otype: str, instances: list[str]) -> list[str]:
+        ents = self.world.entities
+        return [r for r in instances if any(ents[o].type == otype for o in self.world.contents[r])]
+
+    def missing(self, otype: str) -> PlanError:
+        if otype not in self.world.by_type:
+            return PlanError(f"no {otype} in this room")
+        return PlanError(f"no {otype} in/on any receptacle of this room")
+
+    def _in_place(self, obj_id: str) -> bool:
+        """In or on a goal receptacle now (its true placement), in the goal's state and slicing."""
+        ents, g = self.world.entities, self.goal
+        if not any(ents[p].type == g.parent_target for p in ents[obj_id].parents):
+            return False
+        if ents[obj_id].type != g.object_target:
+            return True
+        state = _GOAL_STATE.get(g.task_type)
+        return (state is None or self.shows_state(obj_id, state)) and (not g.object_sliced or ents[obj_id].sliced)
+
+
+class AgentExecutor(PlanExecutor):
+    """A robot's skill layer: grounds from what the agent observed and the goal the agent holds, never from
+    the environment's goal or anything unobserved."""
+
+    kind = "agent"
+
+    def __init__(self, world: World, catalog: SceneCatalog, goal: Goal | str | None = None) -> None:
+        super().__init__(world, None, catalog)
+        self._states: dict[str, set[str]] = {flag: set() for flag in _STATE_VERBS.values()}
+        self.hold(goal)
+
+    def hold(self, goal: Goal | str | None) -> None:
+        """The goal the agent holds now: a Goal, a goal-template text, or None / other text (no goal)."""
+        self.goal = goal if isinstance(goal, Goal) or goal is None else goal_from_text(goal, self.catalog)
+
+    def known_places(self) -> dict[str, str]:
+        w, ents = self.world, self.world.entities
+        return {o: r for o, r in w.last_seen.items()
+                if o != w.holding and (w.holding is None or ents[o].container != w.holding)}
+
+    def shows_state(self, obj_id: str, state: str) -> bool:
+        return obj_id in self._states.get(state, ())
+
+    def executed(self, command: str) -> None:
+        words = command.split()
+        flag = _STATE_VERBS.get(words[0]) if words else None
+        if flag is not None and len(words) >= 3:
+            obj = self.world.by_name.get(" ".join(words[1:3]))
+            if obj is not None:
+                self._states[flag].add(obj)
+
+
+def make_executor(kind: str, world: World, goal: Goal, catalog: SceneCatalog) -> PlanExecutor:
+    """The executor of ``kind`` (``EXECUTORS``) for an episode whose true goal is ``goal``: the oracle
+    keeps it, the agent starts from the task description's goal (AlfredEnv passes it) and never sees it."""
+    if kind == "oracle":
+        return OracleExecutor(world, goal, catalog)
+    if kind == "agent":
+        return AgentExecutor(world, catalog)
+    raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {kind!r}")
