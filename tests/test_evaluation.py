@@ -72,7 +72,7 @@ def test_policies_follow_the_protocol_and_bad_policies_are_contained(cats):
 
     ep = run_episode(Broken(), task, seed=0, max_steps=3)
     assert not ep.won and ep.steps == 3 and ep.policy_errors == 3
-    register_policy("broken", lambda spec: (lambda t, s: Broken()))
+    register_policy("broken", lambda spec, overrides=None: (lambda t, s: Broken()))
     assert evaluate(make_policy_factory("broken"), [task], seeds=[0], max_steps=2).sr_mean == 0.0
     with pytest.raises(ValueError, match="unknown policy"):
         make_policy_factory("no-such-policy")
@@ -143,12 +143,12 @@ def test_eval_serves_the_policys_serving_json_and_records_each_override(cats, tm
     made = run("serving", "init", str(policy), "--set", "max_steps=4")
     assert made.returncode == 0, made.stderr
     assert json.loads((policy / "serving.json").read_text())["max_steps"] == 4
-    assert "grammar + affordance" in run("serving", "show", str(policy)).stdout
+    assert "grammar, the checkpoint's beams, rules all" in run("serving", "show", str(policy)).stdout
 
     out = run(*evaluate_args, "--guard", "off", "--constrained", "on")
     assert out.returncode == 0, out.stderr
-    assert f"deder eval: serving {policy.resolve()}: grammar + affordance" in out.stdout
-    assert "guard off" in out.stdout and 'overrides: guard=false' in out.stdout
+    assert f"deder eval: serving {policy.resolve()}: grammar, " in out.stdout
+    assert "rules all" not in out.stdout and ",search_memory," in out.stdout and 'overrides: guard=false' in out.stdout
     config = json.loads((tmp_path / "e" / "results.json").read_text())["config"]
     assert config["serving_overrides"] == {"guard": False}  # --constrained on is serving.json's own value
     assert config["serving"]["guard"] is False and config["serving"]["max_steps"] == 4

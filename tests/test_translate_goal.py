@@ -76,7 +76,7 @@ def test_the_switch_is_on_by_default_and_a_flag_overrides_serving_json() -> None
         base = [command, "--policy", "expert", *(["--split", "x"] if command == "games" else [])]
         args = build_parser().parse_args(base)
         assert args.translate_goal is None and Serving().translate_goal is True
-        assert serving_overrides(args)["translate_goal"] is None
+        assert serving_overrides(args).get("translate_goal") is None
         off = build_parser().parse_args([*base, "--translate-goal", "off"])
         assert Serving().overridden(serving_overrides(off))[1] == {"translate_goal": False}
     policy = DederPolicy(_Reasoner(), _Planner(), deder_kg_factory(KGConfig(encoder="lexical")))

@@ -73,7 +73,7 @@ def test_up_sim_serves_the_plans_eval_scores_and_serving_json_changes_both(train
     assert len(evaluated) == 3 and all(evaluated)
     assert through_ros == evaluated  # plan for plan, with no flag but the policy folder
     assert result["serving"] == serving and result["serving_overrides"] == {}
-    assert "grammar + affordance" in stdout and "overrides: none" in stdout
+    assert "grammar, " in stdout and "rules all" in stdout and "overrides: none" in stdout
 
     (policy / "serving.json").write_text(json.dumps({**serving, "constrained": False}))  # free decoding
     evaluated_free, through_ros_free, result, stdout = _both(trained_run, tmp_path / "free")

@@ -197,7 +197,8 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
     from deder_training.evaluation import harness as evaluation
 
     tasks = dagger.round_tasks(paths.expert_tasks, config.dagger.fresh_tasks, config.seed, round_index)
-    factory = evaluation.checkpoint_factory(*student, config.kg, constrained=True, afford=config.eval.afford)
+    served = config.serving().overridden({"constrained": True})[0]  # the rollouts play what is served
+    factory = evaluation.checkpoint_factory(*student, config.kg, **served.factory_kwargs())
     dagger.build_round(out, factory, tasks, round_index, beta=config.dagger.beta, seed=seed,
                        max_steps=config.max_steps, teacher=config.teacher, executor=config.eval.executor)
 
@@ -252,7 +253,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
 
     finals = []
     round_config = {**config.dagger.fingerprint(), "teacher": config.teacher.fingerprint(),
-                    "max_steps": config.max_steps, "kg": asdict(config.kg)}
+                    "max_steps": config.max_steps, "kg": asdict(config.kg),  # the rollouts play what is served:
+                    "executor": config.eval.executor, "rules": config.eval.rules, "afford": config.eval.afford}
     records = paths.records_jsonl
     for seed in config.train_seeds:
         run_dir = paths.seed_dir(seed)

@@ -118,16 +118,22 @@ class EvalConfig:
     workers: int = 1
     """Processes playing the evaluation's episodes (deder_training.evaluation.shards; the results of one
     process). Not part of the eval stage's fingerprint."""
+    rules: str = "all"
+    """The agent-side rules the policy is scored and served with: all, none (the paper's Φ_R -> Φ_P over
+    the plan grammar) or NAME,... (deder_msgs_py.rule_registry; docs/rules.md); also the aggregation
+    rounds' rollouts. afford: false turns the affordance off as well."""
     executor: str = "agent"
     """How the simulator grounds type-level plans: agent (from what the agent observed and the goal it
     holds, as a robot's skill layer can) or oracle (the environment's goal and placement; for comparison).
     Also the aggregation rounds' rollouts."""
 
     def __post_init__(self) -> None:
+        from deder_msgs_py.rule_registry import parse_rules
         from deder_msgs_py.serving import EXECUTORS
 
         if self.executor not in EXECUTORS:
             raise ValueError(f"EvalConfig.executor: expected one of {list(EXECUTORS)}, got {self.executor!r}")
+        parse_rules(self.rules)  # ValueError naming the known rules
         _at_least("EvalConfig", self, ("workers",), 1)
         _at_least("EvalConfig", self, ("limit",), 0)
         unknown = set(self.category_sizes) - set(CATEGORIES)
@@ -209,9 +215,13 @@ class PipelineConfig:
 
         planner = self.train.planner
         seeds = {"data": self.seed, "train": train_seed, "eval": [train_seed]} if train_seed is not None else {}
-        return Serving(constrained=self.eval.constrained != "off", afford=self.eval.afford,
-                       num_beams=planner.num_beams, guard=planner.avoid_futile_repeat, max_steps=self.max_steps,
-                       executor=self.eval.executor, seeds=seeds)
+        from deder_msgs_py.rule_registry import parse_rules
+
+        rules = parse_rules(self.eval.rules)
+        return Serving(constrained=self.eval.constrained != "off", num_beams=planner.num_beams,
+                       max_steps=self.max_steps, executor=self.eval.executor, seeds=seeds,
+                       **{**rules, "afford": rules["afford"] and self.eval.afford,
+                          "guard": rules["guard"] and planner.avoid_futile_repeat})
 
     def rationales_fingerprint(self) -> dict[str, Any]:
         """What D_Rtn depends on: the teacher, and the construction settings changed from their defaults

@@ -18,9 +18,10 @@ from deder_kg_node.update import apply_events, set_task
 class EpisodeKG:
     """g_t for one episode: ``reset(h)`` starts it, ``observe(o_t, a_{t-1})`` returns V(o_t, h; U(...))."""
 
-    def __init__(self, config: KGConfig | None = None, search_memory: bool = True) -> None:
+    def __init__(self, config: KGConfig | None = None, search_memory: bool = True, seen_goal: bool = True) -> None:
         self.config = config or KGConfig()
         self.search_memory = search_memory  # False: the guard leaves out needless revisits (tests of its other rules)
+        self.seen_goal = seen_goal  # False: no lamp or receptacle of the goal taken from the room (the rule seen_goal)
         self.kg = EmbodiedKG(self.config.max_triples)
         self.task = ""
         self.instruction = ""  # the task the episode began with (``reset``); ``retask`` keeps it
@@ -76,7 +77,7 @@ class EpisodeKG:
         # (deder_task.goal_grounding.seen_lamp_goal; not in the paper): callers read the task back.
         # So does a goal whose receptacle the words name ambiguously ("the table": seen_target_goal).
         seen = {type_of(n) for n in self.entities()}
-        for seen_goal in (seen_lamp_goal, seen_target_goal):
+        for seen_goal in (seen_lamp_goal, seen_target_goal) if self.seen_goal else ():
             goal = seen_goal(self.task, self.instruction, seen)
             if goal is not None:
                 self.retask(goal)

@@ -23,6 +23,7 @@ from deder_ros_common.health import NodeHealth
 from deder_ros_common.locking import locked
 from deder_ros_common.parameters import declare_parameters
 from deder_ros_common.qos import qos_profile
+from deder_ros_common.serving_params import effective
 from deder_ros_common.subscriptions import subscribe_tasks
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -90,7 +91,8 @@ class KgNode(Node):
         if problem:
             self.health.reject(source, problem)
             return problem
-        self._count(self.server.begin(task, self.config(), self.params["search_memory"]))
+        served = effective("kg_node", self.params)
+        self._count(self.server.begin(task, self.config(), served["search_memory"], served["seen_goal"]))
         self.health.extra["episode"] = str(self.episode)
         self.health.extra.pop("goal", None)  # the goal an instruction of the last episode read as
         self.health.publish()  # an immediate report tells drivers the episode has started
@@ -125,7 +127,7 @@ class KgNode(Node):
         drops = self.steps.add_plan(plan.episode, plan.step, plan.plan)
         self._count(drops)
         if not drops:
-            read_goal(self, self.server.first_plan(plan.rationales, self.params["translate_goal"]))
+            read_goal(self, self.server.first_plan(plan.rationales, effective("kg_node", self.params)["translate_goal"]))
             self.tasks.on_plan(plan)
             self.pump()
 

@@ -33,11 +33,11 @@ class StepServer:
         self.graph: EpisodeKG | None = None
         self._first_plan = True  # no plan of this episode has come yet (:meth:`first_plan`)
 
-    def begin(self, task: str, config: KGConfig, search_memory: bool = True) -> list[Drop]:
+    def begin(self, task: str, config: KGConfig, search_memory: bool = True, seen_goal: bool = True) -> list[Drop]:
         """A new episode: an empty graph for ``task``, step 0, no previous plan (``search_memory``: as
         EpisodeKG's)."""
         self.task = task
-        self.graph = EpisodeKG(config, search_memory)
+        self.graph = EpisodeKG(config, search_memory, seen_goal)
         self.graph.reset(task)
         self._first_plan = True
         return self.steps.begin()

@@ -10,15 +10,22 @@ key               what                                                          
 ================  ==============================================================  ==================
 constrained       Φ_P's decoding limited to the plan grammar over the KG's objects  planner_node
 afford            with ``constrained``, only the plans the KG affords now           planner_node
+goal_filter       of those, only the plans the goal calls for                      planner_node
+pinned_steps      where the KG pins the expert's next plan down, only that         planner_node
+end_check         no End before the KG shows the goal done                         planner_node
+goal_words        Φ_R's goal rationale made to agree with the instruction's words  planner_node
 num_beams         Φ_P's beams (null: the checkpoint's PlannerConfig)               planner_node
 guard             the no-progress guard (KnowledgeGraph.avoid; End only on Φ_R's)  planner_node
 search_memory     the guard's search memory (no going back to searched places)     kg_node
 translate_goal    a human instruction read as a goal template                      kg_node
+seen_goal         a lamp or receptacle the words leave open, from the room         kg_node
 executor          how a type-level plan is grounded in the environment             the simulator
 max_steps         the episode step cap                                              kg_node, the simulator
 ================  ==============================================================  ==================
 
-``seeds`` records where the policy came from (its training seed, the data seed, the evaluation seeds it was
+The rule switches (afford, goal_filter, pinned_steps, end_check, goal_words, guard, search_memory,
+translate_goal, seen_goal) are deder_msgs_py.rule_registry's rules; ``--rules all|none|NAME,...`` sets them
+all at once (``Serving.with_rules``). ``seeds`` records where the policy came from (its training seed, the data seed, the evaluation seeds it was
 scored with); it changes nothing at run time. Plain logic, no rclpy, no torch.
 """
 
@@ -29,10 +36,12 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from deder_msgs_py.rule_registry import RULE_NAMES, parse_rules, rules_text
+
 SERVING_FILE = "serving.json"
 FORMAT = "deder-serving/1"
 EXECUTORS = ("agent", "oracle")  # the simulator's grounding of type-level plans (training/deder_training/sim/plan_executor.py)
-SWITCHES = ("constrained", "afford", "guard", "search_memory", "translate_goal")  # on|off on the CLI
+SWITCHES = ("constrained", *RULE_NAMES)  # on|off on the CLI
 DEFAULT_MAX_STEPS = 50  # ALFWorld's cap (alfworld/configs/base_config.yaml, max_steps: 50)
 
 
@@ -50,6 +59,15 @@ class Serving:
     afford: bool = True
     """with constrained decoding, only the plans the KG affords now (what is where, where the agent is, what
     it holds; not in the paper); off: any grammatical plan over the KG's objects"""
+    goal_filter: bool = True
+    """with afford, only the plans the goal calls for: pick up only its objects, put them only where it puts
+    them, state changes only as it asks (not in the paper)"""
+    pinned_steps: bool = True
+    """with the goal filter, where the KG pins the expert's next plan down, only that plan (not in the paper)"""
+    end_check: bool = True
+    """with afford, no End before the KG shows Φ_R's sub-goal and goal done (not in the paper)"""
+    goal_words: bool = True
+    """Φ_R's goal rationale made to agree with a human instruction's words (not in the paper)"""
     num_beams: int | None = None
     """Φ_P's beams (null: the checkpoint's PlannerConfig)"""
     guard: bool = True
@@ -61,6 +79,9 @@ class Serving:
     translate_goal: bool = True
     """a human instruction is read as the goal template Φ_R's first goal rationale grounds to, and the
     episode goes on with that goal as its task (not in the paper; a templated task is its own goal)"""
+    seen_goal: bool = True
+    """a goal's lamp or receptacle the words leave open taken from the types the room shows (not in the
+    paper)"""
     executor: str = "agent"
     """how the simulator grounds a type-level plan: agent (what the agent observed and the goal it holds, as
     a robot's skill layer can) or oracle (the environment's goal and placement, for comparison)"""
@@ -120,21 +141,34 @@ class Serving:
         except ServingError as err:
             raise ServingError(f"{source}{str(err)[len('Serving'):]}") from None
 
+    def rules(self) -> dict[str, bool]:
+        """Every rule's switch (deder_msgs_py.rule_registry)."""
+        return {name: getattr(self, name) for name in RULE_NAMES}
+
+    def with_rules(self, spec: str) -> Serving:
+        """This serving with ``--rules`` ``spec`` (``all`` | ``none`` | ``NAME,...``) applied (ValueError: bad spec)."""
+        return replace(self, **parse_rules(spec))
+
+    def goal_rules(self) -> frozenset[str]:
+        """The rules goal_affordance.goal_afford applies (rule_registry.GOAL_RULES) that are on."""
+        from deder_msgs_py.rule_registry import GOAL_RULES
+
+        return frozenset(name for name in GOAL_RULES if getattr(self, name))
+
     def factory_kwargs(self) -> dict[str, Any]:
         """The in-process policy's keywords (deder_training.evaluation.harness.checkpoints_factory)."""
         return {"constrained": self.constrained, "afford": self.afford, "guard": self.guard,
                 "search_memory": self.search_memory, "translate_goal": self.translate_goal,
-                "num_beams": self.num_beams}
+                "num_beams": self.num_beams, "goal_rules": self.goal_rules(), "seen_goal": self.seen_goal}
 
     def describe(self) -> str:
         """One line: what is served."""
         if self.constrained:
-            decoding = "grammar + affordance" if self.afford else "grammar"
+            decoding = "grammar"
         else:
             decoding = "free decoding"
         beams = f"{self.num_beams} beams" if self.num_beams else "the checkpoint's beams"
-        guard = f"guard on (search memory {'on' if self.search_memory else 'off'})" if self.guard else "guard off"
-        return (f"{decoding}, {beams}, {guard}, translate_goal {'on' if self.translate_goal else 'off'}, "
+        return (f"{decoding}, {beams}, rules {rules_text(self.rules())}, "
                 f"{self.executor} executor, {self.max_steps} steps")
 
 

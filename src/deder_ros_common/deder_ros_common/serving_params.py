@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from deder_msgs_py.attribute_docs import field_docs
+from deder_msgs_py.rule_registry import RULE_NAMES, parse_rules
 from deder_msgs_py.serving import SERVING_FILE, Serving, read_serving, serving_line  # noqa: F401 - serving_line for launch files
 
 from deder_ros_common.param_spec import ParamSpec, boolean, positive_int
@@ -19,13 +20,46 @@ NODE_CHECKPOINTS = {"kg_node": None, "reasoner_node": "reasoner", "planner_node"
 
 # The serving keys each node applies (the simulator applies the executor and the step cap itself).
 NODE_KEYS = {
-    "kg_node": ("search_memory", "translate_goal", "max_steps"),
+    "kg_node": ("search_memory", "translate_goal", "seen_goal", "max_steps"),
     "reasoner_node": (),
-    "planner_node": ("constrained", "afford", "num_beams", "guard"),
+    "planner_node": ("constrained", "afford", "goal_filter", "pinned_steps", "end_check", "goal_words", "num_beams",
+                     "guard"),
 }
 
 #: A serving key's parameter description: its Serving field's docstring (the help of its CLI flag too).
 DESCRIPTIONS = field_docs(Serving)
+
+
+def _rules_spec(value: Any) -> str | None:
+    if not isinstance(value, str):
+        return "expected all, none or a comma-separated list of rule names"
+    if not value:
+        return None
+    try:
+        parse_rules(value)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+RULES_PARAM = ParamSpec("", _rules_spec, "all | none | NAME,...: sets every rule switch of this node at once "
+                        "(deder_msgs_py.rule_registry; a named rule on, the others off); '' (the default): each "
+                        "switch's own parameter, the policy's serving.json")
+
+
+def node_rules(node: str) -> tuple[str, ...]:
+    """The rule switches ``node`` applies."""
+    return tuple(key for key in NODE_KEYS[node] if key in RULE_NAMES)
+
+
+def effective(node: str, params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` with a non-empty ``rules`` parameter expanded into the node's rule switches (it wins over
+    them); what the node applies."""
+    spec = params.get("rules", "")
+    if not spec:
+        return params
+    switches = parse_rules(spec)
+    return {**params, **{key: switches[key] for key in node_rules(node)}}
 
 
 def node_checkpoints(policy_dir: str | Path) -> dict[str, str]:
@@ -57,11 +91,14 @@ def serving_specs(node: str, serving: Serving, fallback: dict[str, Any] | None =
             default = (fallback or {})[key]
         check = positive_int if key in ("num_beams", "max_steps") else boolean
         specs[key] = ParamSpec(default, check, f"{DESCRIPTIONS.get(key, key)} (default: the policy's {SERVING_FILE})")
+    if node_rules(node):
+        specs["rules"] = RULES_PARAM
     return specs
 
 
 def overrides(node: str, serving: Serving, params: dict[str, Any]) -> dict[str, Any]:
     """The parameters of ``node`` that differ from ``serving`` (a key serving leaves open never does)."""
+    params = effective(node, params)
     return {key: params[key] for key in NODE_KEYS[node]
             if getattr(serving, key) is not None and params[key] != getattr(serving, key)}
 
@@ -69,6 +106,7 @@ def overrides(node: str, serving: Serving, params: dict[str, Any]) -> dict[str, 
 def startup_line(node: str, source: str, serving: Serving, params: dict[str, Any]) -> str:
     """The line a node logs at start-up: what it serves, from where, and its overrides."""
     changed = overrides(node, serving, params)
+    params = effective(node, params)
     filled = {key: params[key] for key in NODE_KEYS[node] if getattr(serving, key) is None}
     served, _ = serving.overridden({**filled, **changed})
     return serving_line(node, source, served, changed)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Collection, Sequence
 
 from deder_msgs_py.plans import SLICER_PLACES, SLICERS
+from deder_msgs_py.rule_registry import GOAL_RULES
 
 from deder_task.end_checks import afford_end
 from deder_task.goal_grounding import ground_goal
@@ -28,7 +29,7 @@ _SLICER_PLACES = {k.lower(): frozenset(r.lower() for r in rs) for k, rs in SLICE
 
 
 def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str],
-                        achieved: Collection[str] | None = None) -> list[str] | None:
+                        achieved: Collection[str] | None = None, pinned: bool = True) -> list[str] | None:
     """``afford`` without the plans on objects that the templated goal rationale of ``rationales`` does not call
     for: ``PickupObject X R`` of an X it does not name (``goal_templates.goal_objects``), or of an X already where
     the goal puts it (the mug of a movable goal off its shelf, the pencil out of the mug) unless the goal still asks
@@ -42,7 +43,8 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
     putting it there, or opening the place first when the KG affords only that (shut); a heat, cool or clean other
     than the goal's on its object; ``SliceObject`` of anything but a sliced goal's object, and once the KG shows it
     cut; before that, the object's pickup and the knife's put; ``ToggleObject`` of anything but a ``look at`` goal's
-    lamp. With ``achieved``, where the KG pins the expert's next plan down, only that plan (``_next_steps``).
+    lamp. With ``achieved`` and ``pinned``, where the KG pins the expert's next plan down, only that plan
+    (``_next_steps``; the rule ``pinned_steps``).
     Unchanged for a goal that matches no template, a partial rationale set or no restriction (None)."""
     if afford is None or len(rationales) <= GOAL:
         return None if afford is None else list(afford)
@@ -94,7 +96,7 @@ def afford_goal_objects(afford: Collection[str] | None, rationales: Sequence[str
         return True
 
     kept = [plan for plan in afford if fits(plan)]
-    if done is None:
+    if done is None or not pinned:
         return kept
     split = [(plan, plan.split()) for plan in kept]
     for step in _next_steps(kind, g, places, done, packed, ready, cut):
@@ -148,18 +150,24 @@ def _next_steps(kind: str, g: dict[str, str], places: dict[str, frozenset[str]],
 
 
 def goal_afford(afford: Collection[str] | None, rationales: Sequence[str],
-                achieved: Collection[str] | None, task: str | None = None) -> list[str] | None:
-    """The afforded plans that fit the goal: no ``End`` before the KG shows it done (``afford_end``), and
-    no pickup or put it does not use (``afford_goal_objects``). What the planner decodes over.
+                achieved: Collection[str] | None, task: str | None = None,
+                rules: Collection[str] = GOAL_RULES) -> list[str] | None:
+    """The afforded plans that fit the goal: no ``End`` before the KG shows it done (``afford_end``, the rule
+    ``end_check``), and no pickup or put it does not use (``afford_goal_objects``, ``goal_filter``, with
+    ``pinned_steps``). What the planner decodes over; ``rules``: which of rule_registry.GOAL_RULES are on.
 
     The goal is Φ_R's goal rationale, or ``task`` itself when the task is one of the goal templates (an
     ALFWorld templated goal says exactly what is to be done; a human instruction does not, and Φ_R's
-    rationale stands in for it, made to agree with what the instruction's words say (``ground_goal``)."""
+    rationale stands in for it, made to agree with what the instruction's words say (``ground_goal``, the
+    rule ``goal_words``)."""
     if task is not None and len(rationales) > GOAL:
         if goal_match(task) is not None:
             rationales = [*rationales]
             rationales[GOAL] = task
-        elif (grounded := ground_goal(rationales[GOAL], task)) != rationales[GOAL]:
+        elif "goal_words" in rules and (grounded := ground_goal(rationales[GOAL], task)) != rationales[GOAL]:
             rationales = [*rationales]
             rationales[GOAL] = grounded
-    return afford_end(afford_goal_objects(afford, rationales, achieved), rationales, achieved)
+    if "goal_filter" in rules:
+        afford = afford_goal_objects(afford, rationales, achieved, pinned="pinned_steps" in rules)
+    return afford_end(afford, rationales, achieved) if "end_check" in rules else (
+        None if afford is None else list(afford))

@@ -33,7 +33,7 @@ class EvalOptions:
     deder_msgs_py.serving.Serving (add_serving_flags), --workers / --shard from ScaleOut."""
 
     policy: str | None = None
-    """expert | random | <DederPolicy dir> (required unless `merge`)"""
+    """expert | random | rules-only (the rules, no model) | <DederPolicy dir> (required unless `merge`)"""
     category: tuple[str, ...] = CATEGORIES
     """categories to evaluate"""
     categories: Path | None = None
@@ -109,11 +109,37 @@ def add_serving_flags(p: argparse.ArgumentParser) -> None:
                             "max_steps": f"{policy}; {DEFAULT_MAX_STEPS} for expert / random",
                             "executor": f"{policy}; agent for expert / random"},
                      options={"constrained": {"nargs": "?", "const": True}})
+    add_rules_flag(p, policy)
+
+
+def add_rules_flag(p: argparse.ArgumentParser, default: str) -> None:
+    """``--rules all|none|NAME,...`` (deder_msgs_py.rule_registry): every rule switch at once."""
+    from deder_msgs_py.rule_registry import RULE_NAMES
+
+    p.add_argument("--rules", metavar="all|none|NAME,...", type=rules_spec, default=None,
+                   help=f"the agent-side rules at once: all, none (the paper's Φ_R -> Φ_P over the plan grammar) "
+                        f"or those named, of {', '.join(RULE_NAMES)} (docs/rules.md); a rule's own flag wins "
+                        f"(default: {default})")
+
+
+def rules_spec(text: str) -> str:
+    """argparse type of ``--rules``: the spec itself, checked."""
+    from deder_msgs_py.rule_registry import parse_rules
+
+    try:
+        parse_rules(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 def serving_overrides(args: argparse.Namespace) -> dict:
-    """The serving keys the command line sets (None: not given, serving.json's value stays)."""
-    return {key: getattr(args, key) for key in SERVING_FLAGS}
+    """The serving keys the command line sets (None: not given, serving.json's value stays): ``--rules``
+    first, then each key's own flag."""
+    from deder_msgs_py.rule_registry import parse_rules
+
+    given = parse_rules(args.rules) if getattr(args, "rules", None) else {}
+    return {**given, **{key: getattr(args, key) for key in SERVING_FLAGS if getattr(args, key) is not None}}
 
 
 def served_policy(args: argparse.Namespace, who: str) -> tuple[int, str, dict]:
@@ -125,6 +151,10 @@ def served_policy(args: argparse.Namespace, who: str) -> tuple[int, str, dict]:
     from deder_training.evaluation.harness import registered
 
     overrides = serving_overrides(args)
+    if args.policy == "rules-only":  # no model: the scored defaults' rules, with the command line's
+        serving, changed = Serving().overridden(overrides, "deder eval")
+        print(serving_line(who, "rules-only (no model)", serving, changed), flush=True)
+        return serving.max_steps, serving.executor, {"serving": serving.to_dict(), "serving_overrides": changed}
     if registered(args.policy):
         max_steps, executor = args.max_steps or DEFAULT_MAX_STEPS, args.executor or Serving().executor
         print(f"{who}: serving {args.policy} (a built-in policy, no serving.json): {executor} executor, "
@@ -165,7 +195,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from deder_training.evaluation.harness import evaluate_categories, spread_subset
 
     if not args.policy:
-        raise ValueError("--policy is required (expert | random | <DederPolicy dir>)")
+        raise ValueError("--policy is required (expert | random | rules-only | <DederPolicy dir>)")
     distinct(args.seeds, "--seeds")
     max_steps, executor, served = served_policy(args, "deder eval")
     factory, scale = policy_and_scale_out(args)

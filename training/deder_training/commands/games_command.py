@@ -32,7 +32,7 @@ class GamesOptions:
     are deder eval's (eval_command)."""
 
     policy: str = ""
-    """expert | random | <DederPolicy dir: serving.json, kg_config.json, reasoner/, planner/>"""
+    """expert | random | rules-only | <DederPolicy dir: serving.json, kg_config.json, reasoner/, planner/>"""
     split: Path | None = None
     """a json_2.1.1 split folder, e.g. .../valid_seen"""
     descriptions: tuple[str, ...] = DESCRIPTIONS

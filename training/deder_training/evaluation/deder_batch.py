@@ -3,6 +3,8 @@ step itself is ``deder_policy.act_batch``, which ``DederPolicy.act`` is a batch 
 
 from __future__ import annotations
 
+from deder_msgs_py.rule_registry import GOAL_RULES
+
 from deder_training.evaluation.deder_policy import DederPolicy, act_batch
 
 
@@ -14,13 +16,14 @@ class DederFactory:
     """
 
     def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False, view=None,
-                 afford: bool = True, translate_goal: bool = True) -> None:
+                 afford: bool = True, translate_goal: bool = True, goal_rules=GOAL_RULES) -> None:
         if not models:
             raise ValueError("DederFactory: expected at least one (reasoner, planner) pair")
         self.models, self.kg_factory, self.constrained = dict(models), kg_factory, constrained
         self.view = view  # DederPolicy.view of every episode
         self.afford = afford  # DederPolicy.afford of every episode
         self.translate_goal = translate_goal  # DederPolicy.translate_goal of every episode
+        self.goal_rules = frozenset(goal_rules)  # DederPolicy.goal_rules of every episode
 
     def __call__(self, task, seed: int) -> DederPolicy:
         if seed in self.models:
@@ -30,6 +33,6 @@ class DederFactory:
         else:
             raise KeyError(f"DederFactory: no policy trained with seed {seed}; have {sorted(self.models)}")
         return DederPolicy(reasoner, planner, self.kg_factory, self.constrained, self.view, self.afford,
-                           self.translate_goal)
+                           self.translate_goal, self.goal_rules)
 
     act_batch = staticmethod(act_batch)

@@ -20,6 +20,7 @@ from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
 from deder_msgs_py.prompts import format_subgraph, observation_inputs, subgraph_entities
+from deder_msgs_py.rule_registry import GOAL_RULES
 from deder_msgs_py.schemas import MAX_TEXT_CHARS
 from deder_planner_node.modeling_planner import PlanningPolicy
 from deder_reasoner_node.modeling_reasoner import ReasoningPolicy
@@ -65,24 +66,27 @@ def reasoning_stage(reasoner: ReasoningPolicy, tasks: Sequence[str], subgraphs: 
 
 def planning_stage(planner: PlanningPolicy, rationales: Sequence[str], entities: set[str] | None,
                    avoid: Collection[str] = (), afford: Collection[str] | None = None,
-                   achieved: Collection[str] | None = None, task: str | None = None) -> str:  # fmt: skip
+                   achieved: Collection[str] | None = None, task: str | None = None,
+                   goal_rules: Collection[str] = GOAL_RULES) -> str:  # fmt: skip
     """Φ_P: the plan string (grammar-constrained to ``entities`` when given, and then to the plans in
     ``afford`` when given that fit the goal: ``task`` when it is a goal template, else Φ_R's goal
-    rationale; no ``End`` before ``achieved`` shows it done, ``deder_task.goal_affordance.goal_afford``;
-    ``avoid``: the guard's)."""
-    return planner.generate(list(rationales), entities, avoid, afford=goal_afford(afford, rationales, achieved, task))
+    rationale; no ``End`` before ``achieved`` shows it done, ``deder_task.goal_affordance.goal_afford``
+    with the ``goal_rules`` that are on; ``avoid``: the guard's)."""
+    return planner.generate(list(rationales), entities, avoid,
+                            afford=goal_afford(afford, rationales, achieved, task, goal_rules))
 
 
-def deder_kg_factory(config=None, search_memory: bool = True) -> KgFactory:
+def deder_kg_factory(config=None, search_memory: bool = True, seen_goal: bool = True) -> KgFactory:
     """Per-episode subgraph functions over deder_kg_node's ``EpisodeKG`` (U = update_graph, V = retrieve):
-    the same KG stage KgNode runs and the pipeline trained on (``search_memory``: as EpisodeKG's)."""
+    the same KG stage KgNode runs and the pipeline trained on (``search_memory``, ``seen_goal``: as
+    EpisodeKG's)."""
     from deder_kg_node.episode import EpisodeKG
     from deder_kg_node.graph import KGConfig
 
     cfg = config or KGConfig()
 
     def factory() -> SubgraphFn:
-        kg = EpisodeKG(cfg, search_memory)
+        kg = EpisodeKG(cfg, search_memory, seen_goal)
         started = False
 
         def subgraph(task: str, last_plan: str | None, observation: str) -> Retrieved:
@@ -131,6 +135,7 @@ class DederPolicy:
     def __init__(
         self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False,
         view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True, translate_goal: bool = True,
+        goal_rules: Collection[str] = GOAL_RULES,
     ) -> None:
         self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
         self.view = view  # what Φ_P is shown of the rationale set (rationale_views.RationaleView; None: all)
@@ -141,10 +146,12 @@ class DederPolicy:
         # (goal_grounding.instruction_goal), and the episode goes on with that goal as its task (not in the paper;
         # kg_node's translate_goal, StepServer.first_plan, does the same). False: the instruction throughout.
         self.translate_goal = translate_goal
+        self.goal_rules = frozenset(goal_rules)  # the goal rules goal_afford applies (rule_registry.GOAL_RULES)
         self.task = ""
         self._first_step = True
         self.last_plan: str | None = None
         self.last_step = StepRecord()
+        self.last_entities: set[str] | None = None  # what the last plan was decoded over (None: free decoding)
         self._kg_fn: SubgraphFn | None = None
 
     @property
@@ -200,8 +207,9 @@ def _step_sharing_a_reasoner(policies: Sequence[DederPolicy], observations: Sequ
     for p, kg, rationales in zip(policies, stages, rationale_sets, strict=True):
         if p.view is not None:
             rationales = p.view(rationales)
-        plan = planning_stage(p.planner, rationales, set(kg.entities) if p.constrained else None, kg.avoid,
-                              kg.afford if p.constrained and p.afford else None, kg.achieved, p.task)
+        p.last_entities = set(kg.entities) if p.constrained else None
+        plan = planning_stage(p.planner, rationales, p.last_entities, kg.avoid,
+                              kg.afford if p.constrained and p.afford else None, kg.achieved, p.task, p.goal_rules)
         p.last_plan = plan
         p.last_step = StepRecord(kg.subgraph, rationales, plan, {})
         if p._first_step and p.translate_goal:

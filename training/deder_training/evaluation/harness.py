@@ -14,6 +14,7 @@ import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from deder_msgs_py.rule_registry import GOAL_RULES
 from deder_msgs_py.serving import DEFAULT_MAX_STEPS
 from tqdm import tqdm
 
@@ -22,11 +23,12 @@ from deder_training.evaluation.policies import PolicyFactory, expert_factory, ra
 from deder_training.sim.task import Task
 
 log = logging.getLogger(__name__)
-_REGISTRY: dict[str, Callable[[str], PolicyFactory]] = {}
+_REGISTRY: dict[str, Callable[..., PolicyFactory]] = {}
 
 
-def register_policy(name: str, builder: Callable[[str], PolicyFactory]) -> None:
-    """Register ``builder(spec) -> factory`` under ``name`` (``spec`` is the string the user gave)."""
+def register_policy(name: str, builder: Callable[..., PolicyFactory]) -> None:
+    """Register ``builder(spec, overrides) -> factory`` under ``name`` (``spec`` is the string the user gave,
+    ``overrides`` the serving keys the command line set, or None)."""
     _REGISTRY[name] = builder
 
 
@@ -46,19 +48,32 @@ def _checkpoint_builder(spec: str, overrides: dict | None = None) -> PolicyFacto
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
                        guard: bool | None = None, afford: bool = True, search_memory: bool = True,
-                       translate_goal: bool = True, num_beams: int | None = None) -> PolicyFactory:  # fmt: skip
+                       translate_goal: bool = True, num_beams: int | None = None, goal_rules=GOAL_RULES,
+                       seen_goal: bool = True) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
     restricts Φ_P's decoding to the plan grammar and the objects in the KG, and with ``afford`` to the
     plans the KG affords; ``guard`` turns Φ_P's no-progress guard on or off (None: the checkpoint's
     ``avoid_futile_repeat``), ``search_memory`` the guard's search memory (EpisodeKG's), ``translate_goal``
     a human instruction read as a templated goal (DederPolicy's), ``num_beams`` Φ_P's beams (None: the
-    checkpoint's)."""
+    checkpoint's), ``goal_rules`` and ``seen_goal`` the other rules (deder_msgs_py.rule_registry)."""
     return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard, afford=afford,
-                               search_memory=search_memory, translate_goal=translate_goal, num_beams=num_beams)
+                               search_memory=search_memory, translate_goal=translate_goal, num_beams=num_beams,
+                               goal_rules=goal_rules, seen_goal=seen_goal)
 
 
-register_policy("expert", lambda spec: expert_factory)
-register_policy("random", lambda spec: random_factory)
+def _rules_only_builder(spec: str, overrides: dict | None = None) -> PolicyFactory:
+    """``rules-only``: the rules with no model (evaluation.rules_only), the scored defaults' rules with
+    ``overrides`` (``--rules``, a rule's own flag)."""
+    from deder_msgs_py.serving import Serving
+
+    from deder_training.evaluation.rules_only import RulesOnlyFactory
+
+    return RulesOnlyFactory(Serving().overridden(overrides, spec)[0])
+
+
+register_policy("expert", lambda spec, overrides=None: expert_factory)
+register_policy("random", lambda spec, overrides=None: random_factory)
+register_policy("rules-only", _rules_only_builder)
 register_policy("checkpoint", _checkpoint_builder)
 
 
@@ -67,7 +82,7 @@ def make_policy_factory(spec: str, overrides: dict | None = None) -> PolicyFacto
     says with ``overrides`` (deder_msgs_py.serving keys; None values keep the file's; policy directories
     only)."""
     if spec in _REGISTRY:
-        return _REGISTRY[spec](spec)
+        return _REGISTRY[spec](spec, overrides)
     if Path(spec).is_dir():
         return _checkpoint_builder(spec, overrides)
     raise ValueError(f"unknown policy {spec!r}: expected one of {sorted(_REGISTRY)} or a checkpoint directory")
@@ -146,7 +161,8 @@ def spread_subset(tasks: Sequence[Task], limit: int) -> list[Task]:
 def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], kg_config=None,
                         constrained: bool = False, guard: bool | None = None, view=None,
                         afford: bool = True, search_memory: bool = True,
-                        translate_goal: bool = True, num_beams: int | None = None) -> PolicyFactory:  # fmt: skip
+                        translate_goal: bool = True, num_beams: int | None = None, goal_rules=GOAL_RULES,
+                        seen_goal: bool = True) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
     evaluation seed plays); ``guard``, ``afford`` and ``search_memory`` as in ``checkpoint_factory``; ``view``: what Φ_P is
     shown of each rationale set (rationale_views.RationaleView; None: all of it)."""
@@ -163,8 +179,8 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
             planner.config.avoid_futile_repeat = guard
         if num_beams is not None:
             planner.config.num_beams = num_beams
-    return DederFactory(models, deder_kg_factory(kg_config, search_memory), constrained=constrained, view=view,
-                        afford=afford, translate_goal=translate_goal)
+    return DederFactory(models, deder_kg_factory(kg_config, search_memory, seen_goal), constrained=constrained,
+                        view=view, afford=afford, translate_goal=translate_goal, goal_rules=goal_rules)
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,

@@ -109,8 +109,9 @@ def load_policy(path: Path | str, **overrides: Any) -> Any:
     if serving.num_beams is not None:
         planner.config.num_beams = serving.num_beams
     return DederPolicy(ReasoningPolicy.from_pretrained(parts.reasoner_dir), planner,
-                       deder_kg_factory(parts.kg_config, serving.search_memory), constrained=serving.constrained,
-                       afford=serving.afford, translate_goal=serving.translate_goal)
+                       deder_kg_factory(parts.kg_config, serving.search_memory, serving.seen_goal),
+                       constrained=serving.constrained, afford=serving.afford, translate_goal=serving.translate_goal,
+                       goal_rules=serving.goal_rules())
 
 
 def write_kg_config(directory: Path, kg_config: KGConfig) -> Path:
