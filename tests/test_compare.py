@@ -34,10 +34,12 @@ def test_rationale_views_blank_the_left_out_slots() -> None:
 
 def test_selection_brings_the_row_a_view_plays_and_refuses_unknown_rows() -> None:
     assert [m.name for m in methods.select(["first-2"], [])] == ["deder", "first-2"]
-    everything = methods.select(["deder", *methods.BASELINES], ["all"])
+    everything = methods.select(["deder", *methods.BASELINES, "attribution"], ["all"])
     on_any_teacher = {name for name, m in methods.METHODS.items() if not m.teachers}  # scotd, scott, few-shot: an LLM
     assert {m.name for m in everything} == on_any_teacher and everything[0].name == "deder"
-    assert "end2end" not in methods.ABLATIONS
+    assert "end2end" not in methods.ABLATIONS and not set(methods.ATTRIBUTION) & set(methods.ABLATIONS)
+    assert [m.name for m in methods.select(["end2end-afford"], [])] == ["end2end", "end2end-afford"]
+    assert [m.name for m in methods.select(["rules-only"], [])] == ["deder", "rules-only"]  # deder's tasks
     assert [m.name for m in methods.select(["llm-planner", "zsp"], [])] == ["deder", "zsp", "llm-planner"]
     assert [m.name for m in methods.select(["saycan"], [])] == ["deder", "saycan"]  # it plays deder's tasks
     assert "no-kg" in methods.ABLATIONS and "no-kg-lcon" in methods.ABLATIONS
@@ -58,7 +60,7 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     # zsp and llm-planner: test_compare_language_planners.py; scotd, scott, few-shot need an LLM teacher
     # (test_distill_baselines.py).
     elsewhere = {"zsp", "llm-planner"}
-    rows = [m for m in methods.select(["deder", *methods.BASELINES], ["all"]) if m.name not in elsewhere]
+    rows = [m for m in methods.select(["deder", *methods.BASELINES, "attribution"], ["all"]) if m.name not in elsewhere]
     logs: list[str] = []
     lm = row_harness.LMSettings(limit=1)  # SmolLM2 plays one task per category
     done = row_harness.run_rows(rows, base, out, timing_tasks=1, log=logs.append, lm=lm)
@@ -104,6 +106,17 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
         report = json.loads((out / "rows" / name / "eval" / "results.json").read_text())
         assert report["config"]["rationale_view"] == done[name]["view"]
         assert report["data_sha256"] == done["deder"]["data_sha256"]
+    # The attribution rows: the same tasks and seeds, each with its rule set recorded.
+    from deder_msgs_py.rule_registry import RULE_NAMES
+
+    for name in ("rules-only", "deder-no-rules", "deder-no-rules-free", "deder-afford", "end2end-afford", "expert"):
+        report = json.loads((out / "rows" / name / "eval" / "results.json").read_text())
+        assert report["data_sha256"] == done["deder"]["data_sha256"], name
+        on = [k for k in RULE_NAMES if report["config"]["serving"][k]]
+        assert on == {"rules-only": list(RULE_NAMES), "deder-afford": ["afford"], "end2end-afford": ["afford"],
+                      "expert": list(RULE_NAMES)}.get(name, []), name
+        assert report["config"]["serving"]["constrained"] == (name != "deder-no-rules-free")
+    assert all(r["sr_mean"] == 100.0 for r in done["expert"]["results"].values())
     assert all(row["inference_ms"]["steps"] > 0 and row["inference_ms"]["median"] > 0 for row in done.values())
     written = tables.write_outputs(done, out)
     table4 = written["table4"].read_text()
@@ -111,6 +124,7 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     assert all(label in written["table3"].read_text() for label in ("− L_Con", "− KG", "− KG & L_Con"))
     assert "SayCan (SmolLM2" in written["table1"].read_text() and "End2End" in written["table1"].read_text()
     assert "rationales 1..6" in written["figure4"].read_text()
+    assert all(methods.METHODS[n].label in written["attribution"].read_text() for n in methods.ATTRIBUTION)
     summary = json.loads(written["json"].read_text())
     assert summary["rows"]["no-lcon"]["config_sha256"] == done["no-lcon"]["config_sha256"]
     assert written["png"].stat().st_size > 0

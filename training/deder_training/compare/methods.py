@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from deder_msgs_py.prompts import M_RATIONALES, QUERY_NAMES
+from deder_msgs_py.rule_registry import RULE_NAMES
 
 from deder_training.evaluation.rationale_views import RationaleView
 
@@ -24,7 +25,11 @@ TABLES = {
     "table3": "Table 3: embodied KG and contrastive learning",
     "table4": "Table 4: attention structure of the reasoning-policy",
     "figure4": "Figure 4: each rationale (run-time views of DeDer's rationale set)",
+    "attribution": "What the learned policy adds: the rules alone, the model alone, and both (same tasks and seeds)",
 }
+#: A rule set by its switches (deder_msgs_py.rule_registry): the serving overrides of the attribution rows.
+NO_RULES = dict.fromkeys(RULE_NAMES, False)
+AFFORD_ONLY = {**NO_RULES, "afford": True}
 
 
 @dataclass(frozen=True)
@@ -44,10 +49,15 @@ class Method:
     teachers: tuple[str, ...] = ()
     """The teacher kinds the row's switch needs (none: any): the dataset construction rows need an LLM,
     since the oracle answers from ground truth whatever the prompt says."""
+    serving: dict[str, Any] = field(default_factory=dict)
+    """Serving keys a run-time row changes (deder_msgs_py.serving): a rule set, free decoding."""
+    builtin: str | None = None
+    """A registered policy with no training (``rules-only``, ``expert``): played on the first trained row's
+    tasks and seeds, with ``serving``'s rules."""
 
     @property
     def trains(self) -> bool:
-        return self.policy_of is None and self.lm_planner is None
+        return self.policy_of is None and self.lm_planner is None and self.builtin is None
 
 
 def _figure4() -> list[Method]:
@@ -60,10 +70,10 @@ def _figure4() -> list[Method]:
 
 #: Every row the harness has, by name. ``deder`` is the reference of every table.
 METHODS: dict[str, Method] = {m.name: m for m in [
-    Method("deder", "DeDer", ("table1", "table2", "table3", "table4", "figure4")),
+    Method("deder", "DeDer", ("table1", "table2", "table3", "table4", "figure4", "attribution")),
     # End2End: one GPT-2 from the task and the raw observation history straight to the plan (no Φ_R: it is
     # given no steps and not run); the same Φ_P size and budget as DeDer's.
-    Method("end2end", "End2End", ("table1",), {"train.planner.inputs": "observations", "kg.reasoner_input": "history",
+    Method("end2end", "End2End", ("table1", "attribution"), {"train.planner.inputs": "observations", "kg.reasoner_input": "history",
                                                "train.reasoner_steps": 0, "train.copy_pretrain_steps": 0}),
     Method("saycan", "SayCan", ("table1",), lm_planner="saycan"),
     Method("zsp", "ZSP", ("table1",), lm_planner="zsp"),
@@ -88,7 +98,23 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     Method("no-psi", "− Ψ_c & Ψ_g", ("table4",), {"train.reasoner.psi": "none"}),
     Method("psi-a", "DeDer w Ψ_a", ("table4",), {"train.reasoner.psi": "plain"}),
     *_figure4(),
+    # What the learned policy adds (docs/rules.md): the same tasks and seeds, the rules without a model, the
+    # model without rules (the paper's Φ_R -> Φ_P, over the plan grammar or free), with the affordance only.
+    Method("rules-only", "rules only (no model)", ("attribution",), builtin="rules-only"),
+    Method("deder-no-rules-free", "Φ_R → Φ_P, no rules, free decoding", ("attribution",), policy_of="deder",
+           serving={**NO_RULES, "constrained": False}),
+    Method("deder-no-rules", "Φ_R → Φ_P, no rules (plan grammar)", ("attribution",), policy_of="deder",
+           serving=NO_RULES),
+    Method("deder-afford", "Φ_R → Φ_P, grammar + affordance", ("attribution",), policy_of="deder",
+           serving=AFFORD_ONLY),
+    Method("end2end-no-rules", "End2End, no rules (plan grammar)", ("attribution",), policy_of="end2end",
+           serving=NO_RULES),
+    Method("end2end-afford", "End2End, grammar + affordance", ("attribution",), policy_of="end2end",
+           serving=AFFORD_ONLY),
+    Method("expert", "the expert (privileged teacher)", ("attribution",), builtin="expert"),
 ]}
+#: ``--methods attribution``: the rows of the attribution table (docs/rules.md).
+ATTRIBUTION = tuple(name for name, m in METHODS.items() if "attribution" in m.tables)
 #: Baseline methods of Table 1 the issue names that this harness does not have yet (a clear refusal).
 PLANNED: tuple[str, ...] = ()
 #: The baselines of Table 1 (``--methods``); ``--ablations all`` is every other row.
@@ -96,13 +122,14 @@ BASELINES = ("end2end", "saycan", "zsp", "llm-planner")
 #: The distillation baselines of Table 1 (``--methods scotd scott``), with an LLM teacher.
 DISTILLATION = ("scotd", "scott")
 #: ``--ablations all``: every other row that runs on any teacher (``few-shot`` needs an LLM: name it).
-ABLATIONS = tuple(name for name in METHODS
-                  if name != "deder" and name not in (*BASELINES, *DISTILLATION) and not METHODS[name].teachers)
+ABLATIONS = tuple(name for name in METHODS if name != "deder" and name not in (*BASELINES, *DISTILLATION, *ATTRIBUTION)
+                  and not METHODS[name].teachers)
 
 
 def select(methods: list[str], ablations: list[str]) -> list[Method]:
     """The rows to run, in table order, each once: ``methods`` and ``ablations`` by name (``all``: every
     ablation); a run-time row brings the row whose policy it plays. Unknown names are a ValueError."""
+    methods = [n for m in methods for n in (ATTRIBUTION if m == "attribution" else (m,))]
     names = list(methods) + (list(ABLATIONS) if "all" in ablations else [a for a in ablations if a != "all"])
     for name in names:
         if name in PLANNED:
@@ -113,7 +140,7 @@ def select(methods: list[str], ablations: list[str]) -> list[Method]:
     for method in list(chosen.values()):
         if method.policy_of is not None:
             chosen.setdefault(method.policy_of, METHODS[method.policy_of])
-        if method.lm_planner is not None:  # it plays the tasks of the first trained row
+        if method.lm_planner is not None or method.builtin is not None:  # it plays the first trained row's tasks
             chosen.setdefault("deder", METHODS["deder"])
     return sorted(chosen.values(), key=lambda m: list(METHODS).index(m.name))
 

@@ -103,11 +103,32 @@ def inference_ms(factory: Callable, categories_dir: Path, max_steps: int, n_task
     return {"median": 1000 * statistics.median(times), "mean": 1000 * statistics.fmean(times), "steps": len(times)}
 
 
+def row_serving(config: PipelineConfig, method: Method):
+    """What a row's policy is served with: its config's serving, with a run-time row's ``serving`` keys."""
+    return config.serving().overridden(method.serving, f"row {method.name}")[0]
+
+
 def _deder_factory(checkpoints: dict[int, tuple[Path, Path]], config: PipelineConfig, method: Method) -> Callable:
     from deder_training.evaluation.harness import checkpoints_factory
 
     return checkpoints_factory(dict(list(checkpoints.items())[:1]), config.kg, view=method.view,
-                               **config.serving().factory_kwargs())
+                               **row_serving(config, method).factory_kwargs())
+
+
+def _builtin_row(method: Method, config: PipelineConfig, row_dir: Path) -> tuple[dict, Callable]:
+    """A registered no-model policy (rules-only, the expert) on the first trained row's tasks and seeds."""
+    from deder_training.data.categories import load_categories
+    from deder_training.evaluation.harness import evaluate_categories, make_policy_factory, spread_subset
+
+    serving = row_serving(config, method)
+    factory = make_policy_factory(method.builtin, serving.rules())
+    categories = {name: spread_subset(tasks, config.eval.limit)
+                  for name, tasks in load_categories(Path(config.out) / "categories").items()}
+    report = evaluate_categories(factory, categories, row_dir / "eval", seeds=list(config.train_seeds),
+                                 max_steps=config.max_steps, executor=serving.executor,
+                                 config={"policy": method.builtin, "serving": serving.to_dict(),
+                                         "limit_per_category": config.eval.limit})
+    return report, factory
 
 
 def lm_factory(planner: str, lm: Any, config: PipelineConfig) -> Callable:
@@ -199,10 +220,12 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
         if method.trains:
             config = row_config(method, base, out)
             ref_key = None
-        elif method.lm_planner is not None:
+        elif method.lm_planner is not None or method.builtin is not None:
             if owner is None:
                 raise ValueError(f"row {method.name!r} plays the first trained row's tasks: run the row 'deder' as well")
-            config, ref_key = owner, {"data_sha256": rows[Path(owner.out).name]["data_sha256"], "lm": asdict(lm)}
+            config = owner
+            ref_key = {"data_sha256": rows[Path(owner.out).name]["data_sha256"],
+                       **({"lm": asdict(lm)} if method.lm_planner is not None else {})}
         else:
             if method.policy_of not in configs:
                 raise ValueError(f"row {method.name!r} plays {method.policy_of!r}'s policy: run that row too")
@@ -214,7 +237,8 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
         # with --set eval.workers=N resumes the rows finished with one.
         hashed = {**plain, "eval": {**plain["eval"], "workers": 1}}
         key = config_hash({"method": method.name, "overrides": method.overrides, "config": hashed,
-                           "view": method.view.name, "policy_of": ref_key, "timing_tasks": timing_tasks})
+                           "view": method.view.name, "policy_of": ref_key, "timing_tasks": timing_tasks,
+                           **({"serving": method.serving} if method.serving else {})})
         configs[method.name] = config
         done = _read_row(row_dir / ROW_FILE, key)
         if done is not None:
@@ -225,10 +249,12 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             continue
         log(f"[compare] {method.name}: running -> {row_dir}")
         if method.lm_planner is None:  # the row's policy is scored (and exported) with its config's serving
-            log(serving_line(f"[compare] {method.name}", row_dir, config.serving(), {}))
+            log(serving_line(f"[compare] {method.name}", row_dir, row_serving(config, method), method.serving))
         lm_name = None
         if method.lm_planner is not None:
             results, factory, lm_name = _lm_row(method, config, row_dir, lm)
+        elif method.builtin is not None:
+            results, factory = _builtin_row(method, config, row_dir)
         elif method.trains:
             shared = owner is not None and share_data(config, owner)
             if shared:
@@ -241,7 +267,7 @@ def run_rows(methods: Sequence[Method], base: PipelineConfig, out: Path, timing_
             checkpoints = _policy_parts(config)
             factory = _deder_factory(checkpoints, config, method)
             results = evaluate_checkpoints(checkpoints, Path(config.out) / "categories", row_dir / "eval",
-                                           config.serving(), kg_config=config.kg, limit=config.eval.limit,
+                                           row_serving(config, method), kg_config=config.kg, limit=config.eval.limit,
                                            workers=config.eval.workers, view=method.view)
         row: dict[str, Any] = {"method": method.name, "label": method.label, "tables": list(method.tables),
                                "config_sha256": key, "overrides": method.overrides, "view": method.view.name,
@@ -263,11 +289,16 @@ def _games(method: Method, config: PipelineConfig, row: dict, row_dir: Path, gam
         return
     if method.lm_planner is not None:  # in this process (the LM is loaded once), on --lm-limit games per split
         builder, workers, limit = (lambda: lm_factory(method.lm_planner, lm.load(), config)), 1, lm.limit
+    elif method.builtin is not None:
+        from deder_training.evaluation.harness import make_policy_factory
+
+        builder = functools.partial(make_policy_factory, method.builtin, row_serving(config, method).rules())
+        workers, limit = config.eval.workers, 0
     else:
         from deder_training.evaluation.harness import checkpoints_factory
 
         builder = functools.partial(checkpoints_factory, _policy_parts(config), config.kg, view=method.view,
-                                    **config.serving().factory_kwargs())
+                                    **row_serving(config, method).factory_kwargs())
         workers, limit = config.eval.workers, 0
     if play_games(row, row_dir, builder, games, workers=workers, limit=limit, log=log):
         write_row(row, row_dir / ROW_FILE)
