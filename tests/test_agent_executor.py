@@ -1,4 +1,4 @@
-"""The agent executor (deder_training.sim.plan_executor.AgentExecutor) grounds type-level plans from what the
+"""The agent executor (deder_training.sim.agent_executor.AgentExecutor) grounds type-level plans from what the
 agent observed and the goal the agent holds, never from the environment's goal: two environments that
 differ only in their goal, given the same plans, run the same commands; the oracle's commands differ."""
 
@@ -9,9 +9,9 @@ import dataclasses
 import pytest
 
 from deder_training.evaluation.harness import evaluate, make_policy_factory
+from deder_training.sim.agent_executor import AgentExecutor, goal_from_text
 from deder_training.sim.env import AlfredEnv
 from deder_training.sim.lockstep import run_lockstep
-from deder_training.sim.plan_executor import AgentExecutor, goal_from_text
 from deder_training.sim.procgen import generate_tasks
 from deder_training.sim.scenes import default_catalog
 from deder_training.sim.task import Goal

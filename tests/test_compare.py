@@ -130,6 +130,7 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     assert "SayCan (SmolLM2" in written["table1"].read_text() and "End2End" in written["table1"].read_text()
     assert "rationales 1..6" in written["figure4"].read_text()
     assert all(methods.METHODS[n].label in written["attribution"].read_text() for n in methods.ATTRIBUTION)
+    assert "95 % interval" in written["attribution"].read_text() and "deder − rules-only" in written["attribution"].read_text()
     summary = json.loads(written["json"].read_text())
     assert summary["rows"]["no-lcon"]["config_sha256"] == done["no-lcon"]["config_sha256"]
     assert written["png"].stat().st_size > 0

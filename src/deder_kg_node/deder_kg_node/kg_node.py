@@ -5,10 +5,8 @@ Topics: ``/deder/task`` and ``/deder/observation`` in (``std_msgs/String``), ``/
 (``deder_interfaces/KnowledgeGraph``), ``/diagnostics`` out. The plain logic is elsewhere: the ordering
 rules (o_t waits for a_{t-1}; older queued observations are folded in) in ``sequencer``, U and V over the
 ready steps in ``step_server``, their publication in ``step_publisher``; ``episode_services`` and the
-``/deder/run_task`` action (``task_action``) start and end episodes beside ``/deder/task``. With
-``translate_goal`` the first plan turns a human instruction into the goal template it reads as
-(``StepServer.first_plan``), which the later payloads carry as their task.
-"""
+``/deder/run_task`` action (``task_action``) start and end episodes beside ``/deder/task``. The rules it
+applies (``search_memory``, ``translate_goal``, ``seen_goal``) are deder_msgs_py.rule_registry's."""
 
 from __future__ import annotations
 

@@ -82,7 +82,12 @@ def write_outputs(rows: Mapping[str, dict], out: Path) -> dict[str, Path]:
     tables = [t for t in TABLES if table_rows(rows, t)]
     for table in tables:
         path = out / f"{table}.md"
-        path.write_text(markdown(rows, table))
+        text = markdown(rows, table)
+        if table == "attribution":  # its intervals need the rows' episodes (compare/attribution.py)
+            from deder_training.compare.attribution import intervals_markdown
+
+            text += intervals_markdown(rows, out)
+        path.write_text(text)
         written[table] = path
     summary = {"tables": {t: [r["method"] for r in table_rows(rows, t)] for t in tables},
                "rows": {name: {k: row.get(k) for k in ("label", "config_sha256", "seeds", "results", "inference_ms",

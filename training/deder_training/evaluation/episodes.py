@@ -81,7 +81,7 @@ def play_jobs(policy_factory: PolicyFactory, jobs: Sequence[tuple[Task, int]], m
               executor: str = "agent") -> list[EpisodeResult]:
     """Play ``(task, seed)`` jobs, in order: in lockstep (one batched model call per step) when the
     factory has ``act_batch``, else one after the other; ``executor`` grounds the plans
-    (sim.plan_executor.EXECUTORS)."""
+    (deder_msgs_py.serving.EXECUTORS)."""
     act_batch = getattr(policy_factory, "act_batch", None)
     if act_batch is None:
         return [run_episode(policy_factory(task, seed), task, seed, max_steps, executor) for task, seed in jobs]

@@ -102,7 +102,7 @@ def evaluate(policy_factory: PolicyFactory, tasks: Sequence[Task], seeds: Sequen
 
     A factory with an ``act_batch(policies, observations)`` attribute is played in lockstep, up to
     ``batch_size`` episodes at a time, so the learned policy answers them with one batched model call.
-    ``executor`` grounds type-level plans (sim.plan_executor.EXECUTORS: ``agent``, what a robot can do).
+    ``executor`` grounds type-level plans (deder_msgs_py.serving.EXECUTORS: ``agent``, what a robot can do).
     """
     if not seeds:
         raise ValueError("evaluate: expected at least one seed, got none")
@@ -133,7 +133,7 @@ def evaluate_categories(policy_factory: PolicyFactory | None, categories: dict[s
     ``builder`` (a picklable callable); ``shard=(k, n)`` plays only the k-th of n shares of the units and
     writes ``shard-k-of-n.json`` instead, for ``deder eval merge`` (deder_training.evaluation.shards). Either
     way the results are those of one process, in the same order. ``executor`` grounds the plans
-    (sim.plan_executor.EXECUTORS); results.json's config records it.
+    (deder_msgs_py.serving.EXECUTORS); results.json's config records it.
     """
     from deder_training.evaluation import shards as eval_shards
 

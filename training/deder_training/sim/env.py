@@ -11,14 +11,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from deder_msgs_py.serving import DEFAULT_MAX_STEPS
+from deder_msgs_py.serving import DEFAULT_MAX_STEPS, EXECUTORS
 
 from deder_training.sim import observations as obs
+from deder_training.sim.agent_executor import AgentExecutor
 from deder_training.sim.commands import admissible_commands, run_command
 from deder_training.sim.goals import goal_conditions
-from deder_training.sim.plan_executor import PLAN_ARITY, PlanError, PlanExecutor, make_executor, plan_action
+from deder_training.sim.plan_executor import PLAN_ARITY, OracleExecutor, PlanError, PlanExecutor, plan_action
 from deder_training.sim.scenes import SceneCatalog, default_catalog
-from deder_training.sim.task import Task
+from deder_training.sim.task import Goal, Task
 from deder_training.sim.world import World, build_world
 
 
@@ -142,3 +143,13 @@ class AlfredEnv:
 
 
 __all__ = ["AlfredEnv", "StepResult", "PLAN_ARITY"]
+
+
+def make_executor(kind: str, world: World, goal: Goal, catalog: SceneCatalog) -> PlanExecutor:
+    """The executor of ``kind`` (deder_msgs_py.serving.EXECUTORS) for an episode whose true goal is ``goal``: the oracle
+    keeps it, the agent starts from the task description's goal (AlfredEnv passes it) and never sees it."""
+    if kind == "oracle":
+        return OracleExecutor(world, goal, catalog)
+    if kind == "agent":
+        return AgentExecutor(world, catalog)
+    raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {kind!r}")

@@ -46,7 +46,7 @@ def run_lockstep(episodes: Sequence[tuple[Any, Task]], max_steps: int, act_batch
 
     ``act_batch(policies, observations)``: one batched step of several policies (None: each policy acts
     alone). ``envs``: the episodes' environments when the caller needs them while playing (one per
-    episode, not yet reset); by default they are made here with ``executor`` (sim.plan_executor.EXECUTORS:
+    episode, not yet reset); by default they are made here with ``executor`` (deder_msgs_py.serving.EXECUTORS:
     the agent executor grounds each plan with the goal its policy holds, ``held_goal``).
 
     A policy that raises is counted as a policy error and its plan rejected by the simulator, without

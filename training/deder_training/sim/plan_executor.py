@@ -18,7 +18,7 @@ smallest display number, ``drawer 1`` before ``drawer 2``):
   Pickup/Toggle/Slice take the lowest-numbered visible instance, preferring one not already in place
   for the goal (Pickup) or not yet sliced (Slice).
 
-Two executors apply these rules with different knowledge (``EXECUTORS``):
+Two executors apply these rules with different knowledge (deder_msgs_py.serving.EXECUTORS):
 
 * ``agent`` (the default everywhere: what a robot's skill layer can do) — only what the agent observed
   and what it was told: where it last saw each object (``World.last_seen``), what it looked into, what it
@@ -33,13 +33,9 @@ Two executors apply these rules with different knowledge (``EXECUTORS``):
 
 from __future__ import annotations
 
-from deder_task.goal_templates import goal_match
-
 from deder_training.sim.scenes import SceneCatalog
 from deder_training.sim.task import Goal
 from deder_training.sim.world import World
-
-EXECUTORS = ("agent", "oracle")  # deder_msgs_py.serving.EXECUTORS spells the same
 
 PLAN_ARITY: dict[str, tuple[int, int]] = {  # action -> (min, max) type arguments
     "GotoLocation": (1, 1), "OpenObject": (1, 1), "CloseObject": (1, 1), "PickupObject": (1, 2),
@@ -50,12 +46,6 @@ _ACTIONS = {a.lower(): a for a in PLAN_ARITY}
 _DEFAULT_TOOL = {"HeatObject": "Microwave", "CoolObject": "Fridge", "CleanObject": "SinkBasin"}
 _GOAL_STATE = {"pick_clean_then_place_in_recep": "clean", "pick_heat_then_place_in_recep": "hot",
                "pick_cool_then_place_in_recep": "cool"}  # the Entity flag a goal's object must show
-_STATE_VERBS = {"heat": "hot", "cool": "cool", "clean": "clean", "slice": "sliced"}  # command verb -> flag
-_KIND_TYPES = {"two": "pick_two_obj_and_place", "look": "look_at_obj_in_light", "movable":
-               "pick_and_place_with_movable_recep", "simple": "pick_and_place_simple"}
-_STATE_TYPES = {"clean": "pick_clean_then_place_in_recep", "heat": "pick_heat_then_place_in_recep",
-                "hot": "pick_heat_then_place_in_recep", "cool": "pick_cool_then_place_in_recep"}
-
 
 class PlanError(ValueError):
     """A plan string that cannot be grounded; the message says why."""
@@ -65,22 +55,6 @@ def plan_action(plan: str) -> str | None:
     """The canonical Table A.6 action of ``plan`` (case-insensitive first word), or None."""
     words = plan.split()
     return _ACTIONS.get(words[0].lower()) if words else None
-
-
-def goal_from_text(text: str, catalog: SceneCatalog) -> Goal | None:
-    """The goal a goal-template text states (``put a hot egg in countertop`` -> heat, Egg, CounterTop), or
-    None for a text that matches no template or names a type the catalog does not know."""
-    matched = goal_match(text) if isinstance(text, str) else None
-    if matched is None:
-        return None
-    kind, slots = matched
-    task_type = _STATE_TYPES[slots["s"]] if kind == "state" else _KIND_TYPES[kind]
-    names = {"object_target": slots.get("o"), "parent_target": slots.get("r"), "mrecep_target": slots.get("m"),
-             "toggle_target": slots.get("l")}
-    resolved = {key: catalog.types.resolve(word) for key, word in names.items() if word}
-    if None in resolved.values():
-        return None
-    return Goal(task_type, object_sliced=bool(slots.get("sl")), **resolved)
 
 
 def _number(world: World, entity_id: str) -> int:
@@ -335,45 +309,3 @@ class OracleExecutor(PlanExecutor):
             return True
         state = _GOAL_STATE.get(g.task_type)
         return (state is None or self.shows_state(obj_id, state)) and (not g.object_sliced or ents[obj_id].sliced)
-
-
-class AgentExecutor(PlanExecutor):
-    """A robot's skill layer: grounds from what the agent observed and the goal the agent holds, never from
-    the environment's goal or anything unobserved."""
-
-    kind = "agent"
-
-    def __init__(self, world: World, catalog: SceneCatalog, goal: Goal | str | None = None) -> None:
-        super().__init__(world, None, catalog)
-        self._states: dict[str, set[str]] = {flag: set() for flag in _STATE_VERBS.values()}
-        self.hold(goal)
-
-    def hold(self, goal: Goal | str | None) -> None:
-        """The goal the agent holds now: a Goal, a goal-template text, or None / other text (no goal)."""
-        self.goal = goal if isinstance(goal, Goal) or goal is None else goal_from_text(goal, self.catalog)
-
-    def known_places(self) -> dict[str, str]:
-        w, ents = self.world, self.world.entities
-        return {o: r for o, r in w.last_seen.items()
-                if o != w.holding and (w.holding is None or ents[o].container != w.holding)}
-
-    def shows_state(self, obj_id: str, state: str) -> bool:
-        return obj_id in self._states.get(state, ())
-
-    def executed(self, command: str) -> None:
-        words = command.split()
-        flag = _STATE_VERBS.get(words[0]) if words else None
-        if flag is not None and len(words) >= 3:
-            obj = self.world.by_name.get(" ".join(words[1:3]))
-            if obj is not None:
-                self._states[flag].add(obj)
-
-
-def make_executor(kind: str, world: World, goal: Goal, catalog: SceneCatalog) -> PlanExecutor:
-    """The executor of ``kind`` (``EXECUTORS``) for an episode whose true goal is ``goal``: the oracle
-    keeps it, the agent starts from the task description's goal (AlfredEnv passes it) and never sees it."""
-    if kind == "oracle":
-        return OracleExecutor(world, goal, catalog)
-    if kind == "agent":
-        return AgentExecutor(world, catalog)
-    raise ValueError(f"executor: expected one of {list(EXECUTORS)}, got {kind!r}")
