@@ -72,6 +72,8 @@ def test_every_row_runs_on_a_tiny_budget_and_resumes(tmp_path) -> None:
     assert done["saycan"]["lm"].startswith("SmolLM2")
     assert done["saycan"]["data_sha256"] == {c: category_hash(spread_subset(t, 1)) for c, t in deder_tasks.items()}
     assert all(r["n_tasks"] == 1 for r in done["saycan"]["results"].values())
+    assert done["saycan-rules"]["lm"].startswith("SmolLM2")  # SayCan over what the rules leave, the same tasks
+    assert {c: r["n_tasks"] for c, r in done["saycan-rules"]["results"].items()} == {c: 1 for c in deder_tasks}
     # Every trained row after the first shares the first one's data stages.
     for name in ("no-lcon", "iterative", "no-psi-c", "no-psi-g", "no-psi", "psi-a"):
         assert (out / "rows" / name / "kg").is_symlink()

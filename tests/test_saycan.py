@@ -5,11 +5,14 @@ through the same code."""
 from __future__ import annotations
 
 import pytest
+from deder_msgs_py.serving import Serving
 
-from deder_training.compare.saycan import SayCanPolicy, affordable
+from deder_training.compare.saycan import RuledSayCanPolicy, SayCanFactory, SayCanPolicy, affordable
 from deder_training.data.expert_dataset import solvable_tasks
 from deder_training.evaluation.harness import evaluate
 from deder_training.evaluation.policies import ExpertPolicy
+from deder_training.evaluation.rules_only import RulesOnlyFactory
+from deder_training.sim.env import AlfredEnv
 
 
 class ExpertScripted:
@@ -74,6 +77,52 @@ def test_the_affordance_rules_out_what_the_kg_says_cannot_work() -> None:
     # nothing goes into the fridge while it is shut (the simulator refuses it); once open, it does
     opened = [t if t[1] != "Is" else ("Fridge 1", "Is", "Open") for t in holding]
     assert affordable(["OpenObject Fridge", "PutObject Apple Fridge"], opened) == ["PutObject Apple Fridge"]
+
+
+class Recording:
+    """An LM that prefers the alphabetically last plan and records what it was asked to score."""
+
+    def __init__(self) -> None:
+        self.asked: list[list[str]] = []
+
+    def score(self, prompt: str, continuations):
+        self.asked.append(list(continuations))
+        return [-float(sorted(continuations, reverse=True).index(c)) for c in continuations]
+
+
+def test_saycan_with_the_rules_scores_only_what_the_rules_leave() -> None:
+    tasks, _ = solvable_tasks(6, seed=5)
+    lm = Recording()
+    factory = SayCanFactory(lm, serving=Serving())  # every rule on
+    policies = []
+
+    def played(task, seed):
+        policies.append(factory(task, seed))
+        return policies[-1]
+
+    result = evaluate(played, tasks, seeds=[0], max_steps=30)
+    assert all(isinstance(p, RuledSayCanPolicy) for p in policies) and lm.asked
+    assert isinstance(SayCanFactory(Recording())(tasks[0], 0), SayCanPolicy)  # without serving: the paper's
+    # What it scores at each step is what rules-only chooses among on the same observations.
+    task = tasks[0]
+    saycan, rules = SayCanFactory(lm, serving=Serving())(task, 0), RulesOnlyFactory(Serving())(task, 0)
+    env = AlfredEnv(task)
+    observation = env.reset()
+    saycan.reset(task.description)
+    rules.reset(task.description)
+    for _ in range(30):
+        lm.asked.clear()
+        options = rules.options(observation)
+        rules.last_plan = plan = saycan.act(observation)
+        assert plan in options and (plan == "End" or lm.asked == [options])
+        step = env.step(plan)
+        if step.done:
+            break
+        observation = step.observation
+    for episode in result.episodes:
+        assert episode.policy_errors == 0
+    assert all("End" not in asked or len(asked) > 1 for asked in lm.asked)  # End is issued, not scored, once allowed
+    assert result.sr_mean >= 50.0  # the rules leave little to get wrong on these tasks
 
 
 @pytest.mark.slow

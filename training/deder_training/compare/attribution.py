@@ -13,7 +13,8 @@ from deder_training.evaluation.intervals import Outcomes, difference_interval, r
 
 #: ``(a, b)``: the differences reported, a's SR minus b's, where both rows ran.
 DIFFERENCES = (("deder", "rules-only"), ("deder", "deder-no-rules"), ("deder-no-rules", "deder-no-rules-free"),
-               ("deder-afford", "deder-no-rules"), ("end2end", "rules-only"))
+               ("deder-afford", "deder-no-rules"), ("end2end", "rules-only"), ("saycan-rules", "rules-only"),
+               ("saycan-rules", "saycan"))
 
 
 def row_episodes(out: Path, name: str) -> dict[str, Path]:

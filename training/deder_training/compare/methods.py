@@ -29,6 +29,7 @@ TABLES = {
 }
 #: A rule set by its switches (deder_msgs_py.rule_registry): the serving overrides of the attribution rows.
 NO_RULES = dict.fromkeys(RULE_NAMES, False)
+ALL_RULES = dict.fromkeys(RULE_NAMES, True)
 AFFORD_ONLY = {**NO_RULES, "afford": True}
 
 
@@ -75,7 +76,7 @@ METHODS: dict[str, Method] = {m.name: m for m in [
     # given no steps and not run); the same Φ_P size and budget as DeDer's.
     Method("end2end", "End2End", ("table1", "attribution"), {"train.planner.inputs": "observations", "kg.reasoner_input": "history",
                                                "train.reasoner_steps": 0, "train.copy_pretrain_steps": 0}),
-    Method("saycan", "SayCan", ("table1",), lm_planner="saycan"),
+    Method("saycan", "SayCan", ("table1", "attribution"), lm_planner="saycan"),
     Method("zsp", "ZSP", ("table1",), lm_planner="zsp"),
     Method("llm-planner", "LLM-Planner", ("table1",), lm_planner="llm-planner"),
     # SCoTD: plain few-shot prompting (fixed examples, no critic), 3 rationale sets sampled per state at
@@ -111,6 +112,8 @@ METHODS: dict[str, Method] = {m.name: m for m in [
            serving=NO_RULES),
     Method("end2end-afford", "End2End, grammar + affordance", ("attribution",), policy_of="end2end",
            serving=AFFORD_ONLY),
+    Method("saycan-rules", "SayCan over the plans the rules leave", ("attribution",), lm_planner="saycan",
+           serving=ALL_RULES),
     Method("expert", "the expert (privileged teacher)", ("attribution",), builtin="expert"),
 ]}
 #: ``--methods attribution``: the rows of the attribution table (docs/rules.md).

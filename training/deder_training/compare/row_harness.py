@@ -131,13 +131,14 @@ def _builtin_row(method: Method, config: PipelineConfig, row_dir: Path) -> tuple
     return report, factory
 
 
-def lm_factory(planner: str, lm: Any, config: PipelineConfig) -> Callable:
-    """The policy factory of language planner ``planner`` over ``lm``: SayCan on the KG alone, ZSP and
-    LLM-Planner with in-context examples from the expert's episodes in the run folder's D_exp."""
+def lm_factory(planner: str, lm: Any, config: PipelineConfig, serving=None) -> Callable:
+    """The policy factory of language planner ``planner`` over ``lm``: SayCan on the KG alone (with
+    ``serving``, over the plans its rules leave), ZSP and LLM-Planner with in-context examples from the
+    expert's episodes in the run folder's D_exp."""
     from deder_training.compare.saycan import SayCanFactory
 
     if planner == "saycan":
-        return SayCanFactory(lm, config.kg)
+        return SayCanFactory(lm, config.kg, serving)
     from deder_training.compare.incontext import BankedFactory, ExampleBank
     from deder_training.compare.llm_planner import LLMPlannerPolicy
     from deder_training.compare.zsp import ZSPPolicy
@@ -165,6 +166,11 @@ def require_scores(method: Method, model: Any) -> None:
             raise LMError(f"row {method.name!r} needs log-probabilities from its LM: {err}") from err
 
 
+def _lm_serving(config: PipelineConfig, method: Method):
+    """A language-planner row's rules: its ``serving`` keys over the config's serving, or None (the planner's own)."""
+    return row_serving(config, method) if method.serving else None
+
+
 def _lm_row(method: Method, config: PipelineConfig, row_dir: Path, lm: LMSettings) -> tuple[dict, Callable, str]:
     """A language planner's results on the first trained row's tasks (``lm.limit`` per category)."""
     from deder_training.data.categories import load_categories
@@ -172,7 +178,7 @@ def _lm_row(method: Method, config: PipelineConfig, row_dir: Path, lm: LMSetting
 
     model = lm.load()
     require_scores(method, model)
-    factory = lm_factory(method.lm_planner, model, config)
+    factory = lm_factory(method.lm_planner, model, config, _lm_serving(config, method))
     categories = {name: spread_subset(tasks, lm.limit)
                   for name, tasks in load_categories(Path(config.out) / "categories").items()}
     report = evaluate_categories(factory, categories, row_dir / "eval", seeds=list(config.train_seeds),
@@ -288,7 +294,8 @@ def _games(method: Method, config: PipelineConfig, row: dict, row_dir: Path, gam
     if games is None or not games.splits:
         return
     if method.lm_planner is not None:  # in this process (the LM is loaded once), on --lm-limit games per split
-        builder, workers, limit = (lambda: lm_factory(method.lm_planner, lm.load(), config)), 1, lm.limit
+        builder, workers, limit = (lambda: lm_factory(method.lm_planner, lm.load(), config,
+                                                      _lm_serving(config, method))), 1, lm.limit
     elif method.builtin is not None:
         from deder_training.evaluation.harness import make_policy_factory
 
