@@ -39,8 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common.add_argument("--limit", type=non_negative_int, default=0,
                         help="read N annotations, a fixed pseudo-random subset (0: all; default %(default)s)")
     common.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default %(default)s)")
-    common.add_argument("--holdout", type=non_negative_int, default=10,
-                        help="percent of the trials in the held-out fold (default %(default)s)")
+    common.add_argument("--holdout", type=non_negative_int, default=None,
+                        help="percent of the trials in the held-out fold (default 10; eval: the reader's)")
     train = sub.add_parser("train", parents=[common], help="train a reader on a split's annotations")
     train.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default %(default)s)")
     train.add_argument("--seed", type=int, default=0, help="training seed (default %(default)s)")
@@ -73,6 +73,7 @@ def run_train(args: argparse.Namespace) -> int:
 
     if args.split.name in REPORT_SPLITS:
         raise ValueError(f"{args.split} is a report split: train on ALFRED train (its held-out fold scores it)")
+    args.holdout = 10 if args.holdout is None else args.holdout
     if args.holdout >= 100:
         raise ValueError(f"--holdout is a percentage below 100, got {args.holdout}")
     config = HeadConfig(epochs=args.epochs, lr=args.lr, weight_decay=args.weight_decay, seed=args.seed)
@@ -105,27 +106,30 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_eval(args: argparse.Namespace) -> int:
     from deder_kg_node.goal_reader import GoalReader
+    from tqdm import tqdm
 
     from deder_training.goals.goal_rows import data_hash, read_split, split_fold
     from deder_training.goals.goal_scoring import report_lines, score, write_predictions
     from deder_training.goals.rules_reader import rules_slots
 
+    choice, reader = str(args.goal_reader), None
+    if choice != "rules":
+        folder = LEARNED if choice == "learned" else Path(choice)
+        reader = GoalReader.load(folder)  # a missing or corrupt reader fails before any reading
+    holdout = args.holdout if args.holdout is not None else int((reader.meta if reader else {}).get("holdout_percent", 10))
     rows = read_split(args.split, args.limit)
     if args.fold != "all":
-        rows = split_fold(rows, args.holdout)[args.fold == "held-out"]
+        rows = split_fold(rows, holdout)[args.fold == "held-out"]
         if not rows:
-            raise ValueError(f"split {args.split}: no annotation in the {args.fold} fold of {args.holdout} %")
-    choice = str(args.goal_reader)
+            raise ValueError(f"split {args.split}: no annotation in the {args.fold} fold of {holdout} %")
     probs = None
-    if choice == "rules":
+    if reader is None:
         name, config = "rules", {"goal_reader": "rules", "description": "deder_training.goals.rules_reader"}
-        readings = [rules_slots(r.text) for r in rows]
+        readings = [rules_slots(r.text) for r in tqdm(rows, desc="rules", unit="ann")]
     else:
-        folder = LEARNED if choice == "learned" else Path(choice)
-        reader = GoalReader.load(folder)
-        _threads(args.threads)
         from deder_training.goals.goal_training import embed
 
+        _threads(args.threads)
         read = reader.decode(embed(reader.encoder, [r.text for r in rows]))
         readings, probs = [r.slots() for r in read], [r.probs for r in read]
         name = "learned" if choice == "learned" else folder.name
@@ -135,7 +139,7 @@ def run_eval(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     metrics = score(rows, readings)
     results = {"split": str(args.split), "data_hash": data_hash(rows), "limit": args.limit,
-               "fold": args.fold, "holdout_percent": args.holdout,
+               "fold": args.fold, "holdout_percent": holdout,
                "config": config, "metrics": metrics}
     (out / "results.json").write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
     write_predictions(out / "predictions.jsonl", rows, readings, probs)
