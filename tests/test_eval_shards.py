@@ -76,7 +76,10 @@ def test_deder_eval_of_a_checkpoint_with_workers_and_merged_shards(cats, tmp_pat
     """The learned policy (lockstep, batched Φ_R/Φ_P calls) through the CLI: --workers 2 and two
     merged shards give the bytes of --workers 1."""
     import torch
+    from deder_kg_node.graph import KGConfig
+    from deder_msgs_py.serving import Serving
 
+    from deder_training.evaluation.policy_dir import export_policy
     from deder_training.learning.model_sizes import build_planning_policy, build_reasoning_policy
     from deder_training.learning.tokenization import train_domain_tokenizer
 
@@ -85,8 +88,9 @@ def test_deder_eval_of_a_checkpoint_with_workers_and_merged_shards(cats, tmp_pat
     tok = train_domain_tokenizer([t.description for t in tasks] + ["GotoLocation CounterTop End PickupObject"])
     build_reasoning_policy("tiny", tok, seed=0).save_pretrained(tmp_path / "run" / "reasoner" / "final")
     build_planning_policy("tiny", tok, seed=0).save_pretrained(tmp_path / "run" / "planner" / "final")
+    policy = export_policy(tmp_path / "run", KGConfig(), Serving())  # the DederPolicy folder a pipeline exports
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    base = [sys.executable, "-m", "deder_training.cli", "eval", "--policy", str(tmp_path / "run"), "--categories",
+    base = [sys.executable, "-m", "deder_training.cli", "eval", "--policy", str(policy), "--categories",
             str(cats), "--limit", "3", "--seeds", "0", "1", "--max-steps", "3", "--constrained"]
 
     def deder(*extra: str) -> None:
