@@ -82,7 +82,7 @@ class RuledSayCanPolicy(RulesOnlyPolicy):
         if self.last_plan is not None:
             self.history.append((self.last_plan, observation.strip()))
         left = self.options(observation)
-        if self.serving.end_check and self.serving.afford and "End" in left:
+        if self.ends(left):
             self.last_plan = "End"
             return "End"
         scores = self.scorer.score(prompt_text(self.task, self.history, observation.strip()), left) if left else []

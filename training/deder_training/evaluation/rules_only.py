@@ -60,10 +60,14 @@ class RulesOnlyPolicy:
             left = [p for p in left if p not in kg.avoid] or left
         return sorted(left)
 
+    def ends(self, left: list[str]) -> bool:
+        """Whether the End check lets ``End`` through among ``left`` (then it is issued at once)."""
+        return self.serving.end_check and self.serving.afford and "End" in left
+
     def act(self, observation: str) -> str:
         """A seeded uniform choice among :meth:`options` (``End`` at once when the End check lets it through)."""
         left = self.options(observation)
-        if self.serving.end_check and self.serving.afford and "End" in left:
+        if self.ends(left):
             plan = "End"
         else:
             plan = self.rng.choice(left) if left else "End"
