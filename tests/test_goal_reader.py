@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from deder_kg_node.embeddings import LexicalEncoder, make_encoder
-from deder_kg_node.goal_reader import KINDS, SLOTS, GoalReader, goal_text
+from deder_kg_node.goal_reader import KINDS, SLOTS, EpisodeReading, GoalReader, Reading, Settled, goal_text, settle
 from deder_task.goal_templates import goal_match
 
 from deder_training.cli import main
 from deder_training.goals.goal_rows import GoalRow, data_hash, read_split, split_fold, trial_slots
 from deder_training.goals.goal_scoring import score
-from deder_training.goals.goal_training import HeadConfig, embed, train_heads
+from deder_training.goals.goal_training import FinetuneConfig, HeadConfig, embed, finetune, train_heads
 from deder_training.goals.rules_reader import rules_slots, template_slots
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -186,10 +186,11 @@ def test_goals_train_and_eval_commands(tmp_path: Path, capsys) -> None:
         dest.mkdir(parents=True)
         shutil.copy(trial, dest / "traj_data.json")
     out = tmp_path / "out"
-    assert main(["goals", "train", "--split", str(split), "--out", str(out), "--holdout", "0", "--epochs", "200"]) == 0
+    assert main(["goals", "train", "--split", str(split), "--out", str(out), "--holdout", "0", "--model", "heads",
+                 "--epochs", "200"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["n_held_out"] == 0 and metrics["scores"]["train"]["exact_match"] >= 80.0
-    assert len(metrics["data_hash"]) == 64 and metrics["config"]["heads"]["epochs"] == 200
+    assert len(metrics["data_hash"]) == 64 and metrics["config"]["settings"]["epochs"] == 200
     for reader in (str(out / "reader"), "rules"):
         assert main(["goals", "eval", "--split", str(split), "--goal-reader", reader, "--out", str(out / reader[-5:])]) == 0
         results = json.loads((out / reader[-5:] / "results.json").read_text())
@@ -198,3 +199,135 @@ def test_goals_train_and_eval_commands(tmp_path: Path, capsys) -> None:
     printed = capsys.readouterr().out
     assert "exact match" in printed and "per slot %" in printed
     assert main(["goals", "train", "--split", str(tmp_path / "valid_seen"), "--out", str(out)]) == 1
+
+
+DOUBTFUL = Reading("pick_heat_then_place_in_recep", "Egg", "DiningTable", "", "", False,
+                   probs={"kind": 0.99, "object": 0.98, "receptacle": 0.6, "mrecep": 1.0, "lamp": 1.0, "sliced": 0.99},
+                   alternatives={"object": (("Egg", 0.98),), "receptacle": (("DiningTable", 0.6), ("SideTable", 0.3))})
+
+
+def test_a_doubtful_slot_is_settled_on_the_room_and_only_then() -> None:
+    settled, done = settle(DOUBTFUL, {"SideTable", "Egg", "Fridge"}, 0.9)
+    assert settled.receptacle == "SideTable" and settled.goal == "put a hot egg in sidetable"
+    assert done == [Settled("receptacle", "DiningTable", 0.6, "SideTable")] and settled.probs["receptacle"] == 0.3
+    assert settle(DOUBTFUL, {"SideTable"}, 0.5) == (DOUBTFUL, [])  # sure enough at this threshold
+    assert settle(DOUBTFUL, {"DiningTable", "SideTable"}, 0.9) == (DOUBTFUL, [])  # the room has the value read
+    assert settle(DOUBTFUL, {"Desk"}, 0.9) == (DOUBTFUL, [])  # no likely value in the room
+    assert settle(DOUBTFUL, {"SideTable"}, 0.0) == (DOUBTFUL, [])  # threshold 0: never
+
+
+def test_an_episode_reading_settles_once_and_says_what_it_decided() -> None:
+    episode = EpisodeReading(DOUBTFUL, 0.9, "learned")
+    assert episode.goal == "put a hot egg in diningtable" and episode.observe({"Fridge"}) is None
+    assert episode.observe({"Fridge", "SideTable"}) == "put a hot egg in sidetable"
+    assert episode.observe({"Fridge", "SideTable", "DiningTable"}) is None  # the slot holds a seen value now
+    summary = episode.summary()
+    assert summary["goal"] == "put a hot egg in sidetable" and summary["slots"]["receptacle"] == "SideTable"
+    assert summary["settled"] == [{"slot": "receptacle", "read": "DiningTable", "prob": 0.6, "value": "SideTable"}]
+    json.dumps(summary)  # published on /diagnostics as JSON
+
+
+def test_the_kg_settles_the_goal_on_the_receptacles_the_room_lists() -> None:
+    from deder_kg_node.episode import EpisodeKG
+    from deder_kg_node.graph import KGConfig
+
+    kg = EpisodeKG(KGConfig(encoder="lexical"))
+    kg.reset(DOUBTFUL.goal)
+    kg.goal_reading = EpisodeReading(DOUBTFUL, 0.9)
+    kg.observe("You are in the middle of a room. Looking quickly around you, you see a fridge 1, and a sidetable 1.",
+               None)
+    assert kg.task == "put a hot egg in sidetable"
+    off = EpisodeKG(KGConfig(encoder="lexical"), seen_goal=False)  # the rule seen_goal off: never settled
+    off.reset(DOUBTFUL.goal)
+    off.goal_reading = EpisodeReading(DOUBTFUL, 0.9)
+    off.observe("You are in the middle of a room. Looking quickly around you, you see a sidetable 1.", None)
+    assert off.task == DOUBTFUL.goal
+
+
+class _Reasoner:
+    def generate_batch(self, tasks, subgraphs):
+        self.tasks = list(tasks)
+        return [["put a hot egg in countertop", "Agent At Room", "none", "find egg", "none", "none",
+                 "GotoLocation CounterTop"] for _ in tasks]
+
+
+class _Planner:
+    class config:  # noqa: N801 - the attribute the policy reads
+        inputs = "rationales"
+
+    def generate(self, rationales, entities, avoid, afford=None):
+        return "GotoLocation CounterTop"
+
+
+def test_the_policy_reads_the_instruction_at_reset_with_the_learned_reader(lexical_reader) -> None:
+    from deder_kg_node.graph import KGConfig
+
+    from deder_training.evaluation.deder_policy import DederPolicy, deder_kg_factory
+
+    reader, _ = lexical_reader
+    human = "heat the egg then leave it on the counter"
+    for translate, task, after in ((True, human, "put a hot egg in countertop"), (False, human, human),
+                                   (True, "put a cool egg in fridge", "put a cool egg in fridge")):
+        reasoner = _Reasoner()
+        policy = DederPolicy(reasoner, _Planner(), deder_kg_factory(KGConfig(encoder="lexical")),
+                             translate_goal=translate, goal_reader=reader)
+        policy.reset(task)
+        assert policy.task == after and (policy.goal_reading is not None) == (after != task)
+        policy.act("You are in the middle of a room. Looking quickly around you, you see a countertop 1.")
+        assert reasoner.tasks == [after]  # Φ_R reads the goal from step 0 on
+
+
+def test_goal_reader_is_a_serving_key_and_a_flag(lexical_reader, tmp_path: Path) -> None:
+    from deder_kg_node.goal_reader import served_reader
+    from deder_msgs_py.serving import Serving, ServingError
+
+    from deder_training.cli import build_parser
+    from deder_training.commands.eval_command import serving_overrides
+
+    assert Serving().goal_reader == "rules" and served_reader(tmp_path, "rules") is None
+    reader, _ = lexical_reader
+    reader.save(tmp_path / "goal_reader")
+    assert served_reader(tmp_path, "goal_reader").labels == reader.labels
+    with pytest.raises(ValueError, match="no such folder"):
+        served_reader(tmp_path, "elsewhere")
+    with pytest.raises(ServingError, match="goal_reader"):
+        Serving(goal_reader="")
+    args = build_parser().parse_args(["eval", "--policy", "expert", "--goal-reader", str(tmp_path / "goal_reader")])
+    assert serving_overrides(args)["goal_reader"] == str((tmp_path / "goal_reader").resolve())
+    assert "goal reader" in Serving(goal_reader="goal_reader").describe()
+
+
+def test_a_fine_tuned_reader_reads_its_rows_back_and_saves_its_encoder(tmp_path: Path) -> None:
+    rows = _synthetic()
+    reader, losses = finetune(rows, tmp_path / "reader", FinetuneConfig(epochs=30, batch=8, warmup=1, lr_heads=1e-2),
+                              progress=False)
+    assert losses[-1] < losses[0]
+    assert [r.slots() for r in reader.read_many([r.text for r in rows])] == [r.slots for r in rows]
+    folder = reader.save(tmp_path / "reader")
+    assert (folder / "encoder" / "config.json").is_file() and json.loads((folder / "config.json").read_text())["encoder_dir"]
+    again = GoalReader.load(folder)
+    assert again.encoder_dir == folder / "encoder"
+    assert again.read_many([r.text for r in rows]) == reader.read_many([r.text for r in rows])
+    (folder / "encoder" / "config.json").unlink()
+    with pytest.raises(ValueError, match="fine-tuned encoder"):
+        GoalReader.load(folder)
+
+
+def test_attach_names_the_reader_in_the_policys_serving_json(lexical_reader, tmp_path: Path, capsys) -> None:
+    from deder_kg_node.graph import KGConfig
+    from deder_msgs_py.serving import Serving, read_serving
+
+    from deder_training.evaluation.policy_dir import goal_reader_of, write_kg_config, write_serving
+
+    policy = tmp_path / "policy"
+    for part in ("reasoner", "planner"):
+        (policy / part).mkdir(parents=True)
+    write_kg_config(policy, KGConfig(encoder="lexical"))
+    write_serving(policy, Serving())
+    reader, _ = lexical_reader
+    reader.save(tmp_path / "reader")
+    assert main(["goals", "attach", "--policy", str(policy), "--reader", str(tmp_path / "reader")]) == 0
+    assert read_serving(policy).goal_reader == "goal_reader" and (policy / "goal_reader" / "weights.npz").is_file()
+    assert goal_reader_of(policy, read_serving(policy)).labels == reader.labels
+    assert main(["goals", "attach", "--policy", str(policy), "--reader", str(tmp_path / "none")]) == 1
+    assert "no such folder" in capsys.readouterr().err and read_serving(policy).goal_reader == "goal_reader"

@@ -33,6 +33,9 @@ class EpisodeKG:
         self._undo: str | None = None  # the plan that would undo the last pickup or put (:func:`undoing`)
         self._explored: set[str] = set()  # receptacle instances looked into (``search_memory``)
         self._named: frozenset[str] = frozenset()  # the types the task makes worth going back for
+        # The learned goal reader's reading of the instruction (goal_reader.EpisodeReading; None: the word
+        # rules' seen_lamp_goal / seen_target_goal settle the goal on the room instead). Set after reset.
+        self.goal_reading = None
 
     def reset(self, task: str) -> None:
         """Start a new episode for task description ``task``."""
@@ -76,8 +79,13 @@ class EpisodeKG:
         # A look goal read from words that leave its lamp open ("the lamp") takes the lamp this room has
         # (deder_task.goal_grounding.seen_lamp_goal; not in the paper): callers read the task back.
         # So does a goal whose receptacle the words name ambiguously ("the table": seen_target_goal).
+        # With the learned reader its doubtful slots are settled on the room instead (goal_reader.settle).
         seen = {type_of(n) for n in self.entities()}
-        for seen_goal in (seen_lamp_goal, seen_target_goal) if self.seen_goal else ():
+        if self.goal_reading is not None:
+            goal = self.goal_reading.observe(seen) if self.seen_goal else None
+            if goal is not None:
+                self.retask(goal)
+        for seen_goal in (seen_lamp_goal, seen_target_goal) if self.seen_goal and self.goal_reading is None else ():
             goal = seen_goal(self.task, self.instruction, seen)
             if goal is not None:
                 self.retask(goal)

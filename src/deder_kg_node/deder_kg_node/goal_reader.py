@@ -12,16 +12,23 @@ Decoding keeps the slots consistent with the kind read: the object is always a t
 only for a look goal. Each slot's probability is its head's softmax probability of the value read (over
 all of that head's labels, ``""`` included), so a head that doubts the kind also doubts its slot.
 
-A reader is a folder: ``config.json`` (format, encoder, labels of each head, training metadata) and
-``weights.npz`` (``W_<slot>`` (dim, labels), ``b_<slot>`` (labels,)). Plain logic, no rclpy, no torch.
+Calibrated doubt (``settle``): a type slot read with a probability below the reader's ``doubt_threshold``
+(chosen on the dev data at training time, config.json) whose value the room has not shown, where the room
+has shown another of the head's likely values, takes the likeliest of those; what was settled is returned
+for the caller to publish and log.
+
+A reader is a folder: ``config.json`` (format, encoder, labels of each head, the doubt threshold, training
+metadata), ``weights.npz`` (``W_<slot>`` (dim, labels), ``b_<slot>`` (labels,)) and, for a reader whose
+encoder was fine-tuned with its heads, ``encoder/`` (a MiniLM model folder the sentence encoder loads).
+Plain logic, no rclpy; torch only through the encoder.
 """
 
 from __future__ import annotations
 
 import json
 import zipfile
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +40,11 @@ FORMAT = "deder-goal-reader"
 VERSION = 1
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "weights.npz"
+ENCODER_DIR = "encoder"
 SLOTS = ("kind", "object", "receptacle", "mrecep", "lamp", "sliced")
+TYPE_SLOTS = ("object", "receptacle", "mrecep", "lamp")  # the slots whose values are types a room can show
+ALTERNATIVES = 5  # the likeliest values of a type slot a Reading keeps (for settle)
+MIN_ALTERNATIVE = 0.01  # below this probability a value is no alternative
 # ALFRED task type -> (goal_templates kind, state word)
 KINDS: dict[str, tuple[str, str | None]] = {
     "pick_and_place_simple": ("simple", None),
@@ -78,6 +89,8 @@ class Reading:
     lamp: str
     sliced: bool
     probs: dict[str, float] = field(default_factory=dict)
+    alternatives: dict[str, tuple[tuple[str, float], ...]] = field(default_factory=dict)
+    """each type slot's likeliest values the kind allows (value, probability), most likely first"""
 
     def slots(self) -> dict:
         """The slot values by name (``SLOTS``)."""
@@ -95,6 +108,78 @@ class Reading:
         return slot, self.probs.get(slot, 1.0)
 
 
+@dataclass(frozen=True)
+class Settled:
+    """One slot the room settled: the value read, its probability, and the value the room has."""
+
+    slot: str
+    read: str
+    prob: float
+    value: str
+
+
+def settle(reading: Reading, seen_types: Iterable[str], threshold: float) -> tuple[Reading, list[Settled]]:
+    """``reading`` with each doubtful type slot settled on the room (the module docstring): a slot whose
+    probability is below ``threshold``, whose value is not in ``seen_types`` (CamelCase types), takes the
+    likeliest of its alternatives that is. Returns the reading (``reading`` itself when nothing changed) and
+    what was settled."""
+    seen = set(seen_types)
+    values, probs, done = reading.slots(), dict(reading.probs), []
+    for slot in TYPE_SLOTS:
+        value, p = values[slot], reading.probs.get(slot, 1.0)
+        if not value or p >= threshold or value in seen:
+            continue
+        choice = next(((v, q) for v, q in reading.alternatives.get(slot, ()) if v in seen), None)
+        if choice is not None:
+            values[slot], probs[slot] = choice
+            done.append(Settled(slot, value, p, choice[0]))
+    if not done:
+        return reading, []
+    return replace(reading, **{s: values[s] for s in TYPE_SLOTS}, probs=probs), done
+
+
+class EpisodeReading:
+    """One episode's reading of its instruction: the goal the reader read, settled on the room's types as
+    the episode shows them (``observe``), and what was settled, for kg_node and the in-process policy
+    alike (``deder_kg_node.episode.EpisodeKG.goal_reading``)."""
+
+    def __init__(self, reading: Reading, threshold: float, reader: str = "learned") -> None:
+        self.reading, self.threshold, self.reader = reading, float(threshold), reader
+        self.settled: list[Settled] = []
+
+    @property
+    def goal(self) -> str:
+        return self.reading.goal
+
+    def observe(self, seen_types: Iterable[str]) -> str | None:
+        """The goal settled on ``seen_types`` when a doubtful slot changed (None: no change)."""
+        reading, done = settle(self.reading, seen_types, self.threshold)
+        if not done:
+            return None
+        self.reading, self.settled = reading, self.settled + done
+        return reading.goal
+
+    def summary(self) -> dict:
+        """What was decided, as published and logged: the goal, each slot's value and probability, and the
+        slots the room settled."""
+        return {"reader": self.reader, "goal": self.goal, "slots": self.reading.slots(),
+                "probs": {k: round(v, 4) for k, v in self.reading.probs.items()}, "threshold": self.threshold,
+                "settled": [{"slot": d.slot, "read": d.read, "prob": round(d.prob, 4), "value": d.value}
+                            for d in self.settled]}
+
+
+RULES = "rules"  # serving.json's goal_reader for the word rules (no learned reader)
+
+
+def served_reader(policy_dir: str | Path, spec: str) -> GoalReader | None:
+    """The goal reader serving.json's ``goal_reader`` names: None for ``rules``, else the reader folder
+    ``spec`` (relative to the policy folder ``policy_dir``, or absolute). ValueError: not a reader folder."""
+    if spec == RULES:
+        return None
+    folder = Path(spec) if Path(spec).is_absolute() else Path(policy_dir) / spec
+    return GoalReader.load(folder)
+
+
 def _softmax(logits: np.ndarray) -> np.ndarray:
     z = logits - logits.max(axis=1, keepdims=True)
     e = np.exp(z)
@@ -109,7 +194,8 @@ class GoalReader:
     default ``make_encoder(encoder_name)`` made at the first read."""
 
     def __init__(self, labels: dict[str, Sequence], weights: dict[str, tuple[np.ndarray, np.ndarray]],
-                 encoder_name: str = "minilm", encoder: Encoder | None = None, meta: dict | None = None) -> None:
+                 encoder_name: str = "minilm", encoder: Encoder | None = None, meta: dict | None = None,
+                 doubt_threshold: float = 0.0, encoder_dir: str | Path | None = None) -> None:
         missing = [s for s in SLOTS if s not in labels or s not in weights]
         if missing:
             raise ValueError(f"goal reader: no head for slot(s) {', '.join(missing)}")
@@ -127,14 +213,23 @@ class GoalReader:
         if len(dims) != 1:
             raise ValueError(f"goal reader: heads of different input sizes {sorted(dims)}")
         self.dim = dims.pop()
+        if not 0.0 <= float(doubt_threshold) <= 1.0:
+            raise ValueError(f"goal reader: doubt_threshold is a probability, got {doubt_threshold}")
+        self.doubt_threshold = float(doubt_threshold)  # settle() below it (0: never)
         self.encoder_name = encoder_name
+        self.encoder_dir = Path(encoder_dir) if encoder_dir is not None else None  # a fine-tuned MiniLM
         self._encoder = encoder
         self.meta = dict(meta or {})
 
     @property
     def encoder(self) -> Encoder:
         if self._encoder is None:
-            self._encoder = make_encoder(self.encoder_name)
+            if self.encoder_dir is not None:
+                from deder_kg_node.embeddings import SentenceEncoder
+
+                self._encoder = SentenceEncoder(model_dir=self.encoder_dir)
+            else:
+                self._encoder = make_encoder(self.encoder_name)
         if self._encoder.dim != self.dim:
             raise ValueError(f"goal reader: encoder {self.encoder_name} gives {self._encoder.dim} dimensions, "
                              f"the heads take {self.dim}")
@@ -162,27 +257,50 @@ class GoalReader:
         for i in range(len(embeddings)):
             k = int(probs["kind"][i].argmax())
             kind = self.labels["kind"][k]
-            values, p = {"kind": kind}, {"kind": float(probs["kind"][i, k])}
-            for slot in ("object", "receptacle", "mrecep", "lamp"):
+            values, p, alternatives = {"kind": kind}, {"kind": float(probs["kind"][i, k])}, {}
+            for slot in TYPE_SLOTS:
                 row, names = probs[slot][i], self.labels[slot]
-                wanted = [j for j, name in enumerate(names) if bool(name) == applies(kind, slot)]
-                j = max(wanted, key=lambda j: row[j]) if wanted else None
+                wanted = sorted((j for j, name in enumerate(names) if bool(name) == applies(kind, slot)),
+                                key=lambda j: (-row[j], j))
+                j = wanted[0] if wanted else None
                 values[slot] = names[j] if j is not None else ""
                 p[slot] = float(row[j]) if j is not None else 0.0
+                alternatives[slot] = tuple((names[j], float(row[j])) for j in wanted[:ALTERNATIVES]
+                                           if names[j] and row[j] >= MIN_ALTERNATIVE)
             row = probs["sliced"][i]
             j = int(row.argmax())
             values["sliced"], p["sliced"] = bool(self.labels["sliced"][j]), float(row[j])
-            out.append(Reading(**values, probs=p))
+            out.append(Reading(**values, probs=p, alternatives=alternatives))
         return out
 
+    def read_in_room(self, text: str, seen_types: Iterable[str]) -> tuple[Reading, list[Settled]]:
+        """``read`` then ``settle`` on ``seen_types`` at the reader's doubt threshold."""
+        return settle(self.read(text), seen_types, self.doubt_threshold)
+
+    def episode(self, task: str) -> EpisodeReading | None:
+        """An episode's reading of the instruction ``task``; None for a task that is a goal template (it is
+        its own goal) or has no words."""
+        from deder_task.goal_templates import goal_match
+
+        if not task.strip() or goal_match(task) is not None:
+            return None
+        return EpisodeReading(self.read(task), self.doubt_threshold, self.meta.get("name", "learned"))
+
     def save(self, folder: str | Path) -> Path:
-        """Write the reader to ``folder`` (created): config.json and weights.npz."""
+        """Write the reader to ``folder`` (created): config.json and weights.npz (and ``encoder/``, the
+        fine-tuned encoder, when the reader has one: the encoder's own ``save_pretrained`` writes it)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         arrays = {f"{p}_{s}": a for s, (w, b) in self.weights.items() for p, a in (("W", w), ("b", b))}
         np.savez(folder / WEIGHTS_FILE, **arrays)
+        if self.encoder_dir is not None and self.encoder_dir.resolve() != (folder / ENCODER_DIR).resolve():
+            import shutil
+
+            shutil.copytree(self.encoder_dir, folder / ENCODER_DIR, dirs_exist_ok=True)
         config = {"format": FORMAT, "version": VERSION, "encoder": self.encoder_name, "dim": self.dim,
-                  "slots": list(SLOTS), "labels": self.labels, "meta": self.meta}
+                  "slots": list(SLOTS), "labels": self.labels, "meta": self.meta,
+                  "doubt_threshold": self.doubt_threshold,
+                  "encoder_dir": ENCODER_DIR if self.encoder_dir is not None else None}
         (folder / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True) + "\n")
         return folder
 
@@ -204,7 +322,13 @@ class GoalReader:
                 raise ValueError(f"{CONFIG_FILE} has version {config.get('version')!r}, this reader reads {VERSION}")
             with np.load(folder / WEIGHTS_FILE, allow_pickle=False) as npz:
                 weights = {s: (npz[f"W_{s}"], npz[f"b_{s}"]) for s in SLOTS}
-            return cls(config["labels"], weights, config.get("encoder", "minilm"), encoder, config.get("meta"))
+            encoder_dir = None
+            if config.get("encoder_dir"):
+                encoder_dir = folder / str(config["encoder_dir"])
+                if not (encoder_dir / "config.json").is_file():
+                    raise ValueError(f"its fine-tuned encoder {encoder_dir} has no config.json")
+            return cls(config["labels"], weights, config.get("encoder", "minilm"), encoder, config.get("meta"),
+                       float(config.get("doubt_threshold", 0.0)), encoder_dir)
         except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile) as err:
             detail = f"missing {err}" if isinstance(err, KeyError) else str(err)
             raise ValueError(f"goal reader {folder}: not a readable goal reader folder ({detail})") from err

@@ -52,7 +52,7 @@ class KgNode(Node):
         self.health.add_source(lambda: [("observations_received", str(self.received)),
                                         ("observations_queued", str(len(self.steps.queue)))])
         self.steps, self.received = StepSequencer(self.params), 0  # numbering, a_{t-1} before o_t; observations
-        self.server = StepServer(self.steps)  # the task, the graph, U and V over the ready steps
+        self.server = StepServer(self.steps, self.params["checkpoint"], self.params["goal_reader"])  # task, graph, U, V
         self.pub = self.create_publisher(KnowledgeGraphMsg, KG_TOPIC, qos_profile(KG_TOPIC))
         # The task subscriptions are created first so an executor that finds task and observation ready
         # together serves the task first.
@@ -67,10 +67,7 @@ class KgNode(Node):
         self.get_logger().info(f"ready: {identity}, {self.config()}")  # the first line, then what it serves
         self.get_logger().info(serving)
 
-    @property
-    def episode(self) -> int:
-        """The current episode (-1 before the first task)."""
-        return self.steps.episode
+    episode = property(lambda self: self.steps.episode, doc="The current episode (-1 before the first task).")
 
     def config(self) -> KGConfig:
         """The KG config in force: the checkpoint's, with V's runtime parameters applied."""
@@ -89,14 +86,17 @@ class KgNode(Node):
         if problem:
             self.health.reject(source, problem)
             return problem
-        served = effective("kg_node", self.params)
-        self._count(self.server.begin(task, self.config(), served["search_memory"], served["seen_goal"]))
+        s = effective("kg_node", self.params)
+        self.health.extra.pop("goal", None), self.health.extra.pop("goal_reading", None)  # the last episode's
+        self._count(self.server.begin(task, self.config(), s["search_memory"], s["seen_goal"],
+                                      s["goal_reader"] if s["translate_goal"] else "rules"))
         self.health.extra["episode"] = str(self.episode)
-        self.health.extra.pop("goal", None)  # the goal an instruction of the last episode read as
+        if self.server.reader_problem:  # a goal_reader parameter naming no reader: the word rules read it
+            self.health.reject("goal_reader", self.server.reader_problem)
+        read_goal(self, self.server.task if self.server.reading is not None else None)  # the learned reader's
         self.health.publish()  # an immediate report tells drivers the episode has started
         self.tasks.wake()  # a running goal of the previous episode is superseded
-        self.pump()
-        return None
+        return self.pump()  # None
 
     def end_episode(self, why: str) -> None:
         """No more observations for the current episode: queued ones are dropped, later ones refused."""

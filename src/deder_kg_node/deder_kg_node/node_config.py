@@ -82,12 +82,14 @@ def declare_served(node, params: dict) -> tuple[KGConfig, str, str]:
     from deder_ros_common.parameters import declare_parameters
 
     from deder_kg_node.embeddings import make_encoder
+    from deder_kg_node.goal_reader import served_reader
 
     try:
         config, identity = load_kg_config(params["checkpoint"])
         serving, source = load_serving(params["checkpoint"])
         declare_parameters(node, {**retrieval_parameters(config), **serving_specs("kg_node", serving)}, params)
         make_encoder(params["encoder"])  # load E(.) now: a missing MiniLM fails start-up, not step 0
+        served_reader(params["checkpoint"], params["goal_reader"])  # and a missing or corrupt goal reader
     except (OSError, ValueError, TypeError, RuntimeError) as err:
         raise StartupError(f"KG configuration from checkpoint {params['checkpoint']!r}: {err}") from err
     return config, identity, startup_line("kg_node", source, serving, params)

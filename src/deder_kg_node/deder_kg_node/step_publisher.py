@@ -5,6 +5,7 @@ on the room)."""
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from deder_msgs_py.schemas import PayloadError
@@ -22,10 +23,26 @@ def count_drops(node: Any, drops: list[Drop]) -> None:
 
 
 def read_goal(node: Any, goal: str | None) -> None:
-    """Report the goal template the first plan read the instruction as (None: none was read)."""
+    """Report the goal template the instruction was read as (None: none was read): by the first plan's
+    goal rationale, or at the episode's start by the learned reader (``goal_reading`` on /diagnostics then
+    holds its slots, their probabilities and what the room settled)."""
     if goal is not None:
         node.health.extra["goal"] = goal
-        node.get_logger().info(f"episode {node.episode}: the instruction reads as {goal!r}; going on under it")
+        reading = node.server.reading
+        detail = f" ({_reading_text(reading.summary())})" if reading is not None else ""
+        node.get_logger().info(f"episode {node.episode}: the instruction reads as {goal!r}{detail}; going on under it")
+        _report_reading(node)
+
+
+def _reading_text(summary: dict) -> str:
+    probs = ", ".join(f"{k} {v:.2f}" for k, v in summary["probs"].items())
+    settled = "; ".join(f"{d['slot']} {d['read']} ({d['prob']:.2f}) -> {d['value']}" for d in summary["settled"])
+    return f"{summary['reader']} reader, probabilities {probs}" + (f"; settled on the room: {settled}" if settled else "")
+
+
+def _report_reading(node: Any) -> None:
+    if node.server.reading is not None:
+        node.health.extra["goal_reading"] = json.dumps(node.server.reading.summary(), sort_keys=True)
 
 
 def publish_ready(node: Any) -> None:
@@ -47,5 +64,8 @@ def publish_ready(node: Any) -> None:
             node.health.extra["step"] = str(out.step)
             if "goal" in node.health.extra and out.task != node.health.extra["goal"]:  # EpisodeKG grounded it
                 node.health.extra["goal"] = out.task
+                reading = node.server.reading
+                how = f" ({_reading_text(reading.summary())})" if reading is not None else ""
                 node.get_logger().info(f"episode {node.episode}: the goal takes the lamp or receptacle the room "
-                                       f"has: {out.task!r}")
+                                       f"has: {out.task!r}{how}")
+                _report_reading(node)

@@ -13,6 +13,7 @@ from deder_msgs_py.schemas import KnowledgeGraph
 from deder_task.goal_grounding import instruction_goal
 
 from deder_kg_node.episode import EpisodeKG
+from deder_kg_node.goal_reader import RULES, EpisodeReading, GoalReader, served_reader
 from deder_kg_node.graph import KGConfig
 from deder_kg_node.sequencer import Drop, StepSequencer
 
@@ -27,18 +28,40 @@ class Rejection:
 class StepServer:
     """The task, the graph and the step sequencer of the current episode."""
 
-    def __init__(self, steps: StepSequencer) -> None:
+    def __init__(self, steps: StepSequencer, policy_dir: str = "", goal_reader: str = RULES) -> None:
         self.steps = steps
+        self.policy_dir = policy_dir  # where serving.json's goal_reader folder is found
         self.task = ""
         self.graph: EpisodeKG | None = None
+        self.reading: EpisodeReading | None = None  # the learned reader's reading of this episode's instruction
+        self._readers: dict[str, GoalReader | None] = {RULES: None}
+        self.reader_problem = ""  # why this episode's goal_reader could not be loaded ("" : it was)
+        if (reader := self.reader(goal_reader)) is not None:
+            reader.read("warm up")  # the encoder loads now, not at the first episode's start
         self._first_plan = True  # no plan of this episode has come yet (:meth:`first_plan`)
 
-    def begin(self, task: str, config: KGConfig, search_memory: bool = True, seen_goal: bool = True) -> list[Drop]:
+    def reader(self, spec: str) -> GoalReader | None:
+        """The goal reader serving.json's ``goal_reader`` ``spec`` names, loaded once (ValueError: not a
+        reader folder; ``StepServer(goal_reader=...)`` loads the served one at start-up)."""
+        if spec not in self._readers:
+            self._readers[spec] = served_reader(self.policy_dir, spec)
+        return self._readers[spec]
+
+    def begin(self, task: str, config: KGConfig, search_memory: bool = True, seen_goal: bool = True,
+              goal_reader: str = RULES) -> list[Drop]:
         """A new episode: an empty graph for ``task``, step 0, no previous plan (``search_memory``: as
-        EpisodeKG's)."""
-        self.task = task
+        EpisodeKG's). With a learned ``goal_reader`` (not ``rules``) a human instruction is read now, and
+        the episode goes on under the goal read (:attr:`reading`), its doubtful slots settled on the room
+        as the graph shows it (``EpisodeKG.goal_reading``), as ``DederPolicy.reset`` does."""
+        try:
+            reader, self.reader_problem = self.reader(goal_reader), ""
+        except ValueError as err:  # a goal_reader set at run time to no reader: the word rules, reported
+            reader, self.reader_problem = None, str(err)
+        self.reading = reader.episode(task) if reader is not None else None
+        self.task = self.reading.goal if self.reading is not None else task
         self.graph = EpisodeKG(config, search_memory, seen_goal)
-        self.graph.reset(task)
+        self.graph.reset(self.task)
+        self.graph.goal_reading = self.reading
         self._first_plan = True
         return self.steps.begin()
 

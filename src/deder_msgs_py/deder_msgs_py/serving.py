@@ -19,6 +19,7 @@ guard             the no-progress guard (KnowledgeGraph.avoid; End only on Φ_R'
 search_memory     the guard's search memory (no going back to searched places)     kg_node
 translate_goal    a human instruction read as a goal template                      kg_node
 seen_goal         a lamp or receptacle the words leave open, from the room         kg_node
+goal_reader       what reads a human instruction: rules, or a learned reader folder  kg_node
 executor          how a type-level plan is grounded in the environment             the simulator
 max_steps         the episode step cap                                              kg_node, the simulator
 ================  ==============================================================  ==================
@@ -82,6 +83,10 @@ class Serving:
     seen_goal: bool = True
     """a goal's lamp or receptacle the words leave open taken from the types the room shows (not in the
     paper)"""
+    goal_reader: str = "rules"
+    """what reads a human instruction as the goal, with translate_goal: rules (the word rules over Φ_R's
+    goal rationale) or a learned goal reader's folder, relative to the policy folder (deder goals train;
+    docs/goal_reader.md)"""
     executor: str = "agent"
     """how the simulator grounds a type-level plan: agent (what the agent observed and the goal it holds, as
     a robot's skill layer can) or oracle (the environment's goal and placement, for comparison)"""
@@ -103,6 +108,8 @@ class Serving:
             raise ServingError(f"{source}: 'num_beams' must be a positive integer or null, got {beams!r}")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ServingError(f"{source}: 'max_steps' must be a positive integer, got {self.max_steps!r}")
+        if not isinstance(self.goal_reader, str) or not self.goal_reader.strip():
+            raise ServingError(f"{source}: 'goal_reader' must be 'rules' or a reader folder, got {self.goal_reader!r}")
         if self.executor not in EXECUTORS:
             raise ServingError(f"{source}: 'executor' must be one of {list(EXECUTORS)}, got {self.executor!r}")
         if not isinstance(self.seeds, dict):
@@ -168,7 +175,8 @@ class Serving:
         else:
             decoding = "free decoding"
         beams = f"{self.num_beams} beams" if self.num_beams else "the checkpoint's beams"
-        return (f"{decoding}, {beams}, rules {rules_text(self.rules())}, "
+        reader = "" if self.goal_reader == "rules" else f", goal reader {self.goal_reader}"
+        return (f"{decoding}, {beams}, rules {rules_text(self.rules())}{reader}, "
                 f"{self.executor} executor, {self.max_steps} steps")
 
 

@@ -20,7 +20,7 @@ NODE_CHECKPOINTS = {"kg_node": None, "reasoner_node": "reasoner", "planner_node"
 
 # The serving keys each node applies (the simulator applies the executor and the step cap itself).
 NODE_KEYS = {
-    "kg_node": ("search_memory", "translate_goal", "seen_goal", "max_steps"),
+    "kg_node": ("search_memory", "translate_goal", "seen_goal", "max_steps", "goal_reader"),
     "reasoner_node": (),
     "planner_node": ("constrained", "afford", "goal_filter", "pinned_steps", "end_check", "goal_words", "num_beams",
                      "guard"),
@@ -28,6 +28,11 @@ NODE_KEYS = {
 
 #: A serving key's parameter description: its Serving field's docstring (the help of its CLI flag too).
 DESCRIPTIONS = field_docs(Serving)
+
+
+def _text(value: Any) -> str | None:
+    """Validator: a non-empty string (goal_reader: rules or a reader folder)."""
+    return None if isinstance(value, str) and value.strip() else f"expected 'rules' or a folder, got {value!r}"
 
 
 def _rules_spec(value: Any) -> str | None:
@@ -89,7 +94,7 @@ def serving_specs(node: str, serving: Serving, fallback: dict[str, Any] | None =
         default = getattr(serving, key)
         if default is None:
             default = (fallback or {})[key]
-        check = positive_int if key in ("num_beams", "max_steps") else boolean
+        check = positive_int if key in ("num_beams", "max_steps") else _text if key == "goal_reader" else boolean
         specs[key] = ParamSpec(default, check, f"{DESCRIPTIONS.get(key, key)} (default: the policy's {SERVING_FILE})")
     if node_rules(node):
         specs["rules"] = RULES_PARAM

@@ -94,7 +94,15 @@ def add_scale_out_flags(p: argparse.ArgumentParser) -> None:
 
 
 #: The serving keys with a flag of deder eval / games, in --help's order.
-SERVING_FLAGS = (*SWITCHES, "num_beams", "max_steps", "executor")
+SERVING_FLAGS = (*SWITCHES, "num_beams", "max_steps", "executor", "goal_reader")
+
+
+def goal_reader_arg(text: str) -> str:
+    """argparse type of ``--goal-reader``: ``rules``, or a reader folder (one that exists here is made
+    absolute; another is taken relative to the policy folder, as serving.json's is)."""
+    if text == "rules" or not text.strip():
+        return text
+    return str(Path(text).resolve()) if Path(text).is_dir() else text
 
 
 def add_serving_flags(p: argparse.ArgumentParser) -> None:
@@ -104,11 +112,13 @@ def add_serving_flags(p: argparse.ArgumentParser) -> None:
     policy = "the policy's serving.json"
     add_config_flags(p, Serving, Serving(), SERVING_FLAGS, kinds=dict.fromkeys(SWITCHES, "on|off"),
                      choices={"executor": EXECUTORS},
-                     defaults_of=dict.fromkeys(SERVING_FLAGS), types={"num_beams": positive_int, "max_steps": positive_int},
+                     defaults_of=dict.fromkeys(SERVING_FLAGS), types={"num_beams": positive_int, "max_steps": positive_int,
+                                                                 "goal_reader": goal_reader_arg},
                      shown={**dict.fromkeys(SERVING_FLAGS, policy), "constrained": f"{policy}; a bare --constrained: on",
                             "max_steps": f"{policy}; {DEFAULT_MAX_STEPS} for expert / random",
                             "executor": f"{policy}; agent for expert / random"},
-                     options={"constrained": {"nargs": "?", "const": True}})
+                     options={"constrained": {"nargs": "?", "const": True},
+                              "goal_reader": {"metavar": "rules|DIR"}})
     add_rules_flag(p, policy)
 
 

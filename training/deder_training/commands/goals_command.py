@@ -1,14 +1,23 @@
 """``deder goals train|eval``: the learned goal reader of human instructions (issue 41, docs/goal_reader.md).
 
 ``train`` reads an ALFRED json_2.1.0 (or ALFWorld json_2.1.1) split, keeps a held-out fold of its trials
-(``--holdout`` %, by a hash of the trial folder's name), embeds the annotations with the frozen
-all-MiniLM-L6-v2 and trains one linear softmax head per goal slot; writes ``<out>/reader/`` (config.json,
-weights.npz) and ``<out>/metrics.json`` (data hash, settings, train and held-out scores, minutes).
+(``--holdout`` %, by a hash of the trial folder's name) and trains the reader: ``--model finetune`` (default)
+fine-tunes all-MiniLM-L6-v2 with one linear softmax head per goal slot; ``--model heads`` trains the heads
+alone over the frozen encoder. The doubt threshold is chosen on the held-out fold (its rooms as the seen
+types). Writes ``<out>/reader/`` (config.json, weights.npz, encoder/) and ``<out>/metrics.json`` (data
+hash, settings, train and held-out scores, the threshold's grid, minutes).
 
 ``eval`` reads every annotation of a split with ``--goal-reader``: ``rules`` (the hand rules,
 deder_training.goals.rules_reader), ``learned`` (the reader ``train`` wrote under its default --out,
 runs/goals/reader) or a reader folder; prints exact match over all slots, per-slot accuracy and the top
 confusions; writes ``<out>/results.json`` (data hash, config, metrics) and ``<out>/predictions.jsonl``.
+``--room on`` (default) gives each annotation its trial's room as the seen types, as kg_node has them once
+the room is seen: the learned reader settles its doubtful slots on it, the rules their lamp and ambiguous
+receptacle; ``off``: the words alone.
+
+``attach`` copies a reader into an exported policy folder (``<policy>/goal_reader``) and names it in the
+policy's serving.json (``goal_reader: goal_reader``): from then on kg_node, ``deder eval``, ``games`` and
+``up`` read human instructions with it (``--goal-reader rules`` goes back to the word rules for one run).
 
 ALFRED valid_seen is the report split: develop on train, its held-out fold and ALFWorld valid_train.
 """
@@ -26,6 +35,7 @@ from deder_training.arg_types import non_negative_int, positive_int
 DEFAULT_OUT = Path("runs/goals")
 LEARNED = DEFAULT_OUT / "reader"
 REPORT_SPLITS = ("valid_seen",)
+READER_DIR = "goal_reader"  # the reader's folder inside an exported policy
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,18 +54,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train = sub.add_parser("train", parents=[common], help="train a reader on a split's annotations")
     train.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default %(default)s)")
     train.add_argument("--seed", type=int, default=0, help="training seed (default %(default)s)")
-    train.add_argument("--epochs", type=positive_int, default=300, help="full-batch Adam steps (default %(default)s)")
-    train.add_argument("--lr", type=float, default=0.03, help="Adam learning rate (default %(default)s)")
-    train.add_argument("--weight-decay", type=float, default=1e-4, help="Adam weight decay (default %(default)s)")
+    train.add_argument("--model", choices=("finetune", "heads"), default="finetune",
+                       help="fine-tune MiniLM with the heads, or the heads alone on the frozen encoder (default %(default)s)")
+    train.add_argument("--epochs", type=positive_int, default=None,
+                       help="passes over the rows (finetune, default 2) or full-batch steps (heads, default 300)")
+    train.add_argument("--lr", type=float, default=None,
+                       help="learning rate: the encoder's (finetune, default 8e-5) or the heads' (heads, default 0.03)")
+    train.add_argument("--weight-decay", type=float, default=None,
+                       help="weight decay (default 0.01 finetune, 1e-4 heads)")
     train.set_defaults(func=run_train)
     ev = sub.add_parser("eval", parents=[common], help="score a reader (or the hand rules) on a split")
     ev.add_argument("--goal-reader", required=True, metavar="rules|learned|DIR",
                     help=f"rules: the hand rules; learned: {LEARNED}; or a reader folder")
     ev.add_argument("--fold", choices=("all", "train", "held-out"), default="all",
                     help="score all rows, or one side of --holdout (after --limit, as train splits them)")
+    ev.add_argument("--room", choices=("on", "off"), default="on",
+                    help="settle doubtful slots on the trial's room (default %(default)s)")
     ev.add_argument("--out", type=Path, default=None,
                     help=f"output folder (default {DEFAULT_OUT}/eval/<split>-<reader>)")
     ev.set_defaults(func=run_eval)
+    attach = sub.add_parser("attach", help="make a reader part of an exported policy folder (its serving.json)")
+    attach.add_argument("--policy", type=Path, required=True, help="an exported policy folder (seed<N>/policy)")
+    attach.add_argument("--reader", type=Path, default=LEARNED, help="the reader folder (default %(default)s)")
+    attach.set_defaults(func=run_attach)
 
 
 def _threads(n: int) -> None:
@@ -69,37 +90,60 @@ def run_train(args: argparse.Namespace) -> int:
 
     from deder_training.goals.goal_rows import data_hash, read_split, split_fold
     from deder_training.goals.goal_scoring import report_lines, score
-    from deder_training.goals.goal_training import HeadConfig, embed, train_heads
+    from deder_training.goals.goal_training import (
+        FinetuneConfig,
+        HeadConfig,
+        choose_threshold,
+        embed,
+        finetune,
+        train_heads,
+    )
 
     if args.split.name in REPORT_SPLITS:
         raise ValueError(f"{args.split} is a report split: train on ALFRED train (its held-out fold scores it)")
     args.holdout = 10 if args.holdout is None else args.holdout
     if args.holdout >= 100:
         raise ValueError(f"--holdout is a percentage below 100, got {args.holdout}")
-    config = HeadConfig(epochs=args.epochs, lr=args.lr, weight_decay=args.weight_decay, seed=args.seed)
+    given = {k: v for k, v in (("epochs", args.epochs), ("weight_decay", args.weight_decay)) if v is not None}
+    if args.model == "finetune":
+        config = FinetuneConfig(**given, **({"lr_encoder": args.lr} if args.lr is not None else {}), seed=args.seed)
+    else:
+        config = HeadConfig(**given, **({"lr": args.lr} if args.lr is not None else {}), seed=args.seed)
     _threads(args.threads)
     start = time.monotonic()
     rows = read_split(args.split, args.limit)
     train_rows, held = split_fold(rows, args.holdout)
     if not train_rows:
         raise ValueError(f"split {args.split}: no annotation left to train on after the {args.holdout} % held out")
-    encoder = make_encoder("minilm")
-    x = embed(encoder, [r.text for r in train_rows + held])
     meta = {"split": str(args.split), "data_hash": data_hash(train_rows), "limit": args.limit,
-            "holdout_percent": args.holdout}
-    reader, losses = train_heads(x[:len(train_rows)], train_rows, config, "minilm", encoder, meta)
-    folder = reader.save(args.out / "reader")
+            "holdout_percent": args.holdout, "model": args.model}
+    folder = args.out / "reader"
+    if args.model == "finetune":
+        reader, losses = finetune(train_rows, folder, config, meta)
+        x = embed(reader.encoder, [r.text for r in train_rows + held])
+    else:
+        encoder = make_encoder("minilm")
+        x = embed(encoder, [r.text for r in train_rows + held])
+        reader, losses = train_heads(x[:len(train_rows)], train_rows, config, "minilm", encoder, meta)
+    threshold, grid = choose_threshold(reader, held, x[len(train_rows):])
+    reader.doubt_threshold = threshold
+    reader.meta["doubt_grid"] = {str(k): v for k, v in grid.items()}
+    reader.save(folder)
     scores = {"train": score(train_rows, [r.slots() for r in reader.decode(x[:len(train_rows)])])}
     if held:
         scores["held_out"] = score(held, [r.slots() for r in reader.decode(x[len(train_rows):])])
     metrics = {"split": str(args.split), "data_hash": data_hash(rows), "train_hash": data_hash(train_rows),
                "held_out_hash": data_hash(held), "n_train": len(train_rows), "n_held_out": len(held),
-               "config": {**meta, "heads": asdict(config), "threads": args.threads, "encoder": "minilm"},
+               "config": {**meta, "settings": asdict(config), "threads": args.threads, "encoder": "minilm"},
                "losses": {"first": losses[0], "last": losses[-1]}, "scores": scores,
+               "doubt_threshold": threshold, "doubt_grid_exact": reader.meta["doubt_grid"],
                "minutes": round((time.monotonic() - start) / 60, 3), "reader": str(folder)}
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n")
     for name, metric in scores.items():
-        print("\n".join(report_lines(metric, name)))
+        print("\n".join(report_lines(metric, f"{name} (words only)")))
+    if grid:
+        print(f"doubt threshold {threshold} (held-out fold, settled on its rooms: "
+              + ", ".join(f"{k}: {v:.1f}" for k, v in grid.items()) + ")")
     print(f"deder goals: reader in {folder}, metrics in {args.out / 'metrics.json'} ({metrics['minutes']:.1f} min)")
     return 0
 
@@ -125,16 +169,22 @@ def run_eval(args: argparse.Namespace) -> int:
     probs = None
     if reader is None:
         name, config = "rules", {"goal_reader": "rules", "description": "deder_training.goals.rules_reader"}
-        readings = [rules_slots(r.text) for r in tqdm(rows, desc="rules", unit="ann")]
+        readings = [rules_slots(r.text, r.room if args.room == "on" else None) for r in tqdm(rows, desc="rules", unit="ann")]
     else:
         from deder_training.goals.goal_training import embed
 
         _threads(args.threads)
+        from deder_kg_node.goal_reader import settle
+
         read = reader.decode(embed(reader.encoder, [r.text for r in rows]))
+        if args.room == "on":
+            read = [settle(r, row.room, reader.doubt_threshold)[0] for r, row in zip(read, rows, strict=True)]
         readings, probs = [r.slots() for r in read], [r.probs for r in read]
         name = "learned" if choice == "learned" else folder.name
-        config = {"goal_reader": str(folder), "reader_meta": reader.meta, "encoder": reader.encoder_name}
-    fold = "" if args.fold == "all" else f"-{args.fold}"
+        config = {"goal_reader": str(folder), "reader_meta": reader.meta, "encoder": reader.encoder_name,
+                  "doubt_threshold": reader.doubt_threshold}
+    config["room"] = args.room
+    fold = ("" if args.fold == "all" else f"-{args.fold}") + ("" if args.room == "on" else "-words")
     out = args.out or DEFAULT_OUT / "eval" / f"{args.split.name}{fold}-{name}"
     out.mkdir(parents=True, exist_ok=True)
     metrics = score(rows, readings)
@@ -145,4 +195,26 @@ def run_eval(args: argparse.Namespace) -> int:
     write_predictions(out / "predictions.jsonl", rows, readings, probs)
     print("\n".join(report_lines(metrics, f"{args.split.name} / {name}")))
     print(f"deder goals: results in {out / 'results.json'}")
+    return 0
+
+
+def run_attach(args: argparse.Namespace) -> int:
+    import shutil
+    from dataclasses import replace
+
+    from deder_kg_node.goal_reader import GoalReader
+    from deder_msgs_py.serving import write_serving
+
+    from deder_training.evaluation.policy_dir import resolve
+
+    GoalReader.load(args.reader)  # a missing or corrupt reader fails before the policy is touched
+    parts = resolve(args.policy)
+    target = parts.root / READER_DIR
+    if target.resolve() != args.reader.resolve():
+        if target.exists():
+            shutil.rmtree(target)
+        shutil.copytree(args.reader, target)
+    GoalReader.load(target)
+    write_serving(parts.root, replace(parts.serving, goal_reader=READER_DIR))
+    print(f"deder goals: {target} attached; {parts.root / 'serving.json'} names it (goal_reader: {READER_DIR})")
     return 0

@@ -16,7 +16,8 @@ class DederFactory:
     """
 
     def __init__(self, models: dict[int, tuple], kg_factory, constrained: bool = False, view=None,
-                 afford: bool = True, translate_goal: bool = True, goal_rules=GOAL_RULES) -> None:
+                 afford: bool = True, translate_goal: bool = True, goal_rules=GOAL_RULES,
+                 goal_reader=None) -> None:
         if not models:
             raise ValueError("DederFactory: expected at least one (reasoner, planner) pair")
         self.models, self.kg_factory, self.constrained = dict(models), kg_factory, constrained
@@ -24,6 +25,7 @@ class DederFactory:
         self.afford = afford  # DederPolicy.afford of every episode
         self.translate_goal = translate_goal  # DederPolicy.translate_goal of every episode
         self.goal_rules = frozenset(goal_rules)  # DederPolicy.goal_rules of every episode
+        self.goal_reader = goal_reader  # DederPolicy.goal_reader of every episode (None: the word rules)
 
     def __call__(self, task, seed: int) -> DederPolicy:
         if seed in self.models:
@@ -33,6 +35,6 @@ class DederFactory:
         else:
             raise KeyError(f"DederFactory: no policy trained with seed {seed}; have {sorted(self.models)}")
         return DederPolicy(reasoner, planner, self.kg_factory, self.constrained, self.view, self.afford,
-                           self.translate_goal, self.goal_rules)
+                           self.translate_goal, self.goal_rules, self.goal_reader)
 
     act_batch = staticmethod(act_batch)

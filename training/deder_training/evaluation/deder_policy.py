@@ -102,6 +102,7 @@ def deder_kg_factory(config=None, search_memory: bool = True, seen_goal: bool = 
             return Retrieved(text, frozenset(kg.entities()), frozenset(kg.futile), frozenset(kg.affordable_plans()),
                              achieved_subgoals(triples), kg.task)
 
+        subgraph.episode_kg = kg  # DederPolicy.reset hands it the learned goal reading
         return subgraph
 
     return factory
@@ -135,7 +136,7 @@ class DederPolicy:
     def __init__(
         self, reasoner: ReasoningPolicy, planner: PlanningPolicy, kg_factory: KgFactory, constrained: bool = False,
         view: Callable[[Sequence[str]], list[str]] | None = None, afford: bool = True, translate_goal: bool = True,
-        goal_rules: Collection[str] = GOAL_RULES,
+        goal_rules: Collection[str] = GOAL_RULES, goal_reader=None,
     ) -> None:
         self.reasoner, self.planner, self.kg_factory, self.constrained = reasoner, planner, kg_factory, constrained
         self.view = view  # what Φ_P is shown of the rationale set (rationale_views.RationaleView; None: all)
@@ -147,6 +148,11 @@ class DederPolicy:
         # kg_node's translate_goal, StepServer.first_plan, does the same). False: the instruction throughout.
         self.translate_goal = translate_goal
         self.goal_rules = frozenset(goal_rules)  # the goal rules goal_afford applies (rule_registry.GOAL_RULES)
+        # The learned goal reader (deder_kg_node.goal_reader.GoalReader; None: the word rules): with
+        # translate_goal, a human instruction is read by it at reset, before step 0, and its doubtful slots
+        # are settled on the room as the KG shows it (EpisodeKG.goal_reading), as kg_node does.
+        self.goal_reader = goal_reader
+        self.goal_reading = None
         self.task = ""
         self._first_step = True
         self.last_plan: str | None = None
@@ -166,6 +172,11 @@ class DederPolicy:
         self.last_plan = None
         self._first_step = True
         self._kg_fn = self.kg_factory()
+        reader = self.goal_reader if self.translate_goal else None
+        self.goal_reading = reader.episode(self.task) if reader is not None else None
+        if self.goal_reading is not None:
+            self.task = self.goal_reading.goal
+            self._kg_fn.episode_kg.goal_reading = self.goal_reading
 
     def act(self, observation: str) -> str:
         """U -> V -> Φ_R -> Φ_P for one observation; returns the plan string a_t (a batch of one)."""

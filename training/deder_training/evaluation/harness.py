@@ -40,25 +40,27 @@ def registered(spec: str) -> bool:
 def _checkpoint_builder(spec: str, overrides: dict | None = None) -> PolicyFactory:
     """A DederPolicy factory over the policy directory ``spec`` (deder_training.evaluation.policy_dir),
     served as its serving.json says, with ``overrides`` (serving keys; None values keep the file's)."""
-    from deder_training.evaluation.policy_dir import served
+    from deder_training.evaluation.policy_dir import goal_reader_of, served
 
     parts, serving, _ = served(spec, overrides)
-    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, **serving.factory_kwargs())
+    return checkpoint_factory(parts.reasoner_dir, parts.planner_dir, parts.kg_config, **serving.factory_kwargs(),
+                              goal_reader=goal_reader_of(parts.root, serving))
 
 
 def checkpoint_factory(reasoner_dir: Path, planner_dir: Path, kg_config=None, constrained: bool = False,
                        guard: bool | None = None, afford: bool = True, search_memory: bool = True,
                        translate_goal: bool = True, num_beams: int | None = None, goal_rules=GOAL_RULES,
-                       seen_goal: bool = True) -> PolicyFactory:  # fmt: skip
+                       seen_goal: bool = True, goal_reader=None) -> PolicyFactory:  # fmt: skip
     """A factory of DederPolicy episodes over saved Φ_R / Φ_P checkpoints (loaded once); ``constrained``
     restricts Φ_P's decoding to the plan grammar and the objects in the KG, and with ``afford`` to the
     plans the KG affords; ``guard`` turns Φ_P's no-progress guard on or off (None: the checkpoint's
     ``avoid_futile_repeat``), ``search_memory`` the guard's search memory (EpisodeKG's), ``translate_goal``
     a human instruction read as a templated goal (DederPolicy's), ``num_beams`` Φ_P's beams (None: the
-    checkpoint's), ``goal_rules`` and ``seen_goal`` the other rules (deder_msgs_py.rule_registry)."""
+    checkpoint's), ``goal_rules`` and ``seen_goal`` the other rules (deder_msgs_py.rule_registry),
+    ``goal_reader`` the learned goal reader (None: the word rules)."""
     return checkpoints_factory({0: (reasoner_dir, planner_dir)}, kg_config, constrained, guard, afford=afford,
                                search_memory=search_memory, translate_goal=translate_goal, num_beams=num_beams,
-                               goal_rules=goal_rules, seen_goal=seen_goal)
+                               goal_rules=goal_rules, seen_goal=seen_goal, goal_reader=goal_reader)
 
 
 def _rules_only_builder(spec: str, overrides: dict | None = None) -> PolicyFactory:
@@ -162,7 +164,7 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
                         constrained: bool = False, guard: bool | None = None, view=None,
                         afford: bool = True, search_memory: bool = True,
                         translate_goal: bool = True, num_beams: int | None = None, goal_rules=GOAL_RULES,
-                        seen_goal: bool = True) -> PolicyFactory:  # fmt: skip
+                        seen_goal: bool = True, goal_reader=None) -> PolicyFactory:  # fmt: skip
     """A DederFactory over ``{training seed: (Φ_R dir, Φ_P dir)}`` (see DederFactory for which pair an
     evaluation seed plays); ``guard``, ``afford`` and ``search_memory`` as in ``checkpoint_factory``; ``view``: what Φ_P is
     shown of each rationale set (rationale_views.RationaleView; None: all of it)."""
@@ -180,7 +182,8 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
         if num_beams is not None:
             planner.config.num_beams = num_beams
     return DederFactory(models, deder_kg_factory(kg_config, search_memory, seen_goal), constrained=constrained,
-                        view=view, afford=afford, translate_goal=translate_goal, goal_rules=goal_rules)
+                        view=view, afford=afford, translate_goal=translate_goal, goal_rules=goal_rules,
+                        goal_reader=goal_reader)
 
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,

@@ -95,6 +95,14 @@ def served(path: Path | str, overrides: dict[str, Any] | None = None) -> tuple[P
     return parts, serving, changed
 
 
+def goal_reader_of(root: Path, serving: Any) -> Any:
+    """The learned goal reader ``serving.goal_reader`` names under the policy folder ``root`` (None: the
+    word rules). ValueError naming the folder: not a readable reader."""
+    from deder_kg_node.goal_reader import served_reader
+
+    return served_reader(root, serving.goal_reader)
+
+
 def load_policy(path: Path | str, **overrides: Any) -> Any:
     """The in-process DederPolicy over the parts under ``path``, served as its serving.json says (the same
     parts and settings the nodes load); ``overrides``: serving keys to change."""
@@ -111,7 +119,7 @@ def load_policy(path: Path | str, **overrides: Any) -> Any:
     return DederPolicy(ReasoningPolicy.from_pretrained(parts.reasoner_dir), planner,
                        deder_kg_factory(parts.kg_config, serving.search_memory, serving.seen_goal),
                        constrained=serving.constrained, afford=serving.afford, translate_goal=serving.translate_goal,
-                       goal_rules=serving.goal_rules())
+                       goal_rules=serving.goal_rules(), goal_reader=goal_reader_of(parts.root, serving))
 
 
 def write_kg_config(directory: Path, kg_config: KGConfig) -> Path:

@@ -6,6 +6,10 @@ Every ``traj_data.json`` under a split folder gives one row per human annotation
 a split reads the same on every machine; ``limit`` keeps a fixed pseudo-random subset (the rows whose key
 hashes lowest), not the first task types in folder order.
 
+Each row also carries the room's types (``room_types``: the receptacles ALFWorld's first observation lists
+and the objects placed in the trial's scene, from the alfworld wheel's layouts), for the reader's doubt
+(``deder_kg_node.goal_reader.settle``), which settles an unsure slot on what the room holds.
+
 The held-out fold of a split is the trials whose folder name hashes into the lowest ``percent`` of 100
 buckets (sha256): every annotation of a trial on the same side, the same trials on every run.
 """
@@ -32,6 +36,8 @@ class GoalRow:
     """the trial folder name (the held-out fold is drawn over these)"""
     text: str
     slots: dict
+    room: frozenset = frozenset()
+    """the types the trial's room holds (``room_types``); empty where the scene is unknown"""
 
     def label(self, slot: str):
         return self.slots[slot]
@@ -51,6 +57,21 @@ def trial_slots(traj: dict) -> dict | None:
     for slot, key in (("receptacle", "parent_target"), ("mrecep", "mrecep_target"), ("lamp", "toggle_target")):
         out[slot] = str(params.get(key) or "") if applies(kind, slot) else ""
     return {s: out[s] for s in SLOTS}
+
+
+def room_types(traj: dict) -> frozenset:
+    """The types a trial's room holds: its scene's receptacles and objects (``-openable.json`` and
+    ``-objects.json`` of ``scene.floor_plan`` in the alfworld wheel) and the objects the trial places
+    (``scene.object_poses``); empty for a scene the wheel does not have."""
+    from deder_training.sim.scenes import default_catalog
+
+    scene = traj.get("scene") or {}
+    try:
+        info = default_catalog().scene(str(scene.get("floor_plan")))
+    except KeyError:
+        return frozenset()
+    placed = {str(o.get("objectName", "")).split("_")[0] for o in scene.get("object_poses") or []}
+    return frozenset({r.object_type for r in info.receptacles} | set(info.object_types) | placed) - {""}
 
 
 def read_split(split: str | Path, limit: int = 0) -> list[GoalRow]:
@@ -73,10 +94,11 @@ def read_split(split: str | Path, limit: int = 0) -> list[GoalRow]:
             continue
         rel = path.parent.relative_to(root).as_posix()
         anns = (traj.get("turk_annotations") or {}).get("anns") or []
+        room = room_types(traj) if anns else frozenset()
         for i, ann in enumerate(anns):
             text = " ".join(str(ann.get("task_desc") or "").split())
             if text:
-                rows.append(GoalRow(f"{rel}/{i}", path.parent.name, text, slots))
+                rows.append(GoalRow(f"{rel}/{i}", path.parent.name, text, slots, room))
     if not rows:
         raise ValueError(f"split {root}: no {TRAJ_FILE} with an annotated ALFRED goal under it")
     if 0 < limit < len(rows):

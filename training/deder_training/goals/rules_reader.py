@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 
 from deder_kg_node.goal_reader import KINDS, SLOTS
-from deder_task.goal_grounding import instruction_goal
+from deder_task.goal_grounding import instruction_goal, seen_lamp_goal, seen_target_goal
 from deder_task.goal_templates import GOAL, STATES, goal_match, normal_text, render_goal
 from deder_task.grounding import LAMPS, MOVABLE_RECEPTACLES, alfred_types, named_objects
 from deder_task.instruction import said_state, said_target, says_slice
@@ -74,6 +74,12 @@ def template_slots(goal: str | None) -> dict | None:
     return {s: out[s] for s in SLOTS}
 
 
-def rules_slots(task: str) -> dict | None:
-    """The hand rules' slots for ``task`` (``rules_goal``), or None when they read no goal."""
-    return template_slots(rules_goal(task))
+def rules_slots(task: str, room=None) -> dict | None:
+    """The hand rules' slots for ``task`` (``rules_goal``), or None when they read no goal. With ``room``
+    (the room's CamelCase types), the rules kg_node applies as the room is seen settle the lamp and an
+    ambiguous receptacle on it (``goal_grounding.seen_lamp_goal``, ``seen_target_goal``)."""
+    goal = rules_goal(task)
+    if goal is not None and room:
+        for seen_goal in (seen_lamp_goal, seen_target_goal):
+            goal = seen_goal(goal, task, room) or goal
+    return template_slots(goal)
