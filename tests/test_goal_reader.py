@@ -331,3 +331,34 @@ def test_attach_names_the_reader_in_the_policys_serving_json(lexical_reader, tmp
     assert goal_reader_of(policy, read_serving(policy)).labels == reader.labels
     assert main(["goals", "attach", "--policy", str(policy), "--reader", str(tmp_path / "none")]) == 1
     assert "no such folder" in capsys.readouterr().err and read_serving(policy).goal_reader == "goal_reader"
+
+
+@needs_data
+def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Path) -> None:
+    from deder_msgs_py.serving import Serving
+
+    from deder_training.evaluation.policy_dir import goal_reader_of
+    from deder_training.pipeline import RunPaths, attach_reader, build_stages, goal_reader_stage
+    from deder_training.pipeline_config import DataConfig, PipelineConfig
+
+    split = tmp_path / "train"
+    for trial in sorted(TRAIN.glob("*/*/traj_data.json"))[::900][:8]:
+        dest = split / trial.parent.relative_to(TRAIN)
+        dest.mkdir(parents=True)
+        shutil.copy(trial, dest / "traj_data.json")
+    procgen = PipelineConfig(out=str(tmp_path / "run"))
+    assert procgen.serving().goal_reader == "rules" and "goal reader" not in [s.name for s, _ in build_stages(procgen)]
+    config = PipelineConfig(out=str(tmp_path / "run"), data=DataConfig(tasks=f"alfred:{split}", goal_reader="heads"))
+    assert config.serving().goal_reader == "goal_reader"
+    assert "goal reader" in [s.name for s, _ in build_stages(config)]
+    assert DataConfig(tasks=f"alfred:{split}", goal_reader="off").trains_reader is False
+    paths = RunPaths(tmp_path / "run")
+    out = paths.stage("goal_reader")
+    out.mkdir(parents=True)
+    goal_reader_stage(config, paths, out)
+    assert json.loads((out / "metrics.json").read_text())["config"]["model"] == "heads"
+    policy = paths.seed_dir(0) / "policy"
+    policy.mkdir(parents=True)
+    attach_reader(policy, paths)
+    reader = goal_reader_of(policy, Serving(goal_reader="goal_reader"))
+    assert reader.labels == GoalReader.load(out / "reader").labels

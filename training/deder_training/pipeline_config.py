@@ -47,6 +47,10 @@ class DataConfig:
     in json_2.1.0 layout, with their human task descriptions; deder_training.data.task_sources)."""
     human_per_task: int = 1
     """alfred: episodes per trial with a human annotation as the task text, beside the templated one."""
+    goal_reader: str = "finetune"
+    """alfred: the learned goal reader trained on the same split's annotations and attached to every exported
+    policy (finetune or heads: deder goals train --model; off: the word rules read human instructions);
+    procgen ships the word rules"""
 
     def __post_init__(self) -> None:
         from deder_training.data.task_sources import parse_task_source
@@ -54,11 +58,19 @@ class DataConfig:
         _at_least("DataConfig", self, ("n_trajectories",), 1)
         _at_least("DataConfig", self, ("human_per_task",), 0)
         parse_task_source(self.tasks)
+        if self.goal_reader not in ("finetune", "heads", "off"):
+            raise ValueError(f"DataConfig.goal_reader must be finetune, heads or off, got {self.goal_reader!r}")
+
+    @property
+    def trains_reader(self) -> bool:
+        """Whether the run trains and attaches a goal reader (ALFRED tasks, not off)."""
+        return self.tasks != "procgen" and self.goal_reader != "off"
 
     def fingerprint(self, seed: int, max_steps: int) -> dict[str, Any]:
         """What D_exp depends on: the seed and the source (ALFRED trials also the step cap that decides
         which ones the expert solves, and the human descriptions per trial)."""
         data = {"seed": seed, **asdict(self)}
+        data.pop("goal_reader")  # D_exp does not depend on it (the goal reader stage does)
         if self.tasks == "procgen":
             data.pop("human_per_task")
         else:
@@ -218,8 +230,9 @@ class PipelineConfig:
         from deder_msgs_py.rule_registry import parse_rules
 
         rules = parse_rules(self.eval.rules)
+        reader = {"goal_reader": "goal_reader"} if self.data.trains_reader else {}  # pipeline.attach_reader
         return Serving(constrained=self.eval.constrained != "off", num_beams=planner.num_beams,
-                       max_steps=self.max_steps, executor=self.eval.executor, seeds=seeds,
+                       max_steps=self.max_steps, executor=self.eval.executor, seeds=seeds, **reader,
                        **{**rules, "afford": rules["afford"] and self.eval.afford,
                           "guard": rules["guard"] and planner.avoid_futile_repeat})
 

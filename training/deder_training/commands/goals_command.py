@@ -26,15 +26,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
-from dataclasses import asdict
 from pathlib import Path
 
 from deder_training.arg_types import non_negative_int, positive_int
 
 DEFAULT_OUT = Path("runs/goals")
 LEARNED = DEFAULT_OUT / "reader"
-REPORT_SPLITS = ("valid_seen",)
 READER_DIR = "goal_reader"  # the reader's folder inside an exported policy
 
 
@@ -86,65 +83,18 @@ def _threads(n: int) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from deder_kg_node.embeddings import make_encoder
+    from deder_training.goals.goal_scoring import report_lines
+    from deder_training.goals.reader_job import train_reader
 
-    from deder_training.goals.goal_rows import data_hash, read_split, split_fold
-    from deder_training.goals.goal_scoring import report_lines, score
-    from deder_training.goals.goal_training import (
-        FinetuneConfig,
-        HeadConfig,
-        choose_threshold,
-        embed,
-        finetune,
-        train_heads,
-    )
-
-    if args.split.name in REPORT_SPLITS:
-        raise ValueError(f"{args.split} is a report split: train on ALFRED train (its held-out fold scores it)")
-    args.holdout = 10 if args.holdout is None else args.holdout
-    if args.holdout >= 100:
-        raise ValueError(f"--holdout is a percentage below 100, got {args.holdout}")
-    given = {k: v for k, v in (("epochs", args.epochs), ("weight_decay", args.weight_decay)) if v is not None}
-    if args.model == "finetune":
-        config = FinetuneConfig(**given, **({"lr_encoder": args.lr} if args.lr is not None else {}), seed=args.seed)
-    else:
-        config = HeadConfig(**given, **({"lr": args.lr} if args.lr is not None else {}), seed=args.seed)
-    _threads(args.threads)
-    start = time.monotonic()
-    rows = read_split(args.split, args.limit)
-    train_rows, held = split_fold(rows, args.holdout)
-    if not train_rows:
-        raise ValueError(f"split {args.split}: no annotation left to train on after the {args.holdout} % held out")
-    meta = {"split": str(args.split), "data_hash": data_hash(train_rows), "limit": args.limit,
-            "holdout_percent": args.holdout, "model": args.model}
-    folder = args.out / "reader"
-    if args.model == "finetune":
-        reader, losses = finetune(train_rows, folder, config, meta)
-        x = embed(reader.encoder, [r.text for r in train_rows + held])
-    else:
-        encoder = make_encoder("minilm")
-        x = embed(encoder, [r.text for r in train_rows + held])
-        reader, losses = train_heads(x[:len(train_rows)], train_rows, config, "minilm", encoder, meta)
-    threshold, grid = choose_threshold(reader, held, x[len(train_rows):])
-    reader.doubt_threshold = threshold
-    reader.meta["doubt_grid"] = {str(k): v for k, v in grid.items()}
-    reader.save(folder)
-    scores = {"train": score(train_rows, [r.slots() for r in reader.decode(x[:len(train_rows)])])}
-    if held:
-        scores["held_out"] = score(held, [r.slots() for r in reader.decode(x[len(train_rows):])])
-    metrics = {"split": str(args.split), "data_hash": data_hash(rows), "train_hash": data_hash(train_rows),
-               "held_out_hash": data_hash(held), "n_train": len(train_rows), "n_held_out": len(held),
-               "config": {**meta, "settings": asdict(config), "threads": args.threads, "encoder": "minilm"},
-               "losses": {"first": losses[0], "last": losses[-1]}, "scores": scores,
-               "doubt_threshold": threshold, "doubt_grid_exact": reader.meta["doubt_grid"],
-               "minutes": round((time.monotonic() - start) / 60, 3), "reader": str(folder)}
-    (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1, sort_keys=True) + "\n")
-    for name, metric in scores.items():
+    metrics = train_reader(args.split, args.out, args.model, args.seed, 10 if args.holdout is None else args.holdout,
+                           args.limit, args.threads, args.epochs, args.lr, args.weight_decay)
+    for name, metric in metrics["scores"].items():
         print("\n".join(report_lines(metric, f"{name} (words only)")))
-    if grid:
-        print(f"doubt threshold {threshold} (held-out fold, settled on its rooms: "
-              + ", ".join(f"{k}: {v:.1f}" for k, v in grid.items()) + ")")
-    print(f"deder goals: reader in {folder}, metrics in {args.out / 'metrics.json'} ({metrics['minutes']:.1f} min)")
+    if metrics["doubt_grid_exact"]:
+        print(f"doubt threshold {metrics['doubt_threshold']} (held-out fold, settled on its rooms: "
+              + ", ".join(f"{k}: {v:.1f}" for k, v in metrics["doubt_grid_exact"].items()) + ")")
+    print(f"deder goals: reader in {metrics['reader']}, metrics in {args.out / 'metrics.json'} "
+          f"({metrics['minutes']:.1f} min)")
     return 0
 
 

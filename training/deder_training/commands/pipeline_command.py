@@ -22,7 +22,7 @@ A rerun skips finished stages whose config and inputs are unchanged."""
 
 #: PipelineConfig fields with a flag of their own, by dotted name, generated from the dataclasses
 #: (config_cli): the flag, its type, default and help come from the field. Grouped as --help shows them.
-GENERAL = ("out", "seed", "data.n_trajectories", "data.tasks", "data.human_per_task", "train_seeds", "eval.limit",
+GENERAL = ("out", "seed", "data.n_trajectories", "data.tasks", "data.human_per_task", "data.goal_reader", "train_seeds", "eval.limit",
            "max_steps", "eval.constrained", "eval.afford", "eval.rules", "eval.executor", "train.size", "train.reasoner_steps", "train.copy_pretrain_steps",
            "train.planner_steps", "train.reasoner.prompt_length", "train.batch_size", "train.lr",
            "train.lr_schedule", "train.reasoner.ground_task", "train.save_every", "train.device")
@@ -52,7 +52,7 @@ PREFIXES = {"teacher": "--teacher-", "rationales": "--rationale-", "kg": "--kg-"
 FLAGS = {"data.n_trajectories": "--trajectories", "teacher.kind": "--teacher", "eval.constrained": "--constrained",
          "eval.afford": "--afford", "eval.rules": "--rules", "eval.executor": "--executor",
          "train.save_every": "--checkpoint-every"}
-CHOICES = {"teacher.kind": ("oracle", "local", "openai"), "eval.executor": ("agent", "oracle"), "train.size": ("tiny", "paper"),
+CHOICES = {"data.goal_reader": ("finetune", "heads", "off"), "teacher.kind": ("oracle", "local", "openai"), "eval.executor": ("agent", "oracle"), "train.size": ("tiny", "paper"),
            "train.lr_schedule": ("constant", "cosine"), "eval.constrained": ("both", "on", "off"),
            "train.mixed_precision": ("no", "bf16", "fp16"), "train.planner_rationales": ("generated", "teacher"),
            "kg.encoder": ("minilm", "lexical"), "kg.level": ("type", "instance"),
