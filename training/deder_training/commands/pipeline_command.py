@@ -52,7 +52,8 @@ PREFIXES = {"teacher": "--teacher-", "rationales": "--rationale-", "kg": "--kg-"
 FLAGS = {"data.n_trajectories": "--trajectories", "teacher.kind": "--teacher", "eval.constrained": "--constrained",
          "eval.afford": "--afford", "eval.rules": "--rules", "eval.executor": "--executor",
          "train.save_every": "--checkpoint-every"}
-CHOICES = {"data.goal_reader": ("finetune", "heads", "off"), "teacher.kind": ("oracle", "local", "openai"), "eval.executor": ("agent", "oracle"), "train.size": ("tiny", "paper"),
+CHOICES = {"data.goal_reader": ("finetune", "heads", "off"),
+           "teacher.kind": ("oracle", "local", "openai"), "eval.executor": ("agent", "oracle"), "train.size": ("tiny", "paper"),
            "train.lr_schedule": ("constant", "cosine"), "eval.constrained": ("both", "on", "off"),
            "train.mixed_precision": ("no", "bf16", "fp16"), "train.planner_rationales": ("generated", "teacher"),
            "kg.encoder": ("minilm", "lexical"), "kg.level": ("type", "instance"),
