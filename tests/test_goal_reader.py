@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -214,6 +215,10 @@ def test_a_doubtful_slot_is_settled_on_the_room_and_only_then() -> None:
     assert settle(DOUBTFUL, {"DiningTable", "SideTable"}, 0.9) == (DOUBTFUL, [])  # the room has the value read
     assert settle(DOUBTFUL, {"Desk"}, 0.9) == (DOUBTFUL, [])  # no likely value in the room
     assert settle(DOUBTFUL, {"SideTable"}, 0.0) == (DOUBTFUL, [])  # threshold 0: never
+    unsure_object = replace(DOUBTFUL, probs={**DOUBTFUL.probs, "object": 0.5},
+                            alternatives={**DOUBTFUL.alternatives, "object": (("Egg", 0.5), ("Apple", 0.4))})
+    # an object not seen yet may still be found: only the receptacle, which the first observation lists, settles
+    assert settle(unsure_object, {"Apple", "DiningTable"}, 0.9) == (unsure_object, [])
 
 
 def test_an_episode_reading_settles_once_and_says_what_it_decided() -> None:
@@ -337,8 +342,8 @@ def test_attach_names_the_reader_in_the_policys_serving_json(lexical_reader, tmp
 def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Path) -> None:
     from deder_msgs_py.serving import Serving
 
-    from deder_training.evaluation.policy_dir import goal_reader_of
-    from deder_training.pipeline import RunPaths, attach_reader, build_stages, goal_reader_stage
+    from deder_training.evaluation.policy_dir import export_policy, goal_reader_of
+    from deder_training.pipeline import RunPaths, build_stages, goal_reader_stage
     from deder_training.pipeline_config import DataConfig, PipelineConfig
 
     split = tmp_path / "train"
@@ -357,8 +362,9 @@ def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Pa
     out.mkdir(parents=True)
     goal_reader_stage(config, paths, out)
     assert json.loads((out / "metrics.json").read_text())["config"]["model"] == "heads"
-    policy = paths.seed_dir(0) / "policy"
-    policy.mkdir(parents=True)
-    attach_reader(policy, paths)
+    for part in ("reasoner", "planner"):
+        (paths.seed_dir(0) / part / "final").mkdir(parents=True)
+    policy = export_policy(paths.seed_dir(0), config.kg, config.serving(0),
+                           reader=Path("..") / ".." / "goal_reader" / "reader")
     reader = goal_reader_of(policy, Serving(goal_reader="goal_reader"))
     assert reader.labels == GoalReader.load(out / "reader").labels

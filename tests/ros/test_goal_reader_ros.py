@@ -84,7 +84,7 @@ def test_kg_node_reads_and_settles_the_goal_as_the_in_process_policy(policy_dir:
             ros_plans.append(ros.act(obs))
             ros_goals.append(ros.held_goal)
         assert ros_plans == local_plans and ros_goals == local_goals
-        client.wait_diagnostics(lambda d: "goal_reading" in d.get("kg_node", {}), 10.0)
+        client.wait_diagnostics(lambda d: '"settled": [{' in d.get("kg_node", {}).get("goal_reading", ""), 10.0)
         decided = json.loads(client.diagnostics["kg_node"]["goal_reading"])
         assert decided["goal"] == local_goals[-1] and decided["settled"][0]["read"] == "CounterTop"
         assert decided["settled"][0]["value"] == "Fridge"

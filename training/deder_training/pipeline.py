@@ -132,22 +132,12 @@ def rationales_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None
 
 
 def goal_reader_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
-    """The learned goal reader of human instructions, trained on the ALFRED split's annotations (deder goals
-    train; docs/goal_reader.md); attached to every exported policy (``attach_reader``)."""
-    from deder_training.data.task_sources import parse_task_source
+    """The goal reader, trained on the ALFRED split's annotations (deder goals train; docs/goal_reader.md)."""
     from deder_training.goals.reader_job import train_reader
     from deder_training.learning.threads import resolve_threads
 
-    _, split = parse_task_source(config.data.tasks)
-    train_reader(Path(split), out, config.data.goal_reader, config.seed, threads=resolve_threads(config.threads))
-
-
-def attach_reader(policy: Path, paths: RunPaths) -> None:
-    """``policy/goal_reader``: a link to the run's goal reader, the folder its serving.json names."""
-    link = policy / "goal_reader"
-    if link.is_symlink() or link.exists():
-        link.unlink()
-    link.symlink_to(Path("..") / ".." / "goal_reader" / "reader", target_is_directory=True)
+    split = Path(config.data.tasks.partition(":")[2])  # alfred:DIR (DataConfig checked it)
+    train_reader(split, out, config.data.goal_reader, config.seed, threads=resolve_threads(config.threads))
 
 
 def kg_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
@@ -266,9 +256,8 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
          paths.stage("kg")),
     ]
     if config.data.trains_reader:
-        stages.append((Stage("goal reader", {"tasks": config.data.tasks, "model": config.data.goal_reader,
-                                             "seed": config.seed}, (), bind(goal_reader_stage)),
-                       paths.stage("goal_reader")))
+        reader = {"tasks": config.data.tasks, "model": config.data.goal_reader, "seed": config.seed}
+        stages.append((Stage("goal reader", reader, (), bind(goal_reader_stage)), paths.stage("goal_reader")))
 
     def fingerprint(phase: str, seed: int, steps: dict[str, int] | None = None) -> dict:
         """The whole DistillConfig of a training stage (DistillConfig.fingerprint)."""
@@ -343,9 +332,8 @@ def run_pipeline(config: PipelineConfig, log: Callable[[str], None] = print) -> 
             break  # what is left (export, evaluation) is the main process's
         if stage.name == "eval" and team.main:  # every seed's policy is trained: export it before evaluating
             for seed in config.train_seeds:
-                policy = export_policy(root / f"seed{seed}", config.kg, config.serving(seed), config.dagger.rounds)
-                if config.data.trains_reader:
-                    attach_reader(policy, RunPaths(root))
+                export_policy(root / f"seed{seed}", config.kg, config.serving(seed), config.dagger.rounds,
+                              reader=Path("..") / ".." / "goal_reader" / "reader" if config.data.trains_reader else None)
         if stage.parallel and together:
             run_stage(stage, out, log=say, team=team)
         else:

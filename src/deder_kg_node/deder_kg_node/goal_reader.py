@@ -12,7 +12,7 @@ Decoding keeps the slots consistent with the kind read: the object is always a t
 only for a look goal. Each slot's probability is its head's softmax probability of the value read (over
 all of that head's labels, ``""`` included), so a head that doubts the kind also doubts its slot.
 
-Calibrated doubt (``settle``): a type slot read with a probability below the reader's ``doubt_threshold``
+Calibrated doubt (``settle``): a receptacle slot read with a probability below the reader's ``doubt_threshold``
 (chosen on the dev data at training time, config.json) whose value the room has not shown, where the room
 has shown another of the head's likely values, takes the likeliest of those; what was settled is returned
 for the caller to publish and log.
@@ -43,6 +43,10 @@ WEIGHTS_FILE = "weights.npz"
 ENCODER_DIR = "encoder"
 SLOTS = ("kind", "object", "receptacle", "mrecep", "lamp", "sliced")
 TYPE_SLOTS = ("object", "receptacle", "mrecep", "lamp")  # the slots whose values are types a room can show
+# The slots the room settles: ALFWorld's first observation lists every receptacle of the room, so a receptacle
+# not listed is absent; an object, a movable receptacle or a lamp not seen yet may still be found (settling
+# them on what was seen so far turned right readings wrong in valid_train's games, session 33).
+SETTLED_SLOTS = ("receptacle",)
 ALTERNATIVES = 5  # the likeliest values of a type slot a Reading keeps (for settle)
 MIN_ALTERNATIVE = 0.01  # below this probability a value is no alternative
 # ALFRED task type -> (goal_templates kind, state word)
@@ -119,13 +123,13 @@ class Settled:
 
 
 def settle(reading: Reading, seen_types: Iterable[str], threshold: float) -> tuple[Reading, list[Settled]]:
-    """``reading`` with each doubtful type slot settled on the room (the module docstring): a slot whose
-    probability is below ``threshold``, whose value is not in ``seen_types`` (CamelCase types), takes the
-    likeliest of its alternatives that is. Returns the reading (``reading`` itself when nothing changed) and
+    """``reading`` with each doubtful slot of ``SETTLED_SLOTS`` settled on the room (the module docstring): a
+    slot whose probability is below ``threshold``, whose value is not in ``seen_types`` (CamelCase types),
+    takes the likeliest of its alternatives that is. Returns the reading (``reading`` itself when nothing changed) and
     what was settled."""
     seen = set(seen_types)
     values, probs, done = reading.slots(), dict(reading.probs), []
-    for slot in TYPE_SLOTS:
+    for slot in SETTLED_SLOTS:
         value, p = values[slot], reading.probs.get(slot, 1.0)
         if not value or p >= threshold or value in seen:
             continue

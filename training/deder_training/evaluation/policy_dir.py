@@ -148,15 +148,22 @@ def policy_parts(run_dir: Path, round_index: int) -> tuple[Path, Path]:
     return base / "reasoner" / "final", base / "planner" / "final"
 
 
-def export_policy(run_dir: Path, kg_config: KGConfig, serving: Serving, round_index: int = 0) -> Path:
+def export_policy(run_dir: Path, kg_config: KGConfig, serving: Serving, round_index: int = 0,
+                  reader: Path | None = None) -> Path:
     """``run_dir/policy``: a DederPolicy directory of one training seed (the KG config, the serving contract
-    it is scored with, and links to the final Φ_R and Φ_P checkpoints of its last aggregation round)."""
+    it is scored with, and links to the final Φ_R and Φ_P checkpoints of its last aggregation round; with
+    ``reader``, ``goal_reader``: a link to that goal reader folder, relative to the policy folder)."""
     policy = run_dir / "policy"
     write_kg_config(policy, kg_config)
     write_serving(policy, serving)
+    if reader is not None:
+        _link(policy / "goal_reader", reader)
     for part, target in zip(PARTS, policy_parts(run_dir, round_index), strict=True):
-        link = policy / part
-        if link.is_symlink() or link.exists():
-            link.unlink()
-        link.symlink_to(Path("..") / target.relative_to(run_dir), target_is_directory=True)
+        _link(policy / part, Path("..") / target.relative_to(run_dir))
     return policy
+
+
+def _link(link: Path, target: Path) -> None:
+    if link.is_symlink() or link.exists():
+        link.unlink()
+    link.symlink_to(target, target_is_directory=True)
