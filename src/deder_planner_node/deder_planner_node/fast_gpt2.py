@@ -11,8 +11,11 @@ the upcast-and-reorder attention), for a model in training mode (dropout) and pa
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 import torch.nn.functional as F
+from deder_pretrained.packed_linear import Packed, linear, linear_add, pack
 from transformers import GPT2LMHeadModel
 
 
@@ -25,6 +28,30 @@ def supports(model: GPT2LMHeadModel) -> bool:
         and not getattr(cfg, "reorder_and_upcast_attn", False)
         and not model.training
     )
+
+
+class _BlockWeights(NamedTuple):
+    """One block's tensors, its matrices packed once per model (``packed_linear``; Conv1D stores (in, out))."""
+
+    ln_1: tuple[torch.Tensor, torch.Tensor]
+    qkv: Packed
+    attn_out: Packed
+    ln_2: tuple[torch.Tensor, torch.Tensor]
+    fc: Packed
+    fc_out: Packed
+    act: torch.nn.Module
+    scaling: float
+
+
+def _block_weights(model: GPT2LMHeadModel, i: int) -> _BlockWeights:
+    block = model.transformer.h[i]
+    att, mlp = block.attn, block.mlp
+    conv = lambda name, c: pack(model, f"h{i}.{name}", c.weight, bias=c.bias, transposed=True)  # noqa: E731
+    return _BlockWeights(
+        (block.ln_1.weight, block.ln_1.bias), conv("c_attn", att.c_attn), conv("attn_proj", att.c_proj),
+        (block.ln_2.weight, block.ln_2.bias), conv("c_fc", mlp.c_fc), conv("mlp_proj", mlp.c_proj), mlp.act,
+        att.scaling,
+    )  # fmt: skip
 
 
 class BeamDecoder:
@@ -44,6 +71,9 @@ class BeamDecoder:
         if not supports(model):
             raise ValueError("BeamDecoder: this GPT-2 config needs HF's modules (cross-attention or upcast attention)")
         self.blocks = body.h
+        self.weights = [_block_weights(model, i) for i in range(len(body.h))]
+        self.ln_f = (body.ln_f.weight, body.ln_f.bias)
+        self.head = pack(model, "lm_head", model.lm_head.weight, bias=model.lm_head.bias)
         device = body.wte.weight.device
         self.device = device
         self.cache = [
@@ -59,25 +89,21 @@ class BeamDecoder:
         n, q_len, d = x.shape
         start, end = self.length, self.length + q_len
         x = x.reshape(n * q_len, d)
-        for i, block in enumerate(self.blocks):
-            att, mlp = block.attn, block.mlp
-            h = F.layer_norm(x, (d,), block.ln_1.weight, block.ln_1.bias, self.eps)
-            qkv = torch.addmm(att.c_attn.bias, h, att.c_attn.weight).view(n, q_len, 3, self.heads, self.dk)
+        for i, w in enumerate(self.weights):
+            h = F.layer_norm(x, (d,), *w.ln_1, self.eps)
+            qkv = linear(h, w.qkv).view(n, q_len, 3, self.heads, self.dk)
             self.cache[i][:, :, :, start:end] = qkv[:, :, 1:].permute(2, 0, 3, 1, 4)
             o = F.scaled_dot_product_attention(
                 qkv[:, :, 0].transpose(1, 2), self.cache[i][0, :, :, :end], self.cache[i][1, :, :, :end],
-                is_causal=start == 0 and q_len > 1, scale=att.scaling,
+                is_causal=start == 0 and q_len > 1, scale=w.scaling,
             )  # fmt: skip  # a single new position attends to every earlier one: no mask
-            x = torch.addmm(x, o.transpose(1, 2).reshape(n * q_len, d), att.c_proj.weight).add_(att.c_proj.bias)
-            h = F.layer_norm(x, (d,), block.ln_2.weight, block.ln_2.bias, self.eps)
-            h = mlp.act(torch.addmm(mlp.c_fc.bias, h, mlp.c_fc.weight))
-            x = torch.addmm(x, h, mlp.c_proj.weight).add_(mlp.c_proj.bias)
+            x = linear_add(x, o.transpose(1, 2).reshape(n * q_len, d), w.attn_out)
+            h = F.layer_norm(x, (d,), *w.ln_2, self.eps)
+            x = linear_add(x, w.act(linear(h, w.fc)), w.fc_out)
         self.length = end
         last = x.view(n, q_len, d)[:, -1]
-        ln_f = self.model.transformer.ln_f
-        last = F.layer_norm(last, (d,), ln_f.weight, ln_f.bias, self.eps)
-        head = self.model.lm_head
-        return F.linear(last, head.weight, head.bias)
+        last = F.layer_norm(last, (d,), *self.ln_f, self.eps)
+        return linear(last, self.head)
 
     @torch.inference_mode()
     def step(self, rows: list[int], tokens: list[int]) -> torch.Tensor:

@@ -106,9 +106,7 @@ class PlanningPolicy(PretrainedPolicy):
         for name, value in (("num_beams", width), ("max_new_tokens", budget)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"PlanningPolicy.generate: {name} must be a positive int, got {value!r}")
-        was_training = self.training
-        self.eval()
-        try:
+        with self.evaluating():
             wide = build_trie(self.tokenizer, allowed_objects) if allowed_objects is not None else None
             afforded = {a.strip() for a in afford or ()} if allowed_objects is not None else set()
             if not afforded:
@@ -120,8 +118,6 @@ class PlanningPolicy(PretrainedPolicy):
             if preferred in afforded:
                 return preferred
             return self._search(rationales, plans_trie(self.tokenizer, afforded), width, budget, guard, avoid)
-        finally:
-            self.train(was_training)
 
     def _search(self, rationales: Sequence[str], trie, width: int, budget: int, guard: bool,
                 avoid: Collection[str]) -> str:  # fmt: skip

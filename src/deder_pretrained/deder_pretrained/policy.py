@@ -10,6 +10,8 @@ common ones, and how its tensors are grouped into safetensors files (``tensor_gr
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -32,6 +34,20 @@ class PretrainedPolicy(nn.Module):
     Subclasses set the class attributes below and keep ``config``, ``backbone`` and ``tokenizer``
     attributes; ``from_pretrained`` builds one through ``from_parts``.
     """
+
+    @contextmanager
+    def evaluating(self) -> Iterator[None]:
+        """Eval mode for a block, the previous mode restored after. Already in eval mode (serving) it
+        walks no modules: ``eval()`` visits every submodule, which on the tiny models costs more than
+        the planner's matmuls."""
+        if not self.training:
+            yield
+            return
+        self.eval()
+        try:
+            yield
+        finally:
+            self.train()
 
     kind: ClassVar[str]
     """The manifest's ``kind`` (``reasoning_policy`` / ``planning_policy``): a Φ_P directory given as Φ_R fails."""

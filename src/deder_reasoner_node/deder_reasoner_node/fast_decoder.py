@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
+from deder_pretrained.packed_linear import Packed, linear, linear_add, pack
 from transformers import T5ForConditionalGeneration
 
 
@@ -76,34 +77,35 @@ def teacher_forced_layers(
 
 
 class _BlockWeights(NamedTuple):
-    """One decoder block's tensors, read off the modules once per decode call: the loop then calls
-    ``F.linear`` on plain tensors instead of dispatching through ``nn.Module`` at every step."""
+    """One decoder block's matrices, packed once per model (``packed_linear``): the loop then runs one
+    matmul call per projection on plain tensors instead of dispatching through ``nn.Module``."""
 
     self_norm: tuple[torch.Tensor, float]
-    qkv: torch.Tensor  # (3 * inner, d): q, k, v stacked, one matmul
-    self_out: torch.Tensor
+    qkv: Packed  # (3 * inner, d): q, k, v stacked, one matmul
+    self_out: Packed
     cross_norm: tuple[torch.Tensor, float]
-    cross_q: torch.Tensor
-    cross_out: torch.Tensor
+    cross_q: Packed
+    cross_kv: Packed  # (2 * inner, d): the cross-attention keys and values of the encoding, one matmul
+    cross_out: Packed
     ff_norm: tuple[torch.Tensor, float]
+    ff_in: Packed | None  # T5DenseActDense's wi and wo; None for another variant (gated), run by its module
+    ff_out: Packed | None
     ff: torch.nn.Module
 
 
-def _block_weights(block: torch.nn.Module) -> _BlockWeights:
+def _block_weights(backbone: T5ForConditionalGeneration, i: int) -> _BlockWeights:
+    block = backbone.decoder.block[i]
     sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
-    att, cross = sa.SelfAttention, ca.EncDecAttention
+    att, cross, dense = sa.SelfAttention, ca.EncDecAttention, ff.DenseReluDense
     norm = lambda ln: (ln.weight, ln.variance_epsilon)  # noqa: E731
+    plain = hasattr(dense, "wi")
     return _BlockWeights(
-        norm(sa.layer_norm), torch.cat([att.q.weight, att.k.weight, att.v.weight]), att.o.weight,
-        norm(ca.layer_norm), cross.q.weight, cross.o.weight, norm(ff.layer_norm), ff.DenseReluDense,
+        norm(sa.layer_norm), pack(backbone, f"dec{i}.qkv", att.q.weight, att.k.weight, att.v.weight),
+        pack(backbone, f"dec{i}.o", att.o.weight), norm(ca.layer_norm), pack(backbone, f"dec{i}.cq", cross.q.weight),
+        pack(backbone, f"dec{i}.ckv", cross.k.weight, cross.v.weight), pack(backbone, f"dec{i}.co", cross.o.weight),
+        norm(ff.layer_norm), pack(backbone, f"dec{i}.wi", dense.wi.weight) if plain else None,
+        pack(backbone, f"dec{i}.wo", dense.wo.weight) if plain else None, dense,
     )  # fmt: skip
-
-
-def _feed_forward(dense: torch.nn.Module, h: torch.Tensor) -> torch.Tensor:
-    """T5DenseActDense without dropout on plain tensors; any other variant (gated) through its module."""
-    if hasattr(dense, "wi"):
-        return F.linear(dense.act(F.linear(h, dense.wi.weight)), dense.wo.weight)
-    return dense(h)
 
 
 @torch.inference_mode()
@@ -132,16 +134,15 @@ def fast_greedy_decode(
     # (1, H, S, S): relative position bias of the whole budget plus the causal mask, built once.
     bias = self_attn0.compute_bias(total, total, device=device)
     bias = bias + torch.full((total, total), neg, device=device, dtype=dtype).triu(1)
-    weights = [_block_weights(b) for b in blocks]
-    inner = weights[0].cross_q.shape[0]
+    weights = [_block_weights(backbone, i) for i in range(len(blocks))]
+    inner = weights[0].cross_q.dense.shape[0]
     dk = inner // heads
     # Per (row, head): the additive encoder mask (n*H, 1, T), keys transposed (n*H, dk, T), values (n*H, T, dk).
     cross_bias = torch.where(encoder_mask.bool(), 0.0, neg).to(dtype)[:, None, None, :].expand(n, heads, 1, t_enc)
     cross_bias = cross_bias.reshape(n * heads, 1, t_enc)
     cross_kt, cross_v = [], []
-    for b in blocks:
-        att = b.layer[1].EncDecAttention
-        k, v = F.linear(encoder_hidden, torch.cat([att.k.weight, att.v.weight])).split(inner, dim=-1)
+    for w in weights:
+        k, v = linear(encoder_hidden, w.cross_kv).split(inner, dim=-1)
         cross_kt.append(k.view(n, t_enc, heads, dk).permute(0, 2, 3, 1).reshape(n * heads, dk, t_enc))
         cross_v.append(v.view(n, t_enc, heads, dk).transpose(1, 2).reshape(n * heads, t_enc, dk))
     kv_cache = [torch.empty(2, n, heads, total, dk, device=device, dtype=dtype) for _ in blocks]  # self k, v
@@ -155,26 +156,31 @@ def fast_greedy_decode(
         end = start + q_len
         x = x.reshape(n_live * q_len, -1)  # rows are (row, position); residual adds fused into addmm
         for i, w in enumerate(weights):
-            qkv = F.linear(F.rms_norm(x, (x.shape[-1],), *w.self_norm), w.qkv).view(n_live, q_len, 3, heads, dk)
+            qkv = linear(F.rms_norm(x, (x.shape[-1],), *w.self_norm), w.qkv).view(n_live, q_len, 3, heads, dk)
             kv_cache[i][:, :, :, start:end] = qkv[:, :, 1:].permute(2, 0, 3, 1, 4)  # k and v in one copy
             o = F.scaled_dot_product_attention(
                 qkv[:, :, 0].transpose(1, 2), kv_cache[i][0, :, :, :end], kv_cache[i][1, :, :, :end],
                 attn_mask=bias[:, :, start:end, :end], scale=scaling,
             )  # fmt: skip
-            x = torch.addmm(x, o.transpose(1, 2).reshape(n_live * q_len, inner), w.self_out.t())
-            q = F.linear(F.rms_norm(x, (x.shape[-1],), *w.cross_norm), w.cross_q).view(n_live, q_len, heads, dk)
+            x = linear_add(x, o.transpose(1, 2).reshape(n_live * q_len, inner), w.self_out)
+            q = linear(F.rms_norm(x, (x.shape[-1],), *w.cross_norm), w.cross_q).view(n_live, q_len, heads, dk)
             q = q.transpose(1, 2).reshape(n_live * heads, q_len, dk)
             scores = torch.baddbmm(cross_bias, q, cross_kt[i], alpha=scaling)  # (n*H, q, T)
             o = torch.bmm(torch.softmax(scores, dim=-1), cross_v[i]).view(n_live, heads, q_len, dk)
-            x = torch.addmm(x, o.transpose(1, 2).reshape(n_live * q_len, inner), w.cross_out.t())
-            x = x + _feed_forward(w.ff, F.rms_norm(x, (x.shape[-1],), *w.ff_norm))
+            x = linear_add(x, o.transpose(1, 2).reshape(n_live * q_len, inner), w.cross_out)
+            h = F.rms_norm(x, (x.shape[-1],), *w.ff_norm)
+            x = linear_add(x, w.ff.act(linear(h, w.ff_in)), w.ff_out) if w.ff_in is not None else x + w.ff(h)
         last = x.view(n_live, q_len, -1)[:, -1]
         return F.rms_norm(last, (x.shape[-1],), final_norm.weight, final_norm.variance_epsilon)
+
+    head = pack(backbone, "lm_head", backbone.lm_head.weight)
+    head_bias = backbone.lm_head.bias
 
     def logits(hidden: torch.Tensor) -> torch.Tensor:
         if cfg.tie_word_embeddings:
             hidden = hidden * (cfg.d_model**-0.5)
-        return backbone.lm_head(hidden)
+        out = linear(hidden, head)
+        return out if head_bias is None else out + head_bias
 
     start_ids = torch.full((n, 1), cfg.decoder_start_token_id, dtype=torch.long, device=device)
     hidden = run(torch.cat([decoder_prompt, embed(start_ids)], dim=1), 0)  # prefill θ_Dec + <start>

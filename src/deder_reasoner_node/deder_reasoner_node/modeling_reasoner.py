@@ -253,9 +253,8 @@ class ReasoningPolicy(PretrainedPolicy):
                 for i, rationales in zip(part, self.generate_batch([tasks[i] for i in part], [subgraphs[i] for i in part], budget), strict=True):
                     out[i] = rationales
             return out
-        was_training, m = self.training, self.config.m
-        self.eval()
-        try:
+        m = self.config.m
+        with self.evaluating():
             if self.config.mode == "single_step":
                 z_hat, mask = self.prompted_encodings(tasks, subgraphs)
                 flat = self._decode(z_hat.flatten(0, 1), mask.flatten(0, 1), list(range(m)) * len(tasks), budget)
@@ -267,8 +266,6 @@ class ReasoningPolicy(PretrainedPolicy):
                 for rs, r in zip(written, self._decode(z, mask, [i] * len(tasks), budget), strict=True):
                     rs.append(r)
             return written
-        finally:
-            self.train(was_training)
 
     def generate(self, task: str, subgraph: str, max_new_tokens: int | None = None) -> list[str]:
         """Φ_R(g): the m rationales for one step, in deder_msgs_py.prompts.QUERIES order."""

@@ -15,26 +15,39 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+from deder_pretrained.packed_linear import linear, linear_add, pack
 from transformers import T5ForConditionalGeneration
 
 
 def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-    """T5's encoder blocks + final norm on ``hidden`` (N, S, d) with a full additive ``bias`` (N, H, S, S)."""
+    """T5's encoder blocks + final norm on ``hidden`` (N, S, d) with a full additive ``bias`` (N, H, S, S).
+
+    At inference (no autograd) the matmuls run on matrices packed once (``packed_linear``)."""
     heads = backbone.config.num_heads
     n, s, _ = hidden.shape
+    infer = not torch.is_grad_enabled()
+
     def norm(ln: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
         return F.rms_norm(x, (x.shape[-1],), ln.weight, ln.variance_epsilon)  # = T5LayerNorm, one kernel
 
-    for block in backbone.encoder.block:
+    for i, block in enumerate(backbone.encoder.block):
         sa, ff = block.layer[0], block.layer[1]
         h = norm(sa.layer_norm, hidden)
-        att = sa.SelfAttention
-        qkv = F.linear(h, torch.cat([att.q.weight, att.k.weight, att.v.weight]))  # one matmul for the three
+        att, dense = sa.SelfAttention, ff.DenseReluDense
+        if infer:
+            qkv = linear(h, pack(backbone, f"enc{i}.qkv", att.q.weight, att.k.weight, att.v.weight))
+        else:
+            qkv = F.linear(h, torch.cat([att.q.weight, att.k.weight, att.v.weight]))  # one matmul for the three
         q, k, v = (x.view(n, s, heads, -1).transpose(1, 2) for x in qkv.split(att.q.weight.shape[0], dim=-1))
         scale = float(getattr(att, "scaling", 1.0) or 1.0)
-        o = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, scale=scale)  # (N, H, S, dk)
-        hidden = hidden + att.o(o.transpose(1, 2).reshape(n, s, -1))
-        hidden = hidden + ff.DenseReluDense(norm(ff.layer_norm, hidden))
+        o = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, scale=scale).transpose(1, 2).reshape(n * s, -1)
+        if infer and hasattr(dense, "wi"):
+            hidden = linear_add(hidden.reshape(n * s, -1), o, pack(backbone, f"enc{i}.o", att.o.weight))
+            h = dense.act(linear(norm(ff.layer_norm, hidden), pack(backbone, f"enc{i}.wi", dense.wi.weight)))
+            hidden = linear_add(hidden, h, pack(backbone, f"enc{i}.wo", dense.wo.weight)).view(n, s, -1)
+        else:
+            hidden = hidden + att.o(o.view(n, s, -1))
+            hidden = hidden + dense(norm(ff.layer_norm, hidden))
     return norm(backbone.encoder.final_layer_norm, hidden)
 
 

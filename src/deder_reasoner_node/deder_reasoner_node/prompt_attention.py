@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+from deder_pretrained.packed_linear import linear, pack
 from torch import nn
 
 
@@ -47,6 +48,13 @@ class _Attention(nn.Module):
         nn.init.normal_(self.qkv.weight, std=dim**-0.5)
         nn.init.normal_(self.out.weight, std=0.02)
 
+    def linear(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        """One of the layer's projections (``qkv``, ``out``, ``gate``); at inference on its packed matrix."""
+        layer = getattr(self, name)
+        if torch.is_grad_enabled():
+            return layer(x)
+        return linear(x, pack(self, name, layer.weight, bias=layer.bias))
+
     def forward(
         self, x: torch.Tensor, allow: torch.Tensor | None, projected: tuple[torch.Tensor, torch.Tensor] | None = None
     ) -> torch.Tensor:
@@ -60,18 +68,25 @@ class _Attention(nn.Module):
         q, k, v = qkv.view(n, s, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
         mask = None if allow is None else allow[:, None]  # (N, 1, S, S), broadcast over heads
         o = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # (N, H, S, d/H)
-        o = self.out(o.transpose(1, 2).reshape(n, s, d))
+        o = self.linear("out", o.transpose(1, 2).reshape(n, s, d))
         return o if gate is None else gate * o
 
     def project(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(qkv(norm(x)), sigmoid(gate(norm(x))) or None): the per-token part of the layer."""
         h = self.norm(x)
-        return self.qkv(h), (torch.sigmoid(self.gate(h)) if self.gate is not None else None)
+        return self.linear("qkv", h), (torch.sigmoid(self.linear("gate", h)) if self.gate is not None else None)
 
     def uniform(self, x: torch.Tensor) -> torch.Tensor:
         """The output where every key a query may see equals the query's own input: out(v(norm(x)))."""
-        qkv, gate = self.project(x)
-        o = self.out(qkv[..., 2 * x.shape[-1] :])
+        d = x.shape[-1]
+        if torch.is_grad_enabled():
+            qkv, gate = self.project(x)
+            v = qkv[..., 2 * d :]
+        else:  # only the values are read: project to them alone
+            h = self.norm(x)
+            v = linear(h, pack(self, "v", self.qkv.weight, rows=slice(2 * d, 3 * d)))
+            gate = torch.sigmoid(self.linear("gate", h)) if self.gate is not None else None
+        o = self.linear("out", v)
         return o if gate is None else gate * o
 
 
@@ -188,6 +203,6 @@ class PromptedAttention(nn.Module):
         s_pt = (qp @ k0[:, None].transpose(-1, -2) * scale).masked_fill(not_text[:, None], blocked)  # (B, m, H, n, T)
         w = torch.softmax(torch.cat([s_pt, qp @ kp.transpose(-1, -2) * scale], -1), -1)  # (B, m, H, n, T + n)
         o_p = w[..., :t] @ v0[:, None] + w[..., t:] @ vp  # (B, m, H, n, dh)
-        text = layer.out(o.permute(0, 1, 3, 2, 4).reshape(b, m, t, d)) * gate0[:, None]
-        own = layer.out(o_p.permute(0, 1, 3, 2, 4).reshape(b, m, n, d)) * gatep
+        text = layer.linear("out", o.permute(0, 1, 3, 2, 4).reshape(b, m, t, d)) * gate0[:, None]
+        own = layer.linear("out", o_p.permute(0, 1, 3, 2, 4).reshape(b, m, n, d)) * gatep
         return text, own

@@ -1,0 +1,107 @@
+"""Inference matmuls through oneDNN on weight matrices packed once per model.
+
+PyTorch's CPU ``F.linear`` / ``addmm`` go to MKL's sgemm, which on AMD CPUs runs an AVX2 path: on this
+project's development CPU (AMD EPYC with AVX-512) it reaches about half the matmul rate oneDNN reaches on
+the same shapes, and for the decoder's few-row matmuls it re-packs the weight on every call. Here the
+weights are reordered once into oneDNN's blocked layout (``torch.ops.mkldnn._reorder_linear_weight``) and
+each inference matmul is one ``torch.ops.mkldnn._linear_pointwise`` call (figures: docs/RESULTS.md,
+"Session 34"). The arithmetic is the same fp32 multiply-adds; the summation order can differ from MKL's in
+the last bits, so the test that guards this path compares tokens and plans, not floats.
+
+The packed copies live on the module that owns the weights (``owner.__dict__``, dropped with it) and are
+rebuilt when a source weight changes in place (its version counter: an optimizer step, ``load_state_dict``).
+Where oneDNN is not the faster path (non-x86 CPUs, other dtypes, autograd) or ``DEDER_ONEDNN=0`` is set,
+the same functions run ``F.linear`` on the dense matrix. Both are for inference only: ``pack`` refuses
+to run where autograd would need the weights' gradients (training keeps its own modules).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+
+
+def onednn_enabled() -> bool:
+    """oneDNN inference matmuls on: an x86 CPU build with mkldnn and ``DEDER_ONEDNN`` not ``0``."""
+    return (
+        os.environ.get("DEDER_ONEDNN", "1") != "0"
+        and _REORDER is not None
+        and torch.backends.mkldnn.is_available()
+        and platform.machine().lower() in ("x86_64", "amd64")
+    )
+
+
+#: Rows the packed layout is tuned for (the decoder's m = 7 slots); any row count is valid.
+PACK_ROWS = 7
+_CACHE_ATTR = "_deder_packed_linear"
+# The overloads themselves: calling them skips the packet's per-call overload resolution (~3 µs).
+# A build without oneDNN's fused linear has neither; onednn_enabled() is then false.
+try:
+    _LINEAR = torch.ops.mkldnn._linear_pointwise.default
+    _LINEAR_BINARY = torch.ops.mkldnn._linear_pointwise.binary
+    _REORDER = torch.ops.mkldnn._reorder_linear_weight.default
+except (AttributeError, RuntimeError):
+    _LINEAR = _LINEAR_BINARY = _REORDER = None
+
+
+class Packed(NamedTuple):
+    """One weight matrix (out, in) for inference: the dense fp32 matrix, its oneDNN copy (or None), a bias."""
+
+    dense: torch.Tensor
+    onednn: torch.Tensor | None
+    bias: torch.Tensor | None
+
+
+def _versions(tensors: tuple[torch.Tensor, ...]) -> tuple:
+    return tuple((id(t), t._version) for t in tensors)
+
+
+def pack(owner: torch.nn.Module, name: str, *weights: torch.Tensor, bias: torch.Tensor | None = None,
+         transposed: bool = False, rows: slice | None = None) -> Packed:  # fmt: skip
+    """The (out, in) matrix of ``weights`` stacked along out (q, k, v as one), packed once and cached on
+    ``owner`` under ``name``. ``transposed``: the weights are stored (in, out) (GPT-2's Conv1D); ``rows``:
+    only these output rows of the stacked matrix (the values of a q, k, v matrix)."""
+    if torch.is_grad_enabled() and any(w.requires_grad for w in weights):
+        raise RuntimeError("packed_linear.pack is for inference: call it under torch.no_grad() or inference_mode()")
+    cache = owner.__dict__.setdefault(_CACHE_ATTR, {})
+    sources = (*weights, *(() if bias is None else (bias,)))
+    key = _versions(sources)
+    hit = cache.get(name)
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    mats = [w.t() if transposed else w for w in weights]
+    with torch.no_grad():
+        dense = torch.cat(mats) if len(mats) > 1 else mats[0]
+        dense = (dense if rows is None else dense[rows]).detach().contiguous()
+        onednn = None
+        if onednn_enabled() and dense.dtype == torch.float32 and dense.device.type == "cpu":
+            onednn = _REORDER(dense, PACK_ROWS)
+    packed = Packed(dense, onednn, None if bias is None else bias.detach().contiguous())
+    cache[name] = (key, packed)
+    return packed
+
+
+def linear(x: torch.Tensor, w: Packed) -> torch.Tensor:
+    """x @ w.T (+ bias) over the last axis of ``x`` (any leading shape)."""
+    if w.onednn is not None and x.dtype == torch.float32:
+        return _LINEAR(x, w.onednn, w.bias, "none", [None], "")
+    return F.linear(x, w.dense, w.bias)
+
+
+def linear_add(residual: torch.Tensor, x: torch.Tensor, w: Packed) -> torch.Tensor:
+    """residual + x @ w.T (+ bias), the residual add fused into the matmul; x and residual are 2-D."""
+    if w.onednn is not None and x.dtype == torch.float32:
+        return _LINEAR_BINARY(x, residual, w.onednn, w.bias, "add")
+    out = torch.addmm(residual, x, w.dense.t())
+    return out if w.bias is None else out.add_(w.bias)
+
+
+def forget(model: torch.nn.Module) -> None:
+    """Drop the packed copies held by ``model`` and its submodules (the next call packs again, reading
+    ``DEDER_ONEDNN`` anew)."""
+    for module in model.modules():
+        module.__dict__.pop(_CACHE_ATTR, None)
