@@ -9,9 +9,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "ros"))  # the graph tests' tiny checkpoint
 torch = pytest.importorskip("torch")
 
-from deder_pretrained import packed_linear  # noqa: E402
 from ros_harness import build_tiny_checkpoint  # noqa: E402
 
+from deder_pretrained import packed_linear  # noqa: E402
 from deder_training.evaluation.harness import evaluate, make_policy_factory  # noqa: E402
 from deder_training.sim.procgen import generate_tasks  # noqa: E402
 

@@ -3,8 +3,9 @@
 import pytest
 import torch
 import torch.nn.functional as F
-from deder_pretrained import packed_linear
 from deder_pretrained.packed_linear import forget, linear, linear_add, pack
+
+from deder_pretrained import packed_linear
 
 
 @pytest.fixture
