@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 from deder_msgs_py.prompts import format_subgraph
 from deder_reasoner_node.configuration_reasoner import ReasonerConfig
+from step_floor import floor_report, matmul_calls
 from tqdm import tqdm
 
 from deder_training.data.synthetic_steps import OBJECTS, SOURCES, synthetic_records
@@ -84,7 +85,7 @@ def _models(size: str, seed: int, max_new_tokens: int, train_steps: int, shared_
 
 def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_new_tokens: int,
                train_steps: int = 0, shared_graph: bool = True, dtype: str = "float32",
-               prompt_length: int | None = None) -> dict:
+               prompt_length: int | None = None, floor_steps: int = 5) -> dict:
     """Median / p99 per-step latency (s) of both variants for one size, measured interleaved."""
     prompt_length = prompt_length or DEFAULT_PROMPT_LENGTH[size]
     single, iterative, planner = _models(size, seed, max_new_tokens, train_steps, shared_graph, prompt_length)
@@ -116,6 +117,15 @@ def bench_size(size: str, steps: int, warmup: int, triples: int, seed: int, max_
     for name, values in {**times, **parts}.items():
         result[name] = _summary(values)
     result["ratio_iterative_over_single"] = result["iterative"]["median_s"] / result["single_step"]["median_s"]
+    if floor_steps > 0:  # the single-step's arithmetic floor over its first measured inputs
+        floors = []
+        for task, subgraph in inputs[warmup : warmup + floor_steps]:
+            entities = subgraph_entities(subgraph) if train_steps == 0 else None
+            step = lambda t=task, g=subgraph, e=entities: planner.generate(single.generate(t, g), e)  # noqa: E731
+            floors.append(floor_report(matmul_calls(step)))
+        floors.sort(key=lambda f: f["floor_ms"])
+        result["floor"] = floors[len(floors) // 2]
+        result["ratio_over_floor"] = result["single_step"]["median_s"] * 1e3 / result["floor"]["floor_ms"]
     result["ratio_cpu"] = result["iterative_cpu"]["median_s"] / result["single_step_cpu"]["median_s"]
     result["parameters_M"] = {
         "reasoner": sum(p.numel() for p in single.parameters()) / 1e6,
@@ -174,6 +184,8 @@ def main() -> None:
                         help="soft prompt length P (default: the size's trained default, tiny 8 as `deder pipeline`, paper 20)")
     parser.add_argument("--trained", metavar="RUN_DIR",
                         help="instead: the trained policy (lowest seed) of a `deder pipeline --out RUN_DIR` run on its recorded steps")
+    parser.add_argument("--floor-steps", type=int, default=5,
+                        help="inputs whose matmuls give the printed floor (median of them; 0: no floor)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
@@ -195,7 +207,7 @@ def main() -> None:
         return
     results = [
         bench_size(s, args.steps, args.warmup, args.triples, args.seed, args.max_new_tokens, args.train_steps,
-                   not args.no_shared_graph, args.dtype, args.prompt_length)
+                   not args.no_shared_graph, args.dtype, args.prompt_length, args.floor_steps)
         for s in args.sizes
     ]
     print(f"{'size':6} {'variant':12} {'median ms':>10} {'p99 ms':>9} {'of which Φ_R':>13} {'Φ_P':>7} {'CPU ms':>8}")
@@ -206,6 +218,11 @@ def main() -> None:
                   f"{r[name + '_cpu']['median_s'] * 1e3:8.1f}")
         print(f"{r['size']:6} ratio iterative / single-step: {r['ratio_iterative_over_single']:.2f}x wall, "
               f"{r['ratio_cpu']:.2f}x CPU (P = {r['prompt_length']}, {r['triples']} triples, {r['dtype']})")
+        if "floor" in r:
+            f = r["floor"]
+            print(f"{r['size']:6} floor of a single step: {f['mmacs']:.0f} M multiply-adds in {f['calls']} matmul calls "
+                  f"({f['shapes']} shapes) at this CPU's rate for each shape ({f['gflops']:.0f} GFLOP/s over them): "
+                  f"{f['floor_ms']:.1f} ms; the measured step is {r['ratio_over_floor']:.2f}x the floor")
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"threads": args.threads, "load_avg_1min": os.getloadavg()[0], "results": results}, handle, indent=2)

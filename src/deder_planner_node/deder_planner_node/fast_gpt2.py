@@ -7,6 +7,10 @@ config's activation, the final norm, the LM head on the last position) on plain 
 beams' keys and values in one preallocated buffer per layer that is reordered by index each step.
 ``beam_search`` falls back to HF's modules for a config this loop does not reproduce (cross-attention,
 the upcast-and-reorder attention), for a model in training mode (dropout) and past the model's positions.
+
+``teacher_forced_logits`` is the same computation over whole right-padded sequences for L_Plan: one causal
+pass whose matmuls go through ``packed_linear.train_linear`` (oneDNN in both directions), instead of
+HF's ``GPT2LMHeadModel`` call with its mask construction; for a model with dropout Φ_P uses HF's.
 """
 
 from __future__ import annotations
@@ -15,19 +19,48 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from deder_pretrained.packed_linear import Packed, linear, linear_add, pack
+from deder_pretrained.packed_linear import Packed, linear, linear_add, pack, train_linear
 from transformers import GPT2LMHeadModel
 
 
 def supports(model: GPT2LMHeadModel) -> bool:
     """Whether :class:`BeamDecoder` computes exactly what ``model`` computes at inference."""
+    return supports_config(model) and not model.training
+
+
+def trains_exactly(model: GPT2LMHeadModel) -> bool:
+    """Whether :func:`teacher_forced_logits` computes what ``model`` computes, in training too (no dropout)."""
     cfg = model.config
-    return (
-        isinstance(model, GPT2LMHeadModel)
-        and not getattr(cfg, "add_cross_attention", False)
-        and not getattr(cfg, "reorder_and_upcast_attn", False)
-        and not model.training
-    )
+    return supports_config(model) and all(getattr(cfg, k, 0.0) == 0.0 for k in ("resid_pdrop", "embd_pdrop", "attn_pdrop"))
+
+
+def supports_config(model: GPT2LMHeadModel) -> bool:
+    """The config half of :func:`supports`: the blocks this module reproduces."""
+    cfg = model.config
+    return (isinstance(model, GPT2LMHeadModel) and not getattr(cfg, "add_cross_attention", False)
+            and not getattr(cfg, "reorder_and_upcast_attn", False))
+
+
+def teacher_forced_logits(model: GPT2LMHeadModel, ids: torch.Tensor) -> torch.Tensor:
+    """Next-token logits (N, S, V) of right-padded ``ids`` (N, S), differentiable: HF's ``model(ids,
+    attention_mask).logits`` at every real position (with right padding a real token never sees a pad one
+    under the causal mask, so the mask adds nothing there)."""
+    body, cfg = model.transformer, model.config
+    n, s = ids.shape
+    heads, eps = cfg.n_head, cfg.layer_norm_epsilon
+    x = body.wte(ids) + body.wpe(torch.arange(s, device=ids.device))[None]
+    d = x.shape[-1]
+    conv = lambda c, h: train_linear(h, c.weight.t(), c.bias)  # noqa: E731  # Conv1D: (in, out) weights
+    for block in body.h:
+        att, mlp = block.attn, block.mlp
+        qkv = conv(att.c_attn, F.layer_norm(x, (d,), block.ln_1.weight, block.ln_1.bias, eps))
+        q, k, v = qkv.view(n, s, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
+        o = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=att.scaling)
+        x = x + conv(att.c_proj, o.transpose(1, 2).reshape(n, s, d))
+        h = F.layer_norm(x, (d,), block.ln_2.weight, block.ln_2.bias, eps)
+        x = x + conv(mlp.c_proj, mlp.act(conv(mlp.c_fc, h)))
+    x = F.layer_norm(x, (d,), body.ln_f.weight, body.ln_f.bias, eps)
+    return train_linear(x, model.lm_head.weight, model.lm_head.bias)
 
 
 class _BlockWeights(NamedTuple):

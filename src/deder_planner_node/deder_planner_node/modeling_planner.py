@@ -10,6 +10,7 @@ from deder_pretrained.likelihood import IGNORE_INDEX, sequence_log_likelihood
 from deder_pretrained.policy import PretrainedPolicy
 from transformers import GPT2LMHeadModel, PreTrainedTokenizerFast
 
+from deder_planner_node import fast_gpt2
 from deder_planner_node.beam_search import ranked_beam_search
 from deder_planner_node.configuration_planner import PlannerConfig
 from deder_planner_node.plan_grammar import build_trie, plan_token_ids, plans_trie
@@ -49,6 +50,8 @@ class PlanningPolicy(PretrainedPolicy):
                 f"{config.max_input_tokens + config.max_new_tokens} exceeds n_positions {backbone.config.n_positions}"
             )
         self.config, self.backbone, self.tokenizer = config, backbone, tokenizer
+        # "fast": fast_gpt2.teacher_forced_logits for L_Plan; "hf": the HF-module pass it is tested against.
+        self.loss_impl = "fast"
 
     def prompt_ids(self, rationales: Sequence[str]) -> list[int]:
         """Tokens of planner_input(R) up to its marker, keeping the end when too long."""
@@ -72,7 +75,10 @@ class PlanningPolicy(PretrainedPolicy):
         attn = torch.zeros((len(rows), longest), dtype=torch.long, device=device)
         for i, (r, lb) in enumerate(zip(rows, labels, strict=True)):
             ids[i, : len(r)], lab[i, : len(lb)], attn[i, : len(r)] = torch.tensor(r), torch.tensor(lb), 1
-        logits = self.backbone(input_ids=ids, attention_mask=attn).logits[:, :-1]  # predicts token t+1
+        if self.loss_impl == "fast" and fast_gpt2.trains_exactly(self.backbone) and longest <= self.backbone.config.n_positions:
+            logits = fast_gpt2.teacher_forced_logits(self.backbone, ids)[:, :-1]  # predicts token t+1
+        else:  # HF's modules: dropout (pretrained gpt2), or the reference the compact pass is tested against
+            logits = self.backbone(input_ids=ids, attention_mask=attn).logits[:, :-1]
         return sequence_log_likelihood(logits, lab[:, 1:])
 
     def plan_loss(self, rationale_sets: Sequence[Sequence[str]], plans: Sequence[str]) -> torch.Tensor:

@@ -214,3 +214,28 @@ def test_the_compact_gpt2_loop_gives_hf_logits_and_the_same_search(make_planner,
     planner.train()
     with pytest.raises(ValueError, match="HF's modules"):
         fast_gpt2.BeamDecoder(model, prompt, 4)  # dropout in training mode: only HF's stack has it
+
+
+def test_the_compact_teacher_forced_pass_gives_hf_log_likelihoods_and_gradients(make_planner, plan_records) -> None:
+    """L_Plan through fast_gpt2.teacher_forced_logits (right-padded rows of different lengths) against
+    GPT2LMHeadModel with its attention mask: the same log-likelihoods and the same gradient on every
+    parameter, from a fitted planner."""
+    planner = make_planner(seed=3)
+    _fit(planner, plan_records[:8], steps=10)
+    planner.train()
+    rows = plan_records[:6]
+
+    def run(impl: str):
+        planner.loss_impl = impl
+        planner.zero_grad(set_to_none=True)
+        ll = planner.plan_log_likelihood([r["rationales"] for r in rows], [r["plan"] for r in rows])
+        (-ll.sum()).backward()
+        return ll.detach(), {k: p.grad.clone() for k, p in planner.named_parameters() if p.grad is not None}
+
+    ref_ll, ref_grad = run("hf")
+    fast_ll, fast_grad = run("fast")
+    assert len({len(planner.prompt_ids(r["rationales"])) for r in rows}) > 1  # really padded
+    torch.testing.assert_close(fast_ll, ref_ll, atol=1e-4, rtol=1e-5)
+    assert fast_grad.keys() == ref_grad.keys() and len(ref_grad) > 10
+    for name, grad in ref_grad.items():
+        torch.testing.assert_close(fast_grad[name], grad, atol=1e-4, rtol=1e-3, msg=name)

@@ -105,3 +105,36 @@ def forget(model: torch.nn.Module) -> None:
     ``DEDER_ONEDNN`` anew)."""
     for module in model.modules():
         module.__dict__.pop(_CACHE_ATTR, None)
+
+
+class _OneDNNLinear(torch.autograd.Function):
+    """x @ W.T (+ b) with oneDNN in the forward pass and for both gradients (training's shapes are large,
+    so the dense weight needs no packing): F.linear's gradients. oneDNN is given contiguous operands
+    only: on transposed views it can fall to a kernel a hundred times slower."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+        x = x.contiguous()
+        ctx.save_for_backward(x, weight)
+        ctx.has_bias = bias is not None
+        return _LINEAR(x, weight.contiguous(), bias, "none", [None], "")
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        x, weight = ctx.saved_tensors
+        g = grad.reshape(-1, grad.shape[-1]).contiguous()
+        grad_x = grad_w = grad_b = None
+        if ctx.needs_input_grad[0]:  # dL/dx = g @ W: a linear whose weight is W.T
+            grad_x = _LINEAR(g, weight.t().contiguous(), None, "none", [None], "").view(x.shape)
+        if ctx.needs_input_grad[1]:  # dL/dW = g.T @ x
+            grad_w = _LINEAR(g.t().contiguous(), x.reshape(-1, x.shape[-1]).t().contiguous(), None, "none", [None], "")
+        if ctx.has_bias and ctx.needs_input_grad[2]:
+            grad_b = g.sum(0)
+        return grad_x, grad_w, grad_b
+
+
+def train_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+    """``F.linear(x, weight, bias)`` for training: differentiable, through oneDNN where it is enabled."""
+    if onednn_enabled() and x.dtype == weight.dtype == torch.float32 and x.device.type == "cpu":
+        return _OneDNNLinear.apply(x, weight, bias)
+    return F.linear(x, weight, bias)

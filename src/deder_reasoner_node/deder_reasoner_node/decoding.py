@@ -10,6 +10,7 @@ cache rows are removed), so the batch shrinks to the rationales still being writ
 from __future__ import annotations
 
 import torch
+from deder_pretrained.packed_linear import train_linear
 from transformers import DynamicCache, EncoderDecoderCache, T5ForConditionalGeneration
 
 
@@ -17,7 +18,7 @@ def _lm_logits(backbone: T5ForConditionalGeneration, hidden: torch.Tensor) -> to
     """T5's LM head, including its rescaling of the decoder output when embeddings are tied."""
     if backbone.config.tie_word_embeddings:
         hidden = hidden * (backbone.config.d_model**-0.5)
-    return backbone.lm_head(hidden)
+    return train_linear(hidden, backbone.lm_head.weight, backbone.lm_head.bias)
 
 
 @torch.no_grad()

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from deder_pretrained.packed_linear import Packed, linear, linear_add, pack
+from deder_pretrained.packed_linear import Packed, linear, linear_add, pack, train_linear
 from transformers import T5ForConditionalGeneration
 
 
@@ -56,23 +56,25 @@ def teacher_forced_layers(
         ~encoder_mask.bool(), neg)[:, None, None, :]  # (N, 1, 1, T)
     scaling = float(getattr(self_attn0, "scaling", 1.0) or 1.0)
     x = inputs
+    lin = train_linear  # F.linear through oneDNN in both directions where it is enabled (packed_linear)
     for block in blocks:
         sa, ca, ff = block.layer[0], block.layer[1], block.layer[2]
         att = sa.SelfAttention
         h = _norm(sa.layer_norm, x)
         o = F.scaled_dot_product_attention(
-            _heads(att.q(h), heads), _heads(att.k(h), heads), _heads(att.v(h), heads), attn_mask=bias, scale=scaling
+            _heads(lin(h, att.q.weight), heads), _heads(lin(h, att.k.weight), heads), _heads(lin(h, att.v.weight), heads),
+            attn_mask=bias, scale=scaling,
         )  # fmt: skip
-        x = x + att.o(o.transpose(1, 2).reshape(n, s, -1))
+        x = x + lin(o.transpose(1, 2).reshape(n, s, -1), att.o.weight)
         att = ca.EncDecAttention
         o = F.scaled_dot_product_attention(
-            _heads(att.q(_norm(ca.layer_norm, x)), heads), _heads(att.k(encoder_hidden), heads),
-            _heads(att.v(encoder_hidden), heads), attn_mask=cross_bias, scale=scaling,
+            _heads(lin(_norm(ca.layer_norm, x), att.q.weight), heads), _heads(lin(encoder_hidden, att.k.weight), heads),
+            _heads(lin(encoder_hidden, att.v.weight), heads), attn_mask=cross_bias, scale=scaling,
         )  # fmt: skip
-        x = x + att.o(o.transpose(1, 2).reshape(n, s, -1))
+        x = x + lin(o.transpose(1, 2).reshape(n, s, -1), att.o.weight)
         dense = ff.DenseReluDense
         h = _norm(ff.layer_norm, x)
-        x = x + (dense.wo(dense.act(dense.wi(h))) if hasattr(dense, "wi") else dense(h))
+        x = x + (lin(dense.act(lin(h, dense.wi.weight)), dense.wo.weight) if hasattr(dense, "wi") else dense(h))
     return _norm(backbone.decoder.final_layer_norm, x)
 
 

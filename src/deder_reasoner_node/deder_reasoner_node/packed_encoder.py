@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from deder_pretrained.packed_linear import linear, linear_add, pack
+from deder_pretrained.packed_linear import linear, linear_add, pack, train_linear
 from transformers import T5ForConditionalGeneration
 
 
@@ -36,8 +36,8 @@ def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor
         att, dense = sa.SelfAttention, ff.DenseReluDense
         if infer:
             qkv = linear(h, pack(backbone, f"enc{i}.qkv", att.q.weight, att.k.weight, att.v.weight))
-        else:
-            qkv = F.linear(h, torch.cat([att.q.weight, att.k.weight, att.v.weight]))  # one matmul for the three
+        else:  # one matmul for the three; oneDNN's in both directions (packed_linear.train_linear)
+            qkv = train_linear(h, torch.cat([att.q.weight, att.k.weight, att.v.weight]))
         q, k, v = (x.view(n, s, heads, -1).transpose(1, 2) for x in qkv.split(att.q.weight.shape[0], dim=-1))
         scale = float(getattr(att, "scaling", 1.0) or 1.0)
         o = F.scaled_dot_product_attention(q, k, v, attn_mask=bias, scale=scale).transpose(1, 2).reshape(n * s, -1)
@@ -45,8 +45,11 @@ def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor
             hidden = linear_add(hidden.reshape(n * s, -1), o, pack(backbone, f"enc{i}.o", att.o.weight))
             h = dense.act(linear(norm(ff.layer_norm, hidden), pack(backbone, f"enc{i}.wi", dense.wi.weight)))
             hidden = linear_add(hidden, h, pack(backbone, f"enc{i}.wo", dense.wo.weight)).view(n, s, -1)
-        else:
-            hidden = hidden + att.o(o.view(n, s, -1))
+        elif hasattr(dense, "wi"):
+            hidden = hidden + train_linear(o.view(n, s, -1), att.o.weight)
+            hidden = hidden + train_linear(dense.act(train_linear(norm(ff.layer_norm, hidden), dense.wi.weight)), dense.wo.weight)
+        else:  # another feed-forward variant (gated): its module
+            hidden = hidden + train_linear(o.view(n, s, -1), att.o.weight)
             hidden = hidden + dense(norm(ff.layer_norm, hidden))
     return norm(backbone.encoder.final_layer_norm, hidden)
 

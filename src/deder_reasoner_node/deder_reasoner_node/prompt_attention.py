@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from deder_pretrained.packed_linear import linear, pack
+from deder_pretrained.packed_linear import linear, pack, train_linear
 from torch import nn
 
 
@@ -49,10 +49,11 @@ class _Attention(nn.Module):
         nn.init.normal_(self.out.weight, std=0.02)
 
     def linear(self, name: str, x: torch.Tensor) -> torch.Tensor:
-        """One of the layer's projections (``qkv``, ``out``, ``gate``); at inference on its packed matrix."""
+        """One of the layer's projections (``qkv``, ``out``, ``gate``): at inference on its packed matrix, in
+        training through ``train_linear``."""
         layer = getattr(self, name)
         if torch.is_grad_enabled():
-            return layer(x)
+            return train_linear(x, layer.weight, layer.bias)
         return linear(x, pack(self, name, layer.weight, bias=layer.bias))
 
     def forward(
