@@ -19,6 +19,9 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 from deder_pretrained.likelihood import IGNORE_INDEX
+from deder_reasoner_node.decoding import _lm_logits
+from deder_reasoner_node.fast_decoder import teacher_forced_layers
+from deder_reasoner_node.packed_encoder import t5_encoder_layers
 from tqdm.auto import tqdm
 from transformers import PreTrainedTokenizerFast, T5ForConditionalGeneration
 
@@ -51,6 +54,23 @@ def copy_batch(
         decoder_ids[row, : len(target)] = torch.tensor([start_id, *target[:-1]])
     return {"input_ids": input_ids, "attention_mask": (input_ids != pad).long() | (torch.arange(enc_len) == 0).long(),
             "decoder_input_ids": decoder_ids, "labels": labels}
+
+
+def copy_logits(backbone: T5ForConditionalGeneration, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """``backbone(**batch).logits`` (N, S_dec, V), through Φ_R's compact encoder and teacher-forced decoder
+    (oneDNN matmuls, no per-call mask and cache objects) where they reproduce HF's stack: a backbone
+    without dropout. Decoder rows are right-padded, so the causal mask alone gives HF's real positions."""
+    inputs = {k: v for k, v in batch.items() if k != "labels"}
+    if backbone.config.dropout_rate > 0:
+        return backbone(**inputs).logits
+    mask = batch["attention_mask"].bool()
+    embed = backbone.get_input_embeddings()
+    s = mask.shape[1]
+    bias = backbone.encoder.block[0].layer[0].SelfAttention.compute_bias(s, s, device=mask.device)  # (1, H, S, S)
+    bias = bias + torch.zeros(mask.shape, dtype=bias.dtype, device=mask.device).masked_fill(
+        ~mask, torch.finfo(bias.dtype).min)[:, None, None, :]  # padded keys masked out
+    z = t5_encoder_layers(backbone, embed(batch["input_ids"]), bias)
+    return _lm_logits(backbone, teacher_forced_layers(backbone, embed(batch["decoder_input_ids"]), z, mask))
 
 
 def pretrain_copy(
@@ -91,7 +111,7 @@ def pretrain_copy(
         total = 0.0
         for part in team.my_parts(grad_accum):
             with autocast(precision, backbone.device):
-                loss = backbone(**batch).loss if parts == 1 else _part_loss(backbone, batch, part, parts)
+                loss = _part_loss(backbone, batch, part, parts)
             if loss.requires_grad:
                 scaler.scale(loss).backward()
             total += float(loss.detach())
@@ -104,11 +124,12 @@ def pretrain_copy(
 
 def _part_loss(backbone: T5ForConditionalGeneration, batch: dict[str, torch.Tensor], part: int,
                parts: int) -> torch.Tensor:  # fmt: skip
-    """Rows ``part::parts`` of ``batch``: their summed token cross-entropy over the whole batch's count."""
+    """Rows ``part::parts`` of ``batch``: their summed token cross-entropy over the whole batch's count
+    (one part: T5's own token-mean loss)."""
     rows = torch.arange(batch["labels"].shape[0], device=batch["labels"].device)[part::parts]
     if rows.numel() == 0:
         return torch.zeros((), device=batch["labels"].device)
-    logits = backbone(**{k: v[rows] for k, v in batch.items() if k != "labels"}).logits
+    logits = copy_logits(backbone, {k: v[rows] for k, v in batch.items()} if parts > 1 else batch)
     if logits.dtype in (torch.float16, torch.bfloat16):  # autocast: the loss in float32, as T5's own
         logits = logits.float()
     summed = F.cross_entropy(logits.flatten(0, 1), batch["labels"][rows].flatten(),
