@@ -77,7 +77,11 @@ def _list(name: str, value: Any) -> list[Any]:
 
 
 def _texts(name: str, value: Any) -> list[str]:
-    return [_text(f"{name}[{i}]", v) for i, v in enumerate(_list(name, value))]
+    items = _list(name, value)
+    for i, v in enumerate(items):  # the item's name is only spelled out for the error (a hot path)
+        if not isinstance(v, str) or len(v) > MAX_TEXT_CHARS:
+            _text(f"{name}[{i}]", v)
+    return items
 
 
 def _triples(name: str, value: Any) -> list[Triple]:
@@ -85,8 +89,10 @@ def _triples(name: str, value: Any) -> list[Triple]:
     for i, item in enumerate(_list(name, value)):
         if not isinstance(item, (list, tuple)) or len(item) != 3:
             raise PayloadError(f"field {name!r}[{i}]: expected [subject, relation, object], got {item!r:.80}")
-        s, r, o = (_text(f"{name}[{i}][{j}]", v, 512) for j, v in enumerate(item))
-        out.append((s, r, o))
+        if not all(isinstance(v, str) and len(v) <= 512 for v in item):  # names only for the error
+            for j, v in enumerate(item):
+                _text(f"{name}[{i}][{j}]", v, 512)
+        out.append(tuple(item))
     return out
 
 
