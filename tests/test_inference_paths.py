@@ -32,9 +32,20 @@ def _plans(checkpoint: Path, monkeypatch, enabled: str) -> list[list[str]]:
 
 
 def test_the_same_plans_on_a_fixed_set_of_episodes(checkpoint, monkeypatch) -> None:
-    dense = _plans(checkpoint, monkeypatch, "0")
+    """oneDNN on packed weights, plain F.linear, and HF's own decoder and GPT-2 modules (the reference
+    loops of deder_reasoner_node.decoding and beam_search): one set of plans, episode by episode."""
+    from deder_reasoner_node.decoding import greedy_decode
+
+    from deder_planner_node import fast_gpt2
+    from deder_reasoner_node import modeling_reasoner
+
     packed = _plans(checkpoint, monkeypatch, "1")
-    assert packed == dense
+    dense = _plans(checkpoint, monkeypatch, "0")
+    with monkeypatch.context() as patch:
+        patch.setattr(modeling_reasoner, "fast_greedy_decode", greedy_decode)
+        patch.setattr(fast_gpt2, "supports", lambda model: False)
+        reference = _plans(checkpoint, monkeypatch, "0")
+    assert packed == dense == reference
     assert sum(map(len, dense)) >= 20 and len({p for ps in dense for p in ps}) > 3  # real, varied plans
 
 

@@ -21,6 +21,7 @@ import torch
 import torch.nn.functional as F
 from deder_pretrained.packed_linear import Packed, linear, linear_add, pack, train_linear
 from transformers import GPT2LMHeadModel
+from transformers.activations import NewGELUActivation
 
 
 def supports(model: GPT2LMHeadModel) -> bool:
@@ -41,6 +42,14 @@ def supports_config(model: GPT2LMHeadModel) -> bool:
             and not getattr(cfg, "reorder_and_upcast_attn", False))
 
 
+def _activation(act: torch.nn.Module):
+    """The MLP's activation; GPT-2's ``gelu_new`` as one kernel (``F.gelu``'s tanh form is the same formula;
+    HF's module spells it as seven elementwise ops)."""
+    if isinstance(act, NewGELUActivation):
+        return lambda x: F.gelu(x, approximate="tanh")
+    return act
+
+
 def teacher_forced_logits(model: GPT2LMHeadModel, ids: torch.Tensor) -> torch.Tensor:
     """Next-token logits (N, S, V) of right-padded ``ids`` (N, S), differentiable: HF's ``model(ids,
     attention_mask).logits`` at every real position (with right padding a real token never sees a pad one
@@ -58,7 +67,7 @@ def teacher_forced_logits(model: GPT2LMHeadModel, ids: torch.Tensor) -> torch.Te
         o = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=att.scaling)
         x = x + conv(att.c_proj, o.transpose(1, 2).reshape(n, s, d))
         h = F.layer_norm(x, (d,), block.ln_2.weight, block.ln_2.bias, eps)
-        x = x + conv(mlp.c_proj, mlp.act(conv(mlp.c_fc, h)))
+        x = x + conv(mlp.c_proj, _activation(mlp.act)(conv(mlp.c_fc, h)))
     x = F.layer_norm(x, (d,), body.ln_f.weight, body.ln_f.bias, eps)
     return train_linear(x, model.lm_head.weight, model.lm_head.bias)
 
@@ -72,7 +81,7 @@ class _BlockWeights(NamedTuple):
     ln_2: tuple[torch.Tensor, torch.Tensor]
     fc: Packed
     fc_out: Packed
-    act: torch.nn.Module
+    act: object  # the MLP's activation (a callable)
     scaling: float
 
 
@@ -82,7 +91,7 @@ def _block_weights(model: GPT2LMHeadModel, i: int) -> _BlockWeights:
     conv = lambda name, c: pack(model, f"h{i}.{name}", c.weight, bias=c.bias, transposed=True)  # noqa: E731
     return _BlockWeights(
         (block.ln_1.weight, block.ln_1.bias), conv("c_attn", att.c_attn), conv("attn_proj", att.c_proj),
-        (block.ln_2.weight, block.ln_2.bias), conv("c_fc", mlp.c_fc), conv("mlp_proj", mlp.c_proj), mlp.act,
+        (block.ln_2.weight, block.ln_2.bias), conv("c_fc", mlp.c_fc), conv("mlp_proj", mlp.c_proj), _activation(mlp.act),
         att.scaling,
     )  # fmt: skip
 

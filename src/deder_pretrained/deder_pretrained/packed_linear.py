@@ -35,6 +35,9 @@ def onednn_enabled() -> bool:
     )
 
 
+#: The dtypes packed for oneDNN: fp32, and bf16 (where oneDNN is PyTorch's bf16 matmul already, the
+#: packed weight spares the few-row decoder calls their per-call reorder).
+_DTYPES = (torch.float32, torch.bfloat16)
 #: Rows the packed layout is tuned for (the decoder's m = 7 slots); any row count is valid.
 PACK_ROWS = 7
 _CACHE_ATTR = "_deder_packed_linear"
@@ -78,7 +81,7 @@ def pack(owner: torch.nn.Module, name: str, *weights: torch.Tensor, bias: torch.
         dense = torch.cat(mats) if len(mats) > 1 else mats[0]
         dense = (dense if rows is None else dense[rows]).detach().contiguous()
         onednn = None
-        if onednn_enabled() and dense.dtype == torch.float32 and dense.device.type == "cpu":
+        if onednn_enabled() and dense.dtype in _DTYPES and dense.device.type == "cpu":
             onednn = _REORDER(dense, PACK_ROWS)
     packed = Packed(dense, onednn, None if bias is None else bias.detach().contiguous())
     cache[name] = (key, packed)
@@ -87,14 +90,14 @@ def pack(owner: torch.nn.Module, name: str, *weights: torch.Tensor, bias: torch.
 
 def linear(x: torch.Tensor, w: Packed) -> torch.Tensor:
     """x @ w.T (+ bias) over the last axis of ``x`` (any leading shape)."""
-    if w.onednn is not None and x.dtype == torch.float32:
+    if w.onednn is not None and x.dtype == w.dense.dtype:
         return _LINEAR(x, w.onednn, w.bias, "none", [None], "")
     return F.linear(x, w.dense, w.bias)
 
 
 def linear_add(residual: torch.Tensor, x: torch.Tensor, w: Packed) -> torch.Tensor:
     """residual + x @ w.T (+ bias), the residual add fused into the matmul; x and residual are 2-D."""
-    if w.onednn is not None and x.dtype == torch.float32:
+    if w.onednn is not None and x.dtype == w.dense.dtype == residual.dtype:
         return _LINEAR_BINARY(x, residual, w.onednn, w.bias, "add")
     out = torch.addmm(residual, x, w.dense.t())
     return out if w.bias is None else out.add_(w.bias)
