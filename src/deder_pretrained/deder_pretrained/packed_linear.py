@@ -1,18 +1,19 @@
-"""Inference matmuls through oneDNN on weight matrices packed once per model.
+"""Matmuls through oneDNN: at inference on weight matrices packed once per model, in training both ways.
 
 PyTorch's CPU ``F.linear`` / ``addmm`` go to MKL's sgemm, which on AMD CPUs runs an AVX2 path: on this
 project's development CPU (AMD EPYC with AVX-512) it reaches about half the matmul rate oneDNN reaches on
 the same shapes, and for the decoder's few-row matmuls it re-packs the weight on every call. Here the
 weights are reordered once into oneDNN's blocked layout (``torch.ops.mkldnn._reorder_linear_weight``) and
 each inference matmul is one ``torch.ops.mkldnn._linear_pointwise`` call (figures: docs/RESULTS.md,
-"Session 34"). The arithmetic is the same fp32 multiply-adds; the summation order can differ from MKL's in
-the last bits, so the test that guards this path compares tokens and plans, not floats.
+"Session 34"); ``train_linear`` is F.linear for training with oneDNN's forward and gradient matmuls. The
+arithmetic is the same multiply-adds; the summation order can differ from MKL's in the last bits, so the
+tests that guard these paths compare tokens and plans (and gradients to a tolerance), not bits.
 
 The packed copies live on the module that owns the weights (``owner.__dict__``, dropped with it) and are
 rebuilt when a source weight changes in place (its version counter: an optimizer step, ``load_state_dict``).
-Where oneDNN is not the faster path (non-x86 CPUs, other dtypes, autograd) or ``DEDER_ONEDNN=0`` is set,
-the same functions run ``F.linear`` on the dense matrix. Both are for inference only: ``pack`` refuses
-to run where autograd would need the weights' gradients (training keeps its own modules).
+Where oneDNN is not available (non-x86 CPUs, builds without it), for other dtypes, or with
+``DEDER_ONEDNN=0``, the same functions run ``F.linear`` on the dense matrix. ``pack`` is for inference
+only: it refuses to run where autograd would need the weights' gradients.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import torch.nn.functional as F
 
 
 def onednn_enabled() -> bool:
-    """oneDNN inference matmuls on: an x86 CPU build with mkldnn and ``DEDER_ONEDNN`` not ``0``."""
+    """oneDNN matmuls on: an x86 CPU build with oneDNN's fused linear and ``DEDER_ONEDNN`` not ``0``."""
     return (
         os.environ.get("DEDER_ONEDNN", "1") != "0"
         and _REORDER is not None
