@@ -45,10 +45,10 @@ def t5_encoder_layers(backbone: T5ForConditionalGeneration, hidden: torch.Tensor
             hidden = linear_add(hidden.reshape(n * s, -1), o, pack(backbone, f"enc{i}.o", att.o.weight))
             h = dense.act(linear(norm(ff.layer_norm, hidden), pack(backbone, f"enc{i}.wi", dense.wi.weight)))
             hidden = linear_add(hidden, h, pack(backbone, f"enc{i}.wo", dense.wo.weight)).view(n, s, -1)
-        elif hasattr(dense, "wi"):
+        elif hasattr(dense, "wi") and not (dense.training and dense.dropout.p > 0):
             hidden = hidden + train_linear(o.view(n, s, -1), att.o.weight)
             hidden = hidden + train_linear(dense.act(train_linear(norm(ff.layer_norm, hidden), dense.wi.weight)), dense.wo.weight)
-        else:  # another feed-forward variant (gated): its module
+        else:  # another feed-forward variant (gated), or one with dropout in training: its module
             hidden = hidden + train_linear(o.view(n, s, -1), att.o.weight)
             hidden = hidden + dense(norm(ff.layer_norm, hidden))
     return norm(backbone.encoder.final_layer_norm, hidden)
