@@ -17,6 +17,7 @@ from collections import Counter
 from collections.abc import Callable
 
 import torch
+from deder_pretrained.packed_linear import linear, pack
 from torch.utils._python_dispatch import TorchDispatchMode
 
 aten = torch.ops.aten
@@ -50,6 +51,9 @@ def _key(func, args) -> tuple | None:
         lead = q.numel() // (q.shape[-2] * q.shape[-1])
         return ("attention", lead, 1, q.shape[-2], k.shape[-2], q.shape[-1])
     return None
+
+
+_OWNER = torch.nn.Module()  # holds the packed copies of the timed shapes
 
 
 def macs(key: tuple) -> int:
@@ -99,20 +103,15 @@ def _best_seconds(fn: Callable[[], object], budget_s: float = 0.05) -> float:
 
 
 @functools.cache
-@torch.inference_mode()
+@torch.no_grad()  # not inference mode: packed_linear keys its copies on the weights' version counters
 def shape_seconds(key: tuple) -> float:
     """Seconds per call of one matmul shape with the fastest kernel this build has for it."""
     kind, *s = key
     if kind == "mm":
         m, k, n = s
         x, w = torch.randn(m, k), torch.randn(n, k)
-        options = [lambda: torch.mm(x, w.t())]
-        try:
-            packed = torch.ops.mkldnn._reorder_linear_weight(w, 7)
-            op = torch.ops.mkldnn._linear_pointwise.default
-            options.append(lambda: op(x, packed, None, "none", [None], ""))
-        except (AttributeError, RuntimeError):
-            pass
+        packed = pack(_OWNER, f"{m}x{k}x{n}", w)  # oneDNN's packed copy where this build has it
+        options = [lambda: torch.mm(x, w.t())] + ([lambda: linear(x, packed)] if packed.onednn is not None else [])
         return min(_best_seconds(f) for f in options)
     if kind == "bmm":
         b, m, k, n = s

@@ -28,12 +28,7 @@ import torch.nn.functional as F
 
 def onednn_enabled() -> bool:
     """oneDNN matmuls on: an x86 CPU build with oneDNN's fused linear and ``DEDER_ONEDNN`` not ``0``."""
-    return (
-        os.environ.get("DEDER_ONEDNN", "1") != "0"
-        and _REORDER is not None
-        and torch.backends.mkldnn.is_available()
-        and platform.machine().lower() in ("x86_64", "amd64")
-    )
+    return _AVAILABLE and os.environ.get("DEDER_ONEDNN", "1") != "0"
 
 
 #: The dtypes packed for oneDNN: fp32, and bf16 (where oneDNN is PyTorch's bf16 matmul already, the
@@ -50,10 +45,14 @@ try:
     _REORDER = torch.ops.mkldnn._reorder_linear_weight.default
 except (AttributeError, RuntimeError):
     _LINEAR = _LINEAR_BINARY = _REORDER = None
+#: What the build and the CPU allow, fixed for the process (the switch is read per call).
+_AVAILABLE = (_REORDER is not None and torch.backends.mkldnn.is_available()
+              and platform.machine().lower() in ("x86_64", "amd64"))
 
 
 class Packed(NamedTuple):
-    """One weight matrix (out, in) for inference: the dense fp32 matrix, its oneDNN copy (or None), a bias."""
+    """One weight matrix (out, in) for inference: the dense matrix (a view of the weights where it can be,
+    when the oneDNN copy is the one computed with), its oneDNN copy (or None), a bias."""
 
     dense: torch.Tensor
     onednn: torch.Tensor | None
@@ -80,10 +79,12 @@ def pack(owner: torch.nn.Module, name: str, *weights: torch.Tensor, bias: torch.
     mats = [w.t() if transposed else w for w in weights]
     with torch.no_grad():
         dense = torch.cat(mats) if len(mats) > 1 else mats[0]
-        dense = (dense if rows is None else dense[rows]).detach().contiguous()
+        dense = (dense if rows is None else dense[rows]).detach()
         onednn = None
         if onednn_enabled() and dense.dtype in _DTYPES and dense.device.type == "cpu":
-            onednn = _REORDER(dense, PACK_ROWS)
+            onednn = _REORDER(dense.contiguous(), PACK_ROWS)  # dense stays a view where it is one (no copy)
+        else:
+            dense = dense.contiguous()
     packed = Packed(dense, onednn, None if bias is None else bias.detach().contiguous())
     cache[name] = (key, packed)
     return packed
