@@ -4,7 +4,8 @@ configuration and by the expert issues exactly the plans recorded in ``data/fixe
 
 The file was written by ``fixed_plans()`` on the tree before the serving contract and the task package
 (dd244a7); it changes only with a deliberate change of behaviour (``python tests/test_fixed_plans.py``
-rewrites it; say why in the commit)."""
+rewrites it; say why in the commit). Rewritten on 3021ee9 for the oneDNN matmuls and GPT-2's one-kernel
+gelu (session 34): two of the 34 episodes' untrained-model argmaxes flipped, at steps 17 and 16 of 20."""
 
 from __future__ import annotations
 

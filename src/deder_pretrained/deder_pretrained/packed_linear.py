@@ -139,7 +139,9 @@ class _OneDNNLinear(torch.autograd.Function):
 
 
 def train_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
-    """``F.linear(x, weight, bias)`` for training: differentiable, through oneDNN where it is enabled."""
-    if onednn_enabled() and x.dtype == weight.dtype == torch.float32 and x.device.type == "cpu":
+    """``F.linear(x, weight, bias)`` for training: differentiable, through oneDNN where it is enabled and
+    autocast is not (under autocast F.linear runs in its lower precision, as every other matmul does)."""
+    if (onednn_enabled() and x.dtype == weight.dtype == torch.float32 and x.device.type == "cpu"
+            and not torch.is_autocast_enabled("cpu")):
         return _OneDNNLinear.apply(x, weight, bias)
     return F.linear(x, weight, bias)

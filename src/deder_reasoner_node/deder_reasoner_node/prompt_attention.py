@@ -191,9 +191,10 @@ class PromptedAttention(nn.Module):
         q0, k0, v0 = qkv0.view(b, t, 3, h, d // h).permute(2, 0, 3, 1, 4)  # each (B, H, T, dh)
         qp, kp, vp = qkvp.view(b, m, n, 3, h, d // h).permute(3, 0, 1, 4, 2, 5)  # each (B, m, H, n, dh)
         scale = (d // h) ** -0.5
-        blocked = torch.finfo(q0.dtype).min  # q0.dtype: bf16 under autocast
         not_text = ~shared[:, None, None, :]  # (B, 1, 1, T): keys a text-key score may not use
-        s_tt = (q0 @ k0.transpose(-1, -2) * scale).masked_fill(not_text, blocked)  # (B, H, T, T)
+        s_tt = q0 @ k0.transpose(-1, -2) * scale  # (B, H, T, T); bf16 under autocast
+        blocked = torch.finfo(s_tt.dtype).min
+        s_tt = s_tt.masked_fill(not_text, blocked)
         lse_tt = torch.logsumexp(s_tt, -1)[:, None]  # (B, 1, H, T)
         o_tt = (torch.softmax(s_tt, -1) @ v0)[:, None]  # (B, 1, H, T, dh)
         s_tp = q0[:, None] @ kp.transpose(-1, -2) * scale  # (B, m, H, T, n)
