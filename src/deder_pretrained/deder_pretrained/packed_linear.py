@@ -90,17 +90,50 @@ def pack(owner: torch.nn.Module, name: str, *weights: torch.Tensor, bias: torch.
     return packed
 
 
+#: Row counts up to this run exactly; above it they are padded up to one of 8 buckets per octave.
+EXACT_ROWS = 16
+
+
+def bucket_rows(m: int) -> int:
+    """The row count a oneDNN call of ``m`` rows runs at: ``m`` up to EXACT_ROWS, else ``m`` rounded up to
+    a multiple of 2^(bits(m) - 4), at most 1/8 more rows. oneDNN builds (and caches) a primitive, with its
+    JIT-compiled kernels, for every distinct shape; without buckets the encoder's and Ψ's row counts, which
+    follow the KG's text lengths, gave a new shape or several on every step and the process grew step by
+    step (docs/RESULTS.md, "Session 35")."""
+    if m <= EXACT_ROWS:
+        return m
+    step = 1 << (m.bit_length() - 4)
+    return -(-m // step) * step
+
+
+def _padded(x2: torch.Tensor, rows: int) -> torch.Tensor:
+    """``x2`` (m, k) with zero rows appended up to ``rows`` (rows are independent in a matmul)."""
+    out = x2.new_zeros(rows, x2.shape[1])
+    out[: x2.shape[0]] = x2
+    return out
+
+
 def linear(x: torch.Tensor, w: Packed) -> torch.Tensor:
     """x @ w.T (+ bias) over the last axis of ``x`` (any leading shape)."""
     if w.onednn is not None and x.dtype == w.dense.dtype:
-        return _LINEAR(x, w.onednn, w.bias, "none", [None], "")
+        x2 = x.reshape(-1, x.shape[-1])
+        m = x2.shape[0]
+        rows = bucket_rows(m)
+        if rows == m:
+            return _LINEAR(x, w.onednn, w.bias, "none", [None], "")
+        out = _LINEAR(_padded(x2, rows), w.onednn, w.bias, "none", [None], "")[:m]
+        return out.view(*x.shape[:-1], out.shape[-1])
     return F.linear(x, w.dense, w.bias)
 
 
 def linear_add(residual: torch.Tensor, x: torch.Tensor, w: Packed) -> torch.Tensor:
     """residual + x @ w.T (+ bias), the residual add fused into the matmul; x and residual are 2-D."""
     if w.onednn is not None and x.dtype == w.dense.dtype == residual.dtype:
-        return _LINEAR_BINARY(x, residual, w.onednn, w.bias, "add")
+        m = x.shape[0]
+        rows = bucket_rows(m)
+        if rows == m:
+            return _LINEAR_BINARY(x, residual, w.onednn, w.bias, "add")
+        return _LINEAR_BINARY(_padded(x, rows), _padded(residual, rows), w.onednn, w.bias, "add")[:m]
     out = torch.addmm(residual, x, w.dense.t())
     return out if w.bias is None else out.add_(w.bias)
 

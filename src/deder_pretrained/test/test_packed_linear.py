@@ -61,3 +61,27 @@ def test_the_switch_turns_onednn_off(layer, monkeypatch) -> None:
     assert not packed_linear.onednn_enabled()
     with torch.no_grad():
         assert pack(layer, "w", layer.weight).onednn is None
+
+
+def test_row_counts_run_in_few_buckets() -> None:
+    """Few-row calls run exactly; above EXACT_ROWS a row count is padded by at most 1/8 into 8 buckets
+    per octave, so the KG's varying text lengths build few oneDNN primitives."""
+    exact = packed_linear.EXACT_ROWS
+    assert [packed_linear.bucket_rows(m) for m in range(1, exact + 1)] == list(range(1, exact + 1))
+    buckets = {packed_linear.bucket_rows(m) for m in range(exact + 1, 1025)}
+    assert len(buckets) <= 8 * 6 + 1
+    for m in range(1, 5000):
+        assert m <= packed_linear.bucket_rows(m) <= m + m // 8
+
+
+@pytest.mark.parametrize("rows", [17, 349, 1106])
+def test_padded_row_counts_give_the_unpadded_values(layer, rows) -> None:
+    x, residual = torch.randn(rows, 48), torch.randn(rows, 96)
+    with torch.no_grad():
+        w = pack(layer, "w", layer.weight, bias=layer.bias)
+        out = linear(x.view(1, rows, 48), w)
+        assert out.shape == (1, rows, 96) and out.is_contiguous()
+        torch.testing.assert_close(out[0], F.linear(x, layer.weight, layer.bias), atol=1e-5, rtol=1e-5)
+        fused = linear_add(residual, x, w)
+        assert fused.shape == (rows, 96)
+        torch.testing.assert_close(fused, residual + F.linear(x, layer.weight, layer.bias), atol=1e-5, rtol=1e-5)

@@ -121,6 +121,10 @@ def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Te
         ~allowed, torch.finfo(bias.dtype).min)[:, None]  # any float dtype (a Python-scalar where() is float32)
 
 
+#: Layouts (with their (B, H, S, S) biases, megabytes each at S in the hundreds) kept at inference.
+LAYOUT_CACHE = 4
+
+
 def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device) -> dict[str, torch.Tensor]:
     """Layout + bias, memoised at inference: consecutive steps mostly repeat a text length."""
     weight = backbone.encoder.block[0].layer[0].SelfAttention.relative_attention_bias.weight
@@ -131,7 +135,7 @@ def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device)
     cache = backbone.__dict__.setdefault("_deder_packed_cache", {})
     key = (weight._version, weight.dtype, lengths, m, p, str(device))
     if key not in cache:
-        if len(cache) >= 64:
+        if len(cache) >= LAYOUT_CACHE:
             cache.pop(next(iter(cache)))
         layout = packed_layout(list(lengths), m, p, device)
         cache[key] = {**layout, "bias": packed_bias(backbone, layout)}
