@@ -339,10 +339,10 @@ def test_attach_names_the_reader_in_the_policys_serving_json(lexical_reader, tmp
 
 
 @needs_data
-def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Path) -> None:
+def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Path, monkeypatch) -> None:
     from deder_msgs_py.serving import Serving
 
-    from deder_training.evaluation.policy_dir import export_policy, goal_reader_of
+    from deder_training.evaluation.policy_dir import export_policy, goal_reader_of, policy_parts
     from deder_training.pipeline import RunPaths, build_stages, goal_reader_stage
     from deder_training.pipeline_config import DataConfig, PipelineConfig
 
@@ -368,3 +368,26 @@ def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Pa
                            reader=Path("..") / ".." / "goal_reader" / "reader")
     reader = goal_reader_of(policy, Serving(goal_reader="goal_reader"))
     assert reader.labels == GoalReader.load(out / "reader").labels
+    # The aggregation rounds' rollouts and the eval stage read human instructions with the run's reader.
+    from deder_training import pipeline
+    from deder_training.pipeline_config import AggregationConfig
+
+    assert pipeline.run_reader(procgen, paths) is None
+    assert pipeline.run_reader(config, paths).labels == reader.labels
+    rounds = replace(config, dagger=AggregationConfig(rounds=1))
+    by_name = {s.name: s for s, _ in build_stages(rounds)}
+    for name in ("aggregate (seed 0, round 1)", "eval"):
+        assert paths.reader_dir in by_name[name].inputs, name
+    seen = {}
+    from deder_training.data import dagger
+    from deder_training.evaluation import harness
+
+    def factory(*args, **kwargs):
+        seen["reader"] = kwargs.get("goal_reader")
+        return "factory"
+
+    monkeypatch.setattr(harness, "checkpoint_factory", factory)  # the rollouts themselves: test_dagger.py
+    monkeypatch.setattr(dagger, "round_tasks", lambda *a, **k: [])
+    monkeypatch.setattr(dagger, "build_round", lambda out, got, *a, **k: seen.setdefault("factory", got))
+    pipeline.aggregate_stage(rounds, paths, 0, 1, policy_parts(paths.seed_dir(0), 0), tmp_path / "agg")
+    assert seen["factory"] == "factory" and seen["reader"].labels == reader.labels

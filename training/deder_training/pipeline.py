@@ -10,7 +10,7 @@ import json
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from copy import deepcopy
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
 
@@ -20,6 +20,7 @@ from tqdm.auto import tqdm
 
 from deder_training.evaluation.policy_dir import export_policy, policy_parts
 from deder_training.pipeline_config import PipelineConfig
+from deder_training.run_paths import RunPaths
 from deder_training.stages import Stage, run_stage
 
 #: Named budgets of ``deder pipeline --preset``: the PipelineConfig values a preset sets, by dotted field
@@ -55,37 +56,6 @@ def attach_subgraphs(expert_rows: Iterable[dict], kg_config: KGConfig, progress:
         for row in rows:
             subgraphs[(episode, row["step"])] = kg.observe_text(row["observation"], row["prev_plan"] or None)
     return subgraphs
-
-
-@dataclass(frozen=True)
-class RunPaths:
-    """Where a run's stages write, under its output root."""
-
-    root: Path
-
-    def stage(self, name: str) -> Path:
-        """The folder of a data stage: expert, categories, rationales, kg or eval."""
-        return self.root / name
-
-    @property
-    def expert_jsonl(self) -> Path:
-        return self.root / "expert" / "expert.jsonl"
-
-    @property
-    def expert_tasks(self) -> Path:
-        return self.root / "expert" / "tasks.jsonl"
-
-    @property
-    def rationales_jsonl(self) -> Path:
-        return self.root / "rationales" / "rationales.jsonl"
-
-    @property
-    def records_jsonl(self) -> Path:
-        """D_Rtn with every row's subgraph: what the students train on."""
-        return self.root / "kg" / "records.jsonl"
-
-    def seed_dir(self, seed: int) -> Path:
-        return self.root / f"seed{seed}"
 
 
 # ---- the stages: each a function of (config, paths, its own arguments, out); build_stages binds them ----
@@ -199,6 +169,15 @@ def planner_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_file
         policy.save_pretrained(out / "final", *policy.provenance)
 
 
+def run_reader(config: PipelineConfig, paths: RunPaths):
+    """The run's own goal reader where it trains one (human instructions are then read as served), else None."""
+    if not config.data.trains_reader:
+        return None
+    from deder_kg_node.goal_reader import GoalReader
+
+    return GoalReader.load(paths.reader_dir)
+
+
 def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_index: int,
                     student: tuple[Path, Path], out: Path) -> None:
     """One aggregation round's rows: the student rolled out, its states labelled (deder_training.data.dagger)."""
@@ -207,7 +186,8 @@ def aggregate_stage(config: PipelineConfig, paths: RunPaths, seed: int, round_in
 
     tasks = dagger.round_tasks(paths.expert_tasks, config.dagger.fresh_tasks, config.seed, round_index)
     served = config.serving().overridden({"constrained": True})[0]  # the rollouts play what is served
-    factory = evaluation.checkpoint_factory(*student, config.kg, **served.factory_kwargs())
+    factory = evaluation.checkpoint_factory(*student, config.kg, **served.factory_kwargs(),
+                                            goal_reader=run_reader(config, paths))
     dagger.build_round(out, factory, tasks, round_index, beta=config.dagger.beta, seed=seed,
                        max_steps=config.max_steps, teacher=config.teacher, executor=config.eval.executor)
 
@@ -218,18 +198,20 @@ def eval_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     from deder_training.evaluation import harness as evaluation
 
     kg_config, ev = config.kg, config.eval
+    reader = run_reader(config, paths)
     serving = config.serving()  # as exported beside each seed's policy (seeds aside)
     checkpoints = {s: policy_parts(paths.seed_dir(s), config.dagger.rounds) for s in config.train_seeds}
     for constrained, where in (("off", out), ("on", out / "constrained")):
         if ev.constrained in (constrained, "both"):
             served, _ = serving.overridden({"constrained": constrained == "on"})
             evaluation.evaluate_checkpoints(checkpoints, paths.stage("categories"), where, served,
-                                            kg_config=kg_config, limit=ev.limit, workers=ev.workers)
+                                            kg_config=kg_config, limit=ev.limit, workers=ev.workers,
+                                            goal_reader=reader)
     for r in range(config.dagger.rounds if ev.rounds else 0):  # the earlier rounds' policies
         earlier = {s: policy_parts(paths.seed_dir(s), r) for s in config.train_seeds}
         evaluation.evaluate_checkpoints(earlier, paths.stage("categories"), out / "rounds" / f"round{r}",
                                         serving.overridden({"constrained": True})[0], kg_config=kg_config,
-                                        limit=ev.limit, workers=ev.workers)
+                                        limit=ev.limit, workers=ev.workers, goal_reader=reader)
     # The harness's reference points on the very same tasks: the expert (SR 100) and random (near 0).
     cats = {name: evaluation.spread_subset(tasks, ev.limit)
             for name, tasks in categories.load_categories(paths.stage("categories")).items()}
@@ -268,6 +250,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
                     "max_steps": config.max_steps, "kg": asdict(config.kg),  # the rollouts play what is served:
                     "executor": config.eval.executor, "rules": config.eval.rules, "afford": config.eval.afford}
     records = paths.records_jsonl
+    reader_dir = (paths.reader_dir,) if config.data.trains_reader else ()
     for seed in config.train_seeds:
         run_dir = paths.seed_dir(seed)
         stages.append((Stage(f"reasoner (seed {seed})", fingerprint("reasoner", seed),
@@ -280,7 +263,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
             student = policy_parts(run_dir, r - 1)
             here = run_dir / f"round{r}"
             stages.append((Stage(f"aggregate (seed {seed}, round {r})", {**round_config, "seed": seed, "round": r},
-                                 (paths.expert_tasks, *student), bind(aggregate_stage, seed, r, student)),
+                                 (paths.expert_tasks, *student, *reader_dir), bind(aggregate_stage, seed, r, student)),
                            here / "aggregate"))
             round_files = [*round_files, here / "aggregate" / "records.jsonl"]
             stages.append((Stage(f"reasoner (seed {seed}, round {r})",
@@ -296,7 +279,7 @@ def build_stages(config: PipelineConfig) -> list[tuple[Stage, Path]]:
         finals += policy_parts(run_dir, config.dagger.rounds)
     stages.append((Stage("eval", {**config.eval.fingerprint(), "train_seeds": list(config.train_seeds),
                                   "max_steps": config.max_steps},
-                         (paths.stage("categories"), *finals), bind(eval_stage)), paths.stage("eval")))
+                         (paths.stage("categories"), *finals, *reader_dir), bind(eval_stage)), paths.stage("eval")))
     return stages
 
 

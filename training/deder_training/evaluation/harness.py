@@ -188,20 +188,22 @@ def checkpoints_factory(checkpoints: dict[int, tuple[str | Path, str | Path]], k
 
 def evaluate_checkpoints(checkpoints: dict[int, tuple[str | Path, str | Path]], categories_dir: str | Path,
                          out_dir: str | Path, serving, kg_config=None, limit: int = 0, workers: int = 1,
-                         view=None) -> dict:
+                         view=None, goal_reader=None) -> dict:
     """The pipeline's evaluation stage: ``{training seed: (Φ_R dir, Φ_P dir)}`` over the saved categories,
     served with ``serving`` (deder_msgs_py.serving.Serving: the decoding, guard, rules and step cap the
     exported policy folder records).
 
     SR and GC are reported as mean ± std over the training seeds (the paper's protocol); ``limit`` > 0
     evaluates at most that many tasks per category, spread evenly over it; ``workers`` processes play the
-    episodes (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it).
+    episodes (the same results as one); ``view``: what Φ_P is shown of each rationale set (None: all of it);
+    ``goal_reader``: the learned reader of human instructions (None: the word rules).
     """
     import functools
 
     from deder_training.data.categories import load_categories
 
-    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, view=view, **serving.factory_kwargs())
+    builder = functools.partial(checkpoints_factory, checkpoints, kg_config, view=view, goal_reader=goal_reader,
+                                **serving.factory_kwargs())
     config = {"policy": "deder", "checkpoints": {s: [str(r), str(p)] for s, (r, p) in checkpoints.items()},
               "categories": str(categories_dir), "limit_per_category": limit, "constrained": serving.constrained,
               "serving": serving.to_dict()}
