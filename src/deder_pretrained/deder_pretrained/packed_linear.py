@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import platform
+import threading
 from typing import NamedTuple
 
 import torch
@@ -106,10 +107,21 @@ def bucket_rows(m: int) -> int:
     return -(-m // step) * step
 
 
-def _padded(x2: torch.Tensor, rows: int) -> torch.Tensor:
-    """``x2`` (m, k) with zero rows appended up to ``rows`` (rows are independent in a matmul)."""
-    out = x2.new_zeros(rows, x2.shape[1])
-    out[: x2.shape[0]] = x2
+_SCRATCH = threading.local()
+
+
+def _padded(x2: torch.Tensor, rows: int, slot: str = "x") -> torch.Tensor:
+    """``x2`` (m, k) copied into the first m rows of a (rows, k) buffer reused across calls (one per thread,
+    slot, width and dtype; grown to the most rows asked). Its rows past m hold finite values of an earlier
+    call: rows are independent in a matmul, and those rows of the output are never read."""
+    buffers = _SCRATCH.__dict__.setdefault("buffers", {})
+    key = (slot, x2.shape[1], x2.dtype, x2.device)
+    buf = buffers.get(key)
+    if buf is None or buf.shape[0] < rows:
+        with torch.inference_mode(False):  # a normal tensor: written both in and outside inference mode
+            buf = buffers[key] = torch.zeros(rows, x2.shape[1], dtype=x2.dtype, device=x2.device)
+    out = buf[:rows]
+    out[: x2.shape[0]].copy_(x2)
     return out
 
 
@@ -133,7 +145,7 @@ def linear_add(residual: torch.Tensor, x: torch.Tensor, w: Packed) -> torch.Tens
         rows = bucket_rows(m)
         if rows == m:
             return _LINEAR_BINARY(x, residual, w.onednn, w.bias, "add")
-        return _LINEAR_BINARY(_padded(x, rows), _padded(residual, rows), w.onednn, w.bias, "add")[:m]
+        return _LINEAR_BINARY(_padded(x, rows), _padded(residual, rows, "residual"), w.onednn, w.bias, "add")[:m]
     out = torch.addmm(residual, x, w.dense.t())
     return out if w.bias is None else out.add_(w.bias)
 

@@ -85,3 +85,14 @@ def test_padded_row_counts_give_the_unpadded_values(layer, rows) -> None:
         fused = linear_add(residual, x, w)
         assert fused.shape == (rows, 96)
         torch.testing.assert_close(fused, residual + F.linear(x, layer.weight, layer.bias), atol=1e-5, rtol=1e-5)
+
+
+def test_padded_calls_work_in_and_outside_inference_mode(layer) -> None:
+    """The padding buffer is shared across calls: one made under inference_mode serves no_grad calls too."""
+    x = torch.randn(40, 48)
+    with torch.inference_mode():
+        w = pack(layer, "w", layer.weight)
+        first = linear(x, w)
+    with torch.no_grad():
+        second = linear(x[:30], pack(layer, "w2", layer.weight))
+    torch.testing.assert_close(second, first[:30])
