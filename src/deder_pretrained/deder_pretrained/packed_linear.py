@@ -9,6 +9,10 @@ each inference matmul is one ``torch.ops.mkldnn._linear_pointwise`` call (figure
 arithmetic is the same multiply-adds; the summation order can differ from MKL's in the last bits, so the
 tests that guard these paths compare tokens and plans (and gradients to a tolerance), not bits.
 
+Row counts above EXACT_ROWS are padded into a few buckets (``bucket_rows``): oneDNN builds and keeps a
+primitive for every distinct shape, and the row counts of the encoder and Ψ follow the KG's text lengths,
+so without buckets a serving process grew with every step.
+
 The packed copies live on the module that owns the weights (``owner.__dict__``, dropped with it) and are
 rebuilt when a source weight changes in place (its version counter: an optimizer step, ``load_state_dict``).
 Where oneDNN is not available (non-x86 CPUs, builds without it), for other dtypes, or with
