@@ -54,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--model", choices=("finetune", "heads"), default="finetune",
                        help="fine-tune MiniLM with the heads, or the heads alone on the frozen encoder (default %(default)s)")
     train.add_argument("--epochs", type=positive_int, default=None,
-                       help="passes over the rows (finetune, default 2) or full-batch steps (heads, default 300)")
+                       help="passes over the rows (finetune, default 4) or full-batch steps (heads, default 300)")
     train.add_argument("--lr", type=float, default=None,
                        help="learning rate: the encoder's (finetune, default 8e-5) or the heads' (heads, default 0.03)")
     train.add_argument("--weight-decay", type=float, default=None,

@@ -81,7 +81,8 @@ def train_heads(x: np.ndarray, rows: Sequence[GoalRow], config: HeadConfig = Hea
 class FinetuneConfig:
     """Fine-tuning MiniLM with the heads (``finetune``); recorded in the reader's config.json."""
 
-    epochs: int = 2
+    epochs: int = 4
+    """passes over the rows; chosen on train's held-out fold (docs/goal_reader.md, "Figures")"""
     batch: int = 64
     lr_encoder: float = 8e-5
     lr_heads: float = 2e-3
