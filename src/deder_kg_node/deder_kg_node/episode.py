@@ -119,10 +119,11 @@ class EpisodeKG:
         rename = type_of if self.config.level == "type" else str
         return {rename(n) for s, r, o in self.kg.triples() if r != "Task" for n in (s, o)}
 
-    def affordable_plans(self) -> list[str]:
-        """The grammatical plans over :meth:`entities` that the KG says can succeed now (``End`` always):
-        what constrained decoding lets Φ_P write (``deder_kg_node.affordance``)."""
-        return affordable_plans(self.entities(), self.kg.triples())
+    def affordable_plans(self, entities: set[str] | None = None) -> list[str]:
+        """The grammatical plans over :meth:`entities` (or ``entities``, when the caller has them) that the
+        KG says can succeed now (``End`` always): what constrained decoding lets Φ_P write
+        (``deder_kg_node.affordance``)."""
+        return affordable_plans(self.entities() if entities is None else entities, self.kg.triples())
 
     def observe_text(self, observation: str, last_action: str | None) -> str:
         """U, then Φ_R's input text of this step: :meth:`observe` formatted

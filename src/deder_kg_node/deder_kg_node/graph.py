@@ -127,6 +127,7 @@ class EmbodiedKG:
         self.step = 0
         self._seq = 0
         self._size = 0  # networkx's number_of_edges() walks every node; U asks for the size on each add
+        self._triples: list[Triple] | None = None  # triples() until the next add or remove of a triple
         # Counts for diagnostics: parsed / unparsed sentences, evictions, contradictions removed.
         self.stats: Counter[str] = Counter()
 
@@ -135,6 +136,7 @@ class EmbodiedKG:
         self.graph.clear()
         self.step = 0
         self._size = 0
+        self._triples = None
 
     def __len__(self) -> int:
         return self._size
@@ -159,6 +161,7 @@ class EmbodiedKG:
         self._seq += 1
         self.graph.add_edge(subject, obj, key=relation, seq=self._seq, seen=self.step, added=self.step, count=1)
         self._size += 1
+        self._triples = None
 
     def remove(self, subject: str, relation: str, obj: str) -> bool:
         """Remove one triple if present; returns whether it was there."""
@@ -166,6 +169,7 @@ class EmbodiedKG:
             return False
         self.graph.remove_edge(subject, obj, key=relation)
         self._size -= 1
+        self._triples = None
         self._drop_isolated(subject, obj)
         return True
 
@@ -198,8 +202,11 @@ class EmbodiedKG:
         return iter(rows)
 
     def triples(self) -> list[Triple]:
-        """All triples in insertion order."""
-        return [t for t, _ in self.edges()]
+        """All triples in insertion order (a new list; the order is kept between changes, so a step's
+        U, V, entities and affordance share one walk of the graph)."""
+        if self._triples is None:
+            self._triples = [t for t, _ in self.edges()]
+        return list(self._triples)
 
     def _evict_for_one(self) -> None:
         """Make room for one triple by the documented rule (oldest confirmation first, agent state kept)."""

@@ -50,6 +50,7 @@ def node_name(display_name: str) -> str:
     return f"{camel_type(match['type'])} {match['num']}"
 
 
+@functools.lru_cache(maxsize=8192)  # U, V and the affordance ask for the same few names thousands of times a step
 def type_of(node: str) -> str:
     """The type part of an instance node: ``AlarmClock 2`` -> ``AlarmClock``; other nodes are returned unchanged."""
     match = _INSTANCE.match(node)

@@ -99,10 +99,10 @@ class StepServer:
             if self.steps.newer_waiting():  # folded into the graph; only the newest is published
                 yield Drop("folded", f"episode {obs.episode} step {obs.step}")
                 continue
-            yield KnowledgeGraph(
+            entities = self.graph.entities()
+            afford = sorted(self.graph.affordable_plans(entities))
+            yield KnowledgeGraph(  # latency_ms: the whole step's work here, the payload's lists included
                 episode=obs.episode, step=obs.step, triples=[tuple(t) for t in triples], task=self.task,
-                total_triples=len(self.graph.kg), stamp=obs.stamp,
-                latency_ms=(time.perf_counter() - started) * 1000.0,
-                entities=sorted(self.graph.entities()), avoid=sorted(self.graph.futile),
-                afford=sorted(self.graph.affordable_plans()),
+                total_triples=len(self.graph.kg), stamp=obs.stamp, entities=sorted(entities),
+                avoid=sorted(self.graph.futile), afford=afford, latency_ms=(time.perf_counter() - started) * 1000.0,
             )

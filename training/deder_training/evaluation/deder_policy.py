@@ -99,7 +99,8 @@ def deder_kg_factory(config=None, search_memory: bool = True, seen_goal: bool = 
             triples = kg.observe(observation, last_plan)
             # The "− KG" ablation: Φ_R reads the raw history (EpisodeKG.observe_text), End is checked on V's triples.
             text = kg.history_text() if cfg.reasoner_input == "history" else triples
-            return Retrieved(text, frozenset(kg.entities()), frozenset(kg.futile), frozenset(kg.affordable_plans()),
+            entities = kg.entities()
+            return Retrieved(text, frozenset(entities), frozenset(kg.futile), frozenset(kg.affordable_plans(entities)),
                              achieved_subgoals(triples), kg.task)
 
         subgraph.episode_kg = kg  # DederPolicy.reset hands it the learned goal reading
