@@ -43,7 +43,9 @@ def test_up_sim_prints_sr_gc_equal_to_in_process(tiny_checkpoint: Path, tmp_path
 
 def test_single_process_stack_serves_an_override_as_in_process(tiny_checkpoint: Path, tmp_path: Path) -> None:
     """A node parameter overrides the policy's serving.json (constrained decoding is on there): free
-    decoding in the single-process stack gives the plans of the in-process policy with the same override."""
+    decoding in the single-process stack gives the plans and rationales of the in-process policy with the
+    same override. Its stages hand their payloads over in the process (every step once, none counted as
+    dropped), and the topics are still published: this client reads the goal on /deder/kg."""
     from deder_training.sim.procgen import generate_tasks
 
     domain = random.randint(101, 232)
@@ -55,15 +57,29 @@ def test_single_process_stack_serves_an_override_as_in_process(tiny_checkpoint: 
         try:
             client.wait_for_stack(90.0)
             reports = play_lockstep(client, bag, 60.0)
+            steps = len(reports)
+            client.wait_diagnostics(lambda d: all(int(d.get(n, {}).get("served", 0)) >= steps
+                                                  for n in ("reasoner_node", "planner_node")), 30.0)
+            diag = {n: dict(client.diagnostics[n]) for n in ("reasoner_node", "planner_node")}
+            goals = [client.held_goal(r.stack_episode, r.step) for r in reports]
         finally:
             client.close()
         assert list(up.procs) == ["stack"]
     reference = load_policy(tiny_checkpoint, constrained=False)
-    expected = []
+    expected, rationales = [], []
     for episode in episodes:
         reference.reset(episode.task)
-        expected += [reference.act(obs) for obs in episode.observations]
+        for obs in episode.observations:
+            expected.append(reference.act(obs))
+            rationales.append(tuple(reference.last_step.rationales))
     assert [r.stack_plan for r in reports] == expected
+    assert [r.rationales for r in reports] == rationales
+    assert all(goals)  # /deder/kg still reaches readers outside the process
+    assert int(diag["reasoner_node"]["handed_over"]) == steps  # each step's KG, once
+    assert int(diag["planner_node"]["handed_over"]) == 2 * steps  # its KG facts and its rationales
+    for name in ("reasoner_node", "planner_node"):
+        assert int(diag[name]["lane_handed"]) + int(diag[name]["lane_dispatched"]) >= steps, diag[name]
+        assert not any(k.startswith("dropped") and int(v) for k, v in diag[name].items()), diag[name]
 
 
 @pytest.mark.parametrize(("sig", "twice"), [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGTERM, True)])

@@ -9,7 +9,8 @@ import json
 from typing import Any
 
 from deder_msgs_py.schemas import PayloadError
-from deder_msgs_py.topics import OBSERVATION_TOPIC
+from deder_msgs_py.topics import KG_TOPIC, OBSERVATION_TOPIC
+from deder_ros_common.local_handoff import HANDOFF
 
 from deder_kg_node.sequencer import Drop
 from deder_kg_node.step_server import Rejection
@@ -58,6 +59,9 @@ def publish_ready(node: Any) -> None:
             except PayloadError as err:  # e.g. an observation naming an object longer than a triple allows
                 node.health.reject(OBSERVATION_TOPIC, f"subgraph not encodable: {err.reason}")
                 continue
+            # Single-process stack: to the reasoner and planner in this process, then to the topic (measured
+            # the faster order here; the reasoner's rationales go the other way round, docs/RESULTS.md).
+            HANDOFF.deliver(KG_TOPIC, out)
             node.pub.publish(msg)
             node.steps.published(out.step)
             node.health.served(out.latency_ms)

@@ -7,11 +7,13 @@ import threading
 import time
 from typing import Any
 
+from deder_msgs_py.schemas import PayloadError, Plan
 from deder_msgs_py.topics import PLAN_INFO_TOPIC, PLAN_TOPIC
 from deder_ros_common.qos import qos_profile
 from std_msgs.msg import String
 
 from deder_interfaces.msg import PlanInfo as PlanInfoMsg
+from deder_msgs_py import typed
 
 REMATCH_WAIT_S = 2.0  # at a new episode, how long the fresh /deder/plan publisher waits for known readers
 
@@ -42,6 +44,15 @@ class PlanOutputs:
             self._latched = plan_pub.is_activated
         info_pub.publish(info)
         return True
+
+    def send(self, record: Plan) -> tuple[bool, str]:
+        """Publish the plan string and its tagged ``record``: (sent, why not) — ``(False, reason)`` for a
+        record no typed message can carry, ``(False, "")`` once the publishers are gone."""
+        try:
+            info = typed.to_msg(record)
+        except PayloadError as err:
+            return False, f"plan not encodable: {err.reason}"
+        return self.publish(record.plan, info), ""
 
     def withdraw(self) -> None:
         """Stop offering the latched plan.

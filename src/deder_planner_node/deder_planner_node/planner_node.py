@@ -1,18 +1,15 @@
 """PlannerNode: Φ_P on each rationale set: ``/deder/rationales`` in, ``/deder/plan`` (the plan string) and
-``/deder/plan_info`` (the tagged ``Plan`` with per-stage latencies) out.
-
-A managed (lifecycle) node of the same shape as ReasonerNode (``ManagedPolicyNode``): activate subscribes
-to rationales, KG facts and tasks; deactivate also withdraws the latched plan. The newest rationale set is
-parked and Φ_P runs in its own callback group (a set superseded before it was served is dropped, counted).
-The step's KG facts are kept in ``kg_facts``, the plan decided in ``plan_decision``, published and latched
-in ``plan_outputs``."""
+``/deder/plan_info`` (the tagged ``Plan`` with per-stage latencies) out. A managed node shaped like
+ReasonerNode (``ManagedPolicyNode``): activate subscribes to rationales, KG facts and tasks; deactivate also
+withdraws the latched plan. The newest set is parked and Φ_P runs in its own callback group (a superseded
+set is dropped, counted). KG facts: ``kg_facts``; the plan: ``plan_decision``; publishing: ``plan_outputs``."""
 
 from __future__ import annotations
 
 import sys
 import time
 
-from deder_msgs_py.schemas import PayloadError
+from deder_msgs_py.schemas import PayloadError, RationaleSet
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import StartupError, exit_with, run_nodes
 from deder_ros_common.managed_policy import ManagedPolicyNode
@@ -40,14 +37,10 @@ class PlannerNode(ManagedPolicyNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("planner_node", PARAMETERS, **kwargs)
         self.outputs = PlanOutputs(self)
-        self._tasks_seen = 0
         self.kg_facts = KgFacts()  # the step's objects and avoided plans, published before its rationales
         self.start()
 
-    @property
-    def plan_pub(self) -> object:
-        """The /deder/plan lifecycle publisher (None while unconfigured)."""
-        return self.outputs.plan_pub
+    plan_pub = property(lambda self: self.outputs.plan_pub, doc="/deder/plan's lifecycle publisher (None unconfigured).")
 
     def policy_class(self) -> type:
         """Φ_P's class (imported at configure: torch and transformers load with the checkpoint)."""
@@ -56,8 +49,7 @@ class PlannerNode(ManagedPolicyNode):
         return PlanningPolicy
 
     def load_policy(self) -> tuple[object, str]:
-        """Φ_P from its checkpoint; an End2End baseline (it reads observations, not /deder/rationales) is
-        refused: configure fails with one line."""
+        """Φ_P from its checkpoint; an End2End baseline (reading observations, not rationales) fails configure."""
         policy, identity = super().load_policy()
         if policy.config.inputs != "rationales":
             raise StartupError(f"{self.params['checkpoint']}: a Φ_P with inputs={policy.config.inputs!r} (the End2End "
@@ -79,6 +71,8 @@ class PlannerNode(ManagedPolicyNode):
                                  callback_group=self.lane.receipt)
         self.create_subscription(KnowledgeGraphMsg, KG_TOPIC, self.on_kg, qos_profile(KG_TOPIC),
                                  callback_group=MutuallyExclusiveCallbackGroup())
+        self.take_handoff(KG_TOPIC, lambda kg, _handed: self.kg_facts.add_kg(kg))  # in one process: both
+        self.take_handoff(RATIONALES_TOPIC, self.accept_rationales)  # straight from their nodes
 
     def withdraw_outputs(self) -> None:
         """A reader that joins while inactive gets no plan of before."""
@@ -91,25 +85,33 @@ class PlannerNode(ManagedPolicyNode):
 
     def on_kg(self, msg: KnowledgeGraphMsg) -> None:
         """Remember the entity names a step's plan may use and the plans its guard avoids."""
+        if self.handed_copy(KG_TOPIC, msg):
+            return
         try:
             self.kg_facts.add_kg(typed.from_msg(msg, "kg"))
         except PayloadError:
             return  # the reasoner rejects and counts bad KG payloads; counting twice would mislead
 
     def on_rationales(self, msg: RationaleSetMsg) -> None:
-        """Validate a RationaleSet and park it for inference."""
+        """Validate a RationaleSet and park it for inference (unless the reasoner handed it over already)."""
+        if self.handed_copy(RATIONALES_TOPIC, msg):
+            return
         try:
             rset = typed.from_msg(msg, "rationales")
         except PayloadError as err:
             self.health.reject(RATIONALES_TOPIC, err.reason)
             return
+        self.accept_rationales(rset)
+
+    def accept_rationales(self, rset: RationaleSet, handed: bool = False) -> None:
+        """Park a validated set; the lane runs Φ_P on it (from the executor when it was ``handed`` over)."""
         if not rset.rationales:
             self.health.reject(RATIONALES_TOPIC, "field 'rationales': empty; Φ_P needs the rationale set")
             return
         dropped = self.slot.offer(rset.episode, rset.step, rset)
         if dropped:
             self.health.drop(dropped, f"rationales episode {rset.episode} step {rset.step}")
-        self.lane.kick()
+        self.lane.kick(handed)
 
     def infer(self) -> None:
         """Φ_P on the newest parked set; publish the plan string, then its tagged record."""
@@ -124,19 +126,16 @@ class PlannerNode(ManagedPolicyNode):
             self.health.reject(RATIONALES_TOPIC, f"Φ_P failed: {type(err).__name__}: {err}")
             return
         latency_ms = (time.perf_counter() - started) * 1000.0
-        try:
-            info_msg = typed.to_msg(plan_record(rset, plan, latency_ms, wait_ms))
-        except PayloadError as err:
-            self.health.reject(RATIONALES_TOPIC, f"plan not encodable: {err.reason}")
-            return
-        if self.outputs.publish(plan, info_msg):
+        sent, problem = self.outputs.send(plan_record(rset, plan, latency_ms, wait_ms))
+        if problem:
+            self.health.reject(RATIONALES_TOPIC, problem)
+        elif sent:
             self.health.served(latency_ms)
 
     def on_task(self, msg: String) -> None:
         """A new task starts a new episode: /deder/plan stops offering the last episode's plan."""
         self.outputs.withdraw()
-        self._tasks_seen += 1
-        self.health.extra["tasks_seen"] = str(self._tasks_seen)
+        self.health.extra["tasks_seen"] = str(int(self.health.extra.get("tasks_seen", "0")) + 1)
         self.health.publish()  # an immediate report: drivers can tell the old plan is withdrawn
 
 

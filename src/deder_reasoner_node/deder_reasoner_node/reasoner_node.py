@@ -19,9 +19,10 @@ import sys
 import time
 
 from deder_msgs_py.prompts import QUERY_NAMES, format_subgraph
-from deder_msgs_py.schemas import PayloadError, RationaleSet
+from deder_msgs_py.schemas import KnowledgeGraph, PayloadError, RationaleSet
 from deder_msgs_py.topics import KG_TOPIC, RATIONALES_TOPIC
 from deder_ros_common.entry import exit_with, run_nodes
+from deder_ros_common.local_handoff import HANDOFF
 from deder_ros_common.managed_policy import ManagedPolicyNode, policy_parameters
 from deder_ros_common.param_spec import ParamSpec, positive_int
 from deder_ros_common.qos import qos_profile
@@ -59,9 +60,10 @@ class ReasonerNode(ManagedPolicyNode):
         self.pub = self.create_lifecycle_publisher(RationaleSetMsg, RATIONALES_TOPIC, qos_profile(RATIONALES_TOPIC))
 
     def subscribe(self) -> None:
-        """/deder/kg, received in the lane's reentrant group."""
+        """/deder/kg, received in the lane's reentrant group (and handed over by kg_node in one process)."""
         self.create_subscription(KnowledgeGraphMsg, KG_TOPIC, self.on_kg, qos_profile(KG_TOPIC),
                                  callback_group=self.lane.receipt)
+        self.take_handoff(KG_TOPIC, self.accept_kg)
 
     def release_outputs(self) -> None:
         """Destroy the publisher."""
@@ -70,19 +72,26 @@ class ReasonerNode(ManagedPolicyNode):
         self.pub = None
 
     def on_kg(self, msg: KnowledgeGraphMsg) -> None:
-        """Validate a KG message and park it for inference."""
+        """Validate a KG message and park it for inference (unless kg_node handed it over already)."""
+        if self.handed_copy(KG_TOPIC, msg):
+            return
         try:
             kg = typed.from_msg(msg, "kg")
         except PayloadError as err:
             self.health.reject(KG_TOPIC, err.reason)
             return
+        self.accept_kg(kg)
+
+    def accept_kg(self, kg: KnowledgeGraph, handed: bool = False) -> None:
+        """Park a validated KG; the lane runs Φ_R on it (from the executor when another node's callback
+        ``handed`` it over)."""
         if not kg.task.strip():
             self.health.reject(KG_TOPIC, "field 'task': empty; Φ_R needs the task description")
             return
         dropped = self.slot.offer(kg.episode, kg.step, kg)
         if dropped:
             self.health.drop(dropped, f"kg episode {kg.episode} step {kg.step}")
-        self.lane.kick()
+        self.lane.kick(handed)
 
     def infer(self) -> None:
         """Φ_R on the newest parked KG, then publish its RationaleSet."""
@@ -112,6 +121,7 @@ class ReasonerNode(ManagedPolicyNode):
             self.health.reject(KG_TOPIC, f"rationales not encodable: {err.reason}")
             return
         pub.publish(msg)  # a lifecycle publisher: dropped unless the node is active
+        HANDOFF.deliver(RATIONALES_TOPIC, out)  # then to the planner in this process (single-process stack)
         self.health.served(latency_ms)
 
 

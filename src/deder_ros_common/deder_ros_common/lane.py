@@ -3,6 +3,7 @@ receiving thread when idle; ``drain_lane`` stops it serving."""
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -33,9 +34,22 @@ class InferenceLane:
         self.guard = node.create_guard_condition(callback, self.group)
         self.inline = 0  # inferences started directly by kick()
         self.dispatched = 0  # kicks that found the group busy and left it to the executor
+        self.handed = 0  # inferences started by the lane's own thread for a handed-over input
+        self._node = node
+        self._wake = threading.Event()
+        self._worker: threading.Thread | None = None
 
-    def kick(self) -> None:
-        """Run the inference now if the lane is idle, else have the executor run it when it frees."""
+    def kick(self, handed: bool = False) -> None:
+        """Run the inference now if the lane is idle, else have the executor run it when it frees. An input
+        ``handed`` over by another node's callback in this process (``local_handoff``) is run by the lane's
+        own thread instead (that callback must not run this node's inference itself, and waking a thread
+        costs less than a round of the executor's wait set)."""
+        if handed:
+            if self._worker is None:
+                self._worker = threading.Thread(target=self._serve_handed, name="deder-lane", daemon=True)
+                self._worker.start()
+            self._wake.set()
+            return
         if not self.group.beginning_execution(self.guard):
             self.dispatched += 1
             self.guard.trigger()
@@ -48,9 +62,30 @@ class InferenceLane:
             if self._pending():  # parked while this ran; the executor may have skipped the busy group
                 self.guard.trigger()
 
+    def _serve_handed(self) -> None:
+        """The lane's thread: one inference per wake-up, entering the group exactly as :meth:`kick` does (a
+        daemon: it sleeps on its event while nothing is handed over, and ends with the process)."""
+        while True:
+            self._wake.wait()
+            self._wake.clear()
+            if not self.group.beginning_execution(self.guard):
+                self.dispatched += 1
+                self.guard.trigger()
+                continue
+            self.handed += 1
+            try:
+                self._callback()
+            except Exception as err:  # noqa: BLE001 - as the executor does: logged, and the lane goes on
+                self._node.get_logger().error(f"inference of a handed-over input raised {type(err).__name__}: {err}")
+            finally:
+                self.group.ending_execution(self.guard)
+                if self._pending():
+                    self.guard.trigger()
+
     def counts(self) -> list[tuple[str, str]]:
         """How inferences were started so far, as /diagnostics key-value pairs (a NodeHealth source)."""
-        return [("lane_inline", str(self.inline)), ("lane_dispatched", str(self.dispatched))]
+        return [("lane_inline", str(self.inline)), ("lane_dispatched", str(self.dispatched)),
+                ("lane_handed", str(self.handed))]
 
 
 def drain_lane(lane: InferenceLane, take: Callable[[], Any], timeout_s: float = 30.0) -> bool:

@@ -28,6 +28,7 @@ from deder_ros_common.lifecycle import (
     report_lifecycle,
     transition_failed,
 )
+from deder_ros_common.local_handoff import HANDOFF, HandedTags
 from deder_ros_common.param_spec import ParamSpec, boolean, device_name, positive_float, positive_int
 from deder_ros_common.parameters import declare_once, declare_parameters
 from deder_ros_common.serving_params import load_serving, startup_line
@@ -70,6 +71,9 @@ class ManagedPolicyNode(LifecycleNode):
         self.slot = LatestSlot()
         self.lane = InferenceLane(self, self.infer, lambda: self.slot.pending())
         self.health.add_source(self.lane.counts)
+        self.handed: dict[str, HandedTags] = {}  # topic -> the tags handed over in this process (single-process stack)
+        self._receivers: list = []
+        self.health.add_source(lambda: [("handed_over", str(sum(t.count for t in self.handed.values())))])
 
     def start(self) -> None:
         """Configure and activate now when ``autostart`` is true (the end of a subclass constructor).
@@ -107,6 +111,24 @@ class ManagedPolicyNode(LifecycleNode):
     def infer(self) -> None:
         """Serve the newest parked input (the lane's callback)."""
         raise NotImplementedError
+
+    def take_handoff(self, topic: str, accept: Any) -> None:
+        """In the single-process stack, also take ``topic``'s payloads straight from the node in this process
+        that publishes them (``deder_ros_common.local_handoff``): ``accept(payload, True)``. Called from
+        :meth:`subscribe`; undone when serving stops."""
+        tags = self.handed.setdefault(topic, HandedTags())
+
+        def receive(payload: Any) -> None:
+            if tags.claim(payload.episode, payload.step, True):
+                accept(payload, True)
+
+        if HANDOFF.connect(topic, receive):
+            self._receivers.append(receive)
+
+    def handed_copy(self, topic: str, msg: Any) -> bool:
+        """Whether ``msg`` is the DDS copy of a payload this node took from the handoff (dropped unserved)."""
+        tags = self.handed.get(topic)
+        return tags is not None and not tags.claim(msg.episode, msg.step, False)
 
     # The lifecycle.
     def load_policy(self) -> tuple[Any, str]:
@@ -188,6 +210,9 @@ class ManagedPolicyNode(LifecycleNode):
         for sub in self.serving:
             self.destroy_subscription(sub)
         self.serving = []
+        for receiver in self._receivers:
+            HANDOFF.disconnect(receiver)
+        self._receivers = []
         if not drain_lane(self.lane, self.slot.take):
             self.get_logger().warning("an inference was still running when serving stopped; its result is dropped")
 

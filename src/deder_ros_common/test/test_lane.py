@@ -43,4 +43,38 @@ def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_exec
     worker.join(5.0)
     spin_until(executor, lambda: served == ["first", "slow", "newer"])
     assert threads[-1] != threading.current_thread().name and threads[-1] != "receipt"  # an executor worker
-    assert dict(lane.counts()) == {"lane_inline": "2", "lane_dispatched": "1"}
+    assert dict(lane.counts()) == {"lane_inline": "2", "lane_dispatched": "1", "lane_handed": "0"}
+
+
+def test_a_handed_over_input_runs_on_the_lanes_own_thread(node_and_executor, spin_until) -> None:
+    """kick(handed=True) (an input another node's callback gave this node in one process) returns at once
+    and the lane's thread serves it; while that inference runs, a second handed input waits its turn and
+    is served after, never two at once."""
+    node, executor = node_and_executor
+    slot, served, threads = LatestSlot(), [], []
+    busy, release, running = threading.Event(), threading.Event(), threading.Lock()
+
+    def infer() -> None:
+        assert running.acquire(blocking=False), "two inferences at once"
+        try:
+            item = slot.take()
+            if item is None:
+                return
+            threads.append(threading.current_thread().name)
+            if item == "slow":
+                busy.set()
+                assert release.wait(5.0)
+            served.append(item)
+        finally:
+            running.release()
+
+    lane = InferenceLane(node, infer, slot.pending)
+    slot.offer(0, 0, "slow")
+    lane.kick(handed=True)
+    assert busy.wait(5.0) and served == []  # kick returned while the lane's thread runs it
+    slot.offer(0, 1, "newer")
+    lane.kick(handed=True)
+    release.set()
+    spin_until(executor, lambda: served == ["slow", "newer"])
+    assert threads[0] == "deder-lane" and threading.current_thread().name not in threads
+    assert int(dict(lane.counts())["lane_handed"]) >= 1 and lane.inline == 0

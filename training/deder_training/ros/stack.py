@@ -1,5 +1,7 @@
 """Single-process bring-up: the same KgNode, ReasonerNode and PlannerNode on one MultiThreadedExecutor,
-so torch and the Python runtime are loaded once (the paper targets capacity-limited devices).
+so torch and the Python runtime are loaded once (the paper targets capacity-limited devices), and each
+stage hands its payload to the next in this process without a trip through DDS
+(``deder_ros_common.local_handoff``; every topic is still published for its other readers).
 
 Usage: ``python -m deder_training.ros.stack --ros-args --params-file kg.yaml --params-file ...``.
 
@@ -17,11 +19,14 @@ from deder_kg_node.kg_node import KgNode
 from deder_planner_node.planner_node import PlannerNode
 from deder_reasoner_node.reasoner_node import ReasonerNode
 from deder_ros_common.entry import exit_with, run_nodes
+from deder_ros_common.local_handoff import HANDOFF
 
 
 def main(args: list[str] | None = None) -> None:
     """Spin the three nodes in this process; exits non-zero when any of them cannot start."""
-    # Each node's inference has its own callback group, so three threads let the stages overlap.
+    # Each node's inference has its own callback group, so three threads let the stages overlap; each
+    # stage hands its payload to the next directly (deder_ros_common.local_handoff) and still publishes it.
+    HANDOFF.enable()
     code = run_nodes([KgNode, ReasonerNode, PlannerNode], args if args is not None else sys.argv, threads=4)
     exit_with(code)
 
