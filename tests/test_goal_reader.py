@@ -391,3 +391,27 @@ def test_the_alfred_recipe_trains_a_reader_and_its_policies_name_it(tmp_path: Pa
     monkeypatch.setattr(dagger, "build_round", lambda out, got, *a, **k: seen.setdefault("factory", got))
     pipeline.aggregate_stage(rounds, paths, 0, 1, policy_parts(paths.seed_dir(0), 0), tmp_path / "agg")
     assert seen["factory"] == "factory" and seen["reader"].labels == reader.labels
+
+
+def test_goals_train_help_states_the_training_defaults(capsys) -> None:
+    """``deder goals train --help`` reads its defaults from FinetuneConfig / HeadConfig, so a changed default
+    cannot leave the help behind."""
+    from dataclasses import replace
+
+    from deder_training.cli import build_parser
+    from deder_training.goals import goal_training
+
+    def help_text() -> str:
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["goals", "train", "--help"])
+        return " ".join(capsys.readouterr().out.split())
+
+    text = help_text()
+    assert f"finetune, default {goal_training.FinetuneConfig().epochs}" in text
+    assert f"heads, default {goal_training.HeadConfig().epochs}" in text
+    original = goal_training.FinetuneConfig
+    try:
+        goal_training.FinetuneConfig = lambda: replace(original(), epochs=7)
+        assert "finetune, default 7" in help_text()
+    finally:
+        goal_training.FinetuneConfig = original

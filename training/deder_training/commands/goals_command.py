@@ -53,12 +53,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--seed", type=int, default=0, help="training seed (default %(default)s)")
     train.add_argument("--model", choices=("finetune", "heads"), default="finetune",
                        help="fine-tune MiniLM with the heads, or the heads alone on the frozen encoder (default %(default)s)")
+    from deder_training.goals.goal_training import FinetuneConfig, HeadConfig  # light: no torch at import
+
+    fine, heads = FinetuneConfig(), HeadConfig()  # the help states the defaults the training uses
     train.add_argument("--epochs", type=positive_int, default=None,
-                       help="passes over the rows (finetune, default 4) or full-batch steps (heads, default 300)")
+                       help=f"passes over the rows (finetune, default {fine.epochs}) or full-batch steps "
+                            f"(heads, default {heads.epochs})")
     train.add_argument("--lr", type=float, default=None,
-                       help="learning rate: the encoder's (finetune, default 8e-5) or the heads' (heads, default 0.03)")
+                       help=f"learning rate: the encoder's (finetune, default {fine.lr_encoder:g}) or the heads' "
+                            f"(heads, default {heads.lr:g})")
     train.add_argument("--weight-decay", type=float, default=None,
-                       help="weight decay (default 0.01 finetune, 1e-4 heads)")
+                       help=f"weight decay (default {fine.weight_decay:g} finetune, {heads.weight_decay:g} heads)")
     train.set_defaults(func=run_train)
     ev = sub.add_parser("eval", parents=[common], help="score a reader (or the hand rules) on a split")
     ev.add_argument("--goal-reader", required=True, metavar="rules|learned|DIR",
