@@ -104,21 +104,74 @@ class _BucketLookup(torch.autograd.Function):
         return out.index_add_(0, buckets.reshape(-1), grad.reshape(-1, grad.shape[-1])), None
 
 
+def _distance_buckets(att: torch.nn.Module, span: int, device: torch.device) -> torch.Tensor:
+    """T5's bucket of every key - query distance in [-span, span] (index: distance + span), computed once
+    per span (``_relative_position_bucket`` is elementwise, so a lookup gives the same integers as calling
+    it over the S x S distances, without its logarithms)."""
+    cache = att.__dict__.setdefault("_deder_distance_buckets", {})
+    key = (span, str(device), att.relative_attention_num_buckets, att.relative_attention_max_distance)
+    if key not in cache:
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        cache[key] = att._relative_position_bucket(
+            torch.arange(-span, span + 1, device=device), bidirectional=True,
+            num_buckets=att.relative_attention_num_buckets, max_distance=att.relative_attention_max_distance,
+        )  # fmt: skip
+    return cache[key]
+
+
 def packed_bias(backbone: T5ForConditionalGeneration, layout: dict[str, torch.Tensor]) -> torch.Tensor:
     """Relative position bias in slot-layout positions + the block mask -> (B, H, S, S)."""
     att = backbone.encoder.block[0].layer[0].SelfAttention
     vpos, group = layout["vpos"], layout["group"]
     rel = vpos[:, None, :] - vpos[:, :, None]  # (B, S_q, S_k): key position - query position
-    buckets = att._relative_position_bucket(
-        rel, bidirectional=True, num_buckets=att.relative_attention_num_buckets,
-        max_distance=att.relative_attention_max_distance,
-    )  # fmt: skip
-    bias = _BucketLookup.apply(att.relative_attention_bias.weight, buckets).permute(0, 3, 1, 2)  # (B, H, S, S)
+    span = 1 << max(1, int(vpos.max())).bit_length()  # a power of two: few tables over a run
+    buckets = _distance_buckets(att, span, vpos.device)[rel + span]
     gq, gk = group[:, :, None], group[:, None, :]
     allowed = (gk != -2) & ((gk == -1) | (gk == gq))  # text sees text; slot i sees text + slot i
     allowed = allowed | torch.eye(group.shape[1], dtype=torch.bool, device=group.device)  # padding: itself
+    bias = _BucketLookup.apply(att.relative_attention_bias.weight, buckets).permute(0, 3, 1, 2)  # (B, H, S, S)
     return bias + torch.zeros(allowed.shape, dtype=bias.dtype, device=bias.device).masked_fill(
         ~allowed, torch.finfo(bias.dtype).min)[:, None]  # any float dtype (a Python-scalar where() is float32)
+
+
+def block_bias(backbone: T5ForConditionalGeneration, lengths: list[int], m: int, p: int,
+               device: torch.device) -> torch.Tensor:
+    """:func:`packed_bias` of ``packed_layout(lengths, m, p)`` at inference, built block by block: the bias
+    of a run of consecutive slot-layout positions against another is a Toeplitz block of one head's
+    per-distance values, copied out of a strided window view (padding, all at position 0, sees the text
+    and itself); the blocks the mask forbids are left at the dtype's minimum (what ``bias + min`` rounds to). The same tensor, bit for bit (tested), without
+    gathering over the S x S positions (several ms a step at the tiny size's S of 400-500)."""
+    att = backbone.encoder.block[0].layer[0].SelfAttention
+    weight = att.relative_attention_bias.weight
+    longest = max(lengths)
+    s, positions = longest + 2 * m * p, 2 * p + longest
+    span = 1 << max(1, positions - 1).bit_length()
+    vals = weight.t()[:, _distance_buckets(att, span, device)].contiguous()  # (H, 2*span+1): distance d at d + span
+    out = torch.full((len(lengths), vals.shape[0], s, s), torch.finfo(weight.dtype).min, dtype=weight.dtype,
+                     device=device)
+    windows: dict[int, torch.Tensor] = {}  # width -> (H, K - width + 1, width): windows[n][:, c, j] = vals[:, c + j]
+
+    def put(row: int, query: tuple[int, int, int], key: tuple[int, int, int]) -> None:
+        (qs, qv, nq), (ks, kv, nk) = query, key  # packed start, slot-layout position of the first, length
+        if nq and nk:
+            window = windows.setdefault(nk, vals.unfold(1, nk, 1))
+            rows = span + kv - qv - torch.arange(nq, device=device)  # query i: distances kv - qv - i + j
+            out[row, :, qs:qs + nq, ks:ks + nk] = window.index_select(1, rows)
+
+    for row, length in enumerate(lengths):
+        text = (0, p, length)
+        put(row, text, text)  # text sees text
+        for i in range(m):  # slot i sees the text and its own prefix and postfix
+            pre = (length + 2 * p * i, 0, p)
+            post = (length + 2 * p * i + p, p + length, p)
+            for query in (pre, post):
+                for key in (text, pre, post):
+                    put(row, query, key)
+        pad = torch.arange(length + 2 * m * p, s, device=device)  # every padding position sits at 0
+        out[row, :, pad, :length] = vals[:, None, span + p:span + p + length]  # padding sees the text
+        out[row, :, pad, pad] = vals[:, span, None]  # and itself (distance 0)
+    return out
 
 
 #: Layouts (with their (B, H, S, S) biases, megabytes each at S in the hundreds) kept at inference.
@@ -138,7 +191,7 @@ def _layout_and_bias(backbone, lengths: tuple[int, ...], m: int, p: int, device)
         if len(cache) >= LAYOUT_CACHE:
             cache.pop(next(iter(cache)))
         layout = packed_layout(list(lengths), m, p, device)
-        cache[key] = {**layout, "bias": packed_bias(backbone, layout)}
+        cache[key] = {**layout, "bias": block_bias(backbone, list(lengths), m, p, device)}
     return cache[key]
 
 

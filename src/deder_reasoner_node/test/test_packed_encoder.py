@@ -58,3 +58,28 @@ def test_the_packed_bias_has_the_embedding_gradient(make_reasoner) -> None:
     (torch.nn.functional.embedding(buckets, weight).permute(0, 3, 1, 2) * upstream).sum().backward()
     assert ours.abs().sum() > 0
     torch.testing.assert_close(ours, weight.grad, atol=1e-4, rtol=1e-5)
+
+
+def test_the_block_built_bias_is_the_packed_bias_bit_for_bit(make_reasoner) -> None:
+    """``block_bias`` (inference) against ``packed_bias`` (the definition, also training's) on one row and
+    on batches with padding, at float32 and bfloat16; against the bucket formula itself too, so the
+    per-distance table cannot drift from T5's ``_relative_position_bucket``."""
+    from deder_reasoner_node.packed_encoder import block_bias, packed_bias, packed_layout
+
+    backbone = make_reasoner().backbone.eval()
+    att = backbone.encoder.block[0].layer[0].SelfAttention
+    for dtype in (torch.float32, torch.bfloat16):
+        backbone.to(dtype)
+        for lengths, m, p in (([37], 7, 4), ([3, 40, 17], 7, 4), ([1], 1, 1), ([120, 2], 3, 5)):
+            layout = packed_layout(lengths, m, p, "cpu")
+            with torch.inference_mode():
+                ours = block_bias(backbone, lengths, m, p, "cpu")
+            assert torch.equal(ours, packed_bias(backbone, layout)), (dtype, lengths)
+            vpos = layout["vpos"]
+            buckets = att._relative_position_bucket(
+                vpos[:, None, :] - vpos[:, :, None], bidirectional=True,
+                num_buckets=att.relative_attention_num_buckets, max_distance=att.relative_attention_max_distance)
+            text = slice(0, lengths[0])  # the first row's text block, allowed everywhere
+            expected = att.relative_attention_bias.weight[buckets[0, text, text]].permute(2, 0, 1)
+            assert torch.equal(ours[0, :, text, text], expected)
+    backbone.float()
