@@ -112,7 +112,7 @@ def goal_reader_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> Non
 
 def kg_stage(config: PipelineConfig, paths: RunPaths, out: Path) -> None:
     """Every D_Rtn row with the retrieved subgraph g its step saw (the KG replayed over D_exp)."""
-    subgraphs = attach_subgraphs(read_jsonl(paths.expert_jsonl), config.kg)
+    subgraphs = attach_subgraphs(read_jsonl(paths.expert_jsonl), config.kg, progress=config.train.progress)
     with open(out / "records.jsonl", "w") as f:
         for row in read_jsonl(paths.rationales_jsonl):
             row["subgraph"] = subgraphs[(row["episode"], row["step"])]
