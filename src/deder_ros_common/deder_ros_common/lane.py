@@ -50,16 +50,26 @@ class InferenceLane:
                 self._worker.start()
             self._wake.set()
             return
-        if not self.group.beginning_execution(self.guard):
-            self.dispatched += 1
-            self.guard.trigger()
-            return
-        self.inline += 1
+        if self._enter():
+            self.inline += 1
+            self._run()
+
+    def _enter(self) -> bool:
+        """Enter the lane's group as the executor would; when it is busy, leave the input to the executor."""
+        if self.group.beginning_execution(self.guard):
+            return True
+        self.dispatched += 1
+        self.guard.trigger()
+        return False
+
+    def _run(self) -> None:
+        """The inference inside the entered group, which is then left (and re-armed for an input parked
+        while it ran: the executor may have skipped the busy group)."""
         try:
             self._callback()
         finally:
             self.group.ending_execution(self.guard)
-            if self._pending():  # parked while this ran; the executor may have skipped the busy group
+            if self._pending():
                 self.guard.trigger()
 
     def _serve_handed(self) -> None:
@@ -68,19 +78,13 @@ class InferenceLane:
         while True:
             self._wake.wait()
             self._wake.clear()
-            if not self.group.beginning_execution(self.guard):
-                self.dispatched += 1
-                self.guard.trigger()
+            if not self._enter():
                 continue
             self.handed += 1
             try:
-                self._callback()
+                self._run()
             except Exception as err:  # noqa: BLE001 - as the executor does: logged, and the lane goes on
                 self._node.get_logger().error(f"inference of a handed-over input raised {type(err).__name__}: {err}")
-            finally:
-                self.group.ending_execution(self.guard)
-                if self._pending():
-                    self.guard.trigger()
 
     def counts(self) -> list[tuple[str, str]]:
         """How inferences were started so far, as /diagnostics key-value pairs (a NodeHealth source)."""

@@ -6,26 +6,35 @@ from deder_ros_common.lane import InferenceLane
 from deder_ros_common.slots import LatestSlot
 
 
+class Recorder:
+    """An inference callback that takes the slot's item, records what it served on which thread, holds on a
+    ``slow`` item until released, and fails if two inferences ever overlap."""
+
+    def __init__(self) -> None:
+        self.slot, self.served, self.threads = LatestSlot(), [], []
+        self.busy, self.release, self._running = threading.Event(), threading.Event(), threading.Lock()
+
+    def __call__(self) -> None:
+        assert self._running.acquire(blocking=False), "two inferences at once"
+        try:
+            item = self.slot.take()
+            if item is None:
+                return
+            self.threads.append(threading.current_thread().name)
+            if item == "slow":
+                self.busy.set()
+                assert self.release.wait(5.0)
+            self.served.append(item)
+        finally:
+            self._running.release()
+
+
 def test_inference_lane_runs_inline_when_idle_and_defers_when_busy(node_and_executor, spin_until) -> None:
     """kick() runs the inference on the calling thread when the lane's group is free; a kick while it
     runs leaves the newest input to the executor, which serves it once the group frees; never two at once."""
     node, executor = node_and_executor
-    slot, served, threads = LatestSlot(), [], []
-    busy, release, running = threading.Event(), threading.Event(), threading.Lock()
-
-    def infer() -> None:
-        assert running.acquire(blocking=False), "two inferences at once"
-        try:
-            item = slot.take()
-            if item is None:
-                return
-            threads.append(threading.current_thread().name)
-            if item == "slow":
-                busy.set()
-                assert release.wait(5.0)
-            served.append(item)
-        finally:
-            running.release()
+    infer = Recorder()
+    slot, served, threads, busy, release = infer.slot, infer.served, infer.threads, infer.busy, infer.release
 
     lane = InferenceLane(node, infer, slot.pending)
     slot.offer(0, 0, "first")
@@ -51,22 +60,8 @@ def test_a_handed_over_input_runs_on_the_lanes_own_thread(node_and_executor, spi
     and the lane's thread serves it; while that inference runs, a second handed input waits its turn and
     is served after, never two at once."""
     node, executor = node_and_executor
-    slot, served, threads = LatestSlot(), [], []
-    busy, release, running = threading.Event(), threading.Event(), threading.Lock()
-
-    def infer() -> None:
-        assert running.acquire(blocking=False), "two inferences at once"
-        try:
-            item = slot.take()
-            if item is None:
-                return
-            threads.append(threading.current_thread().name)
-            if item == "slow":
-                busy.set()
-                assert release.wait(5.0)
-            served.append(item)
-        finally:
-            running.release()
+    infer = Recorder()
+    slot, served, threads, busy, release = infer.slot, infer.served, infer.threads, infer.busy, infer.release
 
     lane = InferenceLane(node, infer, slot.pending)
     slot.offer(0, 0, "slow")
