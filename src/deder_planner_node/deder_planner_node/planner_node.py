@@ -104,7 +104,7 @@ class PlannerNode(ManagedPolicyNode):
         self.accept_rationales(rset)
 
     def accept_rationales(self, rset: RationaleSet, handed: bool = False) -> None:
-        """Park a validated set; the lane runs Φ_P on it (from the executor when it was ``handed`` over)."""
+        """Park a validated set; the lane runs Φ_P on it (on the lane's own thread when it was ``handed`` over)."""
         if not rset.rationales:
             self.health.reject(RATIONALES_TOPIC, "field 'rationales': empty; Φ_P needs the rationale set")
             return

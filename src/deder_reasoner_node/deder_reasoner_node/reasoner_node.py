@@ -83,8 +83,8 @@ class ReasonerNode(ManagedPolicyNode):
         self.accept_kg(kg)
 
     def accept_kg(self, kg: KnowledgeGraph, handed: bool = False) -> None:
-        """Park a validated KG; the lane runs Φ_R on it (from the executor when another node's callback
-        ``handed`` it over)."""
+        """Park a validated KG; the lane runs Φ_R on it (on the lane's own thread when another node's
+        callback ``handed`` it over)."""
         if not kg.task.strip():
             self.health.reject(KG_TOPIC, "field 'task': empty; Φ_R needs the task description")
             return
